@@ -1,0 +1,74 @@
+"""`python -m derive --out generated` (what `make derive` runs).
+
+Runs the derivation, checks every printed closed form of Yue et al. (2015)
+against it, writes the report and exports the CasADi functions and C.
+`--check DIR` regenerates into a temporary directory and compares byte by byte.
+"""
+from __future__ import annotations
+
+import argparse
+import filecmp
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import checks, export, report
+
+
+def generate(out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    records = checks.run_all()
+    written, manifest = export.write_all(out)
+    written += report.write(out, records)
+    mpath = out / "manifest.json"
+    mpath.write_text(json.dumps({
+        "generated_by": export.COMMAND,
+        "orders": {"x": export.X_DOC, "u": export.U_DOC, "p": export.P_DOC},
+        "functions": manifest,
+    }, indent=2) + "\n")
+    written.append(mpath)
+    return written
+
+
+def _tree(d: Path):
+    return sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
+
+
+def check(committed: Path) -> int:
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = Path(tmp) / "generated"
+        generate(fresh)
+        a, b = _tree(committed), _tree(fresh)
+        problems = [f"only in {committed}: {n}" for n in sorted(set(a) - set(b))]
+        problems += [f"missing from {committed}: {n}" for n in sorted(set(b) - set(a))]
+        for n in sorted(set(a) & set(b)):
+            if not filecmp.cmp(committed / n, fresh / n, shallow=False):
+                problems.append(f"differs: {n}")
+    if problems:
+        print("generated/ is not what `make derive` produces:\n  " + "\n  ".join(problems))
+        return 1
+    print(f"generated/ is byte-identical to a fresh `make derive` ({len(a)} files)")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m derive", description=__doc__)
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--out", type=Path, help="write everything into this directory")
+    g.add_argument("--check", type=Path, help="regenerate and compare with this directory")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    if args.check:
+        return check(args.check)
+    written = generate(args.out)
+    recs = json.loads((args.out / "derivation_report.json").read_text())
+    n_diff = sum(r["verdict"] == "differs" for r in recs)
+    print(f"derive: {len(recs)} items checked ({n_diff} differ from the paper), "
+          f"{len(written)} files written to {args.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

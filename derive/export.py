@@ -1,0 +1,186 @@
+"""Export of the derived and printed models to CasADi functions and C.
+
+Every function has named inputs and outputs in the fixed orders
+
+    x = [x, y, phi, theta, v, omega, theta_dot]
+    u = [tau_l, tau_r]
+    p = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]
+
+and is written as ``generated/<name>.casadi`` (``Function.save``) and as C in
+``generated/c/<name>.c/.h`` (CasADi CodeGenerator, ``casadi_int = int``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from . import c_precision
+from . import energies as en
+from . import kinematics as kin
+from . import printed as pr
+from . import reduction as red
+from . import subsystems as sub
+from . import symbols as s
+from .to_casadi import to_casadi
+
+COMMAND = "make derive  (python -m derive --out generated)"
+
+X_DOC = "x[7] = [x, y, phi, theta, v, omega, theta_dot]  (m, m, rad, rad, m/s, rad/s, rad/s)"
+U_DOC = "u[2] = [tau_l, tau_r]  (N*m, wheel torques)"
+P_DOC = ("p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]  "
+         "(kg, kg, kg, kg*m^2, kg*m^2, kg*m^2, m, m, m, m/s^2)")
+ARG_DOCS = {"x": X_DOC, "u": U_DOC, "p": P_DOC}
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    summary: str
+    inputs: tuple[str, ...]
+    outputs: tuple[tuple[str, str], ...]  # (name, doc)
+
+
+def _sx_args():
+    X = ca.SX.sym("x", 7)
+    U = ca.SX.sym("u", 2)
+    P = ca.SX.sym("p", 10)
+    symmap = {sym: X[i] for i, sym in enumerate(s.X)}
+    symmap.update({sym: U[i] for i, sym in enumerate(s.tau)})
+    symmap.update({sym: P[i] for i, sym in enumerate(s.P)})
+    return X, U, P, symmap
+
+
+def _matrix_to_sx(mats, symmap):
+    flat = [e for m in mats for e in m]
+    out = to_casadi(flat, symmap)
+    res, k = [], 0
+    for m in mats:
+        n = m.rows * m.cols
+        block = ca.vertcat(*out[k:k + n]) if n > 1 else out[k]
+        # sympy is row-major, CasADi column-major
+        res.append(ca.reshape(block, m.cols, m.rows).T if n > 1 else block)
+        k += n
+    return res
+
+
+def _xdot(sys):
+    """State derivative from the subsystems (16)-(18) and the kinematics (13)."""
+    tau_v = s.tau_l + s.tau_r          # (14)
+    tau_w = -s.tau_l + s.tau_r         # (15)
+    v_dot = sys["f_v"] + sys["g_v"] * tau_v
+    w_dot = sys["f_omega"] + sys["g_omega"] * tau_w
+    th_dd = sys["f_theta"] + sys["g_theta"] * tau_v
+    return sp.Matrix([s.v * sp.cos(s.phi), s.v * sp.sin(s.phi), s.omega, s.thetad,
+                      v_dot, w_dot, th_dd])
+
+
+SUB_KEYS = ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")
+
+
+@lru_cache(maxsize=None)
+def _models():
+    M, V, G, B, _, _ = red.reduced_matrices()
+    derived = {"M": M, "V": V, "G": G, "B": B, "sub": sub.derived_subsystems()}
+    printed = {"M": pr.M, "V": pr.V, "G": pr.G, "B": pr.B,
+               "sub": sub.split_affine(sub.solve_dynamics(pr.M, pr.V, pr.G, pr.B))}
+    printed["sub"].pop("_cross")
+    return {"derived": derived, "printed": printed}
+
+
+def build_functions():
+    """All exported CasADi functions with their specs, in a fixed order."""
+    out = []
+    for variant, suffix in (("derived", ""), ("printed", "_printed")):
+        m = _models()[variant]
+        src = ("the derived model (Lagrange-d'Alembert, eqs (12), (13), (16)-(18))" if variant == "derived"
+               else "the paper's printed M-bar, V_m, G-bar, B-bar (Section 2.3), solved as (6)")
+        X, U, P, symmap = _sx_args()
+        (xdot,) = _matrix_to_sx([_xdot(m["sub"])], symmap)
+        spec = Spec(f"wip_plant{suffix}", f"state derivative of {src}", ("x", "u", "p"),
+                    (("xdot", "xdot[7] = dx/dt, same order as x"),))
+        out.append((spec, ca.Function(spec.name, [X, U, P], [xdot], list(spec.inputs), ["xdot"])))
+
+        X, U, P, symmap = _sx_args()
+        Ms, Vs, Gs, Bs = _matrix_to_sx([m["M"], m["V"], m["G"], m["B"]], symmap)
+        spec = Spec(f"wip_matrices{suffix}", f"reduced matrices of (6) for {src}", ("x", "p"),
+                    (("M", "M[3x3], inertia matrix M-bar, rows/cols [v, omega, theta_dot]"),
+                     ("Vm", "Vm[3x3], Coriolis/centripetal matrix V_m"),
+                     ("G", "G[3], gravity vector G-bar"),
+                     ("B", "B[3x2], input matrix B-bar (columns tau_l, tau_r)")))
+        out.append((spec, ca.Function(spec.name, [X, P], [Ms, Vs, Gs, Bs], list(spec.inputs),
+                                      [o for o, _ in spec.outputs])))
+
+        X, U, P, symmap = _sx_args()
+        subs = _matrix_to_sx([sp.Matrix([m["sub"][k]]) for k in SUB_KEYS], symmap)
+        spec = Spec(f"wip_subsystems{suffix}",
+                    f"subsystem terms of (16)-(18) for {src}: omega' = f_omega + g_omega*tau_omega, "
+                    "v' = f_v + g_v*tau_v, theta'' = f_theta + g_theta*tau_v", ("x", "p"),
+                    tuple((k, f"{k} (scalar)") for k in SUB_KEYS))
+        out.append((spec, ca.Function(spec.name, [X, P], subs, list(spec.inputs), list(SUB_KEYS))))
+
+    X, U, P, symmap = _sx_args()
+    T = en.constrained(en.T).subs(s.J_v, s.J_v_of_J_phi)
+    Ts, Us = _matrix_to_sx([sp.Matrix([T]), sp.Matrix([en.U])], symmap)
+    spec = Spec("wip_energy", "kinetic energy T = T_w + T_c + T_p (7)-(9) and potential U (10)",
+                ("x", "p"), (("T", "T (J)"), ("U", "U (J), zero upright")))
+    out.append((spec, ca.Function(spec.name, [X, P], [Ts, Us], list(spec.inputs), ["T", "U"])))
+
+    X, U, P, symmap = _sx_args()
+    rates = sp.Matrix([kin.theta_l_dot, kin.theta_r_dot]).subs(
+        {s.xd: s.v * sp.cos(s.phi), s.yd: s.v * sp.sin(s.phi), s.phid: s.omega}, simultaneous=True)
+    rates = rates.applyfunc(lambda e: sp.simplify(e))
+    (Rs,) = _matrix_to_sx([rates], symmap)
+    spec = Spec("wip_wheel_rates", "wheel spin rates under pure rolling (Section 2.3)", ("x", "p"),
+                (("wheel_rates", "[theta_l', theta_r'] (rad/s)"),))
+    out.append((spec, ca.Function(spec.name, [X, P], [Rs], list(spec.inputs), ["wheel_rates"])))
+    return out
+
+
+def header_lines(spec: Spec):
+    lines = [
+        f"{spec.name}: {spec.summary}.",
+        f"Generated by `{COMMAND}` from derive/ (Yue et al. 2015).  Do not edit.",
+        f"SymPy {sp.__version__}, CasADi {ca.__version__}.",
+        "Arguments, in order:",
+    ]
+    lines += [f"  {ARG_DOCS[a]}" for a in spec.inputs]
+    lines.append("Results, in order:")
+    lines += [f"  {doc}" for _, doc in spec.outputs]
+    return lines
+
+
+def _c_comment(lines):
+    return "/*\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
+
+
+def write_all(outdir: Path):
+    """Write .casadi files, C sources and a manifest; returns the written paths."""
+    outdir = Path(outdir)
+    cdir = outdir / "c"
+    cdir.mkdir(parents=True, exist_ok=True)
+    written = []
+    manifest = []
+    for spec, f in build_functions():
+        path = outdir / f"{spec.name}.casadi"
+        f.save(str(path))
+        # CasADi's serialisation must start the file; the descriptive block is
+        # appended after it (Function.load ignores trailing text).
+        with open(path, "a", encoding="ascii") as fh:
+            fh.write("\n" + "".join(f"# {ln}\n" for ln in header_lines(spec)))
+        written.append(path)
+        c_path, h_path = c_precision.generate_c(f, spec.name, cdir, precision="double")
+        for p in (c_path, h_path):
+            p.write_text(_c_comment(header_lines(spec)) + p.read_text())
+            written.append(p)
+        manifest.append({
+            "name": spec.name, "summary": spec.summary,
+            "inputs": [{"name": n, "size": int(f.numel_in(i)), "doc": ARG_DOCS[n]}
+                       for i, n in enumerate(spec.inputs)],
+            "outputs": [{"name": n, "shape": list(f.size_out(i)), "doc": d}
+                        for i, (n, d) in enumerate(spec.outputs)],
+        })
+    return written, manifest

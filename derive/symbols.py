@@ -1,0 +1,85 @@
+"""Symbols of Yue et al. (2015), Table 1 and Section 2.3.
+
+Generalised coordinates q = [x, y, phi, theta] (eq (1)), their rates, the
+reduced velocities z = [v, omega, theta_dot] (eq (13)), and the physical
+parameters.  Every other module in ``derive/`` takes its symbols from here.
+"""
+import sympy as sp
+
+# ---- time and generalised coordinates, eq (1): q = [x, y, phi, theta]
+t = sp.Symbol("t", real=True)
+x_f, y_f, phi_f, theta_f = (sp.Function(n, real=True)(t) for n in ("x", "y", "phi", "theta"))
+q_f = sp.Matrix([x_f, y_f, phi_f, theta_f])
+qd_f = q_f.diff(t)
+qdd_f = qd_f.diff(t)
+
+# plain symbols for the same quantities (used after differentiation)
+x, y, phi, theta = sp.symbols("x y phi theta", real=True)
+xd, yd, phid, thetad = sp.symbols("xdot ydot phidot thetadot", real=True)
+xdd, ydd, phidd, thetadd = sp.symbols("xddot yddot phiddot thetaddot", real=True)
+q = sp.Matrix([x, y, phi, theta])
+qd = sp.Matrix([xd, yd, phid, thetad])
+qdd = sp.Matrix([xdd, ydd, phidd, thetadd])
+
+# ---- reduced velocities, eq (13): z = [v, omega, theta_dot] (order of M-bar's rows)
+v, omega = sp.symbols("v omega", real=True)
+vdot, omegadot = sp.symbols("vdot omegadot", real=True)
+z = sp.Matrix([v, omega, thetad])
+zd = sp.Matrix([vdot, omegadot, thetadd])
+
+# lateral velocity of the axle midpoint; zero under the nonholonomic constraint (2)
+v_lat = sp.Symbol("v_lat", real=True)
+
+# ---- inputs: wheel torques, u = [tau_l, tau_r]
+tau_l, tau_r = sp.symbols("tau_l tau_r", real=True)
+tau = sp.Matrix([tau_l, tau_r])
+tau_v, tau_w = sp.symbols("tau_v tau_omega", real=True)  # eqs (14), (15)
+
+# ---- physical parameters (Table 1).  J_v is the paper's yaw inertia of chassis
+# and pendulum; the exported parameter vector carries J_phi instead (see params).
+m_p, m_c, m_w, J_w, J_c, J_v, r, l, d, g = sp.symbols(
+    "m_p m_c m_w J_w J_c J_v r l d g", positive=True
+)
+J_phi = sp.Symbol("J_phi", positive=True)
+
+#: Parameter vector p of every exported function, in this order.
+P = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]
+#: Names of P, identical to ``wipcas.params.PARAM_NAMES``.
+P_NAMES = [str(s) for s in P]
+
+#: State x = [x, y, phi, theta, v, omega, theta_dot] of every exported function.
+X = [x, y, phi, theta, v, omega, thetad]
+X_NAMES = ["x", "y", "phi", "theta", "v", "omega", "theta_dot"]
+U_NAMES = ["tau_l", "tau_r"]
+
+#: J_v expressed through the lumped J_phi = J_v + (m_w + J_w/r^2) d^2/2 (after (18)).
+J_v_of_J_phi = J_phi - sp.Rational(1, 2) * (m_w + J_w / r**2) * d**2
+
+
+def to_plain(expr):
+    """Replace q(t) and its derivatives by plain symbols (q, qdot, qddot)."""
+    rep = {}
+    for fq, dq, ddq, sq, sdq, sddq in zip(q_f, qd_f, qdd_f, q, qd, qdd):
+        rep[ddq] = sddq
+        rep[dq] = sdq
+    out = sp.sympify(expr).subs(rep)
+    return out.subs(dict(zip(q_f, q)))
+
+
+def _reduce_sin_powers(e, angle):
+    """sin(a)^n -> sin(a)^(n mod 2) (1 - cos(a)^2)^(n div 2)."""
+    sa, ca = sp.sin(angle), sp.cos(angle)
+    return e.replace(
+        lambda a: a.is_Pow and a.base == sa and a.exp.is_Integer and a.exp >= 2,
+        lambda a: sa ** (int(a.exp) % 2) * (1 - ca**2) ** (int(a.exp) // 2),
+    )
+
+
+def tidy(expr):
+    """Canonical polynomial form in sin/cos of phi and theta: expand products and
+    multiple angles, replace every sin^2 by 1 - cos^2, and expand again.  Two
+    expressions are identical iff their tidy forms are (for polynomials in sin, cos)."""
+    e = sp.expand(sp.expand_trig(sp.sympify(expr)))
+    for angle in (phi, theta):
+        e = sp.expand(_reduce_sin_powers(e, angle))
+    return e
