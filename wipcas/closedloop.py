@@ -1,0 +1,148 @@
+"""The closed loop planner -> controllers -> plant, integrated by CasADi.
+
+The plant states and every adaptive parameter vector Theta-hat form one ODE
+state X = [x (7), a (n_adaptive)], integrated with ``cvodes`` (default) or the
+fixed-step ``rk`` plugin, segment by segment on the output grid so that a fall
+(|theta| >= pi/2), a divergence or an integrator failure stops the run with a
+clear message instead of a hang.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from . import model
+from .controllers import ControllerVariant
+from .model import STATE_NAMES
+from .scenario import IntegratorKind, Scenario
+from .trajectory import REF_NAMES, initial_posture
+
+FALL_ANGLE = math.pi / 2
+DIVERGENCE_LIMIT = 1e6
+SEGMENT_S = 0.5
+
+
+@dataclass
+class SimResult:
+    t: np.ndarray
+    columns: dict            # name -> array over t
+    fell: bool
+    t_fall: float | None
+    diverged: bool
+    message: str
+    wall_time_s: float
+    scenario: Scenario = field(repr=False)
+
+
+class ClosedLoop:
+    """Symbolic closed loop of a scenario (built once)."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.ctrl = scenario.controller
+        self.n_a = self.ctrl.n_adaptive
+        t = ca.SX.sym("t")
+        X = ca.SX.sym("X", 7 + self.n_a)
+        x, a = X[:7], X[7:]
+        ref = scenario.trajectory.function()(t)
+        tau, a_dot, diag = self.ctrl.law(t, x, a, ref)
+        p_true = ca.DM(scenario.vehicle.as_vector())
+        xdot = model.plant(scenario.vehicle_model)(x, tau, p_true)
+        self.rhs = ca.Function("wip_closed_loop", [t, X], [ca.vertcat(xdot, a_dot)], ["t", "X"], ["Xdot"])
+        # diagnostics: references, controller signals, true f and g of the vehicle
+        true = model.subsystems(scenario.vehicle_model)(x=x, p=p_true)
+        truth = {k: true[k] for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")}
+        if self.ctrl.variant is ControllerVariant.CORRECTED:
+            cv = self.ctrl.gains.c_v
+            truth["f_s"] = truth["f_theta"] + cv * truth["f_v"]
+            truth["g_s"] = truth["g_theta"] + cv * truth["g_v"]
+        names = list(REF_NAMES) + list(diag) + ["tau_l", "tau_r"] + list(truth)
+        exprs = [ref[i] for i in range(len(REF_NAMES))] + list(diag.values()) + [tau[0], tau[1]] + list(truth.values())
+        self.diag_names = names
+        self.diag = ca.Function("wip_diagnostics", [t, X], [ca.vertcat(*exprs)], ["t", "X"], ["diag"])
+
+    def initial_state(self) -> np.ndarray:
+        ini = self.scenario.initial
+        X0, Y0, phi0 = initial_posture(self.scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
+        x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
+        return np.concatenate([x0, self.ctrl.initial_adaptive()])
+
+    def segment_integrator(self, n_out: int) -> ca.Function:
+        """Integrator over one segment of n_out output steps; time offset enters as p."""
+        opts = self.scenario.sim
+        tau_ = ca.SX.sym("tau")
+        t0 = ca.SX.sym("t0")
+        X = ca.SX.sym("X", 7 + self.n_a)
+        dae = {"x": X, "p": t0, "t": tau_, "ode": self.rhs(t0 + tau_, X)}
+        grid = [opts.dt_out * (k + 1) for k in range(n_out)]
+        if opts.integrator is IntegratorKind.CVODES:
+            io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_steps}
+            return ca.integrator("F", "cvodes", dae, 0.0, grid, io)
+        n_fe = int(round(opts.dt_out / opts.rk_step))
+        return ca.integrator("F", "rk", dae, 0.0, grid, {"number_of_finite_elements": n_fe})
+
+
+def simulate(scenario: Scenario) -> SimResult:
+    """Run the scenario; never raises for a fall, a divergence or an integrator failure."""
+    t_start = time.perf_counter()
+    opts = scenario.sim
+    cl = ClosedLoop(scenario)
+    n_total = int(round(opts.t_end / opts.dt_out))
+    per_seg = max(1, int(round(SEGMENT_S / opts.dt_out)))
+    F = cl.segment_integrator(per_seg)
+    X = cl.initial_state()
+    ts, Xs = [0.0], [X]
+    fell, t_fall, diverged, message = False, None, False, "completed"
+    k = 0
+    while k < n_total:
+        n = min(per_seg, n_total - k)
+        t0 = k * opts.dt_out
+        Fk = F if n == per_seg else cl.segment_integrator(n)
+        try:
+            out = np.array(Fk(x0=X, p=t0)["xf"]).T  # (n, nx)
+        except RuntimeError as err:
+            diverged = True
+            message = (f"integrator {opts.integrator.value} failed between t = {t0:.3f} s and "
+                       f"t = {t0 + n * opts.dt_out:.3f} s: {str(err).splitlines()[-1][:200]}")
+            break
+        seg_t = [opts.dt_out * (k + i + 1) for i in range(n)]
+        bad = ~np.all(np.isfinite(out), axis=1) | (np.max(np.abs(out), axis=1) > DIVERGENCE_LIMIT)
+        th = out[:, 3]
+        fall_idx = np.flatnonzero(np.abs(th) >= FALL_ANGLE)
+        stop = None
+        if fall_idx.size and (not bad.any() or fall_idx[0] <= np.flatnonzero(bad)[0]):
+            i = int(fall_idx[0])
+            prev_t, prev_th = (ts[-1], Xs[-1][3]) if i == 0 else (seg_t[i - 1], th[i - 1])
+            frac = (FALL_ANGLE - abs(prev_th)) / max(abs(th[i]) - abs(prev_th), 1e-300)
+            t_fall = float(prev_t + min(max(frac, 0.0), 1.0) * (seg_t[i] - prev_t))
+            fell, stop = True, i
+            message = f"fell at t = {t_fall:.3f} s (|theta| reached pi/2)"
+        elif bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            diverged, stop = True, i - 1
+            message = f"diverged at t = {seg_t[i]:.3f} s (state not finite or above {DIVERGENCE_LIMIT:g})"
+        keep = n if stop is None else stop + 1
+        ts.extend(seg_t[:keep])
+        Xs.extend(out[:keep])
+        if stop is not None:
+            break
+        X = out[-1]
+        k += n
+        if time.perf_counter() - t_start > opts.max_wall_s:
+            diverged = True
+            message = f"stopped at t = {ts[-1]:.3f} s: wall-clock budget sim.max_wall_s = {opts.max_wall_s} s exceeded"
+            break
+    t = np.array(ts)
+    Xa = np.array(Xs)
+    D = np.array(cl.diag.map(len(t))(t, Xa.T)).T
+    cols = {"t": t}
+    for i, nme in enumerate(STATE_NAMES):
+        cols[nme] = Xa[:, i]
+    for i, nme in enumerate(cl.diag_names):
+        cols[nme] = D[:, i]
+    return SimResult(t, cols, fell, t_fall, diverged, message, time.perf_counter() - t_start, scenario)

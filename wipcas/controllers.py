@@ -1,0 +1,250 @@
+"""Indirect adaptive fuzzy / sliding-mode controllers of Yue et al. (2015), Section 5.
+
+Two variants, both CasADi SX expressions whose adaptive parameters are states
+of the closed-loop ODE:
+
+``printed``
+    eqs (43)-(45), (54)-(56), (60), (66)-(68) and (72) exactly as printed, with
+    tanh in place of sgn (Section 6).
+``corrected``
+    the smallest changes that make the loop work (see README, "The corrected
+    controller"): certainty-equivalence signs, a single sliding surface that
+    carries the velocity error, reference feed-forwards, normalised g-hat
+    adaptation, and lambda3 < c.
+
+The law is ``law(t, x, a, ref)``: time, plant state, adaptive state, and the
+reference vector of ``wipcas.trajectory.REF_NAMES``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from enum import Enum
+
+import casadi as ca
+import numpy as np
+
+from . import model
+from .fuzzy import FuzzySystem
+from .params import Params
+from .planner import PlannerGains, planner, planner_rates, posture_error
+
+
+class ControllerVariant(str, Enum):
+    PRINTED = "printed"
+    CORRECTED = "corrected"
+
+    @classmethod
+    def parse(cls, value, where: str = "controller.variant") -> "ControllerVariant":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Design gains.  Section 6 values unless stated."""
+
+    c: float
+    """Slope of the sliding surface (38), 1/s."""
+    k1: float
+    """Switching gain of (43) (multiplies tanh(s)), rad/s^2."""
+    k2: float
+    """Proportional gain on s in (43), 1/s."""
+    k3: float
+    """Velocity error gain of (54), 1/s."""
+    k4: float
+    """Yaw-rate error gain of (66), 1/s."""
+    lambda1: float
+    """Planner gain of (21) on v_d*y_e, 1/m^2 (the paper's sigma1)."""
+    lambda2: float
+    """Planner gain of (21) on sin(phi_e), 1/s (the paper's sigma2)."""
+    lambda3: float
+    """Planner gain of (21) on x_e, 1/s (the paper's sigma3)."""
+    gamma1: float
+    """Adaptation rate of f-hat_theta (44)."""
+    gamma2: float
+    """Adaptation rate of g-hat_theta (45)."""
+    gamma3: float
+    """Adaptation rate of f-hat_v (55)."""
+    gamma4: float
+    """Adaptation rate of g-hat_v (56)."""
+    gamma5: float
+    """Adaptation rate of f-hat_omega (67); not given in the paper."""
+    gamma6: float
+    """Adaptation rate of g-hat_omega (68); not given in the paper."""
+    rho: float
+    """Regularisation of 1/g-hat in (72)."""
+    c_v: float
+    """Corrected variant only: weight of the velocity error e_v in the sliding surface, 1/m."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"controller.{f.name} = {v!r}: expected a number")
+            if not math.isfinite(v) or v <= 0:
+                raise ValueError(f"controller.{f.name} = {v!r}: must be finite and > 0")
+            object.__setattr__(self, f.name, float(v))
+
+    @classmethod
+    def paper(cls) -> "Gains":
+        """Section 6: c=2, k1=4, k2=2, k3=2, k4=1, sigma1=sigma3=2, sigma2=1, gamma1=gamma3=10,
+        gamma2=gamma4=1, rho=0.001.  gamma5, gamma6 (not given) are taken equal to gamma3, gamma4."""
+        return cls(c=2.0, k1=4.0, k2=2.0, k3=2.0, k4=1.0, lambda1=2.0, lambda2=1.0, lambda3=2.0,
+                   gamma1=10.0, gamma2=1.0, gamma3=10.0, gamma4=1.0, gamma5=10.0, gamma6=1.0,
+                   rho=1e-3, c_v=0.1)
+
+    @classmethod
+    def corrected(cls) -> "Gains":
+        """Section 6 gains except c = 3 > lambda3 = 2 (with c = lambda3 = 2 the loop settles
+        only after about 18 s; see README)."""
+        return cls(**{**cls.paper().as_dict(), "c": 3.0})
+
+    @classmethod
+    def defaults(cls, variant) -> "Gains":
+        return cls.paper() if ControllerVariant.parse(variant) is ControllerVariant.PRINTED else cls.corrected()
+
+    def as_dict(self):
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def planner_gains(self) -> PlannerGains:
+        return PlannerGains(self.lambda1, self.lambda2, self.lambda3)
+
+
+# names of the adaptive parameter vectors, in the order they are stacked in a
+ADAPTIVE_BLOCKS = {
+    ControllerVariant.PRINTED: ("Theta_f_theta", "Theta_g_theta", "Theta_f_v", "Theta_g_v",
+                                "Theta_f_omega", "Theta_g_omega"),
+    ControllerVariant.CORRECTED: ("Theta_f_s", "Theta_g_s", "Theta_f_omega", "Theta_g_omega"),
+}
+
+
+def _ginv(g, rho):
+    """(72): 1/g replaced by g / (g^2 + rho)."""
+    return g / (g**2 + rho)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A controller variant bound to its gains, nominal parameters and fuzzy system."""
+
+    variant: ControllerVariant
+    gains: Gains
+    nominal: Params
+    fuzzy: FuzzySystem
+
+    @classmethod
+    def build(cls, variant, nominal: Params, gains: Gains | None = None,
+              fuzzy: FuzzySystem | None = None) -> "Controller":
+        variant = ControllerVariant.parse(variant)
+        return cls(variant, gains or Gains.defaults(variant), nominal,
+                   fuzzy or FuzzySystem.section6(2))
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        return ADAPTIVE_BLOCKS[self.variant]
+
+    @property
+    def n_adaptive(self) -> int:
+        return len(self.blocks) * self.fuzzy.n_rules
+
+    def adaptive_names(self) -> list[str]:
+        return [f"{b}[{i}]" for b in self.blocks for i in range(self.fuzzy.n_rules)]
+
+    # ------------------------------------------------------------------ nominal model
+    def nominal_gains_upright(self) -> dict[str, float]:
+        """Nominal g of (16)-(18) at the upright rest state (from the derived model)."""
+        f = model.subsystems("derived")
+        out = f(x=np.zeros(7), p=self.nominal.as_vector())
+        g = {k: float(out[k]) for k in ("g_omega", "g_v", "g_theta")}
+        g["g_s"] = g["g_theta"] + self.gains.c_v * g["g_v"]
+        return g
+
+    def initial_adaptive(self) -> np.ndarray:
+        """Theta-hat(0): f-hat = 0 and g-hat = the nominal gain at rest (every rule), so
+        that g-hat(0) has the right sign and size (the paper does not give Theta-hat(0))."""
+        n = self.fuzzy.n_rules
+        g = self.nominal_gains_upright()
+        if self.variant is ControllerVariant.PRINTED:
+            parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g["g_omega"]]
+        else:
+            parts = [0.0, g["g_s"], 0.0, g["g_omega"]]
+        return np.concatenate([np.full(n, v) for v in parts])
+
+    # ------------------------------------------------------------------ the law
+    def law(self, t, x, a, ref):
+        """Torques, adaptive-state derivative and named diagnostics (all SX).
+
+        Returns (tau[2], a_dot[n_adaptive], diag: dict name -> SX scalar)."""
+        k = self.gains
+        n = self.fuzzy.n_rules
+        X, Y, phi, th, v, w, thd = (x[i] for i in range(7))
+        x_d, y_d, phi_d, v_d, w_d, v_d_dot, w_d_dot = (ref[i] for i in range(7))
+        blocks = {name: a[i * n:(i + 1) * n] for i, name in enumerate(self.blocks)}
+
+        # planner, (19) and (21)
+        x_e, y_e, phi_e = posture_error(X, Y, phi, x_d, y_d, phi_d)
+        pg = k.planner_gains()
+        v_c, w_c = planner(x_e, y_e, phi_e, v_d, w_d, pg)
+        e_v = v - v_c
+        e_w = w - w_c
+        xi = self.fuzzy.basis(ca.vertcat(th, thd))   # (31); eta = xi (same membership functions)
+        eta = xi
+        diag = {"x_e": x_e, "y_e": y_e, "phi_e": phi_e, "v_c": v_c, "omega_c": w_c,
+                "e_v": e_v, "e_omega": e_w}
+
+        if self.variant is ControllerVariant.PRINTED:
+            s = thd + k.c * th                                                 # (38)
+            f_th = ca.dot(blocks["Theta_f_theta"], xi)                         # (33)
+            g_th = ca.dot(blocks["Theta_g_theta"], eta)                        # (34)
+            u_th = _ginv(g_th, k.rho) * (-f_th + k.c * thd - k.k1 * ca.tanh(s) - k.k2 * s)  # (43),(72)
+            f_v = ca.dot(blocks["Theta_f_v"], xi)
+            g_v = ca.dot(blocks["Theta_g_v"], eta)
+            u_v = _ginv(g_v, k.rho) * (f_v - k.k3 * e_v)                       # (54),(72)
+            tau_v = u_th + u_v                                                 # (60)
+            f_w = ca.dot(blocks["Theta_f_omega"], xi)
+            g_w = ca.dot(blocks["Theta_g_omega"], eta)
+            tau_w = _ginv(g_w, k.rho) * (f_w - k.k4 * e_w)                     # (66),(72)
+            a_dot = ca.vertcat(
+                k.gamma1 * s * xi,                                             # (44)
+                k.gamma2 * s * eta * u_th,                                     # (45)
+                k.gamma3 * e_v * xi,                                           # (55)
+                k.gamma4 * e_v * eta * u_v,                                    # (56)
+                k.gamma5 * e_w * xi,                                           # (67)
+                k.gamma6 * e_w * eta * tau_w,                                  # (68)
+            )
+            diag.update({"s": s, "u_theta": u_th, "u_v": u_v,
+                         "fhat_theta": f_th, "ghat_theta": g_th, "fhat_v": f_v, "ghat_v": g_v,
+                         "fhat_omega": f_w, "ghat_omega": g_w})
+        else:
+            gn = self.nominal_gains_upright()
+            v_c_dot, w_c_dot = planner_rates(x_e, y_e, phi_e, v, w, v_d, w_d, v_d_dot, w_d_dot, pg)
+            # one sliding surface carrying the velocity error (replaces (38) and (54))
+            s = thd + k.c * th + k.c_v * e_v
+            f_s = ca.dot(blocks["Theta_f_s"], xi)      # estimates f_theta + c_v f_v
+            g_s = ca.dot(blocks["Theta_g_s"], eta)     # estimates g_theta + c_v g_v
+            gs2 = gn["g_s"] ** 2
+            # certainty equivalence: s' = f_s + g_s tau_v + c theta' - c_v v_c'
+            tau_v = _ginv(g_s, k.rho * gs2) * (
+                -f_s - k.c * thd + k.c_v * v_c_dot - k.k1 * ca.tanh(s) - k.k2 * s)
+            f_w = ca.dot(blocks["Theta_f_omega"], xi)
+            g_w = ca.dot(blocks["Theta_g_omega"], eta)
+            gw2 = gn["g_omega"] ** 2
+            tau_w = _ginv(g_w, k.rho * gw2) * (-f_w + w_c_dot - k.k4 * e_w)    # (66), corrected
+            a_dot = ca.vertcat(
+                k.gamma1 * s * xi,                      # (44) with the new s
+                k.gamma2 * gs2 * s * eta * tau_v,       # (45), normalised
+                k.gamma5 * e_w * xi,                    # (67)
+                k.gamma6 * gw2 * e_w * eta * tau_w,     # (68), normalised
+            )
+            diag.update({"s": s, "v_c_dot": v_c_dot, "omega_c_dot": w_c_dot,
+                         "fhat_s": f_s, "ghat_s": g_s, "fhat_omega": f_w, "ghat_omega": g_w})
+
+        tau = ca.vertcat((tau_v - tau_w) / 2, (tau_v + tau_w) / 2)   # inverse of (14), (15)
+        diag.update({"tau_v": tau_v, "tau_omega": tau_w})
+        return tau, a_dot, diag

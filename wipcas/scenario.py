@@ -1,0 +1,118 @@
+"""A closed-loop scenario: the true vehicle, the controller and what it believes,
+the reference, the initial condition and the simulation options.  Frozen; built
+from a TOML file by ``wipcas.config`` or directly in Python."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from enum import Enum
+
+from .controllers import Controller, ControllerVariant, Gains
+from .model import PlantVariant
+from .params import Params
+from .trajectory import Trajectory, make_trajectory
+
+
+class IntegratorKind(str, Enum):
+    CVODES = "cvodes"   # variable-step BDF/Adams (SUNDIALS), the default
+    RK = "rk"           # CasADi's fixed-step RK4, the one that can be code-generated
+
+    @classmethod
+    def parse(cls, value, where: str = "sim.integrator") -> "IntegratorKind":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
+
+
+def _positive(where, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
+    return float(value)
+
+
+def _finite(where, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where} = {value!r}: must be a finite number")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    t_end: float = 20.0
+    """Simulated time, s."""
+    dt_out: float = 0.01
+    """Output grid step, s."""
+    integrator: IntegratorKind = IntegratorKind.CVODES
+    rtol: float = 1e-6
+    """cvodes relative tolerance."""
+    atol: float = 1e-8
+    """cvodes absolute tolerance."""
+    rk_step: float = 1e-3
+    """Fixed step of the rk integrator, s (must divide dt_out)."""
+    max_steps: int = 100000
+    """cvodes step budget per output segment (a failing integrator stops, never hangs)."""
+    max_wall_s: float = 300.0
+    """Wall-clock budget for the whole run, s."""
+
+    def __post_init__(self):
+        for name in ("t_end", "dt_out", "rtol", "atol", "rk_step", "max_wall_s"):
+            object.__setattr__(self, name, _positive(f"sim.{name}", getattr(self, name)))
+        object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator))
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"sim.max_steps = {self.max_steps!r}: must be an integer >= 1")
+        if self.dt_out > self.t_end:
+            raise ValueError(f"sim.dt_out = {self.dt_out}: must not exceed sim.t_end = {self.t_end}")
+        n = self.dt_out / self.rk_step
+        if self.integrator is IntegratorKind.RK and abs(n - round(n)) > 1e-9 * n:
+            raise ValueError(f"sim.rk_step = {self.rk_step}: must divide sim.dt_out = {self.dt_out}")
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial condition: posture error (19) with respect to the reference at t = 0,
+    tilt and velocities.  Defaults: Section 6, q_e(0) = [-0.05, 0, pi/24], theta(0) = 0.15,
+    v = omega = theta' = 0.  (Section 6 also lists phi(0) = 0.01, which contradicts
+    phi_e(0) = pi/24; the posture error is used.)"""
+
+    x_e: float = -0.05
+    y_e: float = 0.0
+    phi_e: float = math.pi / 24
+    theta: float = 0.15
+    v: float = 0.0
+    omega: float = 0.0
+    theta_dot: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _finite(f"initial.{f.name}", getattr(self, f.name)))
+        if abs(self.theta) >= math.pi / 2:
+            raise ValueError(f"initial.theta = {self.theta}: must satisfy |theta| < pi/2 (upright)")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    vehicle: Params
+    vehicle_model: PlantVariant
+    controller: Controller
+    trajectory: Trajectory
+    initial: Initial = field(default_factory=Initial)
+    sim: SimOptions = field(default_factory=SimOptions)
+    name: str = "scenario"
+
+    @classmethod
+    def paper(cls, variant="corrected", **changes) -> "Scenario":
+        """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
+        0.5 rad/s is used.  The printed variant also uses the printed reference."""
+        variant = ControllerVariant.parse(variant)
+        p = Params.paper()
+        traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
+                if variant is ControllerVariant.PRINTED
+                else make_trajectory("circle", radius=2.0, omega=0.5))
+        base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
+                    controller=Controller.build(variant, p, Gains.defaults(variant)),
+                    trajectory=traj, name=f"paper_{variant.value}")
+        base.update(changes)
+        return cls(**base)
