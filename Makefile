@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: all setup derive check-generated sim test embedded bench clean
 
@@ -29,10 +30,24 @@ check-generated: $(STAMP)
 sim: $(STAMP)
 	$(PY) -m wipcas sim --config scenarios/paper.toml --out out/paper_corrected
 	$(PY) -m wipcas sim --config scenarios/paper_printed.toml --out out/paper_printed
+	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed --out out/claims.md
 
 ## test: the whole suite
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+## embedded: host C closed loop and Cortex-M4F firmware under QEMU (installs the toolchain if missing)
+embedded: $(STAMP)
+	@command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null \
+	  && test -e /usr/lib/arm-none-eabi/newlib || { \
+	  echo "installing gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm (apt-get)"; \
+	  $(SUDO) apt-get update -q && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q \
+	    gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; }
+	$(MAKE) -C embedded all PY=$(abspath $(PY))
+
+## bench: benchmarks (not tests), results in benchmarks/results.json
+bench: $(STAMP)
+	$(PY) -m benchmarks.run
 
 clean:
 	rm -rf $(VENV) out build

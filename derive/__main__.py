@@ -14,6 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
+import sympy as sp
+
 from . import checks, export, report
 
 
@@ -22,9 +25,12 @@ def generate(out: Path) -> list[Path]:
     records = checks.run_all()
     written, manifest = export.write_all(out)
     written += report.write(out, records)
+    from wipcas import codegen  # discrete controller/plant C for the firmware (issue 4)
+    written += codegen.write(out)
     mpath = out / "manifest.json"
     mpath.write_text(json.dumps({
         "generated_by": export.COMMAND,
+        "versions": {"sympy": sp.__version__, "casadi": ca.__version__},
         "orders": {"x": export.X_DOC, "u": export.U_DOC, "p": export.P_DOC},
         "functions": manifest,
     }, indent=2) + "\n")

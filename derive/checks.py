@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import sympy as sp
 
+from . import composite
 from . import energies as en
 from . import kinematics as kin
 from . import printed as pr
@@ -303,6 +304,7 @@ def run_all():
                 "" if p == 0 else " The printed model creates or destroys energy; "
                                   "integrating it does not conserve T + U.")))
 
+    recs.extend(composite.records(Record, AGREES, DIFFERS))
     recs.extend(section6_checks())
     return recs
 

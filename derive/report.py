@@ -49,6 +49,12 @@ def markdown(records) -> str:
         "simplified symbolically and also evaluated at seeded random points (positive parameters, any "
         "angles and rates).  `agrees` needs both to vanish.",
         "",
+        "Every exported function (generated/*.casadi, generated/c/) uses these argument orders:",
+        "",
+        f"- `{export.X_DOC}`",
+        f"- `{export.U_DOC}`",
+        f"- `{export.P_DOC}`",
+        "",
         MODEL_NOTES,
         "## Summary",
         "",

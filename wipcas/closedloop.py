@@ -19,12 +19,13 @@ import numpy as np
 from . import model
 from .controllers import ControllerVariant
 from .model import STATE_NAMES
-from .scenario import IntegratorKind, Scenario
+from .scenario import CvodesMethod, IntegratorKind, Scenario
 from .trajectory import REF_NAMES, initial_posture
 
 FALL_ANGLE = math.pi / 2
 DIVERGENCE_LIMIT = 1e6
-SEGMENT_S = 0.5
+SEGMENT_S = 1.0
+FREEZE_MARGIN = 0.2
 
 
 @dataclass
@@ -73,70 +74,100 @@ class ClosedLoop:
         return np.concatenate([x0, self.ctrl.initial_adaptive()])
 
     def segment_integrator(self, n_out: int) -> ca.Function:
-        """Integrator over one segment of n_out output steps; time offset enters as p."""
+        """Integrator over n_out output steps starting at tau = 0; the start time t0 enters as p."""
         opts = self.scenario.sim
         tau_ = ca.SX.sym("tau")
         t0 = ca.SX.sym("t0")
         X = ca.SX.sym("X", 7 + self.n_a)
-        dae = {"x": X, "p": t0, "t": tau_, "ode": self.rhs(t0 + tau_, X)}
+        # Freeze the state once the vehicle has fallen or diverged, so that one call over the
+        # whole run never grinds through a meaningless post-fall motion.  The margin makes
+        # the output grid see |theta| >= pi/2 before the freeze takes effect.
+        alive = ca.logic_and(ca.fabs(X[3]) < FALL_ANGLE + FREEZE_MARGIN,
+                             ca.mmax(ca.fabs(X)) < DIVERGENCE_LIMIT)
+        ode = ca.if_else(alive, self.rhs(t0 + tau_, X), ca.DM.zeros(X.numel()))
+        dae = {"x": X, "p": t0, "t": tau_, "ode": ode}
         grid = [opts.dt_out * (k + 1) for k in range(n_out)]
         if opts.integrator is IntegratorKind.CVODES:
-            io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_steps}
+            io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_steps,
+                  "linear_multistep_method": opts.method.value}
+            if opts.method is CvodesMethod.ADAMS:
+                io["nonlinear_solver_iteration"] = "functional"
             return ca.integrator("F", "cvodes", dae, 0.0, grid, io)
-        n_fe = int(round(opts.dt_out / opts.rk_step))
+        # number_of_finite_elements counts the RK steps over the whole grid (CasADi 3.8)
+        n_fe = n_out * int(round(opts.dt_out / opts.rk_step))
         return ca.integrator("F", "rk", dae, 0.0, grid, {"number_of_finite_elements": n_fe})
 
 
-def simulate(scenario: Scenario) -> SimResult:
-    """Run the scenario; never raises for a fall, a divergence or an integrator failure."""
-    t_start = time.perf_counter()
-    opts = scenario.sim
-    cl = ClosedLoop(scenario)
+def _events(ts_prev, th_prev, seg_t, out):
+    """(kind, index, t_event) of the first fall or divergence in a block of output, or None."""
+    bad = ~np.all(np.isfinite(out), axis=1) | (np.max(np.abs(out), axis=1) > DIVERGENCE_LIMIT)
+    th = out[:, 3]
+    fall_idx = np.flatnonzero(np.abs(th) >= FALL_ANGLE)
+    if fall_idx.size and (not bad.any() or fall_idx[0] <= np.flatnonzero(bad)[0]):
+        i = int(fall_idx[0])
+        prev_t, prev_th = (ts_prev, th_prev) if i == 0 else (seg_t[i - 1], th[i - 1])
+        frac = (FALL_ANGLE - abs(prev_th)) / max(abs(th[i]) - abs(prev_th), 1e-300)
+        return "fell", i, float(prev_t + min(max(frac, 0.0), 1.0) * (seg_t[i] - prev_t))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        return "diverged", i, float(seg_t[i])
+    return None
+
+
+def _integrate(cl: ClosedLoop, X0, t_start):
+    """Integrate on the output grid, segment by segment (SEGMENT_S), so that a failure is
+    located, the output before it is kept and the wall-clock budget is checked."""
+    opts = cl.scenario.sim
     n_total = int(round(opts.t_end / opts.dt_out))
+    ts, Xs = [0.0], [X0]
+    status = {"fell": False, "t_fall": None, "diverged": False, "message": "completed"}
+
+    def consume(seg_t, out):
+        ev = _events(ts[-1], Xs[-1][3], seg_t, out)
+        keep = len(seg_t) if ev is None else (ev[1] + 1 if ev[0] == "fell" else ev[1])
+        ts.extend(seg_t[:keep])
+        Xs.extend(out[:keep])
+        if ev is None:
+            return False
+        if ev[0] == "fell":
+            status.update(fell=True, t_fall=ev[2], message=f"fell at t = {ev[2]:.3f} s (|theta| reached pi/2)")
+        else:
+            status.update(diverged=True, message=(f"diverged at t = {ev[2]:.3f} s "
+                                                  f"(state not finite or above {DIVERGENCE_LIMIT:g})"))
+        return True
+
+    grid = [opts.dt_out * (k + 1) for k in range(n_total)]
     per_seg = max(1, int(round(SEGMENT_S / opts.dt_out)))
     F = cl.segment_integrator(per_seg)
-    X = cl.initial_state()
-    ts, Xs = [0.0], [X]
-    fell, t_fall, diverged, message = False, None, False, "completed"
-    k = 0
+    X, k = X0, 0
     while k < n_total:
         n = min(per_seg, n_total - k)
         t0 = k * opts.dt_out
         Fk = F if n == per_seg else cl.segment_integrator(n)
         try:
-            out = np.array(Fk(x0=X, p=t0)["xf"]).T  # (n, nx)
+            out = np.array(Fk(x0=X, p=t0)["xf"]).T
         except RuntimeError as err:
-            diverged = True
-            message = (f"integrator {opts.integrator.value} failed between t = {t0:.3f} s and "
-                       f"t = {t0 + n * opts.dt_out:.3f} s: {str(err).splitlines()[-1][:200]}")
+            status.update(diverged=True, message=(
+                f"integrator {opts.integrator.value} failed between t = {t0:.3f} s and "
+                f"t = {t0 + n * opts.dt_out:.3f} s: {str(err).splitlines()[-1][:200]}"))
             break
-        seg_t = [opts.dt_out * (k + i + 1) for i in range(n)]
-        bad = ~np.all(np.isfinite(out), axis=1) | (np.max(np.abs(out), axis=1) > DIVERGENCE_LIMIT)
-        th = out[:, 3]
-        fall_idx = np.flatnonzero(np.abs(th) >= FALL_ANGLE)
-        stop = None
-        if fall_idx.size and (not bad.any() or fall_idx[0] <= np.flatnonzero(bad)[0]):
-            i = int(fall_idx[0])
-            prev_t, prev_th = (ts[-1], Xs[-1][3]) if i == 0 else (seg_t[i - 1], th[i - 1])
-            frac = (FALL_ANGLE - abs(prev_th)) / max(abs(th[i]) - abs(prev_th), 1e-300)
-            t_fall = float(prev_t + min(max(frac, 0.0), 1.0) * (seg_t[i] - prev_t))
-            fell, stop = True, i
-            message = f"fell at t = {t_fall:.3f} s (|theta| reached pi/2)"
-        elif bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            diverged, stop = True, i - 1
-            message = f"diverged at t = {seg_t[i]:.3f} s (state not finite or above {DIVERGENCE_LIMIT:g})"
-        keep = n if stop is None else stop + 1
-        ts.extend(seg_t[:keep])
-        Xs.extend(out[:keep])
-        if stop is not None:
+        if consume(grid[k:k + n], out):
             break
         X = out[-1]
         k += n
         if time.perf_counter() - t_start > opts.max_wall_s:
-            diverged = True
-            message = f"stopped at t = {ts[-1]:.3f} s: wall-clock budget sim.max_wall_s = {opts.max_wall_s} s exceeded"
+            status.update(diverged=True, message=(
+                f"stopped at t = {ts[-1]:.3f} s: wall-clock budget sim.max_wall_s = "
+                f"{opts.max_wall_s} s exceeded"))
             break
+    return ts, Xs, status
+
+
+def simulate(scenario: Scenario) -> SimResult:
+    """Run the scenario; never raises for a fall, a divergence or an integrator failure."""
+    t_start = time.perf_counter()
+    cl = ClosedLoop(scenario)
+    ts, Xs, st = _integrate(cl, cl.initial_state(), t_start)
     t = np.array(ts)
     Xa = np.array(Xs)
     D = np.array(cl.diag.map(len(t))(t, Xa.T)).T
@@ -145,4 +176,5 @@ def simulate(scenario: Scenario) -> SimResult:
         cols[nme] = Xa[:, i]
     for i, nme in enumerate(cl.diag_names):
         cols[nme] = D[:, i]
-    return SimResult(t, cols, fell, t_fall, diverged, message, time.perf_counter() - t_start, scenario)
+    return SimResult(t, cols, st["fell"], st["t_fall"], st["diverged"], st["message"],
+                     time.perf_counter() - t_start, scenario)

@@ -27,6 +27,20 @@ class IntegratorKind(str, Enum):
             raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
 
 
+class CvodesMethod(str, Enum):
+    ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
+    BDF = "bdf"         # BDF with Newton iteration: for stiff variants
+
+    @classmethod
+    def parse(cls, value, where: str = "sim.method") -> "CvodesMethod":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
+
+
 def _positive(where, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
@@ -46,6 +60,8 @@ class SimOptions:
     dt_out: float = 0.01
     """Output grid step, s."""
     integrator: IntegratorKind = IntegratorKind.CVODES
+    method: CvodesMethod = CvodesMethod.ADAMS
+    """cvodes linear multistep method."""
     rtol: float = 1e-6
     """cvodes relative tolerance."""
     atol: float = 1e-8
@@ -53,7 +69,7 @@ class SimOptions:
     rk_step: float = 1e-3
     """Fixed step of the rk integrator, s (must divide dt_out)."""
     max_steps: int = 100000
-    """cvodes step budget per output segment (a failing integrator stops, never hangs)."""
+    """cvodes step budget per call (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
 
@@ -61,6 +77,7 @@ class SimOptions:
         for name in ("t_end", "dt_out", "rtol", "atol", "rk_step", "max_wall_s"):
             object.__setattr__(self, name, _positive(f"sim.{name}", getattr(self, name)))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator))
+        object.__setattr__(self, "method", CvodesMethod.parse(self.method))
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"sim.max_steps = {self.max_steps!r}: must be an integer >= 1")
         if self.dt_out > self.t_end:

@@ -1,0 +1,1 @@
+"""Benchmark harness for wipcas (``python -m benchmarks.run``); see benchmarks/run.py."""

@@ -1,0 +1,53 @@
+"""The benchmark harness runs end to end with --quick and writes a well-formed JSON.
+No timing assertions (the machine is shared; numbers are re-measured elsewhere)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+pytest.importorskip("scipy")
+
+
+def test_bench_harness_quick(tmp_path):
+    out = tmp_path / "results.json"
+    p = subprocess.run([sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    res = json.loads(out.read_text())
+
+    for key in ("machine", "config", "items", "agreement", "c", "batch", "targets"):
+        assert key in res, key
+    m = res["machine"]
+    for key in ("cpu_model", "cores", "python", "numpy", "scipy", "casadi", "sympy", "date"):
+        assert m.get(key) not in (None, ""), key
+    assert res["config"]["quick"] is True
+
+    # the baseline-vs-wipcas agreement check ran (and, since the run succeeded, passed)
+    a = res["agreement"]
+    assert a["checked"] is True and a["passed"] is True
+    assert a["max_abs_dtheta_baseline_vs_wipcas"] <= a["tol"] == 1e-5
+    assert "baseline_vs_tight_max_abs_dtheta" in a
+
+    items = res["items"]
+    for key in ("baseline", "wipcas_cvodes", "wipcas_rk"):
+        st = items[key]["time"]
+        assert st["min"] <= st["median"] <= st["max"] and st["n"] >= 1
+        assert items[key]["speedup_vs_baseline"] > 0
+    assert items["baseline"]["speedup_vs_baseline"] == pytest.approx(1.0)
+
+    # C section: every entry is either timed or says why not
+    for key in ("embedded_loop", "wip_plant", "controller_step"):
+        v = res["c"][key]
+        assert "time" in v or "status" in v, key
+
+    b = res["batch"]
+    assert b["N"] >= 1
+    for mode in ("serial", "thread2"):
+        assert b[mode]["runs_per_s"]["median"] > 0
+    for k in ("wipcas_speedup", "c_loop_ms", "controller_step_ns", "batch_runs_per_s"):
+        assert "status" in res["targets"][k]
+    assert "baseline" in p.stdout and "targets:" in p.stdout

@@ -1,0 +1,132 @@
+"""`python -m wipcas sim` / `claims` end to end on a shortened line_rk scenario."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wipcas.config import load_scenario, scenario_to_toml
+from wipcas.figures import FIGURES
+
+ROOT = Path(__file__).resolve().parent.parent
+REQUIRED_COLUMNS = ["t", "x", "y", "phi", "theta", "v", "omega", "theta_dot",
+                    "x_d", "y_d", "phi_d", "v_d", "omega_d", "v_d_dot", "omega_d_dot",
+                    "x_e", "y_e", "phi_e", "v_c", "omega_c", "tau_v", "tau_omega", "tau_l", "tau_r",
+                    "fhat_s", "ghat_s", "fhat_omega", "ghat_omega",
+                    "f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta", "f_s", "g_s"]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "wipcas", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cli")
+    sc = load_scenario(ROOT / "scenarios" / "line_rk.toml")
+    sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=2.0))
+    cfg = tmp / "short.toml"
+    cfg.write_text(scenario_to_toml(sc))
+    out = tmp / "run"
+    r = run("sim", "--config", cfg, "--out", out)
+    assert r.returncode == 0, r.stderr
+    return out, r
+
+
+def test_summary_line(run_dir):
+    _, r = run_dir
+    line = r.stdout.strip()
+    assert "\n" not in line
+    for word in ("line_rk", "corrected", "completed", "settle", "max|theta|", "peak torque", "wall"):
+        assert word in line
+
+
+def test_files_exist(run_dir):
+    out, _ = run_dir
+    for f in ("trajectory.csv", "metrics.json", "claims.md", "scenario.toml", *FIGURES):
+        assert (out / f).is_file() and (out / f).stat().st_size > 0, f
+
+
+def test_metrics_keys_and_types(run_dir):
+    out, _ = run_dir
+    m = json.loads((out / "metrics.json").read_text())
+    assert isinstance(m["fell"], bool) and m["fell"] is False
+    assert m["t_fall"] is None
+    assert isinstance(m["diverged"], bool)
+    assert isinstance(m["message"], str)
+    assert set(m["final_errors"]) == {"x_e", "y_e", "phi_e"}
+    assert all(isinstance(v, float) for v in m["final_errors"].values())
+    assert isinstance(m["final_theta"], float)
+    assert m["settle_time_s"] is None or isinstance(m["settle_time_s"], float)
+    assert isinstance(m["max_abs_theta"], float)
+    assert set(m["peak_torque"]) == {"left", "right"}
+    assert all(isinstance(v, float) and v > 0 for v in m["peak_torque"].values())
+    assert isinstance(m["wall_time_s"], float)
+    assert m["variant"] == "corrected" and m["scenario"] == "line_rk"
+
+
+def test_csv_header_and_rows(run_dir):
+    out, _ = run_dir
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    for c in REQUIRED_COLUMNS:
+        assert c in header, c
+    assert len(rows) - 1 == 201                     # t = 0, 0.01, ..., 2.0
+    assert float(rows[-1][header.index("t")]) == pytest.approx(2.0)
+
+
+def test_recorded_scenario_reloads(run_dir):
+    out, _ = run_dir
+    sc = load_scenario(out / "scenario.toml")
+    assert sc.sim.t_end == 2.0 and sc.sim.integrator.value == "rk"
+
+
+def test_claims_subcommand(run_dir, tmp_path):
+    out, _ = run_dir
+    md = tmp_path / "claims.md"
+    r = run("claims", "--runs", out, "--out", md)
+    assert r.returncode == 0, r.stderr
+    text = md.read_text()
+    for key in "abcde":
+        assert f"| ({key}) |" in text
+    assert "not applicable (run too short)" in text        # a 2 s run cannot test (a)
+
+
+def test_config_error_exits_2(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[vehicle]\npreset = "paper"\n[controller]\nk1 = -4.0\n'
+                   '[trajectory]\nkind = "line"\nspeed = 1.0\nheading = 0.0\n')
+    r = run("sim", "--config", cfg, "--out", tmp_path / "never")
+    assert r.returncode == 2
+    assert "[controller].k1 = -4.0" in r.stderr and str(cfg) in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "never").exists()
+
+
+def test_fall_exits_0(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "paper_printed.toml")
+    sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=3.0))
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(scenario_to_toml(sc))
+    r = run("sim", "--config", cfg, "--out", tmp_path / "run")
+    assert r.returncode == 0, r.stderr
+    assert "fell at t = " in r.stdout
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["fell"] is True and isinstance(m["t_fall"], float) and m["settle_time_s"] is None
+    assert "not applicable (fell)" in (tmp_path / "run" / "claims.md").read_text()
+
+
+def test_in_process_main(tmp_path, capsys):
+    from wipcas.cli import main
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[vehicle]\npreset = "paper"\nm_p = true\n[trajectory]\nkind = "line"\n'
+                   'speed = 1.0\nheading = 0.0\n')
+    assert main(["sim", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
+    assert "[vehicle].m_p = true" in capsys.readouterr().err

@@ -1,0 +1,77 @@
+"""Closed loop on the Section 6 scenario (each variant simulated once per module)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wipcas.closedloop import simulate
+from wipcas.scenario import Initial, IntegratorKind, Scenario, SimOptions
+
+
+@pytest.fixture(scope="module")
+def corrected():
+    return simulate(Scenario.paper("corrected"))
+
+
+@pytest.fixture(scope="module")
+def printed():
+    return simulate(Scenario.paper("printed"))
+
+
+def test_corrected_does_not_fall(corrected):
+    assert not corrected.fell and not corrected.diverged
+    assert corrected.message == "completed"
+    assert corrected.t[-1] == pytest.approx(20.0)
+
+
+def test_corrected_settles_by_15s(corrected):
+    c, late = corrected.columns, corrected.t >= 15.0
+    assert late.sum() > 100
+    assert np.max(np.abs(c["x_e"][late])) < 0.02
+    assert np.max(np.abs(c["y_e"][late])) < 0.02
+    assert np.max(np.abs(c["phi_e"][late])) < 0.02
+    assert np.max(np.abs(c["theta"][late])) < 0.02
+
+
+def test_printed_falls_at_measured_time(printed):
+    # Measured outcome of the controller exactly as printed: it falls at t ~ 1.13 s.
+    assert printed.fell
+    assert 0.5 < printed.t_fall < 2.5
+    assert "fell at t = " in printed.message
+    assert f"{printed.t_fall:.3f}" in printed.message
+    assert printed.t[-1] < 2.5
+    assert abs(printed.columns["theta"][-1]) >= np.pi / 2
+
+
+def test_unstable_config_reports_fall():
+    sc = Scenario.paper("corrected", initial=Initial(theta=1.4, theta_dot=3.0),
+                        sim=SimOptions(t_end=3.0))
+    r = simulate(sc)
+    assert r.fell and r.t_fall is not None and 0.0 < r.t_fall < 3.0
+    assert r.message.startswith(f"fell at t = {r.t_fall:.3f} s")
+
+
+def test_rk_agrees_with_cvodes():
+    short = dict(t_end=2.0, dt_out=0.01)
+    a = simulate(Scenario.paper("corrected", sim=SimOptions(**short, rtol=1e-9, atol=1e-11)))
+    b = simulate(Scenario.paper("corrected", sim=SimOptions(**short, integrator=IntegratorKind.RK,
+                                                            rk_step=1e-3)))
+    assert a.message == b.message == "completed"
+    for k in ("x", "y", "phi", "theta", "v", "omega", "theta_dot", "tau_l", "tau_r"):
+        assert np.max(np.abs(a.columns[k] - b.columns[k])) < 1e-6, k
+
+
+def test_tiny_max_steps_gives_clear_message():
+    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=2.0, max_steps=3)))
+    assert r.diverged and not r.fell
+    assert r.message.startswith("integrator cvodes failed between t = ")
+    assert r.wall_time_s < 10
+
+
+def test_wall_budget_gives_clear_message():
+    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=20.0, max_wall_s=1e-6)))
+    assert r.diverged
+    assert "wall-clock budget sim.max_wall_s" in r.message
+    assert r.t[-1] < 20.0

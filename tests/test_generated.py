@@ -1,0 +1,276 @@
+"""The committed generated/ directory: reproducible, self-describing, and carrying the
+verdicts of the derivation report that the rest of the project relies on."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+ROOT = Path(__file__).resolve().parent.parent
+GEN = ROOT / "generated"
+
+FUNCTIONS = ["wip_plant", "wip_plant_printed", "wip_matrices", "wip_matrices_printed",
+             "wip_subsystems", "wip_subsystems_printed", "wip_energy", "wip_wheel_rates"]
+INPUTS = {"wip_plant": ["x", "u", "p"], "wip_plant_printed": ["x", "u", "p"]}
+OUTPUTS = {
+    "wip_plant": [("xdot", [7, 1])],
+    "wip_matrices": [("M", [3, 3]), ("Vm", [3, 3]), ("G", [3, 1]), ("B", [3, 2])],
+    "wip_subsystems": [(k, [1, 1]) for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")],
+    "wip_energy": [("T", [1, 1]), ("U", [1, 1])],
+    "wip_wheel_rates": [("wheel_rates", [2, 1])],
+}
+for _n in ("wip_plant", "wip_matrices", "wip_subsystems"):
+    OUTPUTS[_n + "_printed"] = OUTPUTS[_n]
+# the argument orders, typed here independently of derive/export.py
+ORDER = {
+    "x": "x[7] = [x, y, phi, theta, v, omega, theta_dot]",
+    "u": "u[2] = [tau_l, tau_r]",
+    "p": "p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]",
+}
+SIZES = {"x": 7, "u": 2, "p": 10}
+REPORT_KEYS = {"item", "equation", "printed", "derived", "verdict", "detail"}
+
+
+def _inputs(name):
+    return INPUTS.get(name, ["x", "p"])
+
+
+def _check_header_text(text, name, where):
+    assert "make derive" in text, f"{where}: does not name `make derive`"
+    assert f"SymPy {sp.__version__}" in text, f"{where}: no SymPy version"
+    assert f"CasADi {ca.__version__}" in text, f"{where}: no CasADi version"
+    if name is not None:
+        pos = [text.find(ORDER[a]) for a in _inputs(name)]
+        assert all(k >= 0 for k in pos), f"{where}: argument order missing for {name}"
+        assert pos == sorted(pos), f"{where}: arguments not listed in call order"
+
+
+# ------------------------------------------------------------------ reproducibility
+def test_generated_is_byte_identical_to_a_fresh_regeneration(derive_check):
+    """`python -m derive --check generated` (started early by conftest.py) exits 0."""
+    returncode, output = derive_check
+    print(output)
+    assert returncode == 0, output
+    assert "byte-identical" in output
+
+
+def _all_files():
+    return sorted(p.relative_to(GEN).as_posix() for p in GEN.rglob("*") if p.is_file())
+
+
+def test_generated_contains_the_model_files():
+    files = set(_all_files())
+    want = ({f"{n}.casadi" for n in FUNCTIONS} | {f"c/{n}.c" for n in FUNCTIONS}
+            | {f"c/{n}.h" for n in FUNCTIONS}
+            | {"manifest.json", "derivation_report.json", "derivation_report.md"})
+    assert want <= files, sorted(want - files)
+    # every .casadi file is a function of the manifest, with its C next to it
+    m = json.loads((GEN / "manifest.json").read_text())
+    listed = {f["name"] for f in m["functions"]}
+    assert {f[:-len(".casadi")] for f in files if f.endswith(".casadi")} == listed
+    # C sources come with their header
+    for f in files:
+        if f.endswith(".c"):
+            assert f[:-2] + ".h" in files, f
+
+
+# ------------------------------------------------------------------ headers
+@pytest.mark.parametrize("name", FUNCTIONS)
+def test_casadi_file_header_is_appended_and_file_still_loads(name):
+    path = GEN / f"{name}.casadi"
+    text = path.read_text(encoding="ascii")
+    # CasADi's serialisation must start the file ...
+    assert not text.startswith("#")
+    # ... and the descriptive block is the trailing run of '# ' lines
+    tail, k = _trailing_comment_block(text)
+    assert k > 0 and tail.count("\n") >= 4, "no trailing comment block"
+    assert tail.startswith(f"# {name}:")
+    _check_header_text(tail, name, path.name)
+    f = ca.Function.load(str(path))
+    assert f.name() == name
+    assert f.name_in() == _inputs(name)
+    assert [o for o, _ in OUTPUTS[name]] == f.name_out()
+    # evaluates to finite numbers at the paper set
+    p = np.array([3, 5, 1, 1.5, 1.5, 0.625, 0.5, 1, 1, 9.81])
+    args = {"x": np.array([0.1, -0.2, 0.3, 0.2, 0.5, 0.4, -0.3]), "u": np.array([1.0, -0.5]), "p": p}
+    outs = f(*[args[a] for a in f.name_in()])
+    outs = outs if isinstance(outs, tuple) else (outs,)
+    assert all(np.all(np.isfinite(np.array(o))) for o in outs)
+
+
+@pytest.mark.parametrize("name", FUNCTIONS)
+@pytest.mark.parametrize("ext", ["c", "h"])
+def test_c_file_header(name, ext):
+    path = GEN / "c" / f"{name}.{ext}"
+    text = path.read_text(encoding="ascii")
+    assert text.startswith("/*\n")
+    header = text[: text.index("*/") + 2]
+    assert header.splitlines()[1].startswith(f" * {name}:")
+    _check_header_text(header, name, path.name)
+    assert "Do not edit" in header
+
+
+# derivation_report.json is a bare list of records with fixed keys (test_report_json_schema),
+# so it is the one file that cannot carry a header block.
+HEADERLESS = {"derivation_report.json"}
+
+
+def _trailing_comment_block(text):
+    """The run of '#' lines at the end of a .casadi file, and the index where it starts."""
+    lines = text.rstrip("\n").split("\n")
+    k = len(lines)
+    while k > 0 and lines[k - 1].startswith("#"):
+        k -= 1
+    return "\n".join(lines[k:]), k
+
+
+def _header_of(rel):
+    text = (GEN / rel).read_text(encoding="utf-8", errors="replace")
+    if rel.endswith(".casadi"):
+        return _trailing_comment_block(text)[0]
+    if rel.endswith((".c", ".h")):
+        assert text.startswith("/*"), f"{rel}: does not start with a header comment"
+        return text[: text.index("*/")]
+    if rel.endswith(".md"):
+        return text[: text.index("\n## ")]
+    if rel == "manifest.json":
+        return json.dumps({k: v for k, v in json.loads(text).items() if k != "functions"})
+    return text[:2000]
+
+
+@pytest.mark.parametrize("rel", [f for f in _all_files() if f not in HEADERLESS])
+def test_every_generated_file_names_its_generator_and_versions(rel):
+    head = _header_of(rel)
+    assert "make derive" in head, f"{rel}: header does not name `make derive`"
+    assert f"SymPy {sp.__version__}" in head and f"CasADi {ca.__version__}" in head, (
+        f"{rel}: header does not record the SymPy and CasADi versions")
+
+
+@pytest.mark.parametrize("rel", ["manifest.json", "derivation_report.md"])
+def test_manifest_and_report_state_the_argument_order(rel):
+    head = (GEN / rel).read_text()
+    missing = [a for a, order in ORDER.items() if order not in head]
+    assert not missing, f"{rel} does not state the order of {missing}"
+
+
+def test_manifest_orders():
+    m = json.loads((GEN / "manifest.json").read_text())
+    assert "make derive" in m["generated_by"]
+    for a, order in ORDER.items():
+        assert m["orders"][a].startswith(order)
+
+
+# ------------------------------------------------------------------ manifest
+def test_manifest_lists_each_function_with_matching_signature():
+    m = json.loads((GEN / "manifest.json").read_text())
+    listed = [f["name"] for f in m["functions"]]
+    assert sorted(listed) == sorted(FUNCTIONS) and len(listed) == len(set(listed))
+    for entry in m["functions"]:
+        f = ca.Function.load(str(GEN / f"{entry['name']}.casadi"))
+        assert [i["name"] for i in entry["inputs"]] == f.name_in() == _inputs(entry["name"])
+        for k, i in enumerate(entry["inputs"]):
+            assert i["size"] == f.numel_in(k) == SIZES[i["name"]]
+            assert list(f.size_in(k)) == [SIZES[i["name"]], 1]
+            assert i["doc"].startswith(ORDER[i["name"]])
+        assert [o["name"] for o in entry["outputs"]] == f.name_out()
+        for k, o in enumerate(entry["outputs"]):
+            assert o["shape"] == list(f.size_out(k))
+        assert [(o["name"], o["shape"]) for o in entry["outputs"]] == \
+            [(n, s) for n, s in OUTPUTS[entry["name"]]]
+        assert entry["summary"]
+
+
+# ------------------------------------------------------------------ derivation report
+def _records():
+    recs = json.loads((GEN / "derivation_report.json").read_text())
+    assert isinstance(recs, list) and recs
+    return recs
+
+
+def test_report_json_schema():
+    recs = _records()
+    for r in recs:
+        assert isinstance(r, dict) and set(r) == REPORT_KEYS, r.keys()
+        assert all(isinstance(v, str) and v for k, v in r.items() if k != "detail"), r
+        assert isinstance(r["detail"], str)
+        assert r["verdict"] in ("agrees", "differs"), r
+    pairs = [(r["item"], r["equation"]) for r in recs]
+    assert len(pairs) == len(set(pairs)), "duplicate (item, equation) records"
+
+
+# items the issue asks for, with the verdict each must have (a regression in derive/
+# flips one of these)
+EXPECTED = {
+    ("M_bar", "Section 2.3"): "agrees",
+    ("V_m", "Section 2.3"): "differs",
+    ("G_bar", "Section 2.3"): "agrees",
+    ("B_bar", "Section 2.3"): "differs",
+    ("J_phi", "Section 2.3"): "agrees",
+    ("m_v", "Section 2.3"): "agrees",
+    ("f_omega", "(16)"): "differs",
+    ("g_omega", "(16)"): "differs",
+    ("f_v", "(17)"): "differs",
+    ("g_v", "(17)"): "agrees",
+    ("f_theta", "(18)"): "differs",
+    ("g_theta", "(18)"): "agrees",
+    ("theta'' with virtual input v'", "(37)"): "agrees",
+    ("Omega", "(18)"): "agrees",
+    ("J_theta", "(18)"): "agrees",
+    ("Property 1 (derived)", "Section 2.3, Property 1"): "agrees",
+    ("Property 1 (printed)", "Section 2.3, Property 1"): "agrees",
+    ("Property 2 (derived V_m)", "Section 2.3, Property 2"): "agrees",
+    ("Property 2 (printed V_m)", "Section 2.3, Property 2"): "differs",
+    ("unforced energy balance (derived model)", "Section 2.3, Property 2"): "agrees",
+    ("unforced energy balance (printed model)", "Section 2.3, Property 2"): "differs",
+    ("wheel power z^T B tau (derived B_bar)", "Section 2.3"): "agrees",
+    ("wheel power z^T B tau (printed B_bar)", "Section 2.3"): "differs",
+    ("J_v implied by J_phi", "Section 6"): "differs",
+    ("wheel inertia bound", "Section 6"): "differs",
+    ("T_w", "(7)"): "agrees", ("T_c", "(8)"): "agrees", ("T_p", "(9)"): "agrees",
+    ("U", "(10)"): "agrees", ("L", "(11)"): "agrees", ("S(q)", "(13)"): "agrees",
+    ("constraint substitution order", "(11)-(13)"): "differs",
+}
+# entrywise: only the gyroscopic/sign entries of V_m and the yaw row of B-bar differ
+for _i in range(1, 4):
+    for _j in range(1, 4):
+        EXPECTED[(f"M_bar[{_i},{_j}]", "Section 2.3")] = "agrees"
+        EXPECTED[(f"V_m[{_i},{_j}]", "Section 2.3")] = (
+            "differs" if (_i, _j) in ((1, 2), (2, 1), (2, 2), (2, 3)) else "agrees")
+    for _j in range(1, 3):
+        EXPECTED[(f"B_bar[{_i},{_j}]", "Section 2.3")] = "differs" if _i == 2 else "agrees"
+
+
+@pytest.mark.parametrize("key", sorted(EXPECTED), ids=lambda k: f"{k[0]} {k[1]}")
+def test_report_item_and_verdict(key):
+    recs = {(r["item"], r["equation"]): r for r in _records()}
+    assert key in recs, f"report has no record for {key}"
+    assert recs[key]["verdict"] == EXPECTED[key], recs[key]["detail"]
+
+
+def test_report_details_carry_the_findings():
+    recs = {(r["item"], r["equation"]): r for r in _records()}
+    p2 = recs[("Property 2 (printed V_m)", "Section 2.3, Property 2")]["detail"]
+    assert "4*l**2*m_p*thetadot*sin(2*theta)" in p2 and "2*l**2*m_p*omega*sin(2*theta)" in p2
+    b = recs[("B_bar", "Section 2.3")]["detail"]
+    assert "d/(2*r)" in b
+    jv = recs[("J_v implied by J_phi", "Section 6")]["derived"]
+    assert re.search(r"= -2 kg m\^2", jv), jv
+    fv = recs[("f_v", "(17)")]["detail"]
+    assert "omega**2" in fv and "sin(theta)" in fv
+
+
+def test_report_md_agrees_with_json():
+    text = (GEN / "derivation_report.md").read_text()
+    recs = _records()
+    rows = re.findall(r"^\| (.+?) \| (.+?) \| (\*\*differs\*\*|agrees) \|$", text, flags=re.M)
+    assert len(rows) == len(recs)
+    for (item, eq, verdict), r in zip(rows, recs):
+        assert item.replace("\\|", "|") == r["item"] and eq == r["equation"]
+        assert verdict.strip("*") == r["verdict"]
+    n_diff = sum(r["verdict"] == "differs" for r in recs)
+    assert f"{len(recs)} items checked; **{n_diff} differ**" in text

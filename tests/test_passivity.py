@@ -1,0 +1,211 @@
+"""Energy balance of the exported plant (generated/wip_plant*.casadi, wip_energy, wip_wheel_rates).
+
+Unforced (tau = 0): E = T + U is conserved along trajectories of the derived plant
+(integrated with CVODES, tight tolerances); the printed plant, whose V_m violates
+Property 2, creates/destroys energy.
+Forced: dE/dt = grad(E) . xdot equals the power of the wheel torques
+tau_l theta_l' + tau_r theta_r' for the derived plant, and not for the printed one
+(the printed B-bar doubles the yaw input gain, and its V_m is not passive).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from wipcas import model
+from wipcas.params import Params
+
+T_END = 10.0
+N_GRID = 201
+PAPER = Params.paper().as_vector()
+CONSERVE_TOL = 1e-7
+
+
+@lru_cache(maxsize=None)
+def _integrator(variant):
+    X, P = ca.MX.sym("x", 7), ca.MX.sym("p", 10)
+    ode = model.plant(variant)(X, ca.DM.zeros(2), P)
+    grid = np.linspace(0.0, T_END, N_GRID)
+    opts = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 500000}
+    return ca.integrator(f"unforced_{variant}", "cvodes", {"x": X, "p": P, "ode": ode},
+                         0.0, grid[1:], opts)
+
+
+def _trajectory(variant, x0, p):
+    xf = np.array(_integrator(variant)(x0=x0, p=p)["xf"])
+    xs = np.hstack([np.asarray(x0, float)[:, None], xf])
+    en = model.energy()
+    TU = np.array([np.array(en(xs[:, k], p), dtype=float).ravel() for k in range(xs.shape[1])])
+    return xs, TU
+
+
+def _drift(variant, x0, p):
+    """max_t |E(t) - E(0)| / max(|E0|, T0, |U0|, 1e-3) and the trajectory."""
+    xs, TU = _trajectory(variant, x0, p)
+    E = TU.sum(axis=1)
+    scale = max(abs(E[0]), TU[0, 0], abs(TU[0, 1]), 1e-3)
+    return float(np.max(np.abs(E - E[0])) / scale), xs, TU
+
+
+def _random_state(rng):
+    return np.r_[rng.uniform(-1, 1, 3), rng.uniform(-1, 1), rng.uniform(-1, 1, 3)]
+
+
+def _cases():
+    rng = np.random.default_rng(20150817)
+    cases = []
+    for k in range(4):
+        cases.append(pytest.param(_random_state(rng), PAPER, id=f"paper-{k}"))
+    for k in range(4):
+        cases.append(pytest.param(_random_state(rng), 10.0 ** rng.uniform(-1, 1, 10), id=f"random-{k}"))
+    return cases
+
+
+@pytest.mark.parametrize("x0, p", _cases())
+def test_unforced_energy_conserved_derived(x0, p):
+    drift, xs, TU = _drift("derived", x0, p)
+    print(f"derived drift {drift:.2e}, theta in [{xs[3].min():.2f}, {xs[3].max():.2f}], "
+          f"T in [{TU[:, 0].min():.3g}, {TU[:, 0].max():.3g}]")
+    assert np.all(np.isfinite(xs))
+    # something actually happened: energy moved between T and U (the pendulum falls)
+    assert np.ptp(TU[:, 0]) > 1e-3 * max(1.0, TU[0, 0])
+    assert drift <= CONSERVE_TOL
+
+
+def test_unforced_energy_conserved_through_horizontal():
+    """Pendulum falls through theta = +-pi/2 and beyond: no singularity in the model."""
+    x0 = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.8, 0.0])
+    drift, xs, _ = _drift("derived", x0, PAPER)
+    assert np.max(np.abs(xs[3])) > np.pi  # swung past the downward position
+    assert drift <= CONSERVE_TOL
+
+
+def test_unforced_energy_drift_printed_is_large():
+    """Printed V_m: (dM/dt/2 - V_m) is not skew, so dE/dt = 4 m_p l^2 sin(theta) cos(theta)
+    theta' omega^2 != 0 whenever omega != 0 and theta' != 0."""
+    rng = np.random.default_rng(7)
+    drifts, derived = [], []
+    for _ in range(4):
+        x0 = _random_state(rng)
+        x0[5] = rng.choice([-1, 1]) * rng.uniform(0.3, 1.0)  # omega != 0
+        x0[6] = rng.choice([-1, 1]) * rng.uniform(0.3, 1.0)  # theta' != 0
+        drifts.append(_drift("printed", x0, PAPER)[0])
+        derived.append(_drift("derived", x0, PAPER)[0])
+    print("relative energy drift over 10 s, printed plant:", ", ".join(f"{d:.3e}" for d in drifts))
+    print("relative energy drift over 10 s, derived plant:", ", ".join(f"{d:.3e}" for d in derived))
+    assert max(drifts) > 1e-3
+    assert min(drifts) > 1e3 * max(derived)
+
+
+def test_printed_instantaneous_power_imbalance():
+    """tau = 0: dE/dt of the printed plant is exactly 4 m_p l^2 sin cos theta' omega^2."""
+    rng = np.random.default_rng(8)
+    dE = _power_function("printed")
+    for _ in range(30):
+        p = 10.0 ** rng.uniform(-1, 1, 10)
+        x = np.r_[rng.uniform(-1, 1, 3), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2, 3)]
+        got, _, scale = (float(v) for v in dE(x, np.zeros(2), p))
+        m_p, l, th, w, thd = p[0], p[7], x[3], x[5], x[6]
+        want = 4 * m_p * l**2 * np.sin(th) * np.cos(th) * thd * w**2
+        assert got == pytest.approx(want, abs=1e-10 * scale)
+
+
+# ------------------------------------------------------------------ forced power balance
+@lru_cache(maxsize=None)
+def _power_function(variant):
+    """(dE/dt, wheel power, scale) with dE/dt = dE/dx . f(x, u, p)."""
+    X, U, P = ca.MX.sym("x", 7), ca.MX.sym("u", 2), ca.MX.sym("p", 10)
+    T, Upot = model.energy()(X, P)
+    E = T + Upot
+    xdot = model.plant(variant)(X, U, P)
+    grad = ca.jacobian(E, X)
+    terms = grad.T * xdot
+    rates = model.wheel_rates()(X, P)
+    power = U[0] * rates[0] + U[1] * rates[1]
+    scale = ca.sum1(ca.fabs(terms)) + ca.fabs(U[0] * rates[0]) + ca.fabs(U[1] * rates[1])
+    return ca.Function(f"power_{variant}", [X, U, P], [ca.sum1(terms), power, scale])
+
+
+def _wheel_yaw_inertia(p):
+    """(m_w + J_w/r^2) d^2 / 2, the wheels' share of J_phi."""
+    return 0.5 * (p[2] + p[3] / p[6] ** 2) * p[8] ** 2
+
+
+def _forced_samples(n=200, seed=4, consistent=True):
+    """Seeded (x, u, p); p spans four decades.  ``consistent``: J_phi = J_v + wheel share
+    with J_v > 0 (a physical vehicle); otherwise J_phi is drawn independently."""
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        if k % 4 == 0:
+            p = PAPER.copy()
+        else:
+            p = 10.0 ** rng.uniform(-2, 2, 10)
+            if consistent:
+                p[4] = 10.0 ** rng.uniform(-2, 2) + _wheel_yaw_inertia(p)
+        x = np.r_[rng.uniform(-5, 5, 3), rng.uniform(-np.pi, np.pi), rng.uniform(-3, 3, 3)]
+        u = rng.uniform(-10, 10, 2)
+        yield x, u, p
+
+
+def test_forced_power_balance_derived():
+    f = _power_function("derived")
+    worst = 0.0
+    for x, u, p in _forced_samples():
+        dE, power, scale = (float(v) for v in f(x, u, p))
+        worst = max(worst, abs(dE - power) / scale)
+    print(f"derived: max |dE/dt - (tau_l theta_l' + tau_r theta_r')| / scale = {worst:.2e}")
+    assert worst <= 1e-10
+
+
+def test_forced_power_balance_derived_arbitrary_positive_parameters():
+    """With J_phi drawn independently of the wheels (J_v = J_phi - wheel share may be very
+    negative), wip_energy forms J_v and then adds the wheel share back, so dT/domega loses
+    about log10(wheel share / J_phi) digits.  The balance holds to that conditioning."""
+    f = _power_function("derived")
+    worst, worst_raw = 0.0, 0.0
+    for x, u, p in _forced_samples(400, seed=10, consistent=False):
+        dE, power, scale = (float(v) for v in f(x, u, p))
+        rel = abs(dE - power) / scale
+        worst_raw = max(worst_raw, rel)
+        worst = max(worst, rel / (1.0 + _wheel_yaw_inertia(p) / p[4]))
+    print(f"derived, arbitrary p: max relative imbalance {worst_raw:.2e}, "
+          f"divided by (1 + wheel share/J_phi) {worst:.2e}")
+    assert worst <= 1e-13
+
+
+def test_wheel_rates_rolling():
+    rng = np.random.default_rng(5)
+    f = model.wheel_rates()
+    for _ in range(20):
+        p = 10.0 ** rng.uniform(-1, 1, 10)
+        x = rng.uniform(-2, 2, 7)
+        r, d, v, w = p[6], p[8], x[4], x[5]
+        np.testing.assert_allclose(np.array(f(x, p)).ravel(),
+                                   [v / r - w * d / (2 * r), v / r + w * d / (2 * r)], rtol=1e-14)
+
+
+def test_forced_power_balance_fails_printed():
+    """Pure yaw torque on the printed plant at theta' = 0 (so the V_m defect is silent):
+    dE/dt is twice the wheel power, from the doubled yaw row of the printed B-bar."""
+    f = _power_function("printed")
+    rng = np.random.default_rng(6)
+    ratios, rel = [], []
+    for _ in range(20):
+        p = 10.0 ** rng.uniform(-1, 1, 10)
+        x = np.r_[rng.uniform(-1, 1, 3), rng.uniform(-1, 1), 0.0, rng.uniform(0.5, 2), 0.0]
+        tau = rng.uniform(1, 5)
+        u = np.array([-tau, tau])  # tau_v = 0, tau_omega = 2 tau
+        dE, power, scale = (float(v) for v in f(x, u, p))
+        ratios.append(dE / power)
+        rel.append(abs(dE - power) / scale)
+    np.testing.assert_allclose(ratios, 2.0, rtol=1e-10)
+    # and at generic states and inputs the balance is far off
+    generic = [abs(a - b) / c for a, b, c in
+               ((float(v) for v in f(x, u, p)) for x, u, p in _forced_samples(50, seed=9))]
+    print(f"printed: min relative power imbalance (pure yaw) {min(rel):.2e}, "
+          f"median at generic states {np.median(generic):.2e}")
+    assert min(rel) > 0.1
+    assert np.median(generic) > 1e-2

@@ -1,0 +1,293 @@
+"""TOML scenario files -> validated :class:`~wipcas.scenario.Scenario`.
+
+Layout (every section optional except where stated)::
+
+    name = "paper_corrected"          # default: the file's stem
+
+    [vehicle]                         # the true vehicle (required)
+    preset = "paper"                  # optional; without it all Params fields are required
+    model = "derived"                 # "derived" (default) | "printed"
+    m_p = 3.0                         # any Params field, overriding the preset
+
+    [controller]
+    variant = "corrected"             # "corrected" (default) | "printed"
+    k1 = 4.0                          # any Gains field, overriding Gains.defaults(variant)
+
+    [controller.nominal]              # what the controller believes; each key defaults
+    m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
+
+    [trajectory]                      # required
+    kind = "circle"                   # and that kind's keys (see wipcas.trajectory)
+    radius = 2.0
+    omega = 0.5
+
+    [initial]                         # Initial fields (default: Section 6)
+    [sim]                             # SimOptions fields
+
+Every error is a :class:`ConfigError` naming the file, the full key, the value
+and what is allowed.  :func:`scenario_to_toml` writes the resolved scenario back
+in the same layout (loading it gives an equal Scenario).
+"""
+from __future__ import annotations
+
+import json
+import math
+from enum import Enum
+import re
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from .controllers import Controller, ControllerVariant, Gains
+from .model import PlantVariant
+from .params import PARAM_NAMES, Params
+from .scenario import CvodesMethod, Initial, IntegratorKind, Scenario, SimOptions
+from .trajectory import TrajectoryKind, make_trajectory
+
+__all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
+           "scenario_to_toml"]
+
+SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim")
+GAIN_NAMES = tuple(f.name for f in fields(Gains))
+INITIAL_NAMES = tuple(f.name for f in fields(Initial))
+SIM_NAMES = tuple(f.name for f in fields(SimOptions))
+PRESETS = ("paper",)
+
+
+class ConfigError(ValueError):
+    """Invalid scenario file: the message names the file, the key, the value and what is allowed."""
+
+
+# --------------------------------------------------------------------------- checks
+class _Ctx:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, value: Any, allowed: str) -> ConfigError:
+        shown = "(missing)" if value is _MISSING else _show(value)
+        return ConfigError(f"{self.source}: {key} = {shown}: {allowed}")
+
+    def number(self, key: str, value: Any, rule: str = "positive") -> float:
+        allowed = {"positive": "must be a finite number > 0",
+                   "finite": "must be a finite number"}[rule]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
+                            "true/false and strings are not numbers)")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
+        if rule == "positive" and not x > 0:
+            raise self.fail(key, value, allowed)
+        return x
+
+    def integer(self, key: str, value: Any, minimum: int = 1) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.fail(key, value, f"must be an integer >= {minimum}")
+        return int(value)
+
+    def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in allowed:
+            raise self.fail(key, value, f"must be one of {list(allowed)}")
+        return value
+
+    def table(self, key: str, value: Any) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key, value, "must be a table ([section])")
+        return value
+
+    def known(self, section: str, table: dict, allowed: tuple[str, ...]) -> None:
+        for k in table:
+            if k not in allowed:
+                raise self.fail(f"{section}.{k}", table[k],
+                                f"unknown key; allowed keys in {section} are {list(allowed)}")
+
+
+_MISSING = object()
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, dict):
+        return "{...}"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
+
+
+# --------------------------------------------------------------------------- loading
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a TOML scenario file (ConfigError on any problem)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return scenario_from_dict(data, source=str(path), default_name=path.stem)
+
+
+def scenario_from_dict(data: dict, source: str = "<config>",
+                       default_name: str = "scenario") -> Scenario:
+    """Validate a parsed TOML mapping and build the Scenario."""
+    cx = _Ctx(source)
+    for k in data:
+        if k not in SECTIONS:
+            raise cx.fail(k, data[k], f"unknown top-level key or section; allowed: {list(SECTIONS)}")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        raise cx.fail("name", name, "must be a non-empty string")
+
+    if "vehicle" not in data:
+        raise cx.fail("[vehicle]", _MISSING, "the section is required")
+    vehicle, model = _vehicle(cx, cx.table("[vehicle]", data["vehicle"]))
+    variant, gains, nominal = _controller(cx, cx.table("[controller]", data.get("controller", {})),
+                                          vehicle)
+    if "trajectory" not in data:
+        raise cx.fail("[trajectory]", _MISSING, "the section is required")
+    trajectory = _trajectory(cx, cx.table("[trajectory]", data["trajectory"]))
+    initial = _initial(cx, cx.table("[initial]", data.get("initial", {})))
+    sim = _sim(cx, cx.table("[sim]", data.get("sim", {})))
+    return Scenario(vehicle=vehicle, vehicle_model=model,
+                    controller=Controller.build(variant, nominal, gains),
+                    trajectory=trajectory, initial=initial, sim=sim, name=name)
+
+
+def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
+    values = {} if base is None else base.as_dict()
+    for k in PARAM_NAMES:
+        if k in table:
+            values[k] = cx.number(f"{section}.{k}", table[k])
+        elif base is None:
+            raise cx.fail(f"{section}.{k}", _MISSING,
+                          f"required (give all of {list(PARAM_NAMES)} or preset = \"paper\")")
+    return Params(**values)
+
+
+def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant]:
+    cx.known("[vehicle]", t, ("preset", "model") + PARAM_NAMES)
+    base = None
+    if "preset" in t:
+        cx.choice("[vehicle].preset", t["preset"], PRESETS)
+        base = Params.paper()
+    model = cx.choice("[vehicle].model", t.get("model", "derived"),
+                      tuple(v.value for v in PlantVariant))
+    return _params(cx, "[vehicle]", t, base), PlantVariant(model)
+
+
+def _controller(cx: _Ctx, t: dict, vehicle: Params):
+    cx.known("[controller]", t, ("variant", "nominal") + GAIN_NAMES)
+    variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
+                                          tuple(v.value for v in ControllerVariant)))
+    values = Gains.defaults(variant).as_dict()
+    for k in GAIN_NAMES:
+        if k in t:
+            values[k] = cx.number(f"[controller].{k}", t[k])
+    gains = Gains(**values)
+    nom = cx.table("[controller.nominal]", t.get("nominal", {}))
+    cx.known("[controller.nominal]", nom, PARAM_NAMES)
+    return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle)
+
+
+_TRAJ_KEY = re.compile(r"key '([^']+)'")
+
+
+def _trajectory(cx: _Ctx, t: dict):
+    kinds = tuple(k.value for k in TrajectoryKind)
+    if "kind" not in t:
+        raise cx.fail("[trajectory].kind", _MISSING, f"required; one of {list(kinds)}")
+    kind = cx.choice("[trajectory].kind", t["kind"], kinds)
+    keys = {k: v for k, v in t.items() if k != "kind"}
+    try:
+        return make_trajectory(kind, **keys)
+    except ValueError as err:
+        m = _TRAJ_KEY.search(str(err))
+        key = m.group(1) if m else None
+        where = f"[trajectory].{key}" if key else "[trajectory]"
+        value = t.get(key, _MISSING) if key else "{...}"
+        raise ConfigError(f"{cx.source}: {where} = "
+                          f"{'(missing)' if value is _MISSING else _show(value)}: {err}") from None
+
+
+def _initial(cx: _Ctx, t: dict) -> Initial:
+    cx.known("[initial]", t, INITIAL_NAMES)
+    values = {k: cx.number(f"[initial].{k}", v, "finite") for k, v in t.items()}
+    if "theta" in values and abs(values["theta"]) >= math.pi / 2:
+        raise cx.fail("[initial].theta", t["theta"], "must satisfy |theta| < pi/2 (upright)")
+    return Initial(**values)
+
+
+def _sim(cx: _Ctx, t: dict) -> SimOptions:
+    cx.known("[sim]", t, SIM_NAMES)
+    values: dict[str, Any] = {}
+    for k, v in t.items():
+        if k == "integrator":
+            values[k] = IntegratorKind(cx.choice("[sim].integrator", v,
+                                                 tuple(i.value for i in IntegratorKind)))
+        elif k == "method":
+            values[k] = CvodesMethod(cx.choice("[sim].method", v, tuple(m.value for m in CvodesMethod)))
+        elif k == "max_steps":
+            values[k] = cx.integer("[sim].max_steps", v)
+        else:
+            values[k] = cx.number(f"[sim].{k}", v)
+    try:
+        return SimOptions(**values)
+    except ValueError as err:  # cross-field rules (dt_out <= t_end, rk_step divides dt_out)
+        raise ConfigError(f"{cx.source}: {str(err).replace('sim.', '[sim].')}") from None
+
+
+# --------------------------------------------------------------------------- dumping
+def scenario_to_dict(sc: Scenario) -> dict:
+    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset).
+    The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
+    ctrl = sc.controller
+    return {
+        "name": sc.name,
+        "vehicle": {"model": sc.vehicle_model.value, **sc.vehicle.as_dict()},
+        "controller": {"variant": ctrl.variant.value, **ctrl.gains.as_dict(),
+                       "nominal": ctrl.nominal.as_dict()},
+        "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
+        "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
+        "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
+                for f in fields(SimOptions)},
+    }
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"cannot write non-finite float {v!r} to TOML")
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_table(header: str, table: dict, out: list[str]) -> None:
+    out.append(f"\n[{header}]")
+    subs = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            subs.append((k, v))
+        else:
+            out.append(f"{k} = {_toml_value(v)}")
+    for k, v in subs:
+        _toml_table(f"{header}.{k}", v, out)
+
+
+def scenario_to_toml(sc: Scenario) -> str:
+    """TOML text of the resolved scenario; ``load_scenario`` of it gives an equal Scenario."""
+    d = scenario_to_dict(sc)
+    out = ["# Resolved scenario written by wipcas (all values explicit).",
+           f"name = {_toml_value(d.pop('name'))}"]
+    for section, table in d.items():
+        _toml_table(section, table, out)
+    return "\n".join(out) + "\n"
