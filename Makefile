@@ -39,10 +39,10 @@ test: $(STAMP)
 ## embedded: host C closed loop and Cortex-M4F firmware under QEMU (installs the toolchain if missing)
 embedded: $(STAMP)
 	@command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null \
-	  && test -e /usr/lib/arm-none-eabi/newlib || { \
-	  echo "installing gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm (apt-get)"; \
+	  && command -v valgrind >/dev/null && test -e /usr/lib/arm-none-eabi/newlib || { \
+	  echo "installing gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm valgrind (apt-get)"; \
 	  $(SUDO) apt-get update -q && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q \
-	    gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; }
+	    gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm valgrind; }
 	$(MAKE) -C embedded all PY=$(abspath $(PY))
 
 ## bench: benchmarks (not tests), results in benchmarks/results.json

@@ -29,7 +29,7 @@ def generate(out: Path) -> list[Path]:
     written += codegen.write(out)
     mpath = out / "manifest.json"
     mpath.write_text(json.dumps({
-        "generated_by": export.COMMAND,
+        "generated_by": f"{export.COMMAND}; SymPy {sp.__version__}, CasADi {ca.__version__}",
         "versions": {"sympy": sp.__version__, "casadi": ca.__version__},
         "orders": {"x": export.X_DOC, "u": export.U_DOC, "p": export.P_DOC},
         "functions": manifest,

@@ -1,14 +1,18 @@
-# Embedded groundwork: single-precision CasADi C on the host and on a
-# Cortex-M4F (QEMU mps2-an386).  Run from the repo root as `make -C embedded toy`.
+# Firmware wrapper of the generated controller (issue 4): host closed loop,
+# sanitizers/valgrind, symbol checks, Cortex-M4F build and QEMU run.
+# Run from the repo root as `make -C embedded all`.  Installs nothing; needs gcc,
+# arm-none-eabi-gcc + newlib, qemu-system-arm (valgrind optional), and the
+# generated C in ../generated/c (`make derive`).
 #
-#   make -C embedded gen      generate toy C (float + double) and reference header
-#   make -C embedded host     host objects (float + double) + nm -u check
-#   make -C embedded arm      Cortex-M4F objects + nm/objdump checks
-#   make -C embedded toy      build toy firmware, print sizes, run under QEMU
-#                             (-icount shift=0): "N passed, 0 failed", instructions/call
+#   make -C embedded all     host + arm + qemu; ends with "embedded: all checks passed"
+#   make -C embedded host    host closed loops (float, double) vs wipcas.codegen.simulate_discrete,
+#                            firmware test under ASan/UBSan and valgrind, nm checks
+#   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
+#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
+GENC     := $(ROOT)/generated/c
 BUILD    := build
 GEN      := $(BUILD)/gen
 QEMU_DIR := qemu
@@ -19,64 +23,135 @@ ARMCC    := $(ARM_PREFIX)gcc
 ARMNM    := $(ARM_PREFIX)nm
 ARMSIZE  := $(ARM_PREFIX)size
 ARMDUMP  := $(ARM_PREFIX)objdump
+VALGRIND ?= valgrind
 
 WARN     := -std=c99 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wfloat-conversion
-# Generated CasADi code: its entry points take iw/w/mem whether they use them or not.
-# -fno-tree-loop-distribute-patterns: otherwise GCC turns casadi_clear/copy loops
-# into memset/memcpy calls and the object needs libc, not just libm.
 GENFLAGS := -Wno-unused-parameter -fno-tree-loop-distribute-patterns
-HOSTFLAGS:= $(WARN) -O2 -fPIC
+INC      := -I. -Ihost -I$(QEMU_DIR) -I$(GENC) -I$(GEN)
+HOSTFLAGS:= $(WARN) -O2 -g
+SANFLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 ARCH     := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-ARMFLAGS := $(WARN) $(ARCH) -O2 -g -ffunction-sections -fdata-sections
-LDFLAGS  := $(ARCH) -nostartfiles -T $(QEMU_DIR)/mps2_an386.ld --specs=nano.specs \
-            -Wl,--gc-sections -Wl,-Map=$(BUILD)/arm/toy.map
-# nano.specs without nosys.specs: any stdio/malloc/syscall reference fails to link
+ARMOPT   ?= -O2
+ARMFLAGS := $(WARN) $(ARCH) $(ARMOPT) -g -ffunction-sections -fdata-sections
+LDFLAGS  := $(ARCH) -nostartfiles -T $(QEMU_DIR)/mps2_an386.ld --specs=nano.specs -Wl,--gc-sections
 LDLIBS   := -lm
 
-GEN_SRC  := $(GEN)/toy_gen.c $(GEN)/toy_gen.h $(GEN)/toy_gen_dp.c $(GEN)/toy_gen_dp.h $(GEN)/toy_ref.h
-FW_SRC   := startup.c semihost.c icount.c toy_main.c
-FW_OBJ   := $(addprefix $(BUILD)/arm/,$(FW_SRC:.c=.o)) $(BUILD)/arm/toy_gen.o
+# precision suffixes: f32 = float (WIP_SINGLE=1), f64 = double (WIP_SINGLE=0)
+sfx_f32  :=_f32
+sfx_f64  :=
+single_f32 := 1
+single_f64 := 0
 
-.PHONY: all gen host arm toy size clean
-all: toy
+GEN_H    := $(GEN)/wip_scenario.h $(GEN)/wip_qemu_ref.h
+GENERATED:= $(wildcard $(GENC)/wip_controller_step*.[ch] $(GENC)/wip_plant_step*.[ch] \
+                       $(GENC)/wip_reference*.[ch] $(GENC)/wip_controller_dims.h)
+FW_DEPS  := wip_firmware.h $(GENERATED) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
-gen: $(GEN_SRC)
-$(GEN_SRC) &: gen_toy.py $(ROOT)/derive/c_precision.py
+.PHONY: all gen host arm qemu size clean
+all: host arm qemu
+	@echo "embedded: all checks passed"
+
+gen: $(GEN_H)
+$(GEN_H) &: gen_ref.py $(ROOT)/wipcas/codegen.py $(ROOT)/generated/wip_plant.casadi
 	@mkdir -p $(GEN)
-	$(PY) gen_toy.py $(GEN)
+	$(PY) gen_ref.py $(GEN)
 
-# ---- host ----------------------------------------------------------------
-$(BUILD)/host/%.o: $(GEN)/%.c $(GEN_SRC)
-	@mkdir -p $(@D)
-	$(CC) $(HOSTFLAGS) $(GENFLAGS) -c $< -o $@
+# ---------------------------------------------------------------- host objects
+# $(BUILD)/host/<variant>/<name>.o, variant in f32 f64 san_f32 san_f64
+define host_variant
+$(BUILD)/host/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -c $$< -o $$@
+$(BUILD)/host/$(1)/wip_firmware.o: wip_firmware.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
+$(BUILD)/host/$(1)/%.o: host/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
+$(BUILD)/host/$(1)/%.o: $(QEMU_DIR)/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
+$(BUILD)/host/$(1)/wip_sim: $(addprefix $(BUILD)/host/$(1)/,wip_sim.o wip_firmware.o plant_double.o \
+        wip_controller_step$(sfx_$(2)).o wip_reference$(sfx_$(2)).o wip_plant_step.o)
+	$$(CC) $(3) $$^ -lm -o $$@
+$(BUILD)/host/$(1)/wip_fwtest: $(addprefix $(BUILD)/host/$(1)/,wip_main.o qemu_reference.o semihost_host.o \
+        wip_firmware.o plant_double.o wip_controller_step$(sfx_$(2)).o wip_reference$(sfx_$(2)).o wip_plant_step.o)
+	$$(CC) $(3) $$^ -lm -o $$@
+endef
+$(eval $(call host_variant,f32,f32,))
+$(eval $(call host_variant,f64,f64,))
+$(eval $(call host_variant,san_f32,f32,$(SANFLAGS)))
+$(eval $(call host_variant,san_f64,f64,$(SANFLAGS)))
 
-host: $(BUILD)/host/toy_gen.o $(BUILD)/host/toy_gen_dp.o
-	$(PY) check_objects.py --nm nm $(BUILD)/host/toy_gen.o
-	@echo "double reference object: nm -u $(BUILD)/host/toy_gen_dp.o:" `nm -u $(BUILD)/host/toy_gen_dp.o | awk '{print $$NF}'`
+HOST_BINS := $(foreach v,f32 f64 san_f32 san_f64,$(BUILD)/host/$(v)/wip_sim $(BUILD)/host/$(v)/wip_fwtest)
 
-# ---- arm -----------------------------------------------------------------
-$(BUILD)/arm/toy_gen.o: $(GEN)/toy_gen.c $(GEN_SRC)
-	@mkdir -p $(@D)
-	$(ARMCC) $(ARMFLAGS) $(GENFLAGS) -c $< -o $@
+host: $(HOST_BINS) $(BUILD)/host/f32/wip_plant_step_f32.o
+	@echo "== nm -u: generated objects may only need libm"
+	$(PY) check_objects.py --nm nm $(BUILD)/host/f32/wip_controller_step_f32.o \
+	    $(BUILD)/host/f32/wip_plant_step_f32.o $(BUILD)/host/f32/wip_reference_f32.o
+	$(PY) check_objects.py --nm nm --double $(BUILD)/host/f64/wip_controller_step.o \
+	    $(BUILD)/host/f64/wip_plant_step.o $(BUILD)/host/f64/wip_reference.o
+	$(PY) check_objects.py --nm nm --allow wip_controller_step_f32 wip_controller_init_f32 \
+	    -- $(BUILD)/host/f32/wip_firmware.o
+	@echo "== host closed loops (20 s at 1 kHz) vs wipcas.codegen.simulate_discrete"
+	cd $(BUILD)/host/f64 && ./wip_sim -o wip_sim.csv
+	cd $(BUILD)/host/f32 && ./wip_sim -o wip_sim.csv
+	cd $(BUILD)/host/san_f64 && ./wip_sim -o wip_sim.csv
+	cd $(BUILD)/host/san_f32 && ./wip_sim -o wip_sim.csv
+	$(PY) compare_host.py $(BUILD)/host/f64/wip_sim.csv $(BUILD)/host/f32/wip_sim.csv
+	@echo "== firmware test on the host, plain and under ASan/UBSan"
+	$(BUILD)/host/f64/wip_fwtest
+	$(BUILD)/host/f32/wip_fwtest
+	$(BUILD)/host/san_f64/wip_fwtest
+	$(BUILD)/host/san_f32/wip_fwtest
+	@if command -v $(VALGRIND) >/dev/null 2>&1; then \
+	    echo "== valgrind"; \
+	    for v in f32 f64; do \
+	        $(VALGRIND) -q --error-exitcode=9 --leak-check=full $(BUILD)/host/$$v/wip_fwtest >/dev/null || exit 1; \
+	        $(VALGRIND) -q --error-exitcode=9 --leak-check=full $(BUILD)/host/$$v/wip_sim -t 1 -o /dev/null >/dev/null || exit 1; \
+	    done; echo "valgrind: clean (float, double)"; \
+	else echo "valgrind not installed: skipped"; fi
 
-$(BUILD)/arm/%.o: $(QEMU_DIR)/%.c $(wildcard $(QEMU_DIR)/*.h) $(GEN_SRC)
-	@mkdir -p $(@D)
-	$(ARMCC) $(ARMFLAGS) -fno-tree-loop-distribute-patterns -I$(QEMU_DIR) -I$(GEN) -c $< -o $@
+# ---------------------------------------------------------------- arm
+define arm_variant
+$(BUILD)/arm/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(ARMCC) $$(ARMFLAGS) $$(GENFLAGS) -c $$< -o $$@
+$(BUILD)/arm/$(1)/wip_firmware.o: wip_firmware.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(ARMCC) $$(ARMFLAGS) -fno-tree-loop-distribute-patterns -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
+$(BUILD)/arm/$(1)/%.o: host/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(ARMCC) $$(ARMFLAGS) -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
+$(BUILD)/arm/$(1)/%.o: $(QEMU_DIR)/%.c $(FW_DEPS)
+	@mkdir -p $$(@D)
+	$$(ARMCC) $$(ARMFLAGS) -fno-tree-loop-distribute-patterns -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
+$(BUILD)/arm/$(1)/wip_fw.elf: $(addprefix $(BUILD)/arm/$(1)/,startup.o semihost.o icount.o wip_main.o \
+        qemu_reference.o wip_firmware.o plant_double.o wip_controller_step$(sfx_$(1)).o \
+        wip_reference$(sfx_$(1)).o wip_plant_step.o) $(QEMU_DIR)/mps2_an386.ld
+	$$(ARMCC) $$(LDFLAGS) -Wl,-Map=$$(@D)/wip_fw.map $$(filter %.o,$$^) $$(LDLIBS) -o $$@
+endef
+$(eval $(call arm_variant,f32))
+$(eval $(call arm_variant,f64))
 
-arm: $(BUILD)/arm/toy_gen.o
-	$(PY) check_objects.py --nm $(ARMNM) --objdump $(ARMDUMP) $(BUILD)/arm/toy_gen.o
+ARM_OBJ_F32 := $(addprefix $(BUILD)/arm/f32/,wip_controller_step_f32.o wip_plant_step_f32.o wip_firmware.o)
+ARM_OBJ_F64 := $(addprefix $(BUILD)/arm/f64/,wip_controller_step.o wip_plant_step.o wip_firmware.o)
 
-$(BUILD)/arm/toy.elf: $(FW_OBJ) $(QEMU_DIR)/mps2_an386.ld
-	$(ARMCC) $(LDFLAGS) $(FW_OBJ) $(LDLIBS) -o $@
-	@if $(ARMNM) $@ | grep -q ' __aeabi_d'; then \
-	    echo "FAIL: $@ links double soft-float helpers:"; $(ARMNM) $@ | grep ' __aeabi_d'; exit 1; fi
+arm: $(ARM_OBJ_F32) $(ARM_OBJ_F64) $(BUILD)/arm/f32/wip_reference_f32.o
+	$(PY) check_objects.py --nm $(ARMNM) --objdump $(ARMDUMP) $(BUILD)/arm/f32/wip_controller_step_f32.o \
+	    $(BUILD)/arm/f32/wip_plant_step_f32.o $(BUILD)/arm/f32/wip_reference_f32.o
+	$(PY) check_objects.py --nm $(ARMNM) --objdump $(ARMDUMP) \
+	    --allow wip_controller_step_f32 wip_controller_init_f32 -- $(BUILD)/arm/f32/wip_firmware.o
+	$(PY) check_objects.py --nm $(ARMNM) --double --allow wip_controller_step wip_controller_init -- $(ARM_OBJ_F64)
+	$(PY) arm_size.py --size $(ARMSIZE) $(ARM_OBJ_F32) -- $(ARM_OBJ_F64)
 
-size: $(BUILD)/arm/toy.elf
-	$(ARMSIZE) $(BUILD)/arm/toy_gen.o $(BUILD)/arm/toy.elf
+qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
+	@echo "== $(BUILD)/arm/f32/wip_fw.elf (float) under QEMU mps2-an386, -icount shift=0"
+	sh $(QEMU_DIR)/run_qemu.sh -i -t 120 $(BUILD)/arm/f32/wip_fw.elf
+	@echo "== $(BUILD)/arm/f64/wip_fw.elf (double, soft-float) under QEMU mps2-an386, -icount shift=0"
+	sh $(QEMU_DIR)/run_qemu.sh -i -t 300 $(BUILD)/arm/f64/wip_fw.elf
 
-toy: host arm $(BUILD)/arm/toy.elf size
-	@echo "== running $(BUILD)/arm/toy.elf under QEMU mps2-an386 (-icount shift=0)"
-	sh $(QEMU_DIR)/run_qemu.sh -i -t 120 $(BUILD)/arm/toy.elf
+size: arm
 
 clean:
 	rm -rf $(BUILD)

@@ -1,0 +1,91 @@
+"""Compare the host C closed loops with wipcas.codegen.simulate_discrete.
+
+  python compare_host.py DOUBLE_CSV FLOAT_CSV
+
+Double: every state within 1e-9 of the Python discrete loop (same CasADi step
+functions, dt = 1 ms) over the whole 20 s run.  Float: settles
+(|x_e|, |y_e| < 0.02 m, |phi_e|, |theta| < 0.02 rad for t >= 15 s); prints the
+largest float-vs-double deviation.  Exit status 1 on failure.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from wipcas import codegen  # noqa: E402
+from wipcas.model import STATE_NAMES  # noqa: E402
+
+DOUBLE_TOL = 1e-9
+SETTLE_T = 15.0
+SETTLE_POS = 0.02
+SETTLE_ANG = 0.02
+
+
+def load(path):
+    d = np.loadtxt(path, delimiter=",", skiprows=1)
+    return d[:, 1], d[:, 2:9], d[:-1, 9:11], d[:, 11]
+
+
+def tracking_errors(t, x, ref_fn):
+    ref = np.array([np.asarray(ref_fn(tk)).ravel() for tk in t])
+    dx, dy = ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1]
+    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+    x_e = c * dx + s * dy
+    y_e = -s * dx + c * dy
+    phi_e = np.arctan2(np.sin(ref[:, 2] - x[:, 2]), np.cos(ref[:, 2] - x[:, 2]))
+    return x_e, y_e, phi_e
+
+
+def compare(double_csv, float_csv, py=None, verbose=True):
+    """Returns a dict of the measured numbers and a list of failures."""
+    py = py or codegen.simulate_discrete()
+    res, fails = {}, []
+    t, xd, taud, std = load(double_csv)
+    if xd.shape != py.x.shape or np.any(std != 0):
+        fails.append(f"double run incomplete: {xd.shape} vs {py.x.shape}")
+        return res, fails
+    dev = np.abs(xd - py.x).max(axis=0)
+    res["double_vs_python_max"] = float(dev.max())
+    res["double_vs_python_tau_max"] = float(np.abs(taud - py.tau).max())
+    if not dev.max() <= DOUBLE_TOL:
+        fails.append(f"double C vs Python: max deviation {dev.max():.3g} > {DOUBLE_TOL:g}")
+    t, xf, tauf, stf = load(float_csv)
+    if xf.shape != py.x.shape or np.any(stf != 0):
+        fails.append(f"float run incomplete: {xf.shape}")
+        return res, fails
+    devf = np.abs(xf - xd).max(axis=0)
+    res["float_vs_double_max"] = float(devf.max())
+    res["float_vs_double_per_state"] = dict(zip(STATE_NAMES, map(float, devf)))
+    res["float_vs_double_tau_max"] = float(np.abs(tauf - taud).max())
+    late = t >= SETTLE_T
+    x_e, y_e, phi_e = tracking_errors(t[late], xf[late], codegen.reference_function())
+    settle = {"x_e": np.abs(x_e).max(), "y_e": np.abs(y_e).max(),
+              "phi_e": np.abs(phi_e).max(), "theta": np.abs(xf[late, 3]).max()}
+    res["float_settle"] = {k: float(v) for k, v in settle.items()}
+    for k, v in settle.items():
+        lim = SETTLE_POS if k in ("x_e", "y_e") else SETTLE_ANG
+        if not v < lim:
+            fails.append(f"float run not settled: max |{k}| = {v:.3g} >= {lim} for t >= {SETTLE_T} s")
+    if verbose:
+        print(f"double C vs Python simulate_discrete: max |x - x_py| = {res['double_vs_python_max']:.3g} "
+              f"(tol {DOUBLE_TOL:g}), max |tau - tau_py| = {res['double_vs_python_tau_max']:.3g}")
+        print("float C vs double C: max |dx| = " + ", ".join(f"{k} {v:.2g}" for k, v in
+              res["float_vs_double_per_state"].items()) + f"; tau {res['float_vs_double_tau_max']:.2g}")
+        print(f"float C, t >= {SETTLE_T} s: " + ", ".join(f"max |{k}| = {v:.2g}" for k, v in settle.items()))
+        print("compare_host: " + ("ok" if not fails else "FAIL\n  " + "\n  ".join(fails)))
+    return res, fails
+
+
+def main(argv) -> int:
+    if len(argv) != 3:
+        print(__doc__)
+        return 2
+    _, fails = compare(argv[1], argv[2])
+    return 1 if fails else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,0 +1,160 @@
+/* wip_firmware.c: see wip_firmware.h. */
+#include "wip_firmware.h"
+
+#include <math.h>   /* isfinite (a macro: no libm call) */
+
+#if WIP_SINGLE
+#include "wip_controller_step_f32.h"
+#define CTRL_STEP  wip_controller_step_f32
+#define CTRL_INIT  wip_controller_init_f32
+#define CTRL_SZ(n) wip_controller_step_f32_SZ_##n
+#define INIT_SZ(n) wip_controller_init_f32_SZ_##n
+#define WR(x) x##f
+#else
+#include "wip_controller_step.h"
+#define CTRL_STEP  wip_controller_step
+#define CTRL_INIT  wip_controller_init
+#define CTRL_SZ(n) wip_controller_step_SZ_##n
+#define INIT_SZ(n) wip_controller_init_SZ_##n
+#define WR(x) x
+#endif
+
+#define WIP_MAGIC 0x57495031u  /* "WIP1" */
+#define MAX2(a, b) ((a) > (b) ? (a) : (b))
+#define SZ1(x) MAX2((x), 1)    /* no zero-length arrays */
+#define ABS(x) ((x) < 0 ? -(x) : (x))
+
+/* CasADi work arrays, sized from the generated *_SZ_* macros (static, not reentrant). */
+static const casadi_real *s_arg[SZ1(MAX2(CTRL_SZ(ARG), INIT_SZ(ARG)))];
+static casadi_real *s_res[SZ1(MAX2(CTRL_SZ(RES), INIT_SZ(RES)))];
+static casadi_int s_iw[SZ1(MAX2(CTRL_SZ(IW), INIT_SZ(IW)))];
+static casadi_real s_w[SZ1(MAX2(CTRL_SZ(W), INIT_SZ(W)))];
+static casadi_real s_tau[WIP_N_TAU];
+static casadi_real s_a_next[WIP_N_ADAPTIVE];
+
+typedef char wip_real_is_casadi_real[(sizeof(wip_real) == sizeof(casadi_real)) ? 1 : -1];
+
+void wip_default_config(wip_config *cfg)
+{
+    if (!cfg)
+        return;
+    cfg->dt = (wip_real)WIP_DT_DEFAULT;
+    cfg->tau_max = (wip_real)WIP_TAU_MAX_DEFAULT;
+    cfg->fall_limit = (wip_real)WIP_FALL_LIMIT_DEFAULT;
+    cfg->input_limit = (wip_real)WIP_INPUT_LIMIT_DEFAULT;
+}
+
+static int positive(wip_real v) { return isfinite(v) && v > WR(0.0); }
+
+int wip_init(wip_ctx *ctx, const wip_config *cfg)
+{
+    wip_config c;
+    int i;
+    if (!ctx)
+        return WIP_ERR_NULL;
+    ctx->magic = 0u;
+    if (cfg)
+        c = *cfg;
+    else
+        wip_default_config(&c);
+    if (!positive(c.dt) || !positive(c.tau_max) || !positive(c.fall_limit) ||
+        !positive(c.input_limit))
+        return ctx->last_status = WIP_ERR_CONFIG;
+    s_res[0] = s_a_next;
+    if (CTRL_INIT(s_arg, s_res, s_iw, s_w, 0) != 0)
+        return ctx->last_status = WIP_ERR_NUMERIC;
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        ctx->a[i] = s_a_next[i];
+    ctx->cfg = c;
+    ctx->n_steps = ctx->n_saturated = ctx->n_rejected = 0ul;
+    ctx->last_status = WIP_OK;
+    ctx->magic = WIP_MAGIC;
+    return WIP_OK;
+}
+
+static int reject(wip_ctx *ctx, wip_real *tau, int status)
+{
+    if (tau) {
+        tau[0] = WR(0.0);
+        tau[1] = WR(0.0);
+    }
+    if (ctx) {
+        ctx->last_status = status;
+        ctx->n_rejected++;
+    }
+    return status;
+}
+
+int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP_N_REF],
+             wip_real tau[WIP_N_TAU])
+{
+    int i, sat = 0;
+    wip_real lim, dt;
+    if (!ctx)
+        return reject(0, tau, WIP_ERR_NULL);
+    if (ctx->magic != WIP_MAGIC)
+        return reject(0, tau, WIP_ERR_NOT_INIT);
+    if (!y || !ref || !tau)
+        return reject(ctx, tau, WIP_ERR_NULL);
+    for (i = 0; i < WIP_N_STATE; i++)
+        if (!isfinite(y[i]))
+            return reject(ctx, tau, WIP_ERR_Y_NONFINITE);
+    for (i = 0; i < WIP_N_REF; i++)
+        if (!isfinite(ref[i]))
+            return reject(ctx, tau, WIP_ERR_REF_NONFINITE);
+    lim = ctx->cfg.input_limit;
+    for (i = 0; i < WIP_N_STATE; i++)
+        if (ABS(y[i]) > lim)
+            return reject(ctx, tau, WIP_ERR_RANGE);
+    for (i = 0; i < WIP_N_REF; i++)
+        if (ABS(ref[i]) > lim)
+            return reject(ctx, tau, WIP_ERR_RANGE);
+    if (ABS(y[3]) >= ctx->cfg.fall_limit)
+        return reject(ctx, tau, WIP_ERR_FALLEN);
+
+    dt = ctx->cfg.dt;
+    s_arg[0] = y;
+    s_arg[1] = ref;
+    s_arg[2] = ctx->a;
+    s_arg[3] = &dt;
+    s_res[0] = s_tau;
+    s_res[1] = s_a_next;
+    if (CTRL_STEP(s_arg, s_res, s_iw, s_w, 0) != 0)
+        return reject(ctx, tau, WIP_ERR_NUMERIC);
+    if (!isfinite(s_tau[0]) || !isfinite(s_tau[1]))
+        return reject(ctx, tau, WIP_ERR_NUMERIC);
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        if (!isfinite(s_a_next[i]))
+            return reject(ctx, tau, WIP_ERR_NUMERIC);
+
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        ctx->a[i] = s_a_next[i];
+    lim = ctx->cfg.tau_max;
+    for (i = 0; i < WIP_N_TAU; i++) {
+        wip_real v = s_tau[i];
+        if (v > lim) { v = lim; sat = 1; }
+        else if (v < -lim) { v = -lim; sat = 1; }
+        tau[i] = v;
+    }
+    ctx->n_steps++;
+    if (sat)
+        ctx->n_saturated++;
+    ctx->last_status = WIP_OK;
+    return WIP_OK;
+}
+
+const char *wip_status_name(int status)
+{
+    switch (status) {
+    case WIP_OK: return "WIP_OK";
+    case WIP_ERR_NULL: return "WIP_ERR_NULL";
+    case WIP_ERR_NOT_INIT: return "WIP_ERR_NOT_INIT";
+    case WIP_ERR_Y_NONFINITE: return "WIP_ERR_Y_NONFINITE";
+    case WIP_ERR_REF_NONFINITE: return "WIP_ERR_REF_NONFINITE";
+    case WIP_ERR_RANGE: return "WIP_ERR_RANGE";
+    case WIP_ERR_FALLEN: return "WIP_ERR_FALLEN";
+    case WIP_ERR_NUMERIC: return "WIP_ERR_NUMERIC";
+    case WIP_ERR_CONFIG: return "WIP_ERR_CONFIG";
+    default: return "WIP_ERR_UNKNOWN";
+    }
+}

@@ -1,0 +1,86 @@
+/* wip_firmware: 1 kHz corrected adaptive fuzzy controller of the WIP vehicle
+ * (Yue et al. 2015), wrapping the CasADi-generated wip_controller_step[_f32].
+ *
+ * Precision: compile everything with -DWIP_SINGLE=1 (default; float, uses
+ * generated/c/wip_controller_step_f32.c) or -DWIP_SINGLE=0 (double, uses
+ * generated/c/wip_controller_step.c).  wip_real is the matching type.
+ *
+ * Orders and units (SI):
+ *   y[7]   = [x, y, phi, theta, v, omega, theta_dot]    m, m, rad, rad, m/s, rad/s, rad/s
+ *   ref[7] = [x_d, y_d, phi_d, v_d, omega_d, v_d_dot, omega_d_dot]
+ *                                                       m, m, rad, m/s, rad/s, m/s^2, rad/s^2
+ *   tau[2] = [tau_l, tau_r]                             N*m (left, right wheel)
+ * The nominal vehicle (Params.paper()) and the gains (Gains.corrected()) are
+ * constants of the generated code; see its header comment.
+ *
+ * Memory: no heap, no stdio.  All state lives in the caller's wip_ctx; the
+ * CasADi work arrays are file-scope statics of wip_firmware.c, so wip_step is
+ * NOT reentrant (one controller, called from one context at a time).
+ */
+#ifndef WIP_FIRMWARE_H
+#define WIP_FIRMWARE_H
+
+#include "wip_controller_dims.h"
+
+#ifndef WIP_SINGLE
+#define WIP_SINGLE 1
+#endif
+
+#if WIP_SINGLE
+typedef float wip_real;
+#else
+typedef double wip_real;
+#endif
+
+/* Status codes of wip_init / wip_step.  On any non-zero status wip_step has
+ * written tau = {0, 0} (when tau != NULL) and left the adaptive state untouched. */
+typedef enum {
+    WIP_OK = 0,              /* torques computed, adaptive state advanced by one step */
+    WIP_ERR_NULL = 1,        /* a NULL pointer argument (ctx, y, ref or cfg values) */
+    WIP_ERR_NOT_INIT = 2,    /* ctx was not initialised by a successful wip_init */
+    WIP_ERR_Y_NONFINITE = 3, /* some y[i] is NaN or +-inf */
+    WIP_ERR_REF_NONFINITE = 4, /* some ref[i] is NaN or +-inf */
+    WIP_ERR_RANGE = 5,       /* some |y[i]| or |ref[i]| > cfg.input_limit (finite but absurd) */
+    WIP_ERR_FALLEN = 6,      /* |theta| = |y[3]| >= cfg.fall_limit: vehicle has fallen */
+    WIP_ERR_NUMERIC = 7,     /* controller produced a non-finite torque or adaptive state */
+    WIP_ERR_CONFIG = 8       /* wip_init: cfg value not finite or not > 0 */
+} wip_status;
+
+/* Run-time configuration (wip_default_config fills the defaults). */
+typedef struct {
+    wip_real dt;           /* sample time, s (default WIP_DT_DEFAULT = 1e-3) */
+    wip_real tau_max;      /* torque saturation |tau_l|, |tau_r| <= tau_max, N*m (default 50) */
+    wip_real fall_limit;   /* |theta| fall limit, rad (default pi/2) */
+    wip_real input_limit;  /* |y[i]|, |ref[i]| range limit (default 1e6) */
+} wip_config;
+
+typedef struct {
+    wip_real a[WIP_N_ADAPTIVE];  /* adaptive parameters, order in wip_controller_step.h */
+    wip_config cfg;
+    unsigned long n_steps;       /* successful steps */
+    unsigned long n_saturated;   /* steps where at least one torque was clipped */
+    unsigned long n_rejected;    /* steps with non-zero status */
+    int last_status;             /* wip_status of the last call */
+    unsigned int magic;          /* set by wip_init */
+} wip_ctx;
+
+#define WIP_TAU_MAX_DEFAULT 50.0
+#define WIP_INPUT_LIMIT_DEFAULT 1e6
+
+void wip_default_config(wip_config *cfg);
+
+/* Initialise ctx: cfg (NULL = defaults) is copied, the adaptive state is set to
+ * wip_controller_init() = Controller.initial_adaptive() (f-hat = 0, g-hat =
+ * nominal g at rest).  Returns WIP_OK, WIP_ERR_NULL or WIP_ERR_CONFIG (ctx then
+ * stays uninitialised). */
+int wip_init(wip_ctx *ctx, const wip_config *cfg);
+
+/* One controller sample: checks y/ref, computes tau (saturated to cfg.tau_max)
+ * and advances ctx->a by one explicit-Euler step of dt.  Returns a wip_status. */
+int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP_N_REF],
+             wip_real tau[WIP_N_TAU]);
+
+/* Human-readable name of a status code (static string). */
+const char *wip_status_name(int status);
+
+#endif
