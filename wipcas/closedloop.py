@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -73,8 +73,10 @@ class ClosedLoop:
         x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
         return np.concatenate([x0, self.ctrl.initial_adaptive()])
 
+    @lru_cache(maxsize=4)
     def segment_integrator(self, n_out: int) -> ca.Function:
-        """Integrator over n_out output steps starting at tau = 0; the start time t0 enters as p."""
+        """Integrator over n_out output steps starting at tau = 0; the start time t0 enters as p.
+        Built once per closed loop and segment length."""
         opts = self.scenario.sim
         tau_ = ca.SX.sym("tau")
         t0 = ca.SX.sym("t0")
@@ -163,10 +165,16 @@ def _integrate(cl: ClosedLoop, X0, t_start):
     return ts, Xs, status
 
 
+@lru_cache(maxsize=8)
+def closed_loop(scenario: Scenario) -> ClosedLoop:
+    """The symbolic closed loop of a scenario, built once (scenarios are frozen)."""
+    return ClosedLoop(scenario)
+
+
 def simulate(scenario: Scenario) -> SimResult:
     """Run the scenario; never raises for a fall, a divergence or an integrator failure."""
     t_start = time.perf_counter()
-    cl = ClosedLoop(scenario)
+    cl = closed_loop(scenario)
     ts, Xs, st = _integrate(cl, cl.initial_state(), t_start)
     t = np.array(ts)
     Xa = np.array(Xs)

@@ -19,29 +19,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from enum import Enum
 
 import casadi as ca
 import numpy as np
 
 from . import model
 from .fuzzy import FuzzySystem
+from .options import Option
 from .params import Params
 from .planner import PlannerGains, planner, planner_rates, posture_error
 
 
-class ControllerVariant(str, Enum):
+class ControllerVariant(Option):
     PRINTED = "printed"
     CORRECTED = "corrected"
-
-    @classmethod
-    def parse(cls, value, where: str = "controller.variant") -> "ControllerVariant":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
 
 
 @dataclass(frozen=True)
@@ -106,7 +97,7 @@ class Gains:
 
     @classmethod
     def defaults(cls, variant) -> "Gains":
-        return cls.paper() if ControllerVariant.parse(variant) is ControllerVariant.PRINTED else cls.corrected()
+        return cls.paper() if ControllerVariant.parse(variant, "controller.variant") is ControllerVariant.PRINTED else cls.corrected()
 
     def as_dict(self):
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -140,7 +131,7 @@ class Controller:
     @classmethod
     def build(cls, variant, nominal: Params, gains: Gains | None = None,
               fuzzy: FuzzySystem | None = None) -> "Controller":
-        variant = ControllerVariant.parse(variant)
+        variant = ControllerVariant.parse(variant, "controller.variant")
         return cls(variant, gains or Gains.defaults(variant), nominal,
                    fuzzy or FuzzySystem.section6(2))
 

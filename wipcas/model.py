@@ -14,11 +14,12 @@ p = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g] (see ``wipcas.params``).
 """
 from __future__ import annotations
 
-from enum import Enum
 from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+
+from .options import Option
 
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
 
@@ -26,22 +27,11 @@ STATE_NAMES = ("x", "y", "phi", "theta", "v", "omega", "theta_dot")
 INPUT_NAMES = ("tau_l", "tau_r")
 
 
-class PlantVariant(str, Enum):
+class PlantVariant(Option):
     """Which model: the derivation (``derived``) or the paper's printed matrices (``printed``)."""
 
     DERIVED = "derived"
     PRINTED = "printed"
-
-    @classmethod
-    def parse(cls, value, where: str = "variant") -> "PlantVariant":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(
-                f"{where} = {value!r}: must be one of {[v.value for v in cls]}"
-            ) from None
 
 
 @lru_cache(maxsize=None)
@@ -54,7 +44,7 @@ def load(name: str) -> ca.Function:
 
 
 def _suffix(variant) -> str:
-    return "" if PlantVariant.parse(variant) is PlantVariant.DERIVED else "_printed"
+    return "" if PlantVariant.parse(variant, "variant") is PlantVariant.DERIVED else "_printed"
 
 
 def plant(variant="derived") -> ca.Function:

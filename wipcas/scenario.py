@@ -5,40 +5,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from enum import Enum
 
 from .controllers import Controller, ControllerVariant, Gains
 from .model import PlantVariant
+from .options import Option
 from .params import Params
 from .trajectory import Trajectory, make_trajectory
 
 
-class IntegratorKind(str, Enum):
+class IntegratorKind(Option):
     CVODES = "cvodes"   # variable-step BDF/Adams (SUNDIALS), the default
     RK = "rk"           # CasADi's fixed-step RK4, the one that can be code-generated
 
-    @classmethod
-    def parse(cls, value, where: str = "sim.integrator") -> "IntegratorKind":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
 
-
-class CvodesMethod(str, Enum):
+class CvodesMethod(Option):
     ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
     BDF = "bdf"         # BDF with Newton iteration: for stiff variants
-
-    @classmethod
-    def parse(cls, value, where: str = "sim.method") -> "CvodesMethod":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"{where} = {value!r}: must be one of {[v.value for v in cls]}") from None
 
 
 def _positive(where, value):
@@ -76,8 +58,8 @@ class SimOptions:
     def __post_init__(self):
         for name in ("t_end", "dt_out", "rtol", "atol", "rk_step", "max_wall_s"):
             object.__setattr__(self, name, _positive(f"sim.{name}", getattr(self, name)))
-        object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator))
-        object.__setattr__(self, "method", CvodesMethod.parse(self.method))
+        object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
+        object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"sim.max_steps = {self.max_steps!r}: must be an integer >= 1")
         if self.dt_out > self.t_end:
@@ -123,7 +105,7 @@ class Scenario:
     def paper(cls, variant="corrected", **changes) -> "Scenario":
         """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
         0.5 rad/s is used.  The printed variant also uses the printed reference."""
-        variant = ControllerVariant.parse(variant)
+        variant = ControllerVariant.parse(variant, "controller.variant")
         p = Params.paper()
         traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
                 if variant is ControllerVariant.PRINTED
