@@ -29,18 +29,16 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
-import casadi as ca  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy  # noqa: E402
-import sympy  # noqa: E402
+import casadi as ca
+import numpy as np
+import scipy
+import sympy
 
-from benchmarks import baseline as B  # noqa: E402
-from benchmarks import compiled as C  # noqa: E402
-from wipcas.closedloop import ClosedLoop, simulate  # noqa: E402
-from wipcas.scenario import Scenario, SimOptions  # noqa: E402
+from benchmarks import baseline as B
+from benchmarks import compiled as C
+from wipcas.closedloop import ClosedLoop, simulate
+from wipcas.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
 TARGETS = {

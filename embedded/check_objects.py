@@ -17,10 +17,8 @@ import argparse
 import re
 import subprocess
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from derive.c_precision import DOUBLE_TO_FLOAT, LIBM_FLOAT_SYMBOLS, undefined_symbols  # noqa: E402
+from derive.c_precision import DOUBLE_TO_FLOAT, LIBM_FLOAT_SYMBOLS, undefined_symbols
 
 
 def main() -> int:

@@ -10,18 +10,17 @@ largest float-vs-double deviation.  Exit status 1 on failure.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from wipcas import codegen  # noqa: E402
-from wipcas.model import STATE_NAMES  # noqa: E402
+from wipcas import codegen
+from wipcas.metrics import ANG_TOL as SETTLE_ANG
+from wipcas.metrics import POS_TOL as SETTLE_POS
+from wipcas.model import STATE_NAMES
+from wipcas.planner import posture_error
 
 DOUBLE_TOL = 1e-9
 SETTLE_T = 15.0
-SETTLE_POS = 0.02
-SETTLE_ANG = 0.02
 
 
 def load(path):
@@ -30,13 +29,11 @@ def load(path):
 
 
 def tracking_errors(t, x, ref_fn):
+    """Posture errors (19) from wipcas.planner, at every sample."""
     ref = np.array([np.asarray(ref_fn(tk)).ravel() for tk in t])
-    dx, dy = ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1]
-    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-    x_e = c * dx + s * dy
-    y_e = -s * dx + c * dy
-    phi_e = np.arctan2(np.sin(ref[:, 2] - x[:, 2]), np.cos(ref[:, 2] - x[:, 2]))
-    return x_e, y_e, phi_e
+    err = np.array([[float(e) for e in posture_error(xk[0], xk[1], xk[2], rk[0], rk[1], rk[2])]
+                    for xk, rk in zip(x, ref)])
+    return err[:, 0], err[:, 1], err[:, 2]
 
 
 def compare(double_csv, float_csv, py=None, verbose=True):

@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from wipcas import codegen  # noqa: E402
-from wipcas.closedloop import ClosedLoop  # noqa: E402
+from wipcas import codegen
+from wipcas.closedloop import ClosedLoop
 
 QEMU_T_END = 2.0
 QEMU_EVERY = 100

@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import importlib.util
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -21,8 +23,9 @@ from wipcas import codegen
 ROOT = Path(__file__).resolve().parents[1]
 EMB = ROOT / "embedded"
 GENC = ROOT / "generated" / "c"
-sys.path.insert(0, str(EMB))
-import compare_host  # noqa: E402
+_spec = importlib.util.spec_from_file_location("compare_host", EMB / "compare_host.py")
+compare_host = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(compare_host)
 
 need_gcc = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
                               reason="gcc/make not installed")
