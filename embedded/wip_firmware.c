@@ -44,34 +44,95 @@ void wip_default_config(wip_config *cfg)
     cfg->input_limit = (wip_real)WIP_INPUT_LIMIT_DEFAULT;
 }
 
-static int positive(wip_real v) { return isfinite(v) && v > WR(0.0); }
+static unsigned long s_rejected_null_ctx;  /* wip_step calls with ctx == NULL */
+
+unsigned long wip_n_rejected_null_ctx(void) { return s_rejected_null_ctx; }
+
+/* lo <= v <= hi with constant bounds (folded at compile time); false for NaN */
+#define IN_RANGE(v, lo, hi) ((v) >= (wip_real)(lo) && (v) <= (wip_real)(hi))
+
+int wip_config_check(const wip_config *cfg, int *bad_field)
+{
+    int bad = WIP_FIELD_NONE;
+    if (!cfg)
+        return WIP_ERR_NULL;
+    if (!IN_RANGE(cfg->dt, WIP_DT_MIN, WIP_DT_MAX))
+        bad = WIP_FIELD_DT;
+    else if (!IN_RANGE(cfg->tau_max, WIP_TAU_MAX_MIN, WIP_TAU_MAX_MAX))
+        bad = WIP_FIELD_TAU_MAX;
+    else if (!IN_RANGE(cfg->fall_limit, WIP_FALL_LIMIT_MIN, WIP_FALL_LIMIT_MAX))
+        bad = WIP_FIELD_FALL_LIMIT;
+    else if (!IN_RANGE(cfg->input_limit, WIP_INPUT_LIMIT_MIN, WIP_INPUT_LIMIT_MAX))
+        bad = WIP_FIELD_INPUT_LIMIT;
+    if (bad_field)
+        *bad_field = bad;
+    return bad == WIP_FIELD_NONE ? WIP_OK : WIP_ERR_CONFIG;
+}
+
+const char *wip_config_field_name(int field)
+{
+    switch (field) {
+    case WIP_FIELD_NONE: return "none";
+    case WIP_FIELD_DT: return "dt";
+    case WIP_FIELD_TAU_MAX: return "tau_max";
+    case WIP_FIELD_FALL_LIMIT: return "fall_limit";
+    case WIP_FIELD_INPUT_LIMIT: return "input_limit";
+    default: return "unknown";
+    }
+}
+
+/* a = wip_controller_init() */
+static int adaptive_init(wip_ctx *ctx)
+{
+    int i;
+    s_res[0] = s_a_next;
+    if (CTRL_INIT(s_arg, s_res, s_iw, s_w, 0) != 0)
+        return WIP_ERR_NUMERIC;
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        if (!isfinite(s_a_next[i]))
+            return WIP_ERR_NUMERIC;
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        ctx->a[i] = s_a_next[i];
+    return WIP_OK;
+}
 
 int wip_init(wip_ctx *ctx, const wip_config *cfg)
 {
     wip_config c;
-    int i;
+    int st;
     if (!ctx)
         return WIP_ERR_NULL;
     ctx->magic = 0u;
+    ctx->n_steps = ctx->n_saturated = ctx->n_rejected = ctx->n_adaptive_resets = 0ul;
     if (cfg)
         c = *cfg;
     else
         wip_default_config(&c);
-    if (!positive(c.dt) || !positive(c.tau_max) || !positive(c.fall_limit) ||
-        !positive(c.input_limit))
-        return ctx->last_status = WIP_ERR_CONFIG;
-    s_res[0] = s_a_next;
-    if (CTRL_INIT(s_arg, s_res, s_iw, s_w, 0) != 0)
-        return ctx->last_status = WIP_ERR_NUMERIC;
-    for (i = 0; i < WIP_N_ADAPTIVE; i++)
-        ctx->a[i] = s_a_next[i];
+    st = wip_config_check(&c, &ctx->bad_field);
+    if (st == WIP_OK)
+        st = adaptive_init(ctx);
+    if (st != WIP_OK)
+        return ctx->last_status = st;
     ctx->cfg = c;
-    ctx->n_steps = ctx->n_saturated = ctx->n_rejected = 0ul;
     ctx->last_status = WIP_OK;
     ctx->magic = WIP_MAGIC;
     return WIP_OK;
 }
 
+int wip_reset_adaptive(wip_ctx *ctx)
+{
+    int st;
+    if (!ctx)
+        return WIP_ERR_NULL;
+    if (ctx->magic != WIP_MAGIC)
+        return WIP_ERR_NOT_INIT;
+    st = adaptive_init(ctx);
+    if (st == WIP_OK)
+        ctx->n_adaptive_resets++;
+    return st;
+}
+
+/* ctx == NULL is counted in s_rejected_null_ctx, everything else in ctx */
 static int reject(wip_ctx *ctx, wip_real *tau, int status)
 {
     if (tau) {
@@ -81,6 +142,8 @@ static int reject(wip_ctx *ctx, wip_real *tau, int status)
     if (ctx) {
         ctx->last_status = status;
         ctx->n_rejected++;
+    } else {
+        s_rejected_null_ctx++;
     }
     return status;
 }
@@ -90,12 +153,14 @@ int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP
 {
     int i, sat = 0;
     wip_real lim, dt;
-    if (!ctx)
-        return reject(0, tau, WIP_ERR_NULL);
-    if (ctx->magic != WIP_MAGIC)
-        return reject(0, tau, WIP_ERR_NOT_INIT);
-    if (!y || !ref || !tau)
+    if (!ctx || !y || !ref || !tau)
         return reject(ctx, tau, WIP_ERR_NULL);
+    if (ctx->magic != WIP_MAGIC)
+        return reject(ctx, tau, WIP_ERR_NOT_INIT);
+    /* ctx->cfg is re-validated at every call: a value changed after wip_init
+     * (by accident or memory corruption) is refused, never used */
+    if (wip_config_check(&ctx->cfg, &ctx->bad_field) != WIP_OK)
+        return reject(ctx, tau, WIP_ERR_CONFIG);
     for (i = 0; i < WIP_N_STATE; i++)
         if (!isfinite(y[i]))
             return reject(ctx, tau, WIP_ERR_Y_NONFINITE);
@@ -111,6 +176,12 @@ int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP
             return reject(ctx, tau, WIP_ERR_RANGE);
     if (ABS(y[3]) >= ctx->cfg.fall_limit)
         return reject(ctx, tau, WIP_ERR_FALLEN);
+    /* a non-finite adaptive state cannot recover by itself: reset it */
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        if (!isfinite(ctx->a[i])) {
+            int st = wip_reset_adaptive(ctx);
+            return reject(ctx, tau, st == WIP_OK ? WIP_ERR_ADAPTIVE_RESET : st);
+        }
 
     dt = ctx->cfg.dt;
     s_arg[0] = y;
@@ -155,6 +226,7 @@ const char *wip_status_name(int status)
     case WIP_ERR_FALLEN: return "WIP_ERR_FALLEN";
     case WIP_ERR_NUMERIC: return "WIP_ERR_NUMERIC";
     case WIP_ERR_CONFIG: return "WIP_ERR_CONFIG";
+    case WIP_ERR_ADAPTIVE_RESET: return "WIP_ERR_ADAPTIVE_RESET";
     default: return "WIP_ERR_UNKNOWN";
     }
 }

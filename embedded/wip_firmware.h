@@ -43,24 +43,39 @@ typedef enum {
     WIP_ERR_RANGE = 5,       /* some |y[i]| or |ref[i]| > cfg.input_limit (finite but absurd) */
     WIP_ERR_FALLEN = 6,      /* |theta| = |y[3]| >= cfg.fall_limit: vehicle has fallen */
     WIP_ERR_NUMERIC = 7,     /* controller produced a non-finite torque or adaptive state */
-    WIP_ERR_CONFIG = 8       /* wip_init: cfg value not finite or not > 0 */
+    WIP_ERR_CONFIG = 8,      /* a cfg value is NaN/inf or outside its range; ctx->bad_field names it */
+    WIP_ERR_ADAPTIVE_RESET = 9 /* ctx->a was not finite: reset to wip_controller_init(), tau = 0 */
 } wip_status;
 
-/* Run-time configuration (wip_default_config fills the defaults). */
+/* Run-time configuration (wip_default_config fills the defaults).  Ranges
+ * (checked by wip_init and again by every wip_step; bounds inclusive): */
+#define WIP_DT_MIN 1e-5            /* s */
+#define WIP_DT_MAX 0.1             /* s */
+#define WIP_TAU_MAX_MIN 1e-3       /* N*m */
+#define WIP_TAU_MAX_MAX 1e4        /* N*m */
+#define WIP_FALL_LIMIT_MIN 1e-2    /* rad */
+#define WIP_FALL_LIMIT_MAX 1.5707963267948966  /* rad, pi/2 */
+#define WIP_INPUT_LIMIT_MIN 1.0
+#define WIP_INPUT_LIMIT_MAX 1e7
 typedef struct {
     wip_real dt;           /* sample time, s (default WIP_DT_DEFAULT = 1e-3) */
     wip_real tau_max;      /* torque saturation |tau_l|, |tau_r| <= tau_max, N*m (default 50) */
     wip_real fall_limit;   /* |theta| fall limit, rad (default pi/2) */
     wip_real input_limit;  /* |y[i]|, |ref[i]| range limit (default 1e6) */
 } wip_config;
+/* Field indices of wip_config, as reported in ctx->bad_field (WIP_FIELD_NONE: none). */
+enum { WIP_FIELD_NONE = -1, WIP_FIELD_DT = 0, WIP_FIELD_TAU_MAX, WIP_FIELD_FALL_LIMIT,
+       WIP_FIELD_INPUT_LIMIT, WIP_N_CONFIG_FIELDS };
 
 typedef struct {
     wip_real a[WIP_N_ADAPTIVE];  /* adaptive parameters, order in wip_controller_step.h */
     wip_config cfg;
     unsigned long n_steps;       /* successful steps */
     unsigned long n_saturated;   /* steps where at least one torque was clipped */
-    unsigned long n_rejected;    /* steps with non-zero status */
+    unsigned long n_rejected;    /* calls of wip_step with non-zero status (ctx != NULL) */
+    unsigned long n_adaptive_resets; /* resets of a to wip_controller_init() */
     int last_status;             /* wip_status of the last call */
+    int bad_field;               /* WIP_ERR_CONFIG: index of the offending cfg field, else WIP_FIELD_NONE */
     unsigned int magic;          /* set by wip_init */
 } wip_ctx;
 
@@ -69,16 +84,32 @@ typedef struct {
 
 void wip_default_config(wip_config *cfg);
 
-/* Initialise ctx: cfg (NULL = defaults) is copied, the adaptive state is set to
- * wip_controller_init() = Controller.initial_adaptive() (f-hat = 0, g-hat =
- * nominal g at rest).  Returns WIP_OK, WIP_ERR_NULL or WIP_ERR_CONFIG (ctx then
- * stays uninitialised). */
+/* Initialise ctx: cfg (NULL = defaults) is validated and copied, the counters
+ * are zeroed and the adaptive state is set to wip_controller_init() =
+ * Controller.initial_adaptive() (f-hat = 0, g-hat = nominal g at rest).
+ * Returns WIP_OK, WIP_ERR_NULL (ctx NULL) or WIP_ERR_CONFIG (ctx->bad_field
+ * names the field; ctx is then uninitialised but its counters are zero). */
 int wip_init(wip_ctx *ctx, const wip_config *cfg);
+
+/* WIP_OK, or WIP_ERR_CONFIG with *bad_field (if not NULL) set to the first
+ * field that is NaN/inf or outside its range; WIP_ERR_NULL if cfg is NULL. */
+int wip_config_check(const wip_config *cfg, int *bad_field);
+
+/* Name of a wip_config field index ("dt", "tau_max", ...; "none", "unknown"). */
+const char *wip_config_field_name(int field);
 
 /* One controller sample: checks y/ref, computes tau (saturated to cfg.tau_max)
  * and advances ctx->a by one explicit-Euler step of dt.  Returns a wip_status. */
 int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP_N_REF],
              wip_real tau[WIP_N_TAU]);
+
+/* Reset ctx->a to wip_controller_init() (counted in ctx->n_adaptive_resets).
+ * Returns WIP_OK, WIP_ERR_NULL, WIP_ERR_NOT_INIT or WIP_ERR_NUMERIC. */
+int wip_reset_adaptive(wip_ctx *ctx);
+
+/* Calls of wip_step with ctx == NULL since start-up (they have no ctx to be
+ * counted in). */
+unsigned long wip_n_rejected_null_ctx(void);
 
 /* Human-readable name of a status code (static string). */
 const char *wip_status_name(int status);

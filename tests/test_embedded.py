@@ -116,6 +116,8 @@ def test_firmware_bad_inputs_sanitizers_valgrind_and_symbols(build):
         r = subprocess.run([str(build / "host" / v / "wip_fwtest")], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0 and " 0 failed" in r.stdout, r.stdout + r.stderr
         assert "bad inputs: 8 cases checked" in r.stdout
+        # NULL before NOT_INIT, counters, config ranges at init and at every step, adaptive reset
+        assert re.search(r"api contract: \d+ cases checked", r.stdout), r.stdout
     from derive.c_precision import LIBM_FLOAT_SYMBOLS, undefined_symbols
     for o in ("wip_controller_step_f32.o", "wip_plant_step_f32.o"):
         und = undefined_symbols(build / "host/f32" / o)

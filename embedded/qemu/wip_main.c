@@ -4,7 +4,9 @@
  *      wipcas.codegen.simulate_discrete at every QREF_EVERY-th step,
  *   3. bad input: NaN / inf / huge / fallen -> documented status, zero torque,
  *      adaptive state untouched,
- *   4. instructions per call under -icount shift=0.
+ *   4. API contract: NULL before NOT_INIT, every rejection counted, config
+ *      ranges (wip_init and re-checked by wip_step), adaptive-state recovery,
+ *   5. instructions per call under -icount shift=0.
  * Prints "N passed, M failed"; returns non-zero on failure. */
 #include <stdint.h>
 #include <string.h>
@@ -35,6 +37,7 @@ static long passed, failed;
 static wip_ctx ctx;
 
 static double dabs(double v) { return v < 0.0 ? -v : v; }
+#define ABSR(v) ((v) < (wip_real)0 ? -(v) : (v))
 
 static void check(int ok, const char *what, long idx)
 {
@@ -159,6 +162,99 @@ static void bad_inputs(void)
     sh_puts("bad inputs: "); sh_put_int(n); sh_puts(" cases checked\n");
 }
 
+#if WIP_SINGLE
+#define DENORMAL ((wip_real)1e-40f)
+#else
+#define DENORMAL ((wip_real)1e-310)
+#endif
+
+static wip_ctx s_zero_ctx;   /* static storage: zeroed, never initialised */
+
+static void api_contract(void)
+{
+    wip_real y[WIP_N_STATE], ref[WIP_N_REF], tau[WIP_N_TAU], a0[WIP_N_ADAPTIVE];
+    volatile wip_real zero = (wip_real)0;
+    wip_real nan_v = zero / zero, inf_v = (wip_real)1 / zero;
+    wip_config cfg;
+    unsigned long n0;
+    int i, st, n = 0, k;
+    struct { int field; wip_real v; } bad[] = {
+        {WIP_FIELD_DT, (wip_real)1e30}, {WIP_FIELD_DT, DENORMAL}, {WIP_FIELD_DT, (wip_real)0},
+        {WIP_FIELD_DT, (wip_real)-1e-3}, {WIP_FIELD_DT, 0}, {WIP_FIELD_TAU_MAX, DENORMAL},
+        {WIP_FIELD_TAU_MAX, (wip_real)-5}, {WIP_FIELD_TAU_MAX, 0}, {WIP_FIELD_TAU_MAX, (wip_real)1e5},
+        {WIP_FIELD_FALL_LIMIT, (wip_real)100}, {WIP_FIELD_FALL_LIMIT, (wip_real)1.6},
+        {WIP_FIELD_INPUT_LIMIT, 0}, {WIP_FIELD_INPUT_LIMIT, (wip_real)1e30},
+    };
+    bad[4].v = nan_v; bad[7].v = inf_v; bad[11].v = nan_v;
+    for (i = 0; i < WIP_N_STATE; i++) y[i] = (wip_real)qref_case_y[1][i];
+    for (i = 0; i < WIP_N_REF; i++) ref[i] = (wip_real)qref_case_ref[1][i];
+
+    /* NULL comes before NOT_INIT; both count in the (zeroed) ctx */
+    check(wip_step(&s_zero_ctx, 0, ref, tau) == WIP_ERR_NULL, "NULL y on uninitialised ctx", 0);
+    check(wip_step(&s_zero_ctx, y, ref, 0) == WIP_ERR_NULL, "NULL tau on uninitialised ctx", 0);
+    check(wip_step(&s_zero_ctx, y, ref, tau) == WIP_ERR_NOT_INIT, "NOT_INIT", 0);
+    check(s_zero_ctx.n_rejected == 3ul && s_zero_ctx.last_status == WIP_ERR_NOT_INIT,
+          "NULL/NOT_INIT counted in n_rejected", 0);
+    n0 = wip_n_rejected_null_ctx();
+    check(wip_step(0, y, ref, tau) == WIP_ERR_NULL && wip_n_rejected_null_ctx() == n0 + 1ul,
+          "NULL ctx counted in wip_n_rejected_null_ctx", 0);
+    n += 5;
+
+    /* wip_init: every out-of-range value refused, with its field named */
+    for (k = 0; k < (int)(sizeof bad / sizeof bad[0]); k++) {
+        wip_default_config(&cfg);
+        if (bad[k].field == WIP_FIELD_DT) cfg.dt = bad[k].v;
+        else if (bad[k].field == WIP_FIELD_TAU_MAX) cfg.tau_max = bad[k].v;
+        else if (bad[k].field == WIP_FIELD_FALL_LIMIT) cfg.fall_limit = bad[k].v;
+        else cfg.input_limit = bad[k].v;
+        st = wip_init(&ctx, &cfg);
+        check(st == WIP_ERR_CONFIG && ctx.bad_field == bad[k].field, "wip_init bad config", k);
+        check(wip_step(&ctx, y, ref, tau) == WIP_ERR_NOT_INIT && ctx.n_rejected == 1ul,
+              "step after failed init", k);
+        n++;
+    }
+    wip_default_config(&cfg);
+    cfg.dt = (wip_real)WIP_DT_MIN; cfg.tau_max = (wip_real)WIP_TAU_MAX_MAX;
+    cfg.fall_limit = (wip_real)WIP_FALL_LIMIT_MAX; cfg.input_limit = (wip_real)WIP_INPUT_LIMIT_MIN * 100;
+    check(wip_init(&ctx, &cfg) == WIP_OK && ctx.bad_field == WIP_FIELD_NONE, "bounds accepted", 0);
+    n++;
+
+    /* wip_step re-validates ctx.cfg: a corrupted value is refused, never used */
+    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    memcpy(a0, ctx.a, sizeof a0);
+    ctx.cfg.tau_max = nan_v;
+    tau[0] = tau[1] = (wip_real)123;
+    check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_TAU_MAX
+          && tau[0] == (wip_real)0 && tau[1] == (wip_real)0, "NaN tau_max after init", 0);
+    ctx.cfg.tau_max = (wip_real)-5;
+    check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && tau[0] == (wip_real)0, "negative tau_max after init", 0);
+    ctx.cfg.tau_max = (wip_real)WIP_TAU_MAX_DEFAULT;
+    ctx.cfg.dt = (wip_real)1e30;
+    check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_DT, "huge dt after init", 0);
+    check(memcmp(a0, ctx.a, sizeof a0) == 0 && ctx.n_rejected == 3ul, "refused steps counted, a untouched", 0);
+    ctx.cfg.dt = (wip_real)WIP_DT_DEFAULT;
+    ctx.cfg.tau_max = (wip_real)1;   /* valid change: used, |tau| <= 1 */
+    check(wip_step(&ctx, y, ref, tau) == WIP_OK && ABSR(tau[0]) <= (wip_real)1 && ABSR(tau[1]) <= (wip_real)1,
+          "valid cfg change used", 0);
+    n += 5;
+
+    /* a NaN in the adaptive state: one WIP_ERR_ADAPTIVE_RESET, a = a0, then normal steps */
+    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    ctx.a[5] = nan_v;
+    check(wip_step(&ctx, y, ref, tau) == WIP_ERR_ADAPTIVE_RESET && tau[0] == (wip_real)0
+          && ctx.n_adaptive_resets == 1ul && ctx.n_rejected == 1ul, "NaN in a: reset", 0);
+    check(memcmp(a0, ctx.a, sizeof a0) == 0, "NaN in a: a = wip_controller_init()", 0);
+    check(wip_step(&ctx, y, ref, tau) == WIP_OK && tau[0] == tau[0] && tau[0] != (wip_real)0,
+          "NaN in a: next step ok", 0);
+    ctx.a[0] = inf_v;
+    check(wip_reset_adaptive(&ctx) == WIP_OK && ctx.n_adaptive_resets == 2ul
+          && memcmp(a0, ctx.a, sizeof a0) == 0, "wip_reset_adaptive", 0);
+    check(wip_reset_adaptive(&s_zero_ctx) == WIP_ERR_NOT_INIT && wip_reset_adaptive(0) == WIP_ERR_NULL,
+          "wip_reset_adaptive on bad ctx", 0);
+    n += 5;
+    sh_puts("api contract: "); sh_put_int(n); sh_puts(" cases checked\n");
+}
+
 /* ---- timing ---- */
 static const casadi_real *t_arg[4];
 static casadi_real *t_res[2];
@@ -247,6 +343,7 @@ int main(void)
     single_steps();
     closed_loop();
     bad_inputs();
+    api_contract();
     timing();
     sh_put_int(passed); sh_puts(" passed, "); sh_put_int(failed); sh_puts(" failed\n");
     return failed ? 1 : 0;
