@@ -27,9 +27,11 @@ check-generated: $(STAMP)
 	$(PY) -m derive --check generated
 
 ## sim: the paper scenario, both controller variants, into out/
+## (the printed controller falls: exit 3 is its expected result; any other failure stops make)
 sim: $(STAMP)
 	$(PY) -m wipcas sim --config scenarios/paper.toml --out out/paper_corrected
-	$(PY) -m wipcas sim --config scenarios/paper_printed.toml --out out/paper_printed
+	$(PY) -m wipcas sim --config scenarios/paper_printed.toml --out out/paper_printed; \
+	  rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 3 ] || exit $$rc
 	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed --out out/claims.md
 
 ## test: the whole suite

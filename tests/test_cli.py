@@ -49,7 +49,8 @@ def test_summary_line(run_dir):
 
 def test_files_exist(run_dir):
     out, _ = run_dir
-    for f in ("trajectory.csv", "metrics.json", "claims.md", "scenario.toml", *FIGURES):
+    for f in ("trajectory.csv", "metrics.json", "claims.md", "scenario.toml", "manifest.json",
+              *FIGURES):
         assert (out / f).is_file() and (out / f).stat().st_size > 0, f
 
 
@@ -110,13 +111,13 @@ def test_config_error_exits_2(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
-def test_fall_exits_0(tmp_path):
+def test_fall_exits_3(tmp_path):
     sc = load_scenario(ROOT / "scenarios" / "paper_printed.toml")
     sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=3.0))
     cfg = tmp_path / "p.toml"
     cfg.write_text(scenario_to_toml(sc))
     r = run("sim", "--config", cfg, "--out", tmp_path / "run")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 3, r.stderr
     assert "fell at t = " in r.stdout
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["fell"] is True and isinstance(m["t_fall"], float) and m["settle_time_s"] is None

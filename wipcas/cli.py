@@ -1,71 +1,71 @@
-"""Command line: ``wipcas sim --config FILE --out DIR`` and
-``wipcas claims --runs DIR [DIR ...] --out FILE``.
+"""Command line: a dispatcher over the subcommands in :mod:`wipcas.commands`.
 
-Exit status: 0 on a completed run -- also when the vehicle falls or the
-integrator stops, since that is a result, reported in the summary; 2 on a
-configuration or usage error (message, no traceback).
+``wipcas sim --config FILE --out DIR`` runs one scenario; ``wipcas claims --runs
+DIR [DIR ...] --out FILE`` checks Section 6's claims; ``wipcas --help`` lists all.
+
+One error boundary (:func:`main`): bad user input (``UsageError``, ``ConfigError``
+and the ``ValueError`` of the validating constructors) becomes one line on stderr
+and exit 2; SIGINT becomes one line and exit 130.  Anything else is a bug and is
+not hidden.  Exit codes: :mod:`wipcas.exitcodes`.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
+import pkgutil
 import sys
-from pathlib import Path
+
+from . import commands, exitcodes
+from .interrupt import guard
+
+DESCRIPTION = """\
+wipcas: closed-loop simulation of the wheeled inverted pendulum of Yue et al. (2015):
+the SymPy-derived model under CasADi integration, the paper's adaptive fuzzy controllers
+(as printed and corrected), Section 6's figures and claims."""
 
 
-def _sim(args) -> int:
-    from .closedloop import simulate
-    from .config import ConfigError, load_scenario
-    from .outputs import summary_line, write_run
-
-    try:
-        scenario = load_scenario(args.config)
-    except ConfigError as err:
-        print(f"wipcas: config error: {err}", file=sys.stderr)
-        return 2
-    result = simulate(scenario)
-    metrics = write_run(result, args.out)
-    print(summary_line(metrics))
-    return 0
+def _subcommands() -> list:
+    mods = [importlib.import_module(f"{commands.__name__}.{m.name}")
+            for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
+    return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
 
 
-def _claims(args) -> int:
-    from . import claims
-    from .outputs import read_run
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    parser = argparse.ArgumentParser(prog="wipcas", description=DESCRIPTION,
+                                     epilog=exitcodes.HELP,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"wipcas {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for mod in _subcommands():
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP, epilog=exitcodes.HELP,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return parser
 
-    runs = []
-    for d in args.runs:
-        try:
-            cols, metrics = read_run(d)
-        except FileNotFoundError as err:
-            print(f"wipcas: {err}", file=sys.stderr)
-            return 2
-        runs.append((metrics.get("scenario") or Path(d).name, metrics, claims.evaluate(cols, metrics)))
-    labels = [r[0] for r in runs]
-    if len(set(labels)) < len(labels):  # same scenario twice: use the directories
-        runs = [(str(d), m, c) for d, (_, m, c) in zip(args.runs, runs)]
-    text = claims.to_markdown(runs)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    for label, _, cl in runs:
-        print(f"{label}: " + ", ".join(f"({c.key}) {c.verdict}" for c in cl))
-    print(f"wrote {out}")
-    return 0
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="wipcas", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("sim", help="run one scenario and write its run directory")
-    p.add_argument("--config", required=True, help="scenario TOML file (see scenarios/)")
-    p.add_argument("--out", required=True, help="run directory to write")
-    p.set_defaults(func=_sim)
-    p = sub.add_parser("claims", help="check Section 6's claims on one or more run directories")
-    p.add_argument("--runs", nargs="+", required=True, help="run directories of `wipcas sim`")
-    p.add_argument("--out", required=True, help="markdown file to write")
-    p.set_defaults(func=_claims)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    """Run ``wipcas`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    import matplotlib
+    matplotlib.use("Agg")          # the CLI only writes files; the library never switches backends
+    try:
+        with guard():
+            try:
+                args = build_parser().parse_args(argv)
+            except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
+                return stop.code if isinstance(stop.code, int) else exitcodes.USAGE
+            return args.func(args)
+    except KeyboardInterrupt:
+        print("wipcas: interrupted (SIGINT); earlier results are unchanged", file=sys.stderr)
+        return exitcodes.INTERRUPTED
+    except ValueError as err:            # UsageError, ConfigError, validating constructors
+        print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.USAGE
 
 
 if __name__ == "__main__":

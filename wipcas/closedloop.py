@@ -39,6 +39,22 @@ class SimResult:
     wall_time_s: float
     scenario: Scenario = field(repr=False)
 
+    @property
+    def states(self) -> np.ndarray:
+        """(N, 7) plant states on ``t``, columns in the order of ``STATE_NAMES``."""
+        return np.column_stack([np.asarray(self.columns[n], dtype=float) for n in STATE_NAMES])
+
+    @property
+    def metrics(self) -> dict:
+        """The scalar metrics of the run, as written to metrics.json (``outcome`` etc.)."""
+        from .metrics import compute_metrics
+        return compute_metrics(self)
+
+    def plot(self) -> dict:
+        """The run's figures, {name: matplotlib Figure} (see ``wipcas.figures.plot_all``)."""
+        from .figures import plot_all
+        return plot_all(self.columns, self.metrics)
+
 
 class ClosedLoop:
     """Symbolic closed loop of a scenario (built once)."""

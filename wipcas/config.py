@@ -70,6 +70,7 @@ class _Ctx:
 
     def number(self, key: str, value: Any, rule: str = "positive") -> float:
         allowed = {"positive": "must be a finite number > 0",
+                   "nonnegative": "must be a finite number >= 0",
                    "finite": "must be a finite number"}[rule]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
@@ -77,7 +78,7 @@ class _Ctx:
         x = float(value)
         if not math.isfinite(x):
             raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
-        if rule == "positive" and not x > 0:
+        if (rule == "positive" and not x > 0) or (rule == "nonnegative" and not x >= 0):
             raise self.fail(key, value, allowed)
         return x
 
@@ -230,6 +231,8 @@ def _sim(cx: _Ctx, t: dict) -> SimOptions:
                                                  tuple(i.value for i in IntegratorKind)))
         elif k == "method":
             values[k] = CvodesMethod(cx.choice("[sim].method", v, tuple(m.value for m in CvodesMethod)))
+        elif k == "settle_dwell_s":
+            values[k] = cx.number(f"[sim].{k}", v, "nonnegative")
         elif k == "max_steps":
             values[k] = cx.integer("[sim].max_steps", v)
         else:

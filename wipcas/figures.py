@@ -1,126 +1,205 @@
-"""Figures 5-10 of Section 6 for one run (matplotlib, Agg backend)."""
+"""Figures 5-10 of Section 6 for one run, plus the wheel torques against their limit.
+
+    plot_all(columns, info)                   -> {name: matplotlib Figure}
+    write_figures(columns, info, out_dir, formats=("png",)) -> [paths]
+
+``columns`` as SimResult.columns (or read back from trajectory.csv); ``info`` the
+metrics dict (scenario, variant, message, fell, t_fall, torque_limit_Nm).  The
+figures are built as bare :class:`matplotlib.figure.Figure` objects: this module
+never selects a backend (the CLI chooses Agg; a notebook keeps its own) and never
+fails on NaN, inf or huge values (they are left out, and a panel without finite
+data says so).  PNG is written at :data:`DPI` dpi.  Every axis carries a unit.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+DPI = 200
+FORMATS = ("png", "svg", "pdf")
+#: Figure names, in order (file = name + "." + format).
+FIGURE_NAMES = ("fig5_xy", "fig6_errors", "fig7_velocities", "fig8_tilt", "fig9_fv_gv",
+                "fig10_fw_gw", "fig_torques")
+FIGURES = tuple(f"{n}.png" for n in FIGURE_NAMES)
+#: Values beyond this magnitude are not plotted (they only break the axis scaling).
+PLOT_LIMIT = 1e12
 
-FIGURES = ("fig5_xy.png", "fig6_errors.png", "fig7_velocities.png", "fig8_tilt.png",
-           "fig9_fv_gv.png", "fig10_fw_gw.png")
+
+def _clean(a) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True).ravel()
+    a[~np.isfinite(a) | (np.abs(a) > PLOT_LIMIT)] = np.nan
+    return a
+
+
+def _has_data(*arrays) -> bool:
+    return any(np.isfinite(a).any() for a in arrays)
+
+
+def _no_data(ax) -> None:
+    ax.text(0.5, 0.5, "no finite values to plot", ha="center", va="center",
+            transform=ax.transAxes, color="0.4")
 
 
 def _title(fig, info: dict, what: str) -> None:
-    sub = f"{info['scenario']} ({info['variant']} controller): {info['message']}"
-    fig.suptitle(f"{what}\n{sub}", fontsize=10)
+    sub = f"{info.get('scenario')} ({info.get('variant')} controller): {info.get('message')}"
+    fig.suptitle(f"{what}\n{' '.join(sub.split())}", fontsize=10)
 
 
 def _mark_fall(ax, info: dict) -> None:
-    if info.get("fell") and info.get("t_fall") is not None:
-        ax.axvline(info["t_fall"], color="red", lw=0.8, ls=":",
-                   label=f"fall, t = {info['t_fall']:.2f} s")
+    tf = info.get("t_fall")
+    if info.get("fell") and isinstance(tf, (int, float)) and np.isfinite(tf):
+        ax.axvline(tf, color="red", lw=0.8, ls=":", label=f"fall, t = {tf:.2f} s")
 
 
-def _finish(fig, ax_list, info, path: Path) -> None:
-    for ax in ax_list:
+def _finish(fig, axes) -> Figure:
+    for ax in axes:
         ax.grid(True, alpha=0.3)
         if ax.get_legend() is None and ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def _time_pair(c, info, path, what, top, bottom):
-    """Two stacked time plots; ``top``/``bottom`` = (ylabel, [(column, label, style)])."""
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
-    for ax, (ylabel, series) in zip(axes, (top, bottom)):
-        for col, label, style in series:
-            ax.plot(c["t"], c[col], style, label=label, lw=1.2)
+def _time_panels(c, info, what, panels, figsize=(7.5, 6)) -> Figure:
+    """Stacked time plots; ``panels`` = [(ylabel with unit, [(column, label, style)])]."""
+    fig = Figure(figsize=figsize)
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+    t = c["t"]
+    for ax, (ylabel, series) in zip(axes, panels):
+        ys = [(c[col], label, style) for col, label, style in series if col in c]
+        if not ys or not _has_data(*(y for y, _, _ in ys)):
+            _no_data(ax)
+        for y, label, style in ys:
+            ax.plot(t, y, style, label=label, lw=1.2)
         ax.set_ylabel(ylabel)
         _mark_fall(ax, info)
     axes[-1].set_xlabel("t [s]")
     _title(fig, info, what)
-    _finish(fig, axes, info, path)
+    return _finish(fig, axes)
 
 
-def write_figures(c: dict, info: dict, out_dir: Path) -> list[Path]:
-    """Write the six figures; ``c`` = columns, ``info`` = metrics dict (scenario,
-    variant, message, fell, t_fall)."""
-    out_dir = Path(out_dir)
-    t = c["t"]
-
-    # Fig. 5: x-y path
-    fig, ax = plt.subplots(figsize=(6.5, 6))
+def _fig_xy(c, info) -> Figure:
+    fig = Figure(figsize=(6.5, 6))
+    ax = fig.subplots()
+    x, y = c["x"], c["y"]
     ax.plot(c["x_d"], c["y_d"], "k--", lw=1.2, label="desired (x_d, y_d)")
-    ax.plot(c["x"], c["y"], "b-", lw=1.4, label="actual (x, y)")
-    ax.plot(c["x"][0], c["y"][0], "go", ms=6, label="start")
-    ax.plot(c["x"][-1], c["y"][-1], "rx" if info.get("fell") else "bs", ms=7,
-            label="fell here" if info.get("fell") else "end")
+    ax.plot(x, y, "b-", lw=1.4, label="actual (x, y)")
+    ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+    if ok.size:
+        ax.plot(x[ok[0]], y[ok[0]], "go", ms=6, label="start")
+        ax.plot(x[ok[-1]], y[ok[-1]], "rx" if info.get("fell") else "bs", ms=7,
+                label="fell here" if info.get("fell") else "end")
+        ax.set_aspect("equal", adjustable="datalim")
+    if not _has_data(x, y, c["x_d"], c["y_d"]):
+        _no_data(ax)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
     _title(fig, info, "Fig. 5: actual and desired x-y path")
-    _finish(fig, [ax], info, out_dir / FIGURES[0])
+    return _finish(fig, [ax])
 
-    # Fig. 6: posture errors with a zoomed inset of the tail
-    fig, ax = plt.subplots(figsize=(7.5, 5))
-    styles = (("x_e", "x_e [m]", "b-"), ("y_e", "y_e [m]", "g-"), ("phi_e", "phi_e [rad]", "r-"))
-    for col, label, st in styles:
-        ax.plot(t, c[col], st, lw=1.2, label=label)
-    _mark_fall(ax, info)
-    ax.legend(fontsize=8, loc="lower right", ncol=3)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("posture error")
-    t_last = float(t[-1])
-    t0 = max(float(t[0]) + 0.5 * (t_last - float(t[0])), t_last - 10.0)
+
+def _zoom_inset(ax, t, series, info) -> None:
+    """Inset of the last half (at most 10 s) when the tail is small compared with the run."""
+    finite_t = t[np.isfinite(t)]
+    if finite_t.size < 2 or info.get("fell"):
+        return
+    t_first, t_last = float(finite_t[0]), float(finite_t[-1])
+    t0 = max(t_first + 0.5 * (t_last - t_first), t_last - 10.0)
     m = t >= t0
-    tail = np.concatenate([c[k][m] for k, _, _ in styles])
-    full = max(float(np.max(np.abs(np.concatenate([c[k] for k, _, _ in styles])))), 1e-12)
-    # the zoom only makes sense if the tail is small (converging); not for a fall
-    if m.sum() >= 2 and not info.get("fell") and float(np.max(np.abs(tail))) < 0.3 * full:
-        ins = ax.inset_axes([0.45, 0.5, 0.52, 0.45])
-        for col, _, st in styles:
-            ins.plot(t[m], c[col][m], st, lw=1.0)
-        span = max(float(np.max(np.abs(tail))), 1e-6) * 1.15
-        ins.set_xlim(t0, t_last)
-        ins.set_ylim(-span, span)
-        ins.axhline(0.0, color="k", lw=0.5)
-        ins.set_title(f"zoom, t >= {t0:.3g} s", fontsize=8)
-        ins.tick_params(labelsize=7)
-        ins.grid(True, alpha=0.3)
-        ax.indicate_inset_zoom(ins, edgecolor="0.4")
-    _title(fig, info, "Fig. 6: posture tracking errors")
-    _finish(fig, [ax], info, out_dir / FIGURES[1])
+    tail = np.concatenate([y[m] for y, _ in series])
+    full = np.concatenate([y for y, _ in series])
+    if m.sum() < 2 or not np.isfinite(tail).all() or not np.isfinite(full).any():
+        return
+    tail_max, full_max = float(np.max(np.abs(tail))), float(np.nanmax(np.abs(full)))
+    if not tail_max < 0.3 * max(full_max, 1e-12):
+        return
+    ins = ax.inset_axes([0.45, 0.5, 0.52, 0.45])
+    for y, st in series:
+        ins.plot(t[m], y[m], st, lw=1.0)
+    span = max(tail_max, 1e-6) * 1.15
+    ins.set_xlim(t0, t_last)
+    ins.set_ylim(-span, span)
+    ins.axhline(0.0, color="k", lw=0.5)
+    ins.set_title(f"zoom, t >= {t0:.3g} s", fontsize=8)
+    ins.tick_params(labelsize=7)
+    ins.grid(True, alpha=0.3)
+    ax.indicate_inset_zoom(ins, edgecolor="0.4")
 
-    # Fig. 7: velocities
-    _time_pair(c, info, out_dir / FIGURES[2], "Fig. 7: velocity tracking",
-               ("v [m/s]", [("v_c", "v_c (planner)", "k--"), ("v", "v", "b-")]),
-               ("omega [rad/s]", [("omega_c", "omega_c (planner)", "k--"),
-                                  ("omega", "omega", "r-")]))
-    # Fig. 8: tilt
-    _time_pair(c, info, out_dir / FIGURES[3], "Fig. 8: tilt angle and tilt rate",
-               ("theta [rad]", [("theta", "theta", "b-")]),
-               ("theta_dot [rad/s]", [("theta_dot", "theta_dot", "r-")]))
-    # Fig. 9: f_v, g_v (or the composite f_s, g_s of the corrected controller)
-    if "fhat_s" in c:
-        _time_pair(c, info, out_dir / FIGURES[4],
-                   "Fig. 9 (corrected variant): composite f_s = f_theta + c_v f_v and "
-                   "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, "
-                   "not f_v and g_v)",
-                   ("f_s", [("f_s", "f_s (true)", "k--"), ("fhat_s", "fhat_s (estimate)", "b-")]),
-                   ("g_s", [("g_s", "g_s (true)", "k--"), ("ghat_s", "ghat_s (estimate)", "r-")]))
+
+def _fig_errors(c, info) -> Figure:
+    """Fig. 6 on two axes: x_e, y_e in m; phi_e in rad."""
+    fig = _time_panels(c, info, "Fig. 6: posture tracking errors (19)",
+                       [("x_e, y_e [m]", [("x_e", "x_e", "b-"), ("y_e", "y_e", "g-")]),
+                        ("phi_e [rad]", [("phi_e", "phi_e", "r-")])])
+    top, bottom = fig.axes[0], fig.axes[1]
+    _zoom_inset(top, c["t"], [(c["x_e"], "b-"), (c["y_e"], "g-")], info)
+    _zoom_inset(bottom, c["t"], [(c["phi_e"], "r-")], info)
+    return fig
+
+
+def _fig_torques(c, info) -> Figure:
+    fig = _time_panels(c, info, "Wheel torques tau_l, tau_r and their limit",
+                       [("tau_l, tau_r [N m]", [("tau_l", "tau_l", "b-"), ("tau_r", "tau_r", "r-")])],
+                       figsize=(7.5, 4))
+    lim = info.get("torque_limit_Nm")
+    ax = fig.axes[0]
+    if isinstance(lim, (int, float)) and np.isfinite(lim) and lim < PLOT_LIMIT:
+        for sign in (1, -1):
+            ax.axhline(sign * lim, color="k", ls="--", lw=0.9,
+                       label=f"limit +/-{lim:g} N m" if sign > 0 else None)
+        ax.legend(fontsize=8, loc="best")
     else:
-        _time_pair(c, info, out_dir / FIGURES[4], "Fig. 9: f_v, fhat_v and g_v, ghat_v",
-                   ("f_v", [("f_v", "f_v (true)", "k--"), ("fhat_v", "fhat_v (estimate)", "b-")]),
-                   ("g_v", [("g_v", "g_v (true)", "k--"), ("ghat_v", "ghat_v (estimate)", "r-")]))
-    # Fig. 10: f_omega, g_omega
-    _time_pair(c, info, out_dir / FIGURES[5], "Fig. 10: f_omega, fhat_omega and g_omega, ghat_omega",
-               ("f_omega", [("f_omega", "f_omega (true)", "k--"),
-                            ("fhat_omega", "fhat_omega (estimate)", "b-")]),
-               ("g_omega", [("g_omega", "g_omega (true)", "k--"),
-                            ("ghat_omega", "ghat_omega (estimate)", "r-")]))
-    return [out_dir / f for f in FIGURES]
+        ax.set_title("no torque limit", fontsize=8)
+    return fig
+
+
+def plot_all(columns: dict, info: dict) -> dict:
+    """Every figure of a run, {name: Figure} in the order of FIGURE_NAMES."""
+    c = {k: _clean(v) for k, v in columns.items()}
+    figs = {"fig5_xy": _fig_xy(c, info), "fig6_errors": _fig_errors(c, info)}
+    figs["fig7_velocities"] = _time_panels(
+        c, info, "Fig. 7: velocity tracking",
+        [("v [m/s]", [("v_c", "v_c (planner)", "k--"), ("v", "v", "b-")]),
+         ("omega [rad/s]", [("omega_c", "omega_c (planner)", "k--"), ("omega", "omega", "r-")])])
+    figs["fig8_tilt"] = _time_panels(
+        c, info, "Fig. 8: tilt angle and tilt rate",
+        [("theta [rad]", [("theta", "theta", "b-")]),
+         ("theta_dot [rad/s]", [("theta_dot", "theta_dot", "r-")])])
+    if "fhat_s" in c:   # the corrected controller estimates the composite f_s, g_s
+        figs["fig9_fv_gv"] = _time_panels(
+            c, info, "Fig. 9 (corrected variant): composite f_s = f_theta + c_v f_v and "
+            "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, not f_v and g_v)",
+            [("f_s [1/s^2]", [("f_s", "f_s (true)", "k--"), ("fhat_s", "fhat_s (estimate)", "b-")]),
+             ("g_s [1/(N m s^2)]", [("g_s", "g_s (true)", "k--"),
+                                    ("ghat_s", "ghat_s (estimate)", "r-")])])
+    else:
+        figs["fig9_fv_gv"] = _time_panels(
+            c, info, "Fig. 9: f_v, fhat_v and g_v, ghat_v",
+            [("f_v [m/s^2]", [("f_v", "f_v (true)", "k--"), ("fhat_v", "fhat_v (estimate)", "b-")]),
+             ("g_v [m/(N m s^2)]", [("g_v", "g_v (true)", "k--"),
+                                    ("ghat_v", "ghat_v (estimate)", "r-")])])
+    figs["fig10_fw_gw"] = _time_panels(
+        c, info, "Fig. 10: f_omega, fhat_omega and g_omega, ghat_omega",
+        [("f_omega [rad/s^2]", [("f_omega", "f_omega (true)", "k--"),
+                                ("fhat_omega", "fhat_omega (estimate)", "b-")]),
+         ("g_omega [rad/(N m s^2)]", [("g_omega", "g_omega (true)", "k--"),
+                                      ("ghat_omega", "ghat_omega (estimate)", "r-")])])
+    figs["fig_torques"] = _fig_torques(c, info)
+    return figs
+
+
+def write_figures(c: dict, info: dict, out_dir, formats=("png",)) -> list[Path]:
+    """Write every figure into ``out_dir`` in each of ``formats`` (png at DPI dpi)."""
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise ValueError(f"--format = {','.join(formats)}: each must be one of {list(FORMATS)}")
+    out_dir = Path(out_dir)
+    paths = []
+    for name, fig in plot_all(c, info).items():
+        for fmt in formats:
+            path = out_dir / f"{name}.{fmt}"
+            fig.savefig(path, dpi=DPI, format=fmt)
+            paths.append(path)
+    return paths

@@ -1,28 +1,45 @@
-"""A run directory: trajectory.csv, metrics.json, scenario.toml, claims.md, fig*.png.
+"""A run directory: trajectory.csv, metrics.json, scenario.toml, claims.md, figures, manifest.json.
 
-    write_run(result, out_dir) -> metrics dict
-    read_run(run_dir)          -> (columns, metrics)      (used by ``wipcas claims``)
+    check_out_dir(out_dir)      -> Staging    (before a run: is the location writable?)
+    write_run(result, out_dir)  -> metrics    (atomic: staged beside out_dir, renamed into place)
+    read_run(run_dir)           -> (columns, metrics)   (refuses incomplete/inconsistent dirs)
+
+Atomicity: everything is written into a temporary directory beside ``out_dir``;
+``manifest.json`` (every file's size and SHA-256) is written last; then the
+directory is renamed into place (an earlier run directory there is replaced in
+two renames with SIGINT blocked, and removed afterwards).  A failed or
+interrupted run leaves an earlier result untouched; a reader checks the manifest.
 """
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
+import math
+import os
+import shutil
+import signal
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from . import claims as claims_mod
-from .config import scenario_to_toml
-from .figures import write_figures
-from .metrics import compute_metrics
+from .errors import OutputError, RunDirError
 from .model import STATE_NAMES
 from .trajectory import REF_NAMES
 
+MANIFEST = "manifest.json"
+FORMAT = "wipcas-run/1"
 _ORDER = (("t",) + STATE_NAMES + REF_NAMES
           + ("x_e", "y_e", "phi_e", "v_c", "omega_c", "v_c_dot", "omega_c_dot", "e_v", "e_omega", "s",
              "u_theta", "u_v", "tau_v", "tau_omega", "tau_l", "tau_r"))
+#: metrics.json keys a reader relies on.
+REQUIRED_METRICS = ("scenario", "variant", "outcome", "fell", "t_fall", "diverged", "message",
+                    "settle_time_s", "max_abs_theta", "peak_torque", "wall_time_s")
+_RUN_FILE_SUFFIXES = (".csv", ".json", ".toml", ".md", ".png", ".svg", ".pdf")
 
 
+# --------------------------------------------------------------------------- CSV
 def csv_columns(columns: dict) -> list[str]:
     """Column order of trajectory.csv: t, states, references, errors, planner output,
     torques, estimates (fhat_*, ghat_*), true f_* and g_*, then anything else."""
@@ -44,37 +61,243 @@ def write_csv(columns: dict, path: Path) -> None:
 
 
 def read_csv(path: Path) -> dict:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    names, body = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    """Columns of a trajectory.csv; RunDirError if it is empty, header-only, ragged or
+    not numeric."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise RunDirError(f"{path}: cannot read the trajectory: {err}") from None
+    if not rows or not rows[0]:
+        raise RunDirError(f"{path}: empty file (no header): the run directory is incomplete")
+    names = rows[0]
+    if len(rows) < 2:
+        raise RunDirError(f"{path}: header only, no data rows: the run directory is incomplete")
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(names):
+            raise RunDirError(f"{path}: line {i} has {len(row)} fields, the header {len(names)} "
+                              "(file cut or damaged)")
+    try:
+        body = np.array(rows[1:], dtype=float)
+    except ValueError as err:
+        raise RunDirError(f"{path}: a value is not a number ({err})") from None
+    if "t" not in names:
+        raise RunDirError(f"{path}: no column 't'")
     return {n: body[:, i] for i, n in enumerate(names)}
 
 
-def write_run(result, out_dir) -> dict:
-    """Write every output of ``result`` into ``out_dir`` (created); returns the metrics."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+# --------------------------------------------------------------------------- output location
+def _is_run_dir(d: Path) -> bool:
+    """True if ``d`` is empty or holds only what a run directory holds (safe to replace)."""
+    try:
+        entries = list(d.iterdir())
+    except OSError:
+        return False
+    return all(e.is_file() and e.suffix in _RUN_FILE_SUFFIXES for e in entries)
+
+
+def check_out_dir(out_dir) -> Path:
+    """Check, before a run, that ``out_dir`` can be written: not empty, not an existing
+    file or a non-run directory, every existing ancestor a writable directory; creates
+    a staging directory beside it and removes it again (the real test).  Returns the
+    resolved path; OutputError naming ``--out`` otherwise."""
+    if out_dir is None or str(out_dir).strip() == "":
+        raise OutputError('--out = "": must name a run directory (an empty path would write '
+                          "into the current directory)")
+    if "\x00" in str(out_dir):
+        raise OutputError(f"--out = {str(out_dir)!r}: must not contain a NUL character")
+    out = Path(os.path.abspath(os.fspath(out_dir)))
+    if out.exists() or out.is_symlink():
+        if not out.is_dir():
+            raise OutputError(f"--out = {out_dir}: exists and is not a directory")
+        if not _is_run_dir(out):
+            raise OutputError(f"--out = {out_dir}: an existing directory that is not a wipcas "
+                              "run directory (it holds other files or directories); "
+                              "choose a new or empty directory")
+    anc = out.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"--out = {out_dir}: {anc} is not a directory")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.mkdtemp(prefix=f".{out.name}.check-", dir=out.parent)
+        os.rmdir(probe)
+    except OSError as err:
+        raise OutputError(f"--out = {out_dir}: cannot write in {out.parent}: "
+                          f"{err.strerror or err}") from None
+    return out
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(d: Path) -> dict:
+    """manifest.json of every file in ``d`` (written last)."""
+    files = {p.name: {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+             for p in sorted(d.iterdir()) if p.is_file() and p.name != MANIFEST}
+    from . import __version__
+    manifest = {"format": FORMAT, "wipcas_version": __version__, "files": files}
+    _write_text(d / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+def _write_text(path: Path, text: str) -> None:
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _swap_into_place(staging: Path, out: Path) -> None:
+    """Rename ``staging`` to ``out``; an existing ``out`` is moved aside first and removed
+    after.  SIGINT is blocked meanwhile so that the two renames are not separated."""
+    old = None
+    mask = hasattr(signal, "pthread_sigmask")
+    if mask:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            os.rmdir(old)
+            os.rename(out, old)
+        os.rename(staging, out)
+    finally:
+        if mask:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _json_safe(x):
+    """Non-finite floats become null (metrics.json is strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def write_run(result, out_dir, formats=("png",)) -> dict:
+    """Write every output of ``result`` into ``out_dir`` atomically; returns the metrics.
+    An earlier run directory at ``out_dir`` is replaced only once everything is written."""
+    from . import claims as claims_mod
+    from .config import scenario_to_toml
+    from .figures import write_figures
+    from .metrics import compute_metrics
+
+    out = check_out_dir(out_dir)
     metrics = compute_metrics(result)
-    write_csv(result.columns, out / "trajectory.csv")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "scenario.toml").write_text(scenario_to_toml(result.scenario))
-    verdicts = claims_mod.evaluate(result.columns, metrics)
-    (out / "claims.md").write_text(claims_mod.to_markdown([(metrics["scenario"], metrics, verdicts)]))
-    write_figures(result.columns, metrics, out)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        write_csv(result.columns, staging / "trajectory.csv")
+        _write_text(staging / "metrics.json",
+                    json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
+        _write_text(staging / "scenario.toml", scenario_to_toml(result.scenario))
+        verdicts = claims_mod.evaluate(result.columns, metrics)
+        _write_text(staging / "claims.md",
+                    claims_mod.to_markdown([(metrics["scenario"], metrics, verdicts)]))
+        write_figures(result.columns, metrics, staging, formats=formats)
+        write_manifest(staging)
+        os.chmod(staging, 0o755)
+        _swap_into_place(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     return metrics
 
 
-def read_run(run_dir) -> tuple[dict, dict]:
+def write_text_atomic(path, text: str) -> Path:
+    """Write a text file atomically (temporary file beside it, then rename)."""
+    if path is None or str(path).strip() == "":
+        raise OutputError('--out = "": must name a file')
+    p = Path(os.path.abspath(os.fspath(path)))
+    if p.is_dir():
+        raise OutputError(f"--out = {path}: is a directory, expected a file")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.tmp-", dir=p.parent)
+    except OSError as err:
+        raise OutputError(f"--out = {path}: cannot write in {p.parent}: {err.strerror or err}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p
+
+
+# --------------------------------------------------------------------------- reading
+def verify_run_dir(run_dir) -> dict:
+    """The manifest of a complete, consistent run directory; RunDirError otherwise."""
     d = Path(run_dir)
-    for f in ("trajectory.csv", "metrics.json"):
-        if not (d / f).is_file():
-            raise FileNotFoundError(f"{d / f} is missing: is {d} a `wipcas sim` run directory?")
-    return read_csv(d / "trajectory.csv"), json.loads((d / "metrics.json").read_text())
+    if not d.is_dir():
+        raise RunDirError(f"{d}: not a directory: is it a `wipcas sim` run directory?")
+    mf = d / MANIFEST
+    if not mf.is_file():
+        raise RunDirError(f"{d}: no {MANIFEST}: not a complete `wipcas sim` run directory "
+                          "(interrupted, damaged, or written by an older wipcas)")
+    try:
+        manifest = json.loads(mf.read_text(encoding="utf-8"))
+        files = manifest["files"]
+        assert manifest.get("format") == FORMAT and isinstance(files, dict)
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AssertionError):
+        raise RunDirError(f"{mf}: damaged manifest (expected format {FORMAT!r})") from None
+    for name in ("trajectory.csv", "metrics.json"):
+        if name not in files:
+            raise RunDirError(f"{mf}: does not list {name}")
+    for name, info in files.items():
+        p = d / str(name)
+        try:
+            size, digest = int(info["bytes"]), str(info["sha256"])
+        except (KeyError, TypeError, ValueError):
+            raise RunDirError(f"{mf}: damaged entry for {name}") from None
+        if not p.is_file():
+            raise RunDirError(f"{p}: listed in {MANIFEST} but missing")
+        if p.stat().st_size != size or _sha256(p) != digest:
+            raise RunDirError(f"{p}: does not match {MANIFEST} (changed or damaged after the run)")
+    return manifest
+
+
+def read_run(run_dir) -> tuple[dict, dict]:
+    """(columns, metrics) of a complete run directory (verified against its manifest)."""
+    d = Path(run_dir)
+    verify_run_dir(d)
+    cols = read_csv(d / "trajectory.csv")
+    try:
+        metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise RunDirError(f"{d / 'metrics.json'}: not valid JSON ({err})") from None
+    if not isinstance(metrics, dict):
+        raise RunDirError(f"{d / 'metrics.json'}: expected a JSON object")
+    missing = [k for k in REQUIRED_METRICS if k not in metrics]
+    if missing:
+        raise RunDirError(f"{d / 'metrics.json'}: missing keys {missing}")
+    return cols, metrics
+
+
+# --------------------------------------------------------------------------- summary
+def _num(x, fmt: str, unit: str = "") -> str:
+    return "n/a" if x is None else f"{x:{fmt}}{unit}"
 
 
 def summary_line(m: dict) -> str:
+    """One line (no newline inside, whatever the scenario name holds)."""
     settle = "never" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f} s"
     pk = m["peak_torque"]
-    return (f"{m['scenario']} [{m['variant']}]: {m['message']}; settle {settle}; "
-            f"max|theta| {m['max_abs_theta']:.3f} rad; peak torque L {pk['left']:.2f} / "
-            f"R {pk['right']:.2f} N m; wall {m['wall_time_s']:.2f} s")
+    text = (f"{m['scenario']} [{m['variant']}]: {m['outcome']}: {m['message']}; settle {settle}; "
+            f"max|theta| {_num(m['max_abs_theta'], '.3f', ' rad')}; peak torque "
+            f"L {_num(pk['left'], '.2f')} / R {_num(pk['right'], '.2f')} N m; "
+            f"wall {_num(m['wall_time_s'], '.2f', ' s')}")
+    return " ".join(text.split())

@@ -29,6 +29,12 @@ def _positive(where, value):
     return float(value)
 
 
+def _nonnegative(where, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{where} = {value!r}: must be a finite number >= 0")
+    return float(value)
+
+
 def _finite(where, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f"{where} = {value!r}: must be a finite number")
@@ -54,10 +60,14 @@ class SimOptions:
     """cvodes step budget per call (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
+    settle_dwell_s: float = 2.0
+    """A run is settled only if it stays in the settling band for at least this long
+    to the end of the run, s (>= 0; see wipcas.metrics)."""
 
     def __post_init__(self):
         for name in ("t_end", "dt_out", "rtol", "atol", "rk_step", "max_wall_s"):
             object.__setattr__(self, name, _positive(f"sim.{name}", getattr(self, name)))
+        object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
         object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:

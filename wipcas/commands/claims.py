@@ -1,0 +1,32 @@
+"""``wipcas claims --runs DIR [DIR ...] --out FILE``: Section 6's claims on run directories."""
+from __future__ import annotations
+
+from pathlib import Path
+
+NAME = "claims"
+HELP = "check Section 6's claims on one or more run directories"
+ORDER = 20
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--runs", nargs="+", required=True, help="run directories of `wipcas sim`")
+    p.add_argument("--out", required=True, help="markdown file to write")
+
+
+def run(args) -> int:
+    from .. import claims
+    from ..outputs import read_run, write_text_atomic
+
+    runs = []
+    for d in args.runs:
+        cols, metrics = read_run(d)
+        runs.append((metrics.get("scenario") or Path(d).name, metrics, claims.evaluate(cols, metrics)))
+    labels = [r[0] for r in runs]
+    if len(set(labels)) < len(labels):  # same scenario twice: use the directories
+        runs = [(str(d), m, c) for d, (_, m, c) in zip(args.runs, runs)]
+    text = claims.to_markdown(runs)
+    out = write_text_atomic(args.out, text)
+    for label, _, cl in runs:
+        print(f"{label}: " + ", ".join(f"({c.key}) {c.verdict}" for c in cl))
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,42 @@
+"""``wipcas sim --config FILE --out DIR``: run one scenario, write its run directory."""
+from __future__ import annotations
+
+NAME = "sim"
+HELP = "run one scenario and write its run directory"
+ORDER = 10
+
+
+def add_arguments(p) -> None:
+    from ..figures import FORMATS
+    p.add_argument("--config", required=True, help="scenario TOML file (see scenarios/)")
+    p.add_argument("--out", required=True,
+                   help="run directory to write (replaced atomically when the run is complete)")
+    p.add_argument("--format", default="png", metavar="|".join(FORMATS),
+                   help="figure format(s), comma-separated (default png, at 200 dpi)")
+
+
+def parse_formats(text: str) -> tuple[str, ...]:
+    from ..errors import UsageError
+    from ..figures import FORMATS
+    fmts = tuple(f.strip().lower() for f in str(text).split(","))
+    bad = [f for f in fmts if f not in FORMATS]
+    if bad or not fmts:
+        raise UsageError(f"--format = {text!r}: each must be one of {list(FORMATS)}")
+    return tuple(dict.fromkeys(fmts))
+
+
+def run(args) -> int:
+    from ..closedloop import simulate
+    from ..config import load_scenario
+    from ..exitcodes import for_outcome
+    from ..interrupt import raise_if_interrupted
+    from ..outputs import check_out_dir, summary_line, write_run
+
+    formats = parse_formats(args.format)
+    scenario = load_scenario(args.config)
+    check_out_dir(args.out)            # before the run, not after it
+    result = simulate(scenario)
+    raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
+    metrics = write_run(result, args.out, formats=formats)
+    print(summary_line(metrics))
+    return for_outcome(metrics["outcome"])
