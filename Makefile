@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all setup derive check-generated sim test embedded bench clean
+.PHONY: all setup derive check-generated sim test validate embedded bench clean
 
 all: derive
 
@@ -34,9 +34,14 @@ sim: $(STAMP)
 	  rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 3 ] || exit $$rc
 	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed --out out/claims.md
 
-## test: the whole suite
+## test: the whole suite, then the MuJoCo cross-check
 test: $(STAMP)
 	$(PY) -m pytest -q
+	$(MAKE) validate
+
+## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations
+validate: $(STAMP)
+	$(PY) -m wipcas.validate
 
 ## embedded: host C closed loop and Cortex-M4F firmware under QEMU (installs the toolchain if missing)
 embedded: $(STAMP)

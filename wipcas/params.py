@@ -24,18 +24,28 @@ class Params:
     """Physical parameters.  All fields are required and strictly positive."""
 
     m_p: float
-    """Mass of the inverted pendulum (point mass at distance l), kg."""
+    """Mass of the inverted pendulum (point mass at distance l), kg.  A bob of finite
+    size has an inertia of its own about its centre: it belongs in J_c (pitch) and in
+    J_v, i.e. J_phi (yaw)."""
     m_c: float
     """Mass of the chassis (centre of mass on the wheel axle), kg."""
     m_w: float
     """Mass of each wheel, kg."""
     J_w: float
-    """Moment of inertia of each wheel about its axle (Y axis), kg*m^2."""
+    """Moment of inertia of each wheel about its axle (Y axis), kg*m^2.  The wheel's
+    inertia about a diameter, I_d, is not here: it is part of J_v (see J_phi)."""
     J_phi: float
     """Lumped yaw inertia J_phi of (16) at theta = 0:
-    J_phi = J_v + (m_w + J_w/r^2) d^2 / 2, kg*m^2."""
+    J_phi = J_v + (m_w + J_w/r^2) d^2 / 2, kg*m^2, where J_v (8) is everything that
+    yaws with the vehicle about the vertical through the axle midpoint apart from
+    the wheels' translation and spin: the chassis' yaw inertia, the bob's own yaw
+    inertia about its centre, and the two wheels' diametral inertia 2 I_d.  (The
+    chassis' roll and yaw inertias must be equal for T_c of (8) to hold at any theta.)
+    ``wipcas.validate.RigidVehicle.params`` maps a rigid-body vehicle this way."""
     J_c: float
-    """Moment of inertia of the chassis about the wheel axle (Y axis), kg*m^2."""
+    """Moment of inertia about the wheel axle (Y axis) of everything that pitches
+    with theta apart from the bob's point mass: the chassis' pitch inertia plus the
+    bob's own inertia about its centre, kg*m^2 (J_theta = J_c + m_p l^2)."""
     r: float
     """Wheel radius, m."""
     l: float
