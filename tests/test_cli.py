@@ -121,7 +121,8 @@ def test_fall_exits_3(tmp_path):
     assert "fell at t = " in r.stdout
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["fell"] is True and isinstance(m["t_fall"], float) and m["settle_time_s"] is None
-    assert "not applicable (fell)" in (tmp_path / "run" / "claims.md").read_text()
+    text = (tmp_path / "run" / "claims.md").read_text()
+    assert "does not hold (fell at 1.13 s)" in text and "not applicable (fell at 1.13 s)" in text
 
 
 def test_in_process_main(tmp_path, capsys):

@@ -203,8 +203,9 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
                     json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
         _write_text(staging / "scenario.toml", scenario_to_toml(result.scenario))
         verdicts = claims_mod.evaluate(result.columns, metrics)
+        info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
         _write_text(staging / "claims.md",
-                    claims_mod.to_markdown([(metrics["scenario"], metrics, verdicts)]))
+                    claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
         write_figures(result.columns, metrics, staging, formats=formats)
         write_manifest(staging)
         os.chmod(staging, 0o755)

@@ -13,6 +13,15 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, help="markdown file to write")
 
 
+def _deviations(run_dir: Path) -> list[str]:
+    """The deviations the run depends on, from its resolved scenario.toml (verified by
+    read_run's manifest check); none listed if the run directory has no scenario.toml."""
+    from .. import claims
+    from ..config import load_scenario
+    path = run_dir / "scenario.toml"
+    return claims.deviations(load_scenario(path)) if path.is_file() else []
+
+
 def run(args) -> int:
     from .. import claims
     from ..outputs import read_run, write_text_atomic
@@ -20,7 +29,8 @@ def run(args) -> int:
     runs = []
     for d in args.runs:
         cols, metrics = read_run(d)
-        runs.append((metrics.get("scenario") or Path(d).name, metrics, claims.evaluate(cols, metrics)))
+        info = {**metrics, "deviations": _deviations(Path(d))}
+        runs.append((metrics.get("scenario") or Path(d).name, info, claims.evaluate(cols, metrics)))
     labels = [r[0] for r in runs]
     if len(set(labels)) < len(labels):  # same scenario twice: use the directories
         runs = [(str(d), m, c) for d, (_, m, c) in zip(args.runs, runs)]
