@@ -12,9 +12,9 @@ CasADi functions (orders as in ``derive/export.py``):
     planner (19), (21) + corrected controller + one explicit-Euler step of the
     adaptive parameters, ``a_next = a + dt * a_dot``.  The *nominal* vehicle
     parameters (``Params.paper()``) and the gains (``Gains.corrected()``) are
-    baked in as constants: ``Controller.law`` evaluates the nominal
-    ``g``'s numerically at build time (``Controller.nominal_gains_upright``),
-    so they cannot be a run-time input without retyping the law.
+    baked in as constants: ``Controller.law`` substitutes the numeric
+    parameter vector c into the parameterised ``wipcas.controllers.law``
+    (which would also accept c as an input).
 ``wip_controller_init() -> a0[n_a]``
     ``Controller.initial_adaptive()`` (f-hat = 0, g-hat = nominal g at rest),
     as constants.

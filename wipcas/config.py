@@ -7,11 +7,14 @@ Layout (every section optional except where stated)::
     [vehicle]                         # the true vehicle (required)
     preset = "paper"                  # optional; without it all Params fields are required
     model = "derived"                 # "derived" (default) | "printed"
+    actuation = "wheel"               # "wheel" (default, the paper's B-bar) | "body"
     m_p = 3.0                         # any Params field, overriding the preset
 
     [controller]
     variant = "corrected"             # "corrected" (default) | "printed"
     k1 = 4.0                          # any Gains field, overriding Gains.defaults(variant)
+    torque_limit = 30.0               # N*m per wheel (default: none)
+    actuation = "wheel"               # what the controller believes (default: [vehicle] actuation)
 
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
@@ -23,6 +26,9 @@ Layout (every section optional except where stated)::
 
     [initial]                         # Initial fields (default: Section 6)
     [sim]                             # SimOptions fields
+    [noise]                           # sensor noise: std per state (theta = 0.002, ...),
+                                      # seed, rate_hz (default: none)
+    [push]                            # t (s, on the output grid), theta_dot (rad/s)
 
 Every error is a :class:`ConfigError` naming the file, the full key, the value
 and what is allowed.  :func:`scenario_to_toml` writes the resolved scenario back
@@ -40,15 +46,17 @@ from pathlib import Path
 from typing import Any
 
 from .controllers import Controller, ControllerVariant, Gains
-from .model import PlantVariant
+from .model import STATE_NAMES, Actuation, PlantVariant
 from .params import PARAM_NAMES, Params
-from .scenario import CvodesMethod, Initial, IntegratorKind, Scenario, SimOptions
+from .scenario import CvodesMethod, Initial, IntegratorKind, Noise, Push, Scenario, SimOptions
 from .trajectory import TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
            "scenario_to_toml"]
 
-SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim")
+SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push")
+NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
+PUSH_NAMES = ("t", "theta_dot")
 GAIN_NAMES = tuple(f.name for f in fields(Gains))
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 SIM_NAMES = tuple(f.name for f in fields(SimOptions))
@@ -145,17 +153,23 @@ def scenario_from_dict(data: dict, source: str = "<config>",
 
     if "vehicle" not in data:
         raise cx.fail("[vehicle]", _MISSING, "the section is required")
-    vehicle, model = _vehicle(cx, cx.table("[vehicle]", data["vehicle"]))
-    variant, gains, nominal = _controller(cx, cx.table("[controller]", data.get("controller", {})),
-                                          vehicle)
+    vehicle, model, actuation = _vehicle(cx, cx.table("[vehicle]", data["vehicle"]))
+    variant, gains, nominal, extra = _controller(
+        cx, cx.table("[controller]", data.get("controller", {})), vehicle, actuation)
     if "trajectory" not in data:
         raise cx.fail("[trajectory]", _MISSING, "the section is required")
     trajectory = _trajectory(cx, cx.table("[trajectory]", data["trajectory"]))
     initial = _initial(cx, cx.table("[initial]", data.get("initial", {})))
     sim = _sim(cx, cx.table("[sim]", data.get("sim", {})))
-    return Scenario(vehicle=vehicle, vehicle_model=model,
-                    controller=Controller.build(variant, nominal, gains),
-                    trajectory=trajectory, initial=initial, sim=sim, name=name)
+    noise = _noise(cx, cx.table("[noise]", data.get("noise", {})))
+    push = _push(cx, cx.table("[push]", data["push"])) if "push" in data else None
+    try:
+        return Scenario(vehicle=vehicle, vehicle_model=model,
+                        controller=Controller.build(variant, nominal, gains, **extra),
+                        trajectory=trajectory, initial=initial, sim=sim, name=name,
+                        actuation=actuation, noise=noise, push=push)
+    except ValueError as err:  # cross-section rules (push on the grid, noise period vs rk_step)
+        raise ConfigError(f"{cx.source}: {err}") from None
 
 
 def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
@@ -169,19 +183,21 @@ def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
     return Params(**values)
 
 
-def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant]:
-    cx.known("[vehicle]", t, ("preset", "model") + PARAM_NAMES)
+def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
+    cx.known("[vehicle]", t, ("preset", "model", "actuation") + PARAM_NAMES)
     base = None
     if "preset" in t:
         cx.choice("[vehicle].preset", t["preset"], PRESETS)
         base = Params.paper()
     model = cx.choice("[vehicle].model", t.get("model", "derived"),
                       tuple(v.value for v in PlantVariant))
-    return _params(cx, "[vehicle]", t, base), PlantVariant(model)
+    actuation = cx.choice("[vehicle].actuation", t.get("actuation", "wheel"),
+                          tuple(v.value for v in Actuation))
+    return _params(cx, "[vehicle]", t, base), PlantVariant(model), Actuation(actuation)
 
 
-def _controller(cx: _Ctx, t: dict, vehicle: Params):
-    cx.known("[controller]", t, ("variant", "nominal") + GAIN_NAMES)
+def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation):
+    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit") + GAIN_NAMES)
     variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
                                           tuple(v.value for v in ControllerVariant)))
     values = Gains.defaults(variant).as_dict()
@@ -191,7 +207,12 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params):
     gains = Gains(**values)
     nom = cx.table("[controller.nominal]", t.get("nominal", {}))
     cx.known("[controller.nominal]", nom, PARAM_NAMES)
-    return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle)
+    extra = {"actuation": Actuation(cx.choice("[controller].actuation",
+                                               t.get("actuation", actuation.value),
+                                               tuple(v.value for v in Actuation)))}
+    if "torque_limit" in t:
+        extra["torque_limit"] = cx.number("[controller].torque_limit", t["torque_limit"])
+    return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
 
 
 _TRAJ_KEY = re.compile(r"key '([^']+)'")
@@ -243,20 +264,50 @@ def _sim(cx: _Ctx, t: dict) -> SimOptions:
         raise ConfigError(f"{cx.source}: {str(err).replace('sim.', '[sim].')}") from None
 
 
+def _noise(cx: _Ctx, t: dict) -> Noise:
+    cx.known("[noise]", t, NOISE_NAMES)
+    values: dict[str, Any] = {}
+    for k, v in t.items():
+        if k == "seed":
+            values[k] = cx.integer("[noise].seed", v, minimum=0)
+        elif k == "rate_hz":
+            values[k] = cx.number("[noise].rate_hz", v)
+        else:
+            values[k] = cx.number(f"[noise].{k}", v, "finite")
+            if values[k] < 0:
+                raise cx.fail(f"[noise].{k}", v, "must be a standard deviation >= 0")
+    return Noise(**values)
+
+
+def _push(cx: _Ctx, t: dict) -> Push:
+    cx.known("[push]", t, PUSH_NAMES)
+    for k in PUSH_NAMES:
+        if k not in t:
+            raise cx.fail(f"[push].{k}", _MISSING, f"required; [push] needs {list(PUSH_NAMES)}")
+    return Push(t=cx.number("[push].t", t["t"]),
+                theta_dot=cx.number("[push].theta_dot", t["theta_dot"], "finite"))
+
+
 # --------------------------------------------------------------------------- dumping
 def scenario_to_dict(sc: Scenario) -> dict:
     """The resolved scenario as a TOML-shaped dict (everything explicit, no preset).
     The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
     ctrl = sc.controller
+    limit = {} if math.isinf(ctrl.torque_limit) else {"torque_limit": ctrl.torque_limit}
+    extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
+    if sc.push is not None:
+        extra["push"] = {"t": sc.push.t, "theta_dot": sc.push.theta_dot}
     return {
         "name": sc.name,
-        "vehicle": {"model": sc.vehicle_model.value, **sc.vehicle.as_dict()},
-        "controller": {"variant": ctrl.variant.value, **ctrl.gains.as_dict(),
-                       "nominal": ctrl.nominal.as_dict()},
+        "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
+                    **sc.vehicle.as_dict()},
+        "controller": {"variant": ctrl.variant.value, "actuation": ctrl.actuation.value,
+                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict()},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
                 for f in fields(SimOptions)},
+        **extra,
     }
 
 

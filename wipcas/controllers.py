@@ -12,8 +12,16 @@ of the closed-loop ODE:
     carries the velocity error, reference feed-forwards, normalised g-hat
     adaptation, and lambda3 < c.
 
-The law is ``law(t, x, a, ref)``: time, plant state, adaptive state, and the
-reference vector of ``wipcas.trajectory.REF_NAMES``.
+The law is parameterised (docs/core.md)::
+
+    tau, a_dot, diag = law(structure, t, y, a, ref, c)
+    a0 = initial_adaptive(structure, c)
+
+with ``y`` the measured state, ``a`` the adaptive state, ``ref`` the reference vector of
+``wipcas.trajectory.REF_NAMES`` and ``c = [nominal Params (PARAM_NAMES order), gains
+(Gains field order)]`` (``Controller.param_vector()``).  ``structure`` (variant, believed
+actuation, fuzzy system) fixes the graph; nothing a user may vary is a constant in it.
+``Controller.law(t, x, a, ref)`` substitutes the controller's numeric ``c``.
 """
 from __future__ import annotations
 
@@ -24,9 +32,10 @@ import casadi as ca
 import numpy as np
 
 from . import model
+from .model import Actuation
 from .fuzzy import FuzzySystem
 from .options import Option
-from .params import Params
+from .params import PARAM_NAMES, Params
 from .planner import PlannerGains, planner, planner_rates, posture_error
 
 
@@ -105,6 +114,14 @@ class Gains:
     def planner_gains(self) -> PlannerGains:
         return PlannerGains(self.lambda1, self.lambda2, self.lambda3)
 
+    def as_vector(self) -> np.ndarray:
+        """The gains in GAIN_NAMES order (the tail of ``Controller.param_vector()``)."""
+        return np.array([getattr(self, k) for k in GAIN_NAMES], dtype=float)
+
+
+#: Gains field names, in the order they follow the nominal parameters in c.
+GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
+
 
 # names of the adaptive parameter vectors, in the order they are stacked in a
 ADAPTIVE_BLOCKS = {
@@ -120,20 +137,201 @@ def _ginv(g, rho):
 
 
 @dataclass(frozen=True)
+class ControllerStructure:
+    """What fixes the graph of the law: the variant, the actuation the controller believes
+    and its fuzzy system.  Hashable; everything numeric is in the parameter vector c."""
+
+    variant: ControllerVariant
+    actuation: Actuation
+    fuzzy: FuzzySystem
+
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        return ADAPTIVE_BLOCKS[self.variant]
+
+    @property
+    def n_adaptive(self) -> int:
+        return len(self.blocks) * self.fuzzy.n_rules
+
+    @property
+    def n_c(self) -> int:
+        """Length of the parameter vector c."""
+        return len(PARAM_NAMES) + len(GAIN_NAMES)
+
+    def param_names(self) -> list[str]:
+        return [f"nominal.{k}" for k in PARAM_NAMES] + list(GAIN_NAMES)
+
+
+class _SymGains:
+    """Gains read from the parameter vector c (SX, MX or DM entries), by field name."""
+
+    def __init__(self, c):
+        off = len(PARAM_NAMES)
+        for i, name in enumerate(GAIN_NAMES):
+            setattr(self, name, c[off + i])
+
+    def planner_gains(self):
+        return (self.lambda1, self.lambda2, self.lambda3)
+
+
+def _check_c(structure: ControllerStructure, c):
+    n = c.numel() if hasattr(c, "numel") else len(c)
+    if n != structure.n_c:
+        raise ValueError(f"controller parameter vector c: expected {structure.n_c} entries "
+                         f"{structure.param_names()}, got {n}")
+    return c if hasattr(c, "numel") else ca.DM(np.asarray(c, dtype=float))
+
+
+def nominal_gains(structure: ControllerStructure, c) -> dict:
+    """Nominal g of (16)-(18) at the upright rest state, as expressions of c (the derived
+    model of the believed actuation, ``generated/wip_subsystems*.casadi``), and
+    g_s = g_theta + c_v g_v."""
+    c = _check_c(structure, c)
+    f = model.subsystems("derived", structure.actuation)
+    out = f(x=ca.DM.zeros(7), p=c[:len(PARAM_NAMES)])
+    g = {k: out[k] for k in ("g_omega", "g_v", "g_theta")}
+    g["g_s"] = g["g_theta"] + _SymGains(c).c_v * g["g_v"]
+    return g
+
+
+def initial_adaptive(structure: ControllerStructure, c):
+    """Theta-hat(0) as an expression of c: f-hat = 0 and g-hat = the nominal gain at rest
+    (every rule), so that g-hat(0) has the right sign and size (the paper does not give
+    Theta-hat(0))."""
+    n = structure.fuzzy.n_rules
+    g = nominal_gains(structure, c)
+    if structure.variant is ControllerVariant.PRINTED:
+        parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g["g_omega"]]
+    else:
+        parts = [0.0, g["g_s"], 0.0, g["g_omega"]]
+    return ca.vertcat(*[ca.repmat(v, n, 1) for v in parts])
+
+
+def law(structure: ControllerStructure, t, y, a, ref, c):
+    """Torques, adaptive-state derivative and named diagnostics.
+
+    ``y`` is the measured state [x, y, phi, theta, v, omega, theta_dot], ``a`` the adaptive
+    state, ``ref`` the reference (REF_NAMES), ``c`` the parameter vector (SX, MX entries or
+    numbers).  Returns (tau[2], a_dot[n_adaptive], diag: dict name -> scalar)."""
+    c = _check_c(structure, c)
+    k = _SymGains(c)
+    n = structure.fuzzy.n_rules
+    X, Y, phi, th, v, w, thd = (y[i] for i in range(7))
+    x_d, y_d, phi_d, v_d, w_d, v_d_dot, w_d_dot = (ref[i] for i in range(7))
+    blocks = {name: a[i * n:(i + 1) * n] for i, name in enumerate(structure.blocks)}
+
+    # planner, (19) and (21)
+    x_e, y_e, phi_e = posture_error(X, Y, phi, x_d, y_d, phi_d)
+    pg = k.planner_gains()
+    v_c, w_c = planner(x_e, y_e, phi_e, v_d, w_d, pg)
+    e_v = v - v_c
+    e_w = w - w_c
+    xi = structure.fuzzy.basis(ca.vertcat(th, thd))   # (31); eta = xi (same membership functions)
+    eta = xi
+    diag = {"x_e": x_e, "y_e": y_e, "phi_e": phi_e, "v_c": v_c, "omega_c": w_c,
+            "e_v": e_v, "e_omega": e_w}
+
+    if structure.variant is ControllerVariant.PRINTED:
+        s = thd + k.c * th                                                 # (38)
+        f_th = ca.dot(blocks["Theta_f_theta"], xi)                         # (33)
+        g_th = ca.dot(blocks["Theta_g_theta"], eta)                        # (34)
+        u_th = _ginv(g_th, k.rho) * (-f_th + k.c * thd - k.k1 * ca.tanh(s) - k.k2 * s)  # (43),(72)
+        f_v = ca.dot(blocks["Theta_f_v"], xi)
+        g_v = ca.dot(blocks["Theta_g_v"], eta)
+        u_v = _ginv(g_v, k.rho) * (f_v - k.k3 * e_v)                       # (54),(72)
+        tau_v = u_th + u_v                                                 # (60)
+        f_w = ca.dot(blocks["Theta_f_omega"], xi)
+        g_w = ca.dot(blocks["Theta_g_omega"], eta)
+        tau_w = _ginv(g_w, k.rho) * (f_w - k.k4 * e_w)                     # (66),(72)
+        a_dot = ca.vertcat(
+            k.gamma1 * s * xi,                                             # (44)
+            k.gamma2 * s * eta * u_th,                                     # (45)
+            k.gamma3 * e_v * xi,                                           # (55)
+            k.gamma4 * e_v * eta * u_v,                                    # (56)
+            k.gamma5 * e_w * xi,                                           # (67)
+            k.gamma6 * e_w * eta * tau_w,                                  # (68)
+        )
+        diag.update({"s": s, "u_theta": u_th, "u_v": u_v,
+                     "fhat_theta": f_th, "ghat_theta": g_th, "fhat_v": f_v, "ghat_v": g_v,
+                     "fhat_omega": f_w, "ghat_omega": g_w})
+    else:
+        gn = nominal_gains(structure, c)
+        v_c_dot, w_c_dot = planner_rates(x_e, y_e, phi_e, v, w, v_d, w_d, v_d_dot, w_d_dot, pg)
+        # one sliding surface carrying the velocity error (replaces (38) and (54))
+        s = thd + k.c * th + k.c_v * e_v
+        f_s = ca.dot(blocks["Theta_f_s"], xi)      # estimates f_theta + c_v f_v
+        g_s = ca.dot(blocks["Theta_g_s"], eta)     # estimates g_theta + c_v g_v
+        gs2 = gn["g_s"] ** 2
+        # certainty equivalence: s' = f_s + g_s tau_v + c theta' - c_v v_c'
+        tau_v = _ginv(g_s, k.rho * gs2) * (
+            -f_s - k.c * thd + k.c_v * v_c_dot - k.k1 * ca.tanh(s) - k.k2 * s)
+        f_w = ca.dot(blocks["Theta_f_omega"], xi)
+        g_w = ca.dot(blocks["Theta_g_omega"], eta)
+        gw2 = gn["g_omega"] ** 2
+        tau_w = _ginv(g_w, k.rho * gw2) * (-f_w + w_c_dot - k.k4 * e_w)    # (66), corrected
+        a_dot = ca.vertcat(
+            k.gamma1 * s * xi,                      # (44) with the new s
+            k.gamma2 * gs2 * s * eta * tau_v,       # (45), normalised
+            k.gamma5 * e_w * xi,                    # (67)
+            k.gamma6 * gw2 * e_w * eta * tau_w,     # (68), normalised
+        )
+        diag.update({"s": s, "v_c_dot": v_c_dot, "omega_c_dot": w_c_dot,
+                     "fhat_s": f_s, "ghat_s": g_s, "fhat_omega": f_w, "ghat_omega": g_w})
+
+    tau = ca.vertcat((tau_v - tau_w) / 2, (tau_v + tau_w) / 2)   # inverse of (14), (15)
+    diag.update({"tau_v": tau_v, "tau_omega": tau_w})
+    return tau, a_dot, diag
+
+
+def _torque_limit(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
+        raise ValueError(f"controller.torque_limit = {value!r}: must be a number > 0 "
+                         "(N*m per wheel; math.inf for no limit)")
+    return float(value)
+
+
+@dataclass(frozen=True)
 class Controller:
-    """A controller variant bound to its gains, nominal parameters and fuzzy system."""
+    """A controller variant bound to its gains, nominal parameters (what it believes),
+    believed actuation, torque limit and fuzzy system."""
 
     variant: ControllerVariant
     gains: Gains
     nominal: Params
     fuzzy: FuzzySystem
+    actuation: Actuation = Actuation.WHEEL
+    """The actuation the controller believes (its nominal model)."""
+    torque_limit: float = math.inf
+    """Saturation of each wheel torque, N*m (math.inf: none); applied after the law."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "variant", ControllerVariant.parse(self.variant, "controller.variant"))
+        object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "controller.actuation"))
+        object.__setattr__(self, "torque_limit", _torque_limit(self.torque_limit))
+        if not isinstance(self.gains, Gains):
+            raise ValueError(f"controller.gains = {self.gains!r}: expected a Gains")
+        if not isinstance(self.nominal, Params):
+            raise ValueError(f"controller.nominal = {self.nominal!r}: expected a Params")
 
     @classmethod
     def build(cls, variant, nominal: Params, gains: Gains | None = None,
-              fuzzy: FuzzySystem | None = None) -> "Controller":
+              fuzzy: FuzzySystem | None = None, actuation=Actuation.WHEEL,
+              torque_limit: float = math.inf) -> "Controller":
         variant = ControllerVariant.parse(variant, "controller.variant")
         return cls(variant, gains or Gains.defaults(variant), nominal,
-                   fuzzy or FuzzySystem.section6(2))
+                   fuzzy or FuzzySystem.section6(2), actuation, torque_limit)
+
+    # ------------------------------------------------------------------ structure and c
+    @property
+    def structure(self) -> ControllerStructure:
+        return ControllerStructure(self.variant, self.actuation, self.fuzzy)
+
+    def param_vector(self) -> np.ndarray:
+        """c = [nominal Params (PARAM_NAMES order), gains (GAIN_NAMES order)]."""
+        return np.concatenate([self.nominal.as_vector(), self.gains.as_vector()])
+
+    def param_names(self) -> list[str]:
+        return self.structure.param_names()
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -147,95 +345,18 @@ class Controller:
     def adaptive_names(self) -> list[str]:
         return [f"{b}[{i}]" for b in self.blocks for i in range(self.fuzzy.n_rules)]
 
-    # ------------------------------------------------------------------ nominal model
+    # ------------------------------------------------------------------ numeric conveniences
     def nominal_gains_upright(self) -> dict[str, float]:
         """Nominal g of (16)-(18) at the upright rest state (from the derived model)."""
-        f = model.subsystems("derived")
-        out = f(x=np.zeros(7), p=self.nominal.as_vector())
-        g = {k: float(out[k]) for k in ("g_omega", "g_v", "g_theta")}
-        g["g_s"] = g["g_theta"] + self.gains.c_v * g["g_v"]
-        return g
+        g = nominal_gains(self.structure, self.param_vector())
+        return {k: float(v) for k, v in g.items()}
 
     def initial_adaptive(self) -> np.ndarray:
-        """Theta-hat(0): f-hat = 0 and g-hat = the nominal gain at rest (every rule), so
-        that g-hat(0) has the right sign and size (the paper does not give Theta-hat(0))."""
-        n = self.fuzzy.n_rules
-        g = self.nominal_gains_upright()
-        if self.variant is ControllerVariant.PRINTED:
-            parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g["g_omega"]]
-        else:
-            parts = [0.0, g["g_s"], 0.0, g["g_omega"]]
-        return np.concatenate([np.full(n, v) for v in parts])
+        """Theta-hat(0) (see :func:`initial_adaptive`), numeric."""
+        return np.array(initial_adaptive(self.structure, self.param_vector())).ravel()
 
-    # ------------------------------------------------------------------ the law
     def law(self, t, x, a, ref):
-        """Torques, adaptive-state derivative and named diagnostics (all SX).
+        """:func:`law` with this controller's numeric c.
 
-        Returns (tau[2], a_dot[n_adaptive], diag: dict name -> SX scalar)."""
-        k = self.gains
-        n = self.fuzzy.n_rules
-        X, Y, phi, th, v, w, thd = (x[i] for i in range(7))
-        x_d, y_d, phi_d, v_d, w_d, v_d_dot, w_d_dot = (ref[i] for i in range(7))
-        blocks = {name: a[i * n:(i + 1) * n] for i, name in enumerate(self.blocks)}
-
-        # planner, (19) and (21)
-        x_e, y_e, phi_e = posture_error(X, Y, phi, x_d, y_d, phi_d)
-        pg = k.planner_gains()
-        v_c, w_c = planner(x_e, y_e, phi_e, v_d, w_d, pg)
-        e_v = v - v_c
-        e_w = w - w_c
-        xi = self.fuzzy.basis(ca.vertcat(th, thd))   # (31); eta = xi (same membership functions)
-        eta = xi
-        diag = {"x_e": x_e, "y_e": y_e, "phi_e": phi_e, "v_c": v_c, "omega_c": w_c,
-                "e_v": e_v, "e_omega": e_w}
-
-        if self.variant is ControllerVariant.PRINTED:
-            s = thd + k.c * th                                                 # (38)
-            f_th = ca.dot(blocks["Theta_f_theta"], xi)                         # (33)
-            g_th = ca.dot(blocks["Theta_g_theta"], eta)                        # (34)
-            u_th = _ginv(g_th, k.rho) * (-f_th + k.c * thd - k.k1 * ca.tanh(s) - k.k2 * s)  # (43),(72)
-            f_v = ca.dot(blocks["Theta_f_v"], xi)
-            g_v = ca.dot(blocks["Theta_g_v"], eta)
-            u_v = _ginv(g_v, k.rho) * (f_v - k.k3 * e_v)                       # (54),(72)
-            tau_v = u_th + u_v                                                 # (60)
-            f_w = ca.dot(blocks["Theta_f_omega"], xi)
-            g_w = ca.dot(blocks["Theta_g_omega"], eta)
-            tau_w = _ginv(g_w, k.rho) * (f_w - k.k4 * e_w)                     # (66),(72)
-            a_dot = ca.vertcat(
-                k.gamma1 * s * xi,                                             # (44)
-                k.gamma2 * s * eta * u_th,                                     # (45)
-                k.gamma3 * e_v * xi,                                           # (55)
-                k.gamma4 * e_v * eta * u_v,                                    # (56)
-                k.gamma5 * e_w * xi,                                           # (67)
-                k.gamma6 * e_w * eta * tau_w,                                  # (68)
-            )
-            diag.update({"s": s, "u_theta": u_th, "u_v": u_v,
-                         "fhat_theta": f_th, "ghat_theta": g_th, "fhat_v": f_v, "ghat_v": g_v,
-                         "fhat_omega": f_w, "ghat_omega": g_w})
-        else:
-            gn = self.nominal_gains_upright()
-            v_c_dot, w_c_dot = planner_rates(x_e, y_e, phi_e, v, w, v_d, w_d, v_d_dot, w_d_dot, pg)
-            # one sliding surface carrying the velocity error (replaces (38) and (54))
-            s = thd + k.c * th + k.c_v * e_v
-            f_s = ca.dot(blocks["Theta_f_s"], xi)      # estimates f_theta + c_v f_v
-            g_s = ca.dot(blocks["Theta_g_s"], eta)     # estimates g_theta + c_v g_v
-            gs2 = gn["g_s"] ** 2
-            # certainty equivalence: s' = f_s + g_s tau_v + c theta' - c_v v_c'
-            tau_v = _ginv(g_s, k.rho * gs2) * (
-                -f_s - k.c * thd + k.c_v * v_c_dot - k.k1 * ca.tanh(s) - k.k2 * s)
-            f_w = ca.dot(blocks["Theta_f_omega"], xi)
-            g_w = ca.dot(blocks["Theta_g_omega"], eta)
-            gw2 = gn["g_omega"] ** 2
-            tau_w = _ginv(g_w, k.rho * gw2) * (-f_w + w_c_dot - k.k4 * e_w)    # (66), corrected
-            a_dot = ca.vertcat(
-                k.gamma1 * s * xi,                      # (44) with the new s
-                k.gamma2 * gs2 * s * eta * tau_v,       # (45), normalised
-                k.gamma5 * e_w * xi,                    # (67)
-                k.gamma6 * gw2 * e_w * eta * tau_w,     # (68), normalised
-            )
-            diag.update({"s": s, "v_c_dot": v_c_dot, "omega_c_dot": w_c_dot,
-                         "fhat_s": f_s, "ghat_s": g_s, "fhat_omega": f_w, "ghat_omega": g_w})
-
-        tau = ca.vertcat((tau_v - tau_w) / 2, (tau_v + tau_w) / 2)   # inverse of (14), (15)
-        diag.update({"tau_v": tau_v, "tau_omega": tau_w})
-        return tau, a_dot, diag
+        Returns (tau[2], a_dot[n_adaptive], diag: dict name -> scalar)."""
+        return law(self.structure, t, x, a, ref, ca.DM(self.param_vector()))

@@ -98,11 +98,16 @@ def _scalar(name: str, value: Any) -> Any:
     return float(value)
 
 
-def _gains(gains: Any) -> tuple[float, float, float]:
-    if not isinstance(gains, PlannerGains):
-        raise ValueError(f"gains = {gains!r} (type {type(gains).__name__}); allowed: a "
-                         "PlannerGains instance (e.g. PlannerGains.paper())")
-    return gains.lambda1, gains.lambda2, gains.lambda3
+def _gains(gains: Any) -> tuple[Any, Any, Any]:
+    """(lambda1, lambda2, lambda3) of a PlannerGains, or a 3-tuple of scalars (numbers or
+    SX/MX, e.g. entries of the controller's parameter vector c)."""
+    if isinstance(gains, PlannerGains):
+        return gains.lambda1, gains.lambda2, gains.lambda3
+    if isinstance(gains, tuple) and len(gains) == 3:
+        return tuple(_scalar(f"lambda{i + 1}", g) for i, g in enumerate(gains))
+    raise ValueError(f"gains = {gains!r} (type {type(gains).__name__}); allowed: a "
+                     "PlannerGains instance (e.g. PlannerGains.paper()) or a tuple "
+                     "(lambda1, lambda2, lambda3)")
 
 
 def _call(fn: ca.Function, names: tuple[str, ...], values: tuple[Any, ...]) -> tuple[Any, ...]:

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 from .controllers import Controller, ControllerVariant, Gains
-from .model import PlantVariant
+from .model import STATE_NAMES, Actuation, PlantVariant
 from .options import Option
 from .params import Params
 from .trajectory import Trajectory, make_trajectory
@@ -102,6 +102,67 @@ class Initial:
 
 
 @dataclass(frozen=True)
+class Noise:
+    """Sensor noise on the controller's measurement y (the plant is not disturbed).
+
+    Each state's noise is Gaussian with standard deviation ``<state>`` (units of the state:
+    m, m, rad, rad, m/s, rad/s, rad/s; 0 = none), drawn at ``rate_hz`` from a
+    ``numpy.random.default_rng(seed)`` stream and held constant between samples (zero-order
+    hold, like a sampled sensor).  All zeros (the default) is no noise."""
+
+    x: float = 0.0
+    y: float = 0.0
+    phi: float = 0.0
+    theta: float = 0.0
+    v: float = 0.0
+    omega: float = 0.0
+    theta_dot: float = 0.0
+    seed: int = 0
+    """Seed of the noise stream (a seeded run is reproducible bit for bit)."""
+    rate_hz: float = 100.0
+    """Sample rate of the noise, Hz; 1/rate_hz must be a multiple of the fixed integrator
+    step (rk) and of nothing in particular for cvodes."""
+
+    def __post_init__(self):
+        for name in STATE_NAMES:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"noise.{name} = {v!r}: must be a finite number >= 0 "
+                                 "(standard deviation in the state's unit)")
+            object.__setattr__(self, name, float(v))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"noise.seed = {self.seed!r}: must be an integer >= 0")
+        object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
+
+    @property
+    def std(self) -> tuple[float, ...]:
+        """Standard deviations in STATE_NAMES order."""
+        return tuple(getattr(self, name) for name in STATE_NAMES)
+
+    @property
+    def active(self) -> bool:
+        return any(v > 0 for v in self.std)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A disturbance: at time ``t`` (s, on the output grid) the tilt rate theta_dot jumps by
+    ``theta_dot`` (rad/s), as after a short push on the body."""
+
+    t: float
+    theta_dot: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _positive("push.t", self.t))
+        object.__setattr__(self, "theta_dot", _finite("push.theta_dot", self.theta_dot))
+
+
+def _on_grid(t, dt):
+    n = t / dt
+    return abs(n - round(n)) <= 1e-9 * max(1.0, n)
+
+
+@dataclass(frozen=True)
 class Scenario:
     vehicle: Params
     vehicle_model: PlantVariant
@@ -110,6 +171,34 @@ class Scenario:
     initial: Initial = field(default_factory=Initial)
     sim: SimOptions = field(default_factory=SimOptions)
     name: str = "scenario"
+    actuation: Actuation = Actuation.WHEEL
+    """The true vehicle's actuation (the controller's belief is controller.actuation)."""
+    noise: Noise = field(default_factory=Noise)
+    push: Push | None = None
+    montecarlo: object | None = None
+    """The [montecarlo] specification (only read by ``wipcas mc``)."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "vehicle_model", PlantVariant.parse(self.vehicle_model, "vehicle.model"))
+        object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "vehicle.actuation"))
+        for name, cls in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
+                          ("initial", Initial), ("sim", SimOptions), ("noise", Noise)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"scenario.{name} = {getattr(self, name)!r}: expected a {cls.__name__}")
+        if self.push is not None and not isinstance(self.push, Push):
+            raise ValueError(f"scenario.push = {self.push!r}: expected a Push or None")
+        sim = self.sim
+        if self.push is not None:
+            if self.push.t >= sim.t_end or not _on_grid(self.push.t, sim.dt_out):
+                raise ValueError(f"push.t = {self.push.t}: must lie on the output grid "
+                                 f"(a multiple of sim.dt_out = {sim.dt_out}) and before "
+                                 f"sim.t_end = {sim.t_end}")
+        if self.noise.active and sim.integrator is IntegratorKind.RK:
+            period = 1.0 / self.noise.rate_hz
+            if period < sim.rk_step * (1 - 1e-9) or not _on_grid(period, sim.rk_step):
+                raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: its period 1/rate_hz "
+                                 f"must be a multiple of sim.rk_step = {sim.rk_step} s (the noise "
+                                 "is held over whole integrator steps)")
 
     @classmethod
     def paper(cls, variant="corrected", **changes) -> "Scenario":

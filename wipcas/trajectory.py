@@ -52,6 +52,8 @@ __all__ = [
     "Trajectory",
     "make_trajectory",
     "initial_posture",
+    "key_names",
+    "trajectory_function",
 ]
 
 #: Order of the entries of the reference vector returned by :meth:`Trajectory.function`.
@@ -165,7 +167,8 @@ def _check_keys(kind: TrajectoryKind, keys: Mapping[str, Any]) -> dict[str, floa
 
 
 # --------------------------------------------------------------------------- references
-# Each builder maps a scalar SX symbol t to the seven entries of REF_NAMES.
+# Each builder maps a scalar SX symbol t and the kind's keys (SX symbols) to the seven
+# entries of REF_NAMES.
 _Builder = Callable[[ca.SX, Mapping[str, float]], dict[str, ca.SX]]
 
 
@@ -188,9 +191,9 @@ def _circle(t: ca.SX, k: Mapping[str, float]) -> dict[str, ca.SX]:
     return _with_rates(t, {
         "x_d": R * ca.cos(u),
         "y_d": R * ca.sin(u),
-        "phi_d": u + math.copysign(math.pi / 2.0, w),
-        "v_d": ca.SX(R * abs(w)),
-        "omega_d": ca.SX(w),
+        "phi_d": u + ca.sign(w) * (math.pi / 2.0),
+        "v_d": R * ca.fabs(w),
+        "omega_d": w,
     })
 
 
@@ -198,10 +201,10 @@ def _line(t: ca.SX, k: Mapping[str, float]) -> dict[str, ca.SX]:
     """Straight line through the origin at constant speed s and heading h."""
     s, h = k["speed"], k["heading"]
     return _with_rates(t, {
-        "x_d": s * math.cos(h) * t,
-        "y_d": s * math.sin(h) * t,
-        "phi_d": ca.SX(h),
-        "v_d": ca.SX(s),
+        "x_d": s * ca.cos(h) * t,
+        "y_d": s * ca.sin(h) * t,
+        "phi_d": h,
+        "v_d": s,
         "omega_d": ca.SX(0.0),
     })
 
@@ -256,7 +259,7 @@ def _paper_printed(t: ca.SX, k: Mapping[str, float]) -> dict[str, ca.SX]:
         "y_d": y_d,
         "phi_d": u,
         "v_d": ca.sqrt(x_d * x_d + y_d * y_d),
-        "omega_d": ca.SX(w),
+        "omega_d": w,
         # d/dt sqrt(R^2) = 0 exactly; not the round-off of a CasADi derivative.
         "v_d_dot": ca.SX(0.0),
         "omega_d_dot": ca.SX(0.0),
@@ -320,9 +323,16 @@ class Trajectory:
     @cached_property
     def _function(self) -> ca.Function:
         t = ca.SX.sym("t")
-        ref = _BUILDERS[self.kind](t, self.keys)
-        vec = ca.densify(ca.vertcat(*[ca.SX(ref[name]) for name in REF_NAMES]))
-        return ca.Function("wip_reference", [t], [vec], ["t"], ["ref"])
+        ref = trajectory_function(self.kind)(t, ca.DM(self.param_vector()))
+        return ca.Function("wip_reference", [t], [ref], ["t"], ["ref"])
+
+    def key_names(self) -> tuple[str, ...]:
+        """The kind's keys, in the order of :meth:`param_vector`."""
+        return key_names(self.kind)
+
+    def param_vector(self) -> np.ndarray:
+        """The numeric key vector k of :func:`trajectory_function`."""
+        return np.array([self.keys[name] for name in self.key_names()], dtype=float)
 
     def function(self) -> ca.Function:
         """``casadi.Function('wip_reference', [t], [ref], ['t'], ['ref'])``.
@@ -365,6 +375,30 @@ class Trajectory:
             return {name: np.zeros(ts.shape) for name in REF_NAMES}
         out = np.asarray(self._function.map(flat.size)(flat.reshape(1, -1)))
         return {name: out[i].reshape(ts.shape) for i, name in enumerate(REF_NAMES)}
+
+
+def key_names(kind: TrajectoryKind | str) -> tuple[str, ...]:
+    """The keys of ``kind`` in the order of the input k of :func:`trajectory_function`."""
+    return tuple(s.name for s in _KEYS[_coerce_kind(kind)])
+
+
+_KIND_FUNCTIONS: dict[TrajectoryKind, ca.Function] = {}
+
+
+def trajectory_function(kind: TrajectoryKind | str) -> ca.Function:
+    """``casadi.Function('wip_reference_<kind>', [t, k], [ref])``: the reference of ``kind``
+    with its keys ``k`` (order :func:`key_names`) an input, ``ref`` ordered as
+    :data:`REF_NAMES`.  Built once per kind, from SX (code-generatable)."""
+    kind = _coerce_kind(kind)
+    if kind not in _KIND_FUNCTIONS:
+        names = key_names(kind)
+        t = ca.SX.sym("t")
+        k = ca.SX.sym("k", len(names))
+        ref = _BUILDERS[kind](t, {name: k[i] for i, name in enumerate(names)})
+        vec = ca.densify(ca.vertcat(*[ca.SX(ref[name]) for name in REF_NAMES]))
+        _KIND_FUNCTIONS[kind] = ca.Function(f"wip_reference_{kind.value}", [t, k], [vec],
+                                            ["t", "k"], ["ref"])
+    return _KIND_FUNCTIONS[kind]
 
 
 def make_trajectory(kind: TrajectoryKind | str, **keys: Any) -> Trajectory:
