@@ -36,7 +36,7 @@ from .model import Actuation
 from .fuzzy import FuzzySystem
 from .options import Option
 from .params import PARAM_NAMES, Params
-from .planner import PlannerGains, planner, planner_rates, posture_error
+from .planner import PlannerGains, PlannerGainsExpr, planner, planner_rates, posture_error
 
 
 class ControllerVariant(Option):
@@ -171,7 +171,7 @@ class _SymGains:
             setattr(self, name, c[off + i])
 
     def planner_gains(self):
-        return (self.lambda1, self.lambda2, self.lambda3)
+        return PlannerGainsExpr(self.lambda1, self.lambda2, self.lambda3)
 
 
 def _check_c(structure: ControllerStructure, c):

@@ -26,7 +26,7 @@ import math
 import numbers
 from dataclasses import dataclass, fields
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -98,16 +98,22 @@ def _scalar(name: str, value: Any) -> Any:
     return float(value)
 
 
+class PlannerGainsExpr(NamedTuple):
+    """The planner gains as scalar expressions (SX/MX entries, e.g. of the controller's
+    parameter vector c) or numbers; validated by the functions that use them."""
+
+    lambda1: Any
+    lambda2: Any
+    lambda3: Any
+
+
 def _gains(gains: Any) -> tuple[Any, Any, Any]:
-    """(lambda1, lambda2, lambda3) of a PlannerGains, or a 3-tuple of scalars (numbers or
-    SX/MX, e.g. entries of the controller's parameter vector c)."""
     if isinstance(gains, PlannerGains):
         return gains.lambda1, gains.lambda2, gains.lambda3
-    if isinstance(gains, tuple) and len(gains) == 3:
+    if isinstance(gains, PlannerGainsExpr):
         return tuple(_scalar(f"lambda{i + 1}", g) for i, g in enumerate(gains))
     raise ValueError(f"gains = {gains!r} (type {type(gains).__name__}); allowed: a "
-                     "PlannerGains instance (e.g. PlannerGains.paper()) or a tuple "
-                     "(lambda1, lambda2, lambda3)")
+                     "PlannerGains instance (e.g. PlannerGains.paper()) or a PlannerGainsExpr")
 
 
 def _call(fn: ca.Function, names: tuple[str, ...], values: tuple[Any, ...]) -> tuple[Any, ...]:
