@@ -20,6 +20,7 @@ import os
 import shutil
 import signal
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -175,6 +176,23 @@ def _swap_into_place(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+@contextmanager
+def staged_dir(out_dir):
+    """Yield a staging directory beside ``out_dir`` (checked by :func:`check_out_dir`); when
+    the block succeeds, write its manifest and rename it into place (replacing an earlier
+    directory there), else remove it.  Used by every command that writes a directory."""
+    out = check_out_dir(out_dir)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        yield staging
+        write_manifest(staging)
+        os.chmod(staging, 0o755)
+        _swap_into_place(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
 def _json_safe(x):
     """Non-finite floats become null (metrics.json is strict JSON)."""
     if isinstance(x, float) and not math.isfinite(x):
@@ -194,10 +212,8 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
     from .figures import write_figures
     from .metrics import compute_metrics
 
-    out = check_out_dir(out_dir)
     metrics = compute_metrics(result)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
+    with staged_dir(out_dir) as staging:
         write_csv(result.columns, staging / "trajectory.csv")
         _write_text(staging / "metrics.json",
                     json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
@@ -207,12 +223,6 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         _write_text(staging / "claims.md",
                     claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
         write_figures(result.columns, metrics, staging, formats=formats)
-        write_manifest(staging)
-        os.chmod(staging, 0o755)
-        _swap_into_place(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return metrics
 
 

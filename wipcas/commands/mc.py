@@ -1,0 +1,65 @@
+"""``wipcas mc --config FILE --n N --seed S --out DIR``: a Monte Carlo study of a scenario.
+
+Exit status 0 when the study ran, whatever the runs' outcomes (they are its results,
+counted in summary.json); 2 on a configuration or usage error.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._study import add_backend_arguments
+
+NAME = "mc"
+HELP = "Monte Carlo study of a scenario ([montecarlo]): runs.csv, summary.json, figures"
+ORDER = 20
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--config", required=True, help="scenario TOML file, usually with [montecarlo]")
+    p.add_argument("--n", type=int, default=None, help="number of runs (default: [montecarlo] n, else 100)")
+    p.add_argument("--seed", type=int, default=None, help="master seed (default: [montecarlo] seed, else 0)")
+    p.add_argument("--out", required=True,
+                   help="study directory to write (replaced atomically when complete); with "
+                        "--export-run, the directory that receives run_K.toml")
+    p.add_argument("--export-run", type=int, default=None, metavar="K",
+                   help="do not run the study: write run K as a plain scenario file "
+                        "OUT/run_K.toml that `wipcas sim` reproduces")
+    add_backend_arguments(p)
+
+
+def run(args) -> int:
+    from ..backends import make_backend
+    from ..batch import RESULT_COLUMNS
+    from ..config import load_scenario, scenario_to_toml
+    from ..interrupt import raise_if_interrupted
+    from ..mcstats import summarise, summary_text
+    from ..montecarlo import export_scenario, run_study, study_spec
+    from ..outputs import check_out_dir, staged_dir, write_text_atomic
+    from ..studyfigures import outcome_scatter, settle_histogram
+    from ..studyio import write_json, write_rows
+
+    scenario = load_scenario(args.config)
+    spec = study_spec(scenario, args.n, args.seed)
+    if args.export_run is not None:
+        run_k = export_scenario(scenario, spec, args.export_run)
+        path = write_text_atomic(Path(args.out) / f"run_{args.export_run}.toml", scenario_to_toml(run_k))
+        print(f"wrote {path} (run {args.export_run} of n = {spec.n}, seed {spec.seed})")
+        return 0
+    check_out_dir(args.out)            # before the study, not after it
+    backend = make_backend(args.workers, args.scheduler)
+    try:
+        rows, wall = run_study(scenario, spec, backend, quiet=args.quiet)
+    finally:
+        backend.close()
+    raise_if_interrupted()
+    summary = summarise(rows, wall, backend.name)
+    summary.update(scenario=scenario.name, seed=spec.seed, distribution=spec.distribution.value)
+    title = f"{scenario.name}: {spec.n} runs, seed {spec.seed}, {spec.distribution.value}"
+    with staged_dir(args.out) as d:
+        write_rows(rows, ["run", *spec.names, *RESULT_COLUMNS], d / "runs.csv")
+        write_json(summary, d / "summary.json")
+        settle_histogram(rows, title, d / "settle_time_hist.png")
+        outcome_scatter(rows, list(spec.names), title, d / "outcome_vs_parameters.png")
+    print(summary_text(summary))
+    print(f"wrote {args.out}: runs.csv, summary.json, settle_time_hist.png, outcome_vs_parameters.png")
+    return 0

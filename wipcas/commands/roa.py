@@ -1,0 +1,59 @@
+"""``wipcas roa --config FILE --theta LO:HI:N --theta-dot LO:HI:N --out DIR``: the region
+of attraction over a grid of initial (theta, theta_dot).
+
+Exit status 0 when the grid ran (whatever the outcomes); 2 on a configuration or usage error.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+from ._study import add_backend_arguments
+
+NAME = "roa"
+HELP = "region of attraction over a grid of initial (theta, theta_dot): roa.csv, roa.png"
+ORDER = 30
+
+
+#: argparse takes "-0.3:0.3:21" for an option; a grid starting with a negative number is a value.
+_NEGATIVE_GRID = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(:.*)?$")
+
+
+def add_arguments(p) -> None:
+    p._negative_number_matcher = _NEGATIVE_GRID   # so that `--theta -0.3:0.3:21` parses
+    p.add_argument("--config", required=True, help="scenario TOML file")
+    p.add_argument("--theta", required=True, metavar="LO:HI:N", help="grid of theta(0), rad")
+    p.add_argument("--theta-dot", required=True, metavar="LO:HI:N", help="grid of theta_dot(0), rad/s")
+    p.add_argument("--out", required=True, help="directory to write (replaced atomically when complete)")
+    add_backend_arguments(p)
+
+
+def run(args) -> int:
+    from ..backends import make_backend
+    from ..batch import RESULT_COLUMNS
+    from ..config import load_scenario
+    from ..interrupt import raise_if_interrupted
+    from ..metrics import OUTCOMES
+    from ..outputs import check_out_dir, staged_dir
+    from ..roa import COLUMNS, parse_grid, run_roa
+    from ..studyfigures import roa_heatmap
+    from ..studyio import write_rows
+
+    theta = parse_grid("--theta", args.theta, limit=math.pi / 2)
+    theta_dot = parse_grid("--theta-dot", args.theta_dot)
+    scenario = load_scenario(args.config)
+    check_out_dir(args.out)
+    backend = make_backend(args.workers, args.scheduler)
+    try:
+        rows, wall = run_roa(scenario, theta, theta_dot, backend, quiet=args.quiet)
+    finally:
+        backend.close()
+    raise_if_interrupted()
+    with staged_dir(args.out) as d:
+        write_rows(rows, [*COLUMNS, *RESULT_COLUMNS], d / "roa.csv")
+        roa_heatmap(theta, theta_dot, rows, f"{scenario.name}: region of attraction "
+                    f"({len(theta)} x {len(theta_dot)} initial states)", d / "roa.png")
+    counts = ", ".join(f"{sum(r['outcome'] == o for r in rows)} {o}" for o in OUTCOMES)
+    print(f"{scenario.name}: {len(rows)} initial states: {counts}; wall {wall:.2f} s "
+          f"({backend.name}); wrote {args.out}: roa.csv, roa.png")
+    return 0
