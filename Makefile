@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all setup derive check-generated sim test validate embedded bench clean
+.PHONY: all setup derive check-generated sim test validate embedded bench tune-vehicles clean
 
 all: derive
 
@@ -55,6 +55,10 @@ embedded: $(STAMP)
 ## bench: benchmarks (not tests), results in benchmarks/results.json
 bench: $(STAMP)
 	$(PY) -m benchmarks.run
+
+## tune-vehicles: `wipcas tune` on scenarios/vehicles/ (line, circle, each actuation), table into out/vehicles/
+tune-vehicles: $(STAMP)
+	$(PY) -m benchmarks.vehicles --out out/vehicles
 
 clean:
 	rm -rf $(VENV) out build

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.config import ConfigError, load_scenario, scenario_to_toml
+from wipcas.config import USED_GAINS, ConfigError, load_scenario, scenario_to_toml
+from wipcas.controllers import ControllerVariant, Gains
 from wipcas.params import Params
 from wipcas.scenario import IntegratorKind, Scenario
 
@@ -195,8 +196,31 @@ def test_nominal_mismatch_override(tmp_path):
 
 
 def test_nominal_defaults_follow_vehicle_override(tmp_path):
-    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0"))
+    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0", controller='gains = "defaults"'))
     assert sc.vehicle.m_p == 4.0 and sc.controller.nominal.m_p == 4.0
+
+
+def test_other_vehicle_without_gains_says_run_wipcas_tune(tmp_path):
+    p = write(tmp_path, vehicle="m_p = 4.0", controller="k1 = 6")
+    with pytest.raises(ConfigError) as err:
+        load_scenario(p)
+    msg = str(err.value)
+    assert "wipcas tune --config" in msg and str(p) in msg and "not the paper's" in msg
+    assert "'c_v'" in msg and "'k1'" not in msg          # names exactly the gains not given
+    sc = load_scenario(p, require_gains=False)          # what `wipcas tune` reads
+    assert sc.vehicle.m_p == 4.0
+
+
+def test_other_vehicle_with_every_used_gain_loads(tmp_path):
+    gains = Gains.corrected().as_dict()
+    given = "\n".join(f"{k} = {gains[k] * 1.5!r}" for k in USED_GAINS[ControllerVariant.CORRECTED])
+    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0", controller=given))
+    assert sc.controller.gains.c == 4.5 and sc.controller.gains.k3 == gains["k3"]   # k3 unused
+
+
+def test_gains_key_allows_only_defaults(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[controller\]\.gains"):
+        load_scenario(write(tmp_path, controller='gains = "tuned"'))
 
 
 def test_gain_override(tmp_path):

@@ -61,6 +61,13 @@ GAIN_NAMES = tuple(f.name for f in fields(Gains))
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 SIM_NAMES = tuple(f.name for f in fields(SimOptions))
 PRESETS = ("paper",)
+#: ``[controller] gains``: "defaults" opts in to Gains.defaults(variant) for any vehicle.
+GAIN_SOURCES = ("defaults",)
+#: The gains each variant's law uses (the others are carried but unused).
+USED_GAINS = {
+    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k != "c_v"),
+    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES if k not in ("k3", "gamma3", "gamma4")),
+}
 
 
 class ConfigError(ValueError):
@@ -126,8 +133,11 @@ def _show(value: Any) -> str:
 
 
 # --------------------------------------------------------------------------- loading
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a TOML scenario file (ConfigError on any problem)."""
+def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
+    """Load and validate a TOML scenario file (ConfigError on any problem).
+
+    ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
+    without gains; see :func:`scenario_from_dict`."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -137,12 +147,18 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    return scenario_from_dict(data, source=str(path), default_name=path.stem)
+    return scenario_from_dict(data, source=str(path), default_name=path.stem,
+                              require_gains=require_gains)
 
 
 def scenario_from_dict(data: dict, source: str = "<config>",
-                       default_name: str = "scenario") -> Scenario:
-    """Validate a parsed TOML mapping and build the Scenario."""
+                       default_name: str = "scenario", require_gains: bool = True) -> Scenario:
+    """Validate a parsed TOML mapping and build the Scenario.
+
+    The Section 6 gains are designed for the paper's vehicle.  For any other
+    ``[vehicle]`` (``require_gains``), ``[controller]`` must give every gain its
+    variant uses (``wipcas tune`` writes them), or opt in to the defaults with
+    ``gains = "defaults"``; otherwise ConfigError tells the user to run ``wipcas tune``."""
     cx = _Ctx(source)
     for k in data:
         if k not in SECTIONS:
@@ -155,7 +171,7 @@ def scenario_from_dict(data: dict, source: str = "<config>",
         raise cx.fail("[vehicle]", _MISSING, "the section is required")
     vehicle, model, actuation = _vehicle(cx, cx.table("[vehicle]", data["vehicle"]))
     variant, gains, nominal, extra = _controller(
-        cx, cx.table("[controller]", data.get("controller", {})), vehicle, actuation)
+        cx, cx.table("[controller]", data.get("controller", {})), vehicle, actuation, require_gains)
     if "trajectory" not in data:
         raise cx.fail("[trajectory]", _MISSING, "the section is required")
     trajectory = _trajectory(cx, cx.table("[trajectory]", data["trajectory"]))
@@ -196,10 +212,19 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
     return _params(cx, "[vehicle]", t, base), PlantVariant(model), Actuation(actuation)
 
 
-def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation):
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit") + GAIN_NAMES)
+def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
+    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + GAIN_NAMES)
     variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
                                           tuple(v.value for v in ControllerVariant)))
+    defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
+    missing = [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t]
+    if require_gains and missing and not defaults_ok and vehicle != Params.paper():
+        raise ConfigError(
+            f"{cx.source}: [controller]: the vehicle is not the paper's and {missing} "
+            "are not given; the Section 6 gains are designed for the paper's vehicle and do not "
+            f"carry over. Run `wipcas tune --config {cx.source} --out TUNED.toml` to design "
+            "gains for this vehicle (and use TUNED.toml), or set [controller] gains = "
+            "\"defaults\" to use the Section 6 gains anyway")
     values = Gains.defaults(variant).as_dict()
     for k in GAIN_NAMES:
         if k in t:

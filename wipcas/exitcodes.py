@@ -4,6 +4,7 @@
     2    usage or configuration error (one-line message, no traceback)
     3    the vehicle fell
     4    it diverged, the integrator failed, or a budget was exceeded
+    5    wipcas tune: the verification run completed but did not settle (nothing written)
     130  interrupted (SIGINT)
 """
 from __future__ import annotations
@@ -12,6 +13,7 @@ OK = 0
 USAGE = 2
 FELL = 3
 DIVERGED = 4
+NOT_SETTLED = 5
 INTERRUPTED = 130
 
 #: metrics["outcome"] -> exit code (docs/core.md).
@@ -22,6 +24,7 @@ HELP = """exit status:
   2    usage or configuration error
   3    the vehicle fell
   4    it diverged, the integrator failed, or a budget was exceeded
+  5    wipcas tune: the verification run did not settle (nothing written)
   130  interrupted (SIGINT)"""
 
 

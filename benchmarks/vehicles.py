@@ -1,0 +1,101 @@
+"""`wipcas tune` on the vehicles of scenarios/vehicles/ (and the paper's), on a line and on a
+circle, in each actuation mode: the table of README "Gains for your vehicle".
+
+    python -m benchmarks.vehicles [--out DIR]      (make tune-vehicles)
+
+Writes DIR/<vehicle>_<actuation>_<trajectory>.toml (the tuned scenarios) and DIR/table.md,
+and prints the table.  Exit status 1 if any combination does not settle.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from wipcas import tune
+from wipcas.closedloop import simulate
+from wipcas.config import load_scenario
+from wipcas.metrics import compute_metrics
+from wipcas.outputs import write_text_atomic
+from wipcas.scenario import Scenario
+from wipcas.trajectory import make_trajectory
+
+ROOT = Path(__file__).resolve().parent.parent
+VEHICLES = ROOT / "scenarios" / "vehicles"
+#: circle (radius m, omega rad/s) per vehicle, at about the speed of its line
+CIRCLES = {"paper": (2.0, 0.5), "heavy_short": (2.0, 0.5), "transporter": (3.0, 0.5),
+           "desktop": (0.5, 0.5)}
+
+
+def _actuations():
+    from wipcas import model
+    act = getattr(model, "Actuation", None)
+    return [None] if act is None else list(act)
+
+
+def _with_actuation(sc: Scenario, act) -> Scenario:
+    if act is None:
+        return sc
+    ctrl = dataclasses.replace(sc.controller, actuation=act)
+    return dataclasses.replace(sc, actuation=act, controller=ctrl)
+
+
+def bases() -> dict[str, Scenario]:
+    out = {"paper": dataclasses.replace(
+        Scenario.paper(), name="paper",
+        trajectory=make_trajectory("line", speed=1.0, heading=0.0),
+        sim=dataclasses.replace(Scenario.paper().sim, t_end=10.0))}
+    for name in CIRCLES:
+        if name != "paper":
+            out[name] = load_scenario(VEHICLES / f"{name}.toml", require_gains=False)
+    return out
+
+
+def run(out_dir: Path) -> list[dict]:
+    rows = []
+    for name, base in bases().items():
+        R, w = CIRCLES[name]
+        trajs = {"line": base.trajectory, "circle": make_trajectory("circle", radius=R, omega=w)}
+        for act in _actuations():
+            act_name = "wheel" if act is None else act.value
+            for tname, traj in trajs.items():
+                sc = _with_actuation(dataclasses.replace(
+                    base, trajectory=traj, name=f"{name}_{act_name}_{tname}"), act)
+                d = tune.design_for(sc)
+                tuned = tune.tuned_scenario(sc, d.gains)
+                m = compute_metrics(simulate(tuned))
+                write_text_atomic(out_dir / f"{sc.name}.toml",
+                                  tune.tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"))
+                rows.append({"vehicle": name, "actuation": act_name, "trajectory": tname,
+                             "omega0": d.linearisation.omega0, "outcome": m["outcome"],
+                             "settle": m["settle_time_s"], "max_theta": m["max_abs_theta"],
+                             "peak_torque": max(m["peak_torque"].values())})
+                print(_row(rows[-1]), flush=True)
+    return rows
+
+
+HEADER = ("| vehicle | actuation | trajectory | ω0 (1/s) | outcome | settle (s) | max abs θ (rad) "
+          "| peak torque (N·m) |\n|---|---|---|---|---|---|---|---|")
+
+
+def _row(r: dict) -> str:
+    settle = "—" if r["settle"] is None else f"{r['settle']:.2f}"
+    return (f"| {r['vehicle']} | {r['actuation']} | {r['trajectory']} | {r['omega0']:.2f} | "
+            f"{r['outcome']} | {settle} | {r['max_theta']:.3f} | {r['peak_torque']:.3g} |")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "out" / "vehicles"))
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    print(HEADER)
+    rows = run(out)
+    table = HEADER + "\n" + "\n".join(_row(r) for r in rows) + "\n"
+    write_text_atomic(out / "table.md", table)
+    return 0 if all(r["outcome"] == "settled" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""wipcas.tune and `wipcas tune`: the linearisation is the generated plant's, the predicted
+poles of the loop as simulated are the requested ones, and a tuned non-paper vehicle settles."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wipcas import model, tune
+from wipcas.cli import main
+from wipcas.config import load_scenario
+from wipcas.controllers import Controller, Gains
+from wipcas.params import Params
+
+ROOT = Path(__file__).resolve().parent.parent
+VEHICLES = ROOT / "scenarios" / "vehicles"
+
+
+def vehicle(name: str) -> Params:
+    return load_scenario(VEHICLES / f"{name}.toml", require_gains=False).vehicle
+
+
+def test_linearisation_matches_finite_differences_of_the_generated_plant():
+    p = vehicle("heavy_short")
+    v = 0.7
+    A, B = tune.plant_jacobians(p, v)
+    f = model.plant("derived")
+    x0, u0, h = np.array([0, 0, 0, 0, v, 0, 0.0]), np.zeros(2), 1e-6
+    fd_A = np.column_stack([(np.array(f(x0 + h * e, u0, p.as_vector())) - np.array(f(x0 - h * e, u0, p.as_vector()))).ravel() / (2 * h)
+                            for e in np.eye(7)])
+    fd_B = np.column_stack([(np.array(f(x0, h * e, p.as_vector())) - np.array(f(x0, -h * e, p.as_vector()))).ravel() / (2 * h)
+                            for e in np.eye(2)])
+    assert np.allclose(A, fd_A, rtol=1e-6, atol=1e-6 * np.abs(A).max())
+    assert np.allclose(B, fd_B, rtol=1e-6, atol=1e-6 * np.abs(B).max())
+    # the subsystem numbers the design uses are entries of that Jacobian (rows v', omega', theta'')
+    lin = tune.linearise(p)
+    assert lin.a_theta == pytest.approx(A[6, 3], rel=1e-9)
+    assert lin.a_v == pytest.approx(A[4, 3], rel=1e-9)
+    assert lin.g_theta == pytest.approx(B[6, 0], rel=1e-9) and lin.g_v == pytest.approx(B[4, 1], rel=1e-9)
+    assert lin.g_omega == pytest.approx(B[5, 1], rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["heavy_short", "desktop"])
+def test_omega0_is_the_unstable_pole_of_the_open_loop(name):
+    p = vehicle(name)
+    lin = tune.linearise(p)
+    A, _ = tune.plant_jacobians(p)
+    ev = np.linalg.eigvals(A)
+    assert np.max(ev.real) == pytest.approx(lin.omega0, rel=1e-9)
+    assert lin.l_eff < p.l          # the base's recoil shortens the equivalent pendulum
+
+
+@pytest.mark.parametrize("name, spec", [
+    ("heavy_short", tune.PoleSpec()),
+    ("desktop", tune.PoleSpec((3.0, 1.5, 0.8, 0.5, 0.25), yaw=0.7, planner=0.3)),
+    ("transporter", tune.PoleSpec((1.5, 1.2, 0.9, 0.6, 0.4), yaw=1.3, planner=0.2)),
+])
+def test_predicted_poles_of_the_simulated_loop_equal_the_requested(name, spec):
+    p = vehicle(name)
+    d = tune.design(p, 0.8, spec)
+    omega0 = d.linearisation.omega0
+    assert d.requested["longitudinal"] == pytest.approx(-omega0 * np.array(spec.longitudinal))
+    poles = tune.closed_loop_poles(Controller.build("corrected", p, d.gains), 0.8)
+    assert poles.shape == (9,)
+    assert np.max(np.abs(poles - d.requested_all())) < 1e-4 * omega0
+
+
+def test_closed_form_places_the_poles_exactly_without_regularisation():
+    """The quintic of the module docstring is the Jacobian's: with rho -> 0 the closed-form
+    gains (no Newton step) already give the requested longitudinal poles."""
+    p = vehicle("heavy_short")
+    lin = tune.linearise(p)
+    spec = tune.PoleSpec((2.5, 1.2, 0.7, 0.4, 0.2), yaw=0.9, planner=0.6)
+    req = spec.poles(lin.omega0)
+    xi2 = tune.fuzzy_xi0_sq(Controller.build("corrected", p).fuzzy)
+    g = dataclasses.replace(tune._closed_form(lin, req, 1.0, xi2), rho=1e-14)
+    poles = tune.closed_loop_poles(Controller.build("corrected", p, g), 1.0)
+    want = tune._sorted(np.concatenate(list(req.values())))
+    assert np.max(np.abs(poles - want)) < 1e-5 * lin.omega0
+    # and rho = 1e-3 alone moves them measurably, which is what the Newton step removes
+    g3 = dataclasses.replace(g, rho=1e-3)
+    poles3 = tune.closed_loop_poles(Controller.build("corrected", p, g3), 1.0)
+    assert np.max(np.abs(poles3 - want)) > 1e-3 * lin.omega0
+
+
+def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():
+    """closed_loop_poles of the Section 6 (corrected) gains: all stable, 9 of them."""
+    poles = tune.closed_loop_poles(Controller.build("corrected", Params.paper()), 1.0)
+    assert poles.shape == (9,) and np.max(poles.real) < 0
+
+
+def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys):
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", "--config", str(VEHICLES / "heavy_short.toml"), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "omega0 = 8.2" in text and "predicted poles" in text and "settled" in text
+    sc = load_scenario(out)                                   # every gain explicit: loads
+    assert sc.vehicle == vehicle("heavy_short")
+    assert sc.controller.gains != Gains.corrected()
+    assert "gains designed by `wipcas tune" in out.read_text()
+    run = tmp_path / "run"
+    assert main(["sim", "--config", str(out), "--out", str(run)]) == 0
+    assert "settled" in capsys.readouterr().out
+
+
+def test_untuned_vehicle_is_refused_by_sim(tmp_path, capsys):
+    assert main(["sim", "--config", str(VEHICLES / "heavy_short.toml"), "--out", str(tmp_path / "r")]) == 2
+    assert "wipcas tune --config" in capsys.readouterr().err
+
+
+def test_tune_says_so_and_writes_nothing_when_verification_fails(tmp_path, capsys):
+    cfg = tmp_path / "short.toml"
+    cfg.write_text((VEHICLES / "transporter.toml").read_text().replace("t_end = 10.0", "t_end = 1.0"))
+    out = tmp_path / "tuned.toml"
+    code = main(["tune", "--config", str(cfg), "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 5 and "verification FAILED" in text and not out.exists()
+
+
+def test_tune_refuses_the_printed_variant(tmp_path, capsys):
+    code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"),
+                 "--variant", "printed"])
+    assert code == 2 and "unstable for every positive gain" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, key", [(["--poles", "1,2,3"], "longitudinal"),
+                                       (["--poles", "1,x,3,4,5"], "--poles"),
+                                       (["--yaw", "-1"], "yaw")])
+def test_bad_pole_options_are_usage_errors(tmp_path, capsys, args, key):
+    code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"), *args])
+    assert code == 2 and key in capsys.readouterr().err
