@@ -48,6 +48,7 @@ import numpy as np
 from . import model
 from .controllers import Controller, ControllerVariant, Gains
 from .fuzzy import FuzzySystem
+from .model import Actuation
 from .params import Params
 from .trajectory import make_trajectory
 
@@ -105,9 +106,9 @@ class UprightLinearisation:
         return math.sqrt(z2) if z2 > 0 else None
 
 
-def linearise(params: Params, plant="derived") -> UprightLinearisation:
-    """Jacobians of the generated ``wip_subsystems`` at upright rest (CasADi AD)."""
-    f = model.subsystems(plant)
+def linearise(params: Params, actuation=Actuation.WHEEL) -> UprightLinearisation:
+    """Jacobians of the generated ``wip_subsystems`` (of ``actuation``) at upright rest (CasADi AD)."""
+    f = model.subsystems("derived", actuation)
     x = ca.SX.sym("x", 7)
     out = f(x=x, p=params.as_vector())
     x0 = np.zeros(7)
@@ -124,9 +125,9 @@ def linearise(params: Params, plant="derived") -> UprightLinearisation:
     return lin
 
 
-def plant_jacobians(params: Params, v: float = 0.0, plant="derived"):
+def plant_jacobians(params: Params, v: float = 0.0, actuation=Actuation.WHEEL):
     """(A, B) = d wip_plant / d(x, u) at x = [0, 0, 0, 0, v, 0, 0], u = 0 (CasADi AD)."""
-    f = model.plant(plant)
+    f = model.plant("derived", actuation)
     x, u = ca.SX.sym("x", 7), ca.SX.sym("u", 2)
     xdot = f(x, u, params.as_vector())
     J = ca.Function("J", [x, u], [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
@@ -283,25 +284,26 @@ def _refine(make, gains: Gains, v_ref: float, target: np.ndarray, xi2: float,
 
 
 def design(nominal: Params, v_ref: float, spec: PoleSpec = PoleSpec(),
-           fuzzy: FuzzySystem | None = None, plant="derived") -> Design:
+           fuzzy: FuzzySystem | None = None, actuation=Actuation.WHEEL) -> Design:
     """Every gain of the corrected variant for the vehicle ``nominal`` (module docstring)."""
     if not (math.isfinite(v_ref) and v_ref > 0):
         raise TuneError(f"reference speed v_ref = {v_ref!r}: must be a finite number > 0")
     fuzzy = fuzzy or FuzzySystem.section6(2)
-    lin = linearise(nominal, plant)
+    lin = linearise(nominal, actuation)
     req = spec.poles(lin.omega0)
     xi2 = fuzzy_xi0_sq(fuzzy)
     first = _closed_form(lin, req, v_ref, xi2)
     target = _sorted(np.concatenate(list(req.values())))
-    gains = _refine(lambda g: Controller.build("corrected", nominal, g, fuzzy), first, v_ref,
+    gains = _refine(lambda g: Controller.build("corrected", nominal, g, fuzzy, actuation), first, v_ref,
                     target, xi2)
     return Design(gains, lin, float(v_ref), xi2, req)
 
 
 # --------------------------------------------------------------------------- the loop as simulated
-def closed_loop_poles(controller: Controller, v_ref: float, plant="derived") -> np.ndarray:
+def closed_loop_poles(controller: Controller, v_ref: float) -> np.ndarray:
     """Eigenvalues of the Jacobian of the closed loop as simulated (controller law with its
-    adaptive state at Theta-hat(0), generated plant with the nominal parameters) about
+    adaptive state at Theta-hat(0), generated plant of the believed actuation with the nominal
+    parameters; no torque limit: it is not reached in the linear range) about
     straight-line motion at v_ref along +x.  The n_adaptive - 2 eigenvalues of the adaptive
     directions that the loop does not excite at rest (exactly 0) are dropped."""
     traj = make_trajectory("line", speed=float(v_ref), heading=0.0)
@@ -309,7 +311,7 @@ def closed_loop_poles(controller: Controller, v_ref: float, plant="derived") -> 
     t = ca.SX.sym("t")
     X = ca.SX.sym("X", 7 + n_a)
     tau, a_dot, _ = controller.law(t, X[:7], X[7:], traj.function()(t))
-    xdot = model.plant(plant)(X[:7], tau, controller.nominal.as_vector())
+    xdot = model.plant("derived", controller.actuation)(X[:7], tau, controller.nominal.as_vector())
     rhs = ca.vertcat(xdot, a_dot)
     X0 = np.concatenate([[0, 0, 0, 0, v_ref, 0, 0], controller.initial_adaptive()])
     J = np.array(ca.Function("J", [t, X], [ca.jacobian(rhs, X)])(0.0, X0))
@@ -334,7 +336,7 @@ def design_for(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.
             "law (60) is unstable for every positive gain (derive/composite.py)")
     ctrl = scenario.controller
     v_ref = reference_speed(scenario.trajectory, scenario.sim.t_end)
-    return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, "derived")
+    return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, ctrl.actuation)
 
 
 def tuned_toml(tuned, d: Design, metrics: dict, source: str) -> str:
