@@ -11,8 +11,9 @@ Layout (every section optional except where stated)::
     m_p = 3.0                         # any Params field, overriding the preset
 
     [controller]
-    variant = "corrected"             # "corrected" (default) | "printed"
-    k1 = 4.0                          # any Gains field, overriding Gains.defaults(variant)
+    variant = "corrected"             # "corrected" (default) | "printed" | "lqr"
+    k1 = 4.0                          # any field of the variant's gains, overriding its
+                                      # defaults: Gains (printed, corrected) or LqrGains (lqr)
     torque_limit = 30.0               # N*m per wheel (default: none)
     actuation = "wheel"               # what the controller believes (default: [vehicle] actuation)
 
@@ -45,7 +46,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from .controllers import Controller, ControllerVariant, Gains
+from .controllers import Controller, ControllerVariant, Gains, gains_class
 from .model import STATE_NAMES, Actuation, PlantVariant
 from .params import PARAM_NAMES, Params
 from .scenario import CvodesMethod, Initial, IntegratorKind, Noise, Push, Scenario, SimOptions
@@ -213,11 +214,16 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + GAIN_NAMES)
     variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
                                           tuple(v.value for v in ControllerVariant)))
+    # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
+    cls = gains_class(variant)
+    names = tuple(f.name for f in fields(cls))
+    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
-    missing = [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t]
+    # lqr designs K from the nominal model of whatever vehicle: its weights carry over
+    missing = ([] if variant is ControllerVariant.LQR
+               else [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t])
     if require_gains and missing and not defaults_ok and vehicle != Params.paper():
         raise ConfigError(
             f"{cx.source}: [controller]: the vehicle is not the paper's and {missing} "
@@ -225,11 +231,11 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
             f"carry over. Run `wipcas tune --config {cx.source} --out TUNED.toml` to design "
             "gains for this vehicle (and use TUNED.toml), or set [controller] gains = "
             "\"defaults\" to use the Section 6 gains anyway")
-    values = Gains.defaults(variant).as_dict()
-    for k in GAIN_NAMES:
+    values = cls.defaults(variant).as_dict()
+    for k in names:
         if k in t:
             values[k] = cx.number(f"[controller].{k}", t[k])
-    gains = Gains(**values)
+    gains = cls(**values)
     nom = cx.table("[controller.nominal]", t.get("nominal", {}))
     cx.known("[controller.nominal]", nom, PARAM_NAMES)
     extra = {"actuation": Actuation(cx.choice("[controller].actuation",

@@ -1,7 +1,7 @@
 """Indirect adaptive fuzzy / sliding-mode controllers of Yue et al. (2015), Section 5.
 
-Two variants, both CasADi SX expressions whose adaptive parameters are states
-of the closed-loop ODE:
+Three variants; the first two are the paper's, CasADi SX expressions whose adaptive
+parameters are states of the closed-loop ODE:
 
 ``printed``
     eqs (43)-(45), (54)-(56), (60), (66)-(68) and (72) exactly as printed, with
@@ -11,6 +11,9 @@ of the closed-loop ODE:
     controller"): certainty-equivalence signs, a single sliding surface that
     carries the velocity error, reference feed-forwards, normalised g-hat
     adaptation, and lambda3 < c.
+``lqr``
+    a baseline that is not in the paper: the planner (21) and an LQR inner loop on the
+    linearised derived model (``wipcas.lqr``); no adaptive state.
 
 The law is parameterised (docs/core.md)::
 
@@ -36,12 +39,15 @@ from .model import Actuation
 from .fuzzy import FuzzySystem
 from .options import Option
 from .params import PARAM_NAMES, Params
+from . import lqr
+from .lqr import LQR_GAIN_NAMES, LqrGains
 from .planner import PlannerGains, PlannerGainsExpr, planner, planner_rates, posture_error
 
 
 class ControllerVariant(Option):
     PRINTED = "printed"
     CORRECTED = "corrected"
+    LQR = "lqr"
 
 
 @dataclass(frozen=True)
@@ -106,7 +112,10 @@ class Gains:
 
     @classmethod
     def defaults(cls, variant) -> "Gains":
-        return cls.paper() if ControllerVariant.parse(variant, "controller.variant") is ControllerVariant.PRINTED else cls.corrected()
+        variant = ControllerVariant.parse(variant, "controller.variant")
+        if variant is ControllerVariant.LQR:
+            raise ValueError("Gains.defaults: the lqr variant has LqrGains (gains_class(variant))")
+        return cls.paper() if variant is ControllerVariant.PRINTED else cls.corrected()
 
     def as_dict(self):
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -123,11 +132,23 @@ class Gains:
 GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
 
 
+def gains_class(variant):
+    """The gains dataclass of a variant: ``Gains`` (printed, corrected) or ``LqrGains``."""
+    variant = ControllerVariant.parse(variant, "controller.variant")
+    return LqrGains if variant is ControllerVariant.LQR else Gains
+
+
+def default_gains(variant):
+    """The default gains of a variant (``Gains.defaults`` or ``LqrGains.defaults``)."""
+    return gains_class(variant).defaults(variant)
+
+
 # names of the adaptive parameter vectors, in the order they are stacked in a
 ADAPTIVE_BLOCKS = {
     ControllerVariant.PRINTED: ("Theta_f_theta", "Theta_g_theta", "Theta_f_v", "Theta_g_v",
                                 "Theta_f_omega", "Theta_g_omega"),
     ControllerVariant.CORRECTED: ("Theta_f_s", "Theta_g_s", "Theta_f_omega", "Theta_g_omega"),
+    ControllerVariant.LQR: (),
 }
 
 
@@ -156,9 +177,14 @@ class ControllerStructure:
     @property
     def n_c(self) -> int:
         """Length of the parameter vector c."""
-        return len(PARAM_NAMES) + len(GAIN_NAMES)
+        return len(self.param_names())
 
     def param_names(self) -> list[str]:
+        """Names of c: nominal parameters, the variant's gains, and for lqr the entries of
+        the design matrices K and N (``wipcas.lqr``)."""
+        if self.variant is ControllerVariant.LQR:
+            return ([f"nominal.{k}" for k in PARAM_NAMES] + list(LQR_GAIN_NAMES)
+                    + list(lqr.K_NAMES) + list(lqr.N_NAMES))
         return [f"nominal.{k}" for k in PARAM_NAMES] + list(GAIN_NAMES)
 
 
@@ -199,6 +225,8 @@ def initial_adaptive(structure: ControllerStructure, c):
     (every rule), so that g-hat(0) has the right sign and size (the paper does not give
     Theta-hat(0))."""
     n = structure.fuzzy.n_rules
+    if structure.variant is ControllerVariant.LQR:
+        return ca.DM.zeros(0, 1)
     g = nominal_gains(structure, c)
     if structure.variant is ControllerVariant.PRINTED:
         parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g["g_omega"]]
@@ -214,6 +242,8 @@ def law(structure: ControllerStructure, t, y, a, ref, c):
     state, ``ref`` the reference (REF_NAMES), ``c`` the parameter vector (SX, MX entries or
     numbers).  Returns (tau[2], a_dot[n_adaptive], diag: dict name -> scalar)."""
     c = _check_c(structure, c)
+    if structure.variant is ControllerVariant.LQR:
+        return _lqr_law(t, y, ref, c)
     k = _SymGains(c)
     n = structure.fuzzy.n_rules
     X, Y, phi, th, v, w, thd = (y[i] for i in range(7))
@@ -283,6 +313,17 @@ def law(structure: ControllerStructure, t, y, a, ref, c):
     return tau, a_dot, diag
 
 
+def _lqr_law(t, y, ref, c):
+    """The lqr variant: c = [nominal, LqrGains, K (row-major), N (row-major)]."""
+    off = len(PARAM_NAMES)
+    g = {name: c[off + i] for i, name in enumerate(LQR_GAIN_NAMES)}
+    off += len(LQR_GAIN_NAMES)
+    K = ca.reshape(c[off:off + 8], 4, 2).T
+    N = ca.reshape(c[off + 8:off + 14], 2, 3).T
+    tau, diag = lqr.law(t, y, ref, g, K, N)
+    return tau, ca.DM.zeros(0, 1), diag
+
+
 def _torque_limit(value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
         raise ValueError(f"controller.torque_limit = {value!r}: must be a number > 0 "
@@ -308,8 +349,10 @@ class Controller:
         object.__setattr__(self, "variant", ControllerVariant.parse(self.variant, "controller.variant"))
         object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "controller.actuation"))
         object.__setattr__(self, "torque_limit", _torque_limit(self.torque_limit))
-        if not isinstance(self.gains, Gains):
-            raise ValueError(f"controller.gains = {self.gains!r}: expected a Gains")
+        want = gains_class(self.variant)
+        if not isinstance(self.gains, want):
+            raise ValueError(f"controller.gains = {self.gains!r}: the {self.variant.value} "
+                             f"variant expects a {want.__name__}")
         if not isinstance(self.nominal, Params):
             raise ValueError(f"controller.nominal = {self.nominal!r}: expected a Params")
 
@@ -318,7 +361,7 @@ class Controller:
               fuzzy: FuzzySystem | None = None, actuation=Actuation.WHEEL,
               torque_limit: float = math.inf) -> "Controller":
         variant = ControllerVariant.parse(variant, "controller.variant")
-        return cls(variant, gains or Gains.defaults(variant), nominal,
+        return cls(variant, gains or default_gains(variant), nominal,
                    fuzzy or FuzzySystem.section6(2), actuation, torque_limit)
 
     # ------------------------------------------------------------------ structure and c
@@ -327,8 +370,13 @@ class Controller:
         return ControllerStructure(self.variant, self.actuation, self.fuzzy)
 
     def param_vector(self) -> np.ndarray:
-        """c = [nominal Params (PARAM_NAMES order), gains (GAIN_NAMES order)]."""
-        return np.concatenate([self.nominal.as_vector(), self.gains.as_vector()])
+        """c = [nominal Params (PARAM_NAMES order), gains (their field order)], and for lqr
+        the design matrices K, N computed here from the nominal model (``wipcas.lqr.design``)."""
+        parts = [self.nominal.as_vector(), self.gains.as_vector()]
+        if self.variant is ControllerVariant.LQR:
+            K, N = lqr.design(self.nominal.as_vector(), self.actuation, self.gains)
+            parts += [K.ravel(), N.ravel()]
+        return np.concatenate(parts)
 
     def param_names(self) -> list[str]:
         return self.structure.param_names()

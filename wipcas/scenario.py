@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from .controllers import Controller, ControllerVariant, Gains
+from .controllers import Controller, ControllerVariant
 from .model import STATE_NAMES, Actuation, PlantVariant
 from .options import Option
 from .params import Params
@@ -210,7 +210,7 @@ class Scenario:
                 if variant is ControllerVariant.PRINTED
                 else make_trajectory("circle", radius=2.0, omega=0.5))
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
-                    controller=Controller.build(variant, p, Gains.defaults(variant)),
+                    controller=Controller.build(variant, p),
                     trajectory=traj, name=f"paper_{variant.value}")
         base.update(changes)
         return cls(**base)

@@ -266,9 +266,8 @@ def run_mujoco(veh: RigidVehicle, case: Case, dt: float, dt_out: float = 1e-3):
 
 # --------------------------------------------------------------------------- derived side
 def plant_function(variant: str, actuation: str) -> ca.Function:
-    if actuation == "wheel":
-        return model.plant(variant)
-    return model.plant_for(variant, actuation)
+    """wip_plant[_printed] for wheel actuation; wip_plant_body (derived only) for body."""
+    return model.plant(variant) if actuation == "wheel" else model.plant(variant, actuation)
 
 
 def run_model(params: Params, case: Case, t_grid, variant: str = "derived"):
@@ -295,7 +294,7 @@ def _relative(dev) -> float:
 
 def available_cases() -> tuple[Case, ...]:
     """CASES, plus each of them under body-mounted actuation when the model has it."""
-    if not hasattr(model, "plant_for"):
+    if not hasattr(model, "Actuation"):
         return CASES
     body = tuple(Case(c.name, c.x0, c.t_end, c.torque, "body") for c in CASES
                  if c.torque != Torque())
@@ -312,10 +311,11 @@ def validate(veh: RigidVehicle | None = None, dt: float = 1e-4, cases=None):
         t, mj = run_mujoco(veh, case, dt)
         _, mj2 = run_mujoco(veh, case, dt / 2)
         der = run_model(p, case, t)
-        pri = run_model(p, case, t, "printed")
+        # the printed matrices exist for the paper's wheel actuation only
+        pri = run_model(p, case, t, "printed") if case.actuation == "wheel" else None
         rows.append({"case": case.name, "actuation": case.actuation, "t_end": case.t_end,
                      "derived": deviations(der, mj), "derived_half_dt": deviations(der, mj2),
-                     "printed": deviations(pri, mj)})
+                     "printed": None if pri is None else deviations(pri, mj)})
     return rows
 
 
@@ -331,7 +331,8 @@ def check(rows) -> list[str]:
         if shrink < MIN_SHRINK:
             fails.append(f"{label}: halving MuJoCo's step shrank the deviation only "
                          f"{shrink:.2f}x (< {MIN_SHRINK}): not a discretisation residual")
-    turning = [r for r in rows if r["derived"]["omega"] > 0 and r["case"] in ("turning", "spinning in place")]
+    turning = [r for r in rows if r["printed"] is not None
+               and r["case"] in ("turning", "spinning in place")]
     for r in turning:
         if not r["printed"]["omega"] > 10 * r["derived"]["omega"] + 0.05:
             fails.append(f"{r['case']}: the printed model is not visibly wrong "
@@ -348,6 +349,8 @@ def table(rows, dt: float) -> str:
         for mdl, label, extra in (("derived", f"derived, dt={dt:g}", f"{shrink:.2f}x"),
                                   ("derived_half_dt", f"derived, dt={dt / 2:g}", ""),
                                   ("printed", f"printed, dt={dt:g}", "")):
+            if r[mdl] is None:
+                continue
             lines.append(f"| {r['case']} | {r['actuation']} | {r['t_end']:g} | {label} | "
                          + " | ".join(f"{r[mdl][q]:.1e}" for q in QUANTITIES) + f" | {extra} |")
     lines.append("")
