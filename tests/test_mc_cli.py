@@ -83,3 +83,108 @@ def test_mc_bad_options_exit_2(config, tmp_path, args, match):
 def test_mc_missing_config_exits_2(tmp_path):
     r = wipcas("mc", "--config", tmp_path / "none.toml", "--out", tmp_path / "x")
     assert r.returncode == 2 and "cannot read the scenario file" in r.stderr
+
+
+STUDY = MC_SCENARIO + """
+[montecarlo]
+n = 6
+seed = 3
+distribution = "normal"
+vary = { m_p = 0.2, l = 0.2, J_c = 0.2 }
+initial = { theta = [-0.3, 0.3], theta_dot = [-0.5, 0.5] }
+sensor_noise = { theta = 0.002, theta_dot = 0.01 }
+torque_limit = 20.0
+"""
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    d = tmp_path_factory.mktemp("study")
+    cfg = d / "study.toml"
+    cfg.write_text(STUDY)
+    out = d / "mc"
+    r = wipcas("mc", "--config", cfg, "--out", out, "--workers", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    return cfg, out, r
+
+
+def test_mc_outputs(study):
+    cfg, out, r = study
+    rows = read_rows(out / "runs.csv")
+    header = (out / "runs.csv").read_text().splitlines()[0].split(",")
+    assert header == ["run", "m_p", "J_c", "l", "theta", "theta_dot", "outcome", "settle_time_s",
+                      "t_fall_s", "max_abs_theta", "peak_torque", "final_position_error"]
+    assert [x["run"] for x in rows] == list(range(6))
+    s = json.loads((out / "summary.json").read_text())
+    for k in ("n", "n_settled", "n_fell", "n_diverged", "success_rate", "success_ci95",
+              "settle_time_s", "wall_time_s", "runs_per_s", "backend"):
+        assert k in s, k
+    assert s["n"] == 6 and s["n_settled"] + s["n_completed"] + s["n_fell"] + s["n_diverged"] == 6
+    assert set(s["settle_time_s"]) == {"p50", "p90", "max"}
+    lo, hi = s["success_ci95"]
+    assert lo <= s["success_rate"] <= hi
+    assert s["backend"] == "local (2 processes)"
+    for f in ("settle_time_hist.png", "outcome_vs_parameters.png", "manifest.json"):
+        assert (out / f).stat().st_size > 0
+    assert "6 runs:" in r.stdout and "success rate" in r.stdout
+    assert r.stderr == ""                      # no progress bar when stderr is not a terminal
+
+
+def test_mc_is_reproducible_and_n_seed_override(study, tmp_path):
+    cfg, out, _ = study
+    again = tmp_path / "again"
+    r = wipcas("mc", "--config", cfg, "--out", again, "--workers", "1", "--n", "3", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert read_rows(again / "runs.csv") == read_rows(out / "runs.csv")[:3]
+    other = tmp_path / "other"
+    r = wipcas("mc", "--config", cfg, "--out", other, "--workers", "1", "--n", "3", "--seed", "4", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert all(a["m_p"] != b["m_p"] for a, b in zip(read_rows(other / "runs.csv"), read_rows(out / "runs.csv")))
+
+
+@pytest.mark.parametrize("k", [0, 2, 5])
+def test_exported_run_replays_its_row(study, tmp_path, k):
+    cfg, out, _ = study
+    row = read_rows(out / "runs.csv")[k]
+    r = wipcas("mc", "--config", cfg, "--export-run", k, "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    exported = tmp_path / f"run_{k}.toml"
+    text = exported.read_text()
+    assert "[montecarlo]" not in text and "torque_limit = 20.0" in text
+    sim = wipcas("sim", "--config", exported, "--out", tmp_path / "sim")
+    m = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert sim.returncode == {"settled": 0, "completed": 0, "fell": 3, "diverged": 4}[row["outcome"]]
+    assert m["outcome"] == row["outcome"]
+    assert m["max_abs_theta"] == pytest.approx(row["max_abs_theta"], rel=1e-9)
+    assert max(m["peak_torque"].values()) == pytest.approx(row["peak_torque"], rel=1e-9)
+    assert (m["settle_time_s"] is None) == (row["settle_time_s"] is None)
+    from wipcas.config import load_scenario
+    sc = load_scenario(exported)
+    for name in ("m_p", "J_c", "l"):
+        assert getattr(sc.vehicle, name) == row[name]          # exact: floats are written by repr
+    assert (sc.initial.theta, sc.initial.theta_dot) == (row["theta"], row["theta_dot"])
+    assert sc.noise.theta == 0.002 and sc.noise.seed > 0 and sc.controller.torque_limit == 20.0
+    assert sc.controller.nominal == load_scenario(cfg).controller.nominal
+
+
+@pytest.mark.parametrize("section, match", [
+    ("n = 0", "[montecarlo].n = 0: must be an integer >= 1"),
+    ("runs = 5", "[montecarlo].runs = 5: unknown key; allowed keys in [montecarlo] are"),
+    ('distribution = "cauchy"', "[montecarlo].distribution = \"cauchy\": must be one of ['uniform', 'normal']"),
+    ("vary = { mass = 0.1 }", "[montecarlo].vary.mass = 0.1: unknown key"),
+    ("vary = { m_p = 1.5 }", "[montecarlo].vary.m_p = 1.5: must be a relative half-width with 0 < w < 1"),
+    ('vary = { m_p = "big" }', "[montecarlo].vary.m_p = \"big\": must be a finite number > 0"),
+    ("initial = { theta = 0.3 }", "[montecarlo].initial.theta = 0.3: must be a range [lo, hi]"),
+    ("initial = { theta = [0.3, -0.3] }", "lo <= hi"),
+    ("sensor_noise = { theta = -0.1 }", "[montecarlo].sensor_noise.theta = -0.1: must be a standard deviation >= 0"),
+    ("sensor_noise = { seed = 3 }", "[montecarlo].sensor_noise.seed = 3: not allowed here"),
+    ("torque_limit = 0", "[montecarlo].torque_limit = 0: must be a finite number > 0"),
+    ("seed = -2", "[montecarlo].seed = -2: must be an integer >= 0"),
+])
+def test_bad_montecarlo_keys_exit_2(tmp_path, section, match):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(MC_SCENARIO + "\n[montecarlo]\n" + section + "\n")
+    r = wipcas("mc", "--config", cfg, "--out", tmp_path / "x")
+    assert r.returncode == 2, r.stderr
+    assert match in r.stderr and str(cfg) in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x").exists()

@@ -179,3 +179,19 @@ def test_batch_is_picklable(base):
     import pickle
     batch = Batch(base)
     assert pickle.loads(pickle.dumps(batch)) == batch
+
+
+def test_montecarlo_section_round_trips_through_toml(tmp_path):
+    from pathlib import Path
+
+    from wipcas.config import load_scenario, scenario_to_toml
+    sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "robust.toml")
+    spec = sc.montecarlo
+    assert spec.vary == (("m_p", 0.2), ("J_c", 0.2), ("l", 0.2)) and spec.torque_limit == 30.0
+    assert (spec.sensor_noise.theta, spec.sensor_noise.theta_dot) == (0.002, 0.01)
+    p = tmp_path / "rt.toml"
+    p.write_text(scenario_to_toml(dataclasses.replace(
+        sc, montecarlo=dataclasses.replace(spec, initial=(("theta", (-0.3, 0.3)),), distribution="normal"))))
+    back = load_scenario(p).montecarlo
+    assert back.initial == (("theta", (-0.3, 0.3)),) and back.distribution is Distribution.NORMAL
+    assert dataclasses.replace(back, initial=(), distribution="uniform") == spec

@@ -30,6 +30,8 @@ Layout (every section optional except where stated)::
     [noise]                           # sensor noise: std per state (theta = 0.002, ...),
                                       # seed, rate_hz (default: none)
     [push]                            # t (s, on the output grid), theta_dot (rad/s)
+    [montecarlo]                      # only read by `wipcas mc`: n, seed, distribution, vary,
+                                      # initial, sensor_noise, torque_limit (wipcas.mcspec)
 
 Every error is a :class:`ConfigError` naming the file, the full key, the value
 and what is allowed.  :func:`scenario_to_toml` writes the resolved scenario back
@@ -47,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from .controllers import Controller, ControllerVariant, Gains, gains_class
+from .mcspec import montecarlo_to_dict, parse_montecarlo
 from .model import STATE_NAMES, Actuation, PlantVariant
 from .params import PARAM_NAMES, Params
 from .scenario import CvodesMethod, Initial, IntegratorKind, Noise, Push, Scenario, SimOptions
@@ -55,7 +58,8 @@ from .trajectory import TrajectoryKind, make_trajectory
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
            "scenario_to_toml"]
 
-SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push")
+SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push",
+            "montecarlo")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
 PUSH_NAMES = ("t", "theta_dot")
 GAIN_NAMES = tuple(f.name for f in fields(Gains))
@@ -180,11 +184,13 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     sim = _sim(cx, cx.table("[sim]", data.get("sim", {})))
     noise = _noise(cx, cx.table("[noise]", data.get("noise", {})))
     push = _push(cx, cx.table("[push]", data["push"])) if "push" in data else None
+    montecarlo = (parse_montecarlo(cx, data["montecarlo"], lambda sec, t: _noise(cx, t, sec))
+                  if "montecarlo" in data else None)
     try:
         return Scenario(vehicle=vehicle, vehicle_model=model,
                         controller=Controller.build(variant, nominal, gains, **extra),
                         trajectory=trajectory, initial=initial, sim=sim, name=name,
-                        actuation=actuation, noise=noise, push=push)
+                        actuation=actuation, noise=noise, push=push, montecarlo=montecarlo)
     except ValueError as err:  # cross-section rules (push on the grid, noise period vs rk_step)
         raise ConfigError(f"{cx.source}: {err}") from None
 
@@ -295,18 +301,18 @@ def _sim(cx: _Ctx, t: dict) -> SimOptions:
         raise ConfigError(f"{cx.source}: {str(err).replace('sim.', '[sim].')}") from None
 
 
-def _noise(cx: _Ctx, t: dict) -> Noise:
-    cx.known("[noise]", t, NOISE_NAMES)
+def _noise(cx: _Ctx, t: dict, section: str = "[noise]") -> Noise:
+    cx.known(section, t, NOISE_NAMES)
     values: dict[str, Any] = {}
     for k, v in t.items():
         if k == "seed":
-            values[k] = cx.integer("[noise].seed", v, minimum=0)
+            values[k] = cx.integer(f"{section}.seed", v, minimum=0)
         elif k == "rate_hz":
-            values[k] = cx.number("[noise].rate_hz", v)
+            values[k] = cx.number(f"{section}.rate_hz", v)
         else:
-            values[k] = cx.number(f"[noise].{k}", v, "finite")
+            values[k] = cx.number(f"{section}.{k}", v, "finite")
             if values[k] < 0:
-                raise cx.fail(f"[noise].{k}", v, "must be a standard deviation >= 0")
+                raise cx.fail(f"{section}.{k}", v, "must be a standard deviation >= 0")
     return Noise(**values)
 
 
@@ -328,6 +334,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
     extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
     if sc.push is not None:
         extra["push"] = {"t": sc.push.t, "theta_dot": sc.push.theta_dot}
+    if sc.montecarlo is not None:
+        extra["montecarlo"] = montecarlo_to_dict(sc.montecarlo)
     return {
         "name": sc.name,
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
@@ -353,6 +361,8 @@ def _toml_value(v: Any) -> str:
         return repr(v)
     if isinstance(v, str):
         return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 
 from .options import Option
 from .params import PARAM_NAMES
-from .scenario import Initial
+from .scenario import Initial, Noise
 
 KEYS = ("n", "seed", "distribution", "vary", "initial", "sensor_noise", "torque_limit")
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
@@ -51,8 +51,8 @@ class MonteCarloSpec:
     """(Params field, relative half-width w), 0 < w < 1, in PARAM_NAMES order."""
     initial: tuple[tuple[str, tuple[float, float]], ...] = ()
     """(Initial field, (lo, hi)), lo <= hi, in Initial field order; theta within (-pi/2, pi/2)."""
-    sensor_noise: object = None
-    """A :class:`wipcas.noise.Noise` for every run (its seed is drawn per run), or None:
+    sensor_noise: Noise | None = None
+    """A :class:`wipcas.scenario.Noise` for every run (its seed is drawn per run), or None:
     then the scenario's own ``[noise]`` is used, with a seed drawn per run."""
     torque_limit: float | None = None
     """N*m per wheel for every run, or None: the scenario's ``[controller] torque_limit``."""
@@ -84,6 +84,8 @@ class MonteCarloSpec:
                                  "(-pi/2, pi/2) (upright)")
         object.__setattr__(self, "initial", tuple((k, (float(ini[k][0]), float(ini[k][1])))
                                                   for k in INITIAL_NAMES if k in ini))
+        if self.sensor_noise is not None and not isinstance(self.sensor_noise, Noise):
+            raise ValueError(f"montecarlo.sensor_noise = {self.sensor_noise!r}: expected a Noise or None")
         if self.torque_limit is not None and (_bad_number(self.torque_limit) or self.torque_limit <= 0):
             raise ValueError(f"montecarlo.torque_limit = {self.torque_limit!r}: must be a finite "
                              "number > 0 (N*m per wheel)")
@@ -109,6 +111,21 @@ def _int(where, value, lo, hi):
     if isinstance(value, bool) or not isinstance(value, int) or value < lo or (hi is not None and value > hi):
         bound = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
         raise ValueError(f"{where} = {value!r}: must be {bound}")
+
+
+def montecarlo_to_dict(spec: MonteCarloSpec) -> dict:
+    """The spec as a TOML-shaped ``[montecarlo]`` table (``parse_montecarlo`` reads it back)."""
+    out = {"n": spec.n, "seed": spec.seed, "distribution": spec.distribution.value}
+    if spec.torque_limit is not None:
+        out["torque_limit"] = spec.torque_limit
+    if spec.vary:
+        out["vary"] = dict(spec.vary)
+    if spec.initial:
+        out["initial"] = {k: list(v) for k, v in spec.initial}
+    if spec.sensor_noise is not None:
+        out["sensor_noise"] = {f.name: getattr(spec.sensor_noise, f.name)
+                               for f in fields(Noise) if f.name != "seed"}
+    return out
 
 
 def parse_montecarlo(cx, table, noise_parser) -> MonteCarloSpec:

@@ -39,7 +39,15 @@ def make_batch(scenario: Scenario, spec: MonteCarloSpec) -> Batch:
 
 
 def plan(scenario: Scenario, spec: MonteCarloSpec) -> tuple[Batch, list[RunPoint]]:
-    return make_batch(scenario, spec), sample_points(spec, scenario)
+    """The batch and its points; the first run's scenario is built here, so that a spec
+    that cannot make a valid scenario (e.g. a noise rate against the rk step) fails
+    before any work is sent out."""
+    batch, points = make_batch(scenario, spec), sample_points(spec, scenario)
+    try:
+        batch.scenario(points[0])
+    except ValueError as err:
+        raise ValueError(f"[montecarlo] with this scenario: {err}") from None
+    return batch, points
 
 
 def export_scenario(scenario: Scenario, spec: MonteCarloSpec, k: int) -> Scenario:

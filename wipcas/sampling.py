@@ -78,8 +78,9 @@ def sample_points(spec: MonteCarloSpec, base: Scenario, indices=None) -> list[Ru
 def apply_point(base: Scenario, point: RunPoint, torque_limit: float | None = None,
                 noise=None) -> Scenario:
     """The plain scenario of one run: ``base`` with the point's vehicle parameters and
-    initial state, the torque limit and sensor noise (if given; else the base's own), and
-    the point's noise seed.  The controller keeps its nominal parameters."""
+    initial state, the torque limit and sensor noise (if given; else the base's own), the
+    point's noise seed (when there is noise) and no [montecarlo].  The controller keeps its
+    nominal parameters."""
     vals = point.as_dict()
     changes: dict = {}
     veh = {k: v for k, v in vals.items() if k in PARAM_NAMES}
@@ -90,9 +91,11 @@ def apply_point(base: Scenario, point: RunPoint, torque_limit: float | None = No
         changes["initial"] = replace(base.initial, **ini)
     if torque_limit is not None:
         changes["controller"] = replace(base.controller, torque_limit=torque_limit)
-    noise = noise if noise is not None else getattr(base, "noise", None)
-    if noise is not None and point.noise_seed is not None:
-        changes["noise"] = replace(noise, seed=point.noise_seed)
-    if getattr(base, "montecarlo", None) is not None:
+    noise = base.noise if noise is None else noise
+    if noise.active and point.noise_seed is not None:
+        noise = replace(noise, seed=point.noise_seed)
+    if noise != base.noise:
+        changes["noise"] = noise
+    if base.montecarlo is not None:
         changes["montecarlo"] = None
     return replace(base, **changes)

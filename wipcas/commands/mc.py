@@ -5,6 +5,7 @@ counted in summary.json); 2 on a configuration or usage error.
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from ._study import add_backend_arguments
@@ -46,6 +47,9 @@ def run(args) -> int:
         print(f"wrote {path} (run {args.export_run} of n = {spec.n}, seed {spec.seed})")
         return 0
     check_out_dir(args.out)            # before the study, not after it
+    if not spec.names and not (spec.sensor_noise or scenario.noise).active:
+        print(f"wipcas: note: {args.config} has no [montecarlo] vary/initial and no sensor noise: "
+              "every run is the same scenario", file=sys.stderr)
     backend = make_backend(args.workers, args.scheduler)
     try:
         rows, wall = run_study(scenario, spec, backend, quiet=args.quiet)
