@@ -18,13 +18,16 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP)
 
-## derive: SymPy derivation, checks against the paper, report, CasADi + C export into generated/
+## derive: SymPy derivation, checks against the paper, report, CasADi export into generated/
+## (derive/), then the C of the model and of the firmware into generated/c (wipcas/cgen/)
 derive: $(STAMP)
 	$(PY) -m derive --out generated
+	$(PY) -m wipcas.cgen --generated generated
 
-## check-generated: regenerate into a temporary directory and compare with generated/
+## check-generated: regenerate into a temporary directory and compare with generated/, byte by byte
 check-generated: $(STAMP)
 	$(PY) -m derive --check generated
+	$(PY) -m wipcas.cgen --check generated
 
 ## sim: the paper scenario, both controller variants, into out/
 ## (the printed controller falls: exit 3 is its expected result; any other failure stops make)

@@ -1,8 +1,10 @@
 """`python -m derive --out generated` (what `make derive` runs).
 
 Runs the derivation, checks every printed closed form of Yue et al. (2015)
-against it, writes the report and exports the CasADi functions and C.
-`--check DIR` regenerates into a temporary directory and compares byte by byte.
+against it, writes the report and exports the CasADi functions.  The C in
+``<out>/c`` is written by the next step of `make derive`, ``python -m
+wipcas.cgen`` (derive/ never imports wipcas).  `--check DIR` regenerates into
+a temporary directory and compares everything but ``DIR/c`` byte by byte.
 """
 from __future__ import annotations
 
@@ -25,8 +27,6 @@ def generate(out: Path) -> list[Path]:
     records = checks.run_all()
     written, manifest = export.write_all(out)
     written += report.write(out, records)
-    from wipcas import codegen  # discrete controller/plant C for the firmware (issue 4)
-    written += codegen.write(out)
     mpath = out / "manifest.json"
     mpath.write_text(json.dumps({
         "generated_by": f"{export.COMMAND}; SymPy {sp.__version__}, CasADi {ca.__version__}",
@@ -38,8 +38,13 @@ def generate(out: Path) -> list[Path]:
     return written
 
 
+#: written by the C step of `make derive` (python -m wipcas.cgen), which checks it
+C_DIR = "c"
+
+
 def _tree(d: Path):
-    return sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
+    return sorted(n for n in (p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
+                  if not n.startswith(C_DIR + "/"))
 
 
 def check(committed: Path) -> int:
@@ -55,7 +60,7 @@ def check(committed: Path) -> int:
     if problems:
         print("generated/ is not what `make derive` produces:\n  " + "\n  ".join(problems))
         return 1
-    print(f"generated/ is byte-identical to a fresh `make derive` ({len(a)} files)")
+    print(f"generated/ (but c/) is byte-identical to a fresh `python -m derive` ({len(a)} files)")
     return 0
 
 

@@ -6,8 +6,9 @@ Every function has named inputs and outputs in the fixed orders
     u = [tau_l, tau_r]
     p = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]
 
-and is written as ``generated/<name>.casadi`` (``Function.save``) and as C in
-``generated/c/<name>.c/.h`` (CasADi CodeGenerator, ``casadi_int = int``).
+and is written as ``generated/<name>.casadi`` (``Function.save``), its
+descriptive block (:func:`header_lines`) appended.  The C in ``generated/c``
+is written from these files by ``python -m wipcas.cgen`` (`make derive`).
 """
 from __future__ import annotations
 
@@ -18,7 +19,6 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from . import c_precision
 from . import energies as en
 from . import kinematics as kin
 from . import printed as pr
@@ -153,15 +153,10 @@ def header_lines(spec: Spec):
     return lines
 
 
-def _c_comment(lines):
-    return "/*\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
-
-
 def write_all(outdir: Path):
-    """Write .casadi files, C sources and a manifest; returns the written paths."""
+    """Write the .casadi files; returns the written paths and the manifest entries."""
     outdir = Path(outdir)
-    cdir = outdir / "c"
-    cdir.mkdir(parents=True, exist_ok=True)
+    outdir.mkdir(parents=True, exist_ok=True)
     written = []
     manifest = []
     for spec, f in build_functions():
@@ -172,10 +167,6 @@ def write_all(outdir: Path):
         with open(path, "a", encoding="ascii") as fh:
             fh.write("\n" + "".join(f"# {ln}\n" for ln in header_lines(spec)))
         written.append(path)
-        c_path, h_path = c_precision.generate_c(f, spec.name, cdir, precision="double")
-        for p in (c_path, h_path):
-            p.write_text(_c_comment(header_lines(spec)) + p.read_text())
-            written.append(p)
         manifest.append({
             "name": spec.name, "summary": spec.summary,
             "inputs": [{"name": n, "size": int(f.numel_in(i)), "doc": ARG_DOCS[n]}

@@ -5,7 +5,7 @@
 # generated C in ../generated/c (`make derive`).
 #
 #   make -C embedded all     host + arm + qemu; ends with "embedded: all checks passed"
-#   make -C embedded host    host closed loops (float, double) vs wipcas.codegen.simulate_discrete,
+#   make -C embedded host    host closed loops (float, double) vs wipcas.discrete.simulate_discrete,
 #                            firmware test under ASan/UBSan and valgrind, nm checks
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
 #   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
@@ -13,6 +13,7 @@
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
 GENC     := $(ROOT)/generated/c
+FWC      := $(ROOT)/wipcas/cgen/c
 BUILD    := build
 GEN      := $(BUILD)/gen
 QEMU_DIR := qemu
@@ -26,8 +27,8 @@ ARMDUMP  := $(ARM_PREFIX)objdump
 VALGRIND ?= valgrind
 
 WARN     := -std=c99 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wfloat-conversion
-GENFLAGS := -Wno-unused-parameter -fno-tree-loop-distribute-patterns
-INC      := -I. -Ihost -I$(QEMU_DIR) -I$(GENC) -I$(GEN)
+GENFLAGS := -fno-tree-loop-distribute-patterns
+INC      := -I$(FWC) -Ihost -I$(QEMU_DIR) -I$(GENC) -I$(GEN)
 HOSTFLAGS:= $(WARN) -O2 -g
 SANFLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 ARCH     := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
@@ -45,14 +46,14 @@ single_f64 := 0
 GEN_H    := $(GEN)/wip_scenario.h $(GEN)/wip_qemu_ref.h
 GENERATED:= $(wildcard $(GENC)/wip_controller_step*.[ch] $(GENC)/wip_plant_step*.[ch] \
                        $(GENC)/wip_reference*.[ch] $(GENC)/wip_controller_dims.h)
-FW_DEPS  := wip_firmware.h $(GENERATED) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
+FW_DEPS  := $(FWC)/wip_firmware.h $(GENERATED) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
 .PHONY: all gen host arm qemu size clean
 all: host arm qemu
 	@echo "embedded: all checks passed"
 
 gen: $(GEN_H)
-$(GEN_H) &: gen_ref.py $(ROOT)/wipcas/codegen.py $(ROOT)/generated/wip_plant.casadi
+$(GEN_H) &: gen_ref.py $(ROOT)/wipcas/discrete.py $(ROOT)/generated/wip_plant.casadi
 	@mkdir -p $(GEN)
 	$(PY) gen_ref.py $(GEN)
 
@@ -62,7 +63,7 @@ define host_variant
 $(BUILD)/host/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -c $$< -o $$@
-$(BUILD)/host/$(1)/wip_firmware.o: wip_firmware.c $(FW_DEPS)
+$(BUILD)/host/$(1)/wip_firmware.o: $(FWC)/wip_firmware.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
 $(BUILD)/host/$(1)/%.o: host/%.c $(FW_DEPS)
@@ -93,7 +94,7 @@ host: $(HOST_BINS) $(BUILD)/host/f32/wip_plant_step_f32.o
 	    $(BUILD)/host/f64/wip_plant_step.o $(BUILD)/host/f64/wip_reference.o
 	$(PY) check_objects.py --nm nm --allow wip_controller_step_f32 wip_controller_init_f32 \
 	    -- $(BUILD)/host/f32/wip_firmware.o
-	@echo "== host closed loops (20 s at 1 kHz) vs wipcas.codegen.simulate_discrete"
+	@echo "== host closed loops (20 s at 1 kHz) vs wipcas.discrete.simulate_discrete"
 	cd $(BUILD)/host/f64 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/f32 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/san_f64 && ./wip_sim -o wip_sim.csv
@@ -117,7 +118,7 @@ define arm_variant
 $(BUILD)/arm/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(ARMCC) $$(ARMFLAGS) $$(GENFLAGS) -c $$< -o $$@
-$(BUILD)/arm/$(1)/wip_firmware.o: wip_firmware.c $(FW_DEPS)
+$(BUILD)/arm/$(1)/wip_firmware.o: $(FWC)/wip_firmware.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(ARMCC) $$(ARMFLAGS) -fno-tree-loop-distribute-patterns -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
 $(BUILD)/arm/$(1)/%.o: host/%.c $(FW_DEPS)

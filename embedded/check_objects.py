@@ -3,7 +3,7 @@
   python check_objects.py [--nm NM] [--objdump OBJDUMP] [--allow SYM ...] OBJ...
 
 Fails (exit 1) unless, for every object:
-  * `nm -u` lists only float libm symbols (derive.c_precision.LIBM_FLOAT_SYMBOLS),
+  * `nm -u` lists only float libm symbols (wipcas.cgen.c_precision.LIBM_FLOAT_SYMBOLS),
     i.e. no malloc/printf/stdio, no double libm (sin, cos, ...);
   * no __aeabi_d* (soft-float double helpers) and no __aeabi_f2d/__aeabi_d2f;
   * with --objdump: no double-precision VFP instruction (vmov.f64, vadd.f64, vcvt.f64...).
@@ -18,7 +18,7 @@ import re
 import subprocess
 import sys
 
-from derive.c_precision import DOUBLE_TO_FLOAT, LIBM_FLOAT_SYMBOLS, undefined_symbols
+from wipcas.cgen.c_precision import DOUBLE_TO_FLOAT, LIBM_FLOAT_SYMBOLS, undefined_symbols
 
 
 def main() -> int:

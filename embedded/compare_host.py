@@ -1,4 +1,4 @@
-"""Compare the host C closed loops with wipcas.codegen.simulate_discrete.
+"""Compare the host C closed loops with wipcas.discrete.simulate_discrete.
 
   python compare_host.py DOUBLE_CSV FLOAT_CSV
 
@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from wipcas import codegen
+from wipcas import discrete
 from wipcas.metrics import ANG_TOL as SETTLE_ANG
 from wipcas.metrics import POS_TOL as SETTLE_POS
 from wipcas.model import STATE_NAMES
@@ -38,7 +38,7 @@ def tracking_errors(t, x, ref_fn):
 
 def compare(double_csv, float_csv, py=None, verbose=True):
     """Returns a dict of the measured numbers and a list of failures."""
-    py = py or codegen.simulate_discrete()
+    py = py or discrete.simulate_discrete()
     res, fails = {}, []
     t, xd, taud, std = load(double_csv)
     if xd.shape != py.x.shape or np.any(std != 0):
@@ -58,7 +58,7 @@ def compare(double_csv, float_csv, py=None, verbose=True):
     res["float_vs_double_per_state"] = dict(zip(STATE_NAMES, map(float, devf)))
     res["float_vs_double_tau_max"] = float(np.abs(tauf - taud).max())
     late = t >= SETTLE_T
-    x_e, y_e, phi_e = tracking_errors(t[late], xf[late], codegen.reference_function())
+    x_e, y_e, phi_e = tracking_errors(t[late], xf[late], discrete.reference_function())
     settle = {"x_e": np.abs(x_e).max(), "y_e": np.abs(y_e).max(),
               "phi_e": np.abs(phi_e).max(), "theta": np.abs(xf[late, 3]).max()}
     res["float_settle"] = {k: float(v) for k, v in settle.items()}

@@ -1,7 +1,7 @@
 """Shared pytest setup.
 
-``python -m derive --check generated`` (test_generated.py) regenerates everything and
-takes ~30 s.  When that test is selected, the subprocess is started as soon as
+``make check-generated`` (test_generated.py: ``python -m derive --check generated``, then
+``python -m wipcas.cgen --check generated``) regenerates everything and takes ~30 s.  When that test is selected, the subprocess is started as soon as
 collection finishes so that it runs while the other tests do; the test then only
 waits for it (fixture ``derive_check``).  Nothing happens when the test is not selected
 or with ``--collect-only``.
@@ -17,7 +17,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK_TEST = "test_generated_is_byte_identical_to_a_fresh_regeneration"
-CHECK_CMD = [sys.executable, "-m", "derive", "--check", "generated"]
+CHECK_CMD = ["/bin/sh", "-c", f'"{sys.executable}" -m derive --check generated && '
+             f'"{sys.executable}" -m wipcas.cgen --check generated']
 _STATE: dict = {}
 
 
@@ -46,7 +47,7 @@ def pytest_sessionfinish(session, exitstatus):
 
 @pytest.fixture
 def derive_check():
-    """(returncode, output) of ``python -m derive --check generated``."""
+    """(returncode, output) of the two checks of ``make check-generated``."""
     if "check" not in _STATE:
         _start_check()
     proc, out = _STATE["check"]

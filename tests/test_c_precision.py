@@ -1,4 +1,4 @@
-"""derive.c_precision: CasADi C -> genuine single precision.
+"""wipcas.cgen.c_precision: CasADi C -> genuine single precision.
 
 Toy CasADi functions are generated, converted, compiled with strict warnings,
 loaded through ctypes and compared with the double-precision CasADi evaluation.
@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from derive.c_precision import (
+from wipcas.cgen.c_precision import (
     CODEGEN_OPTIONS_DOUBLE,
     CODEGEN_OPTIONS_FLOAT,
     LIBM_FLOAT_SYMBOLS,

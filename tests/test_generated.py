@@ -52,11 +52,12 @@ def _check_header_text(text, name, where):
 
 # ------------------------------------------------------------------ reproducibility
 def test_generated_is_byte_identical_to_a_fresh_regeneration(derive_check):
-    """`python -m derive --check generated` (started early by conftest.py) exits 0."""
+    """`make check-generated`'s two checks (started early by conftest.py) exit 0."""
     returncode, output = derive_check
     print(output)
     assert returncode == 0, output
-    assert "byte-identical" in output
+    assert "generated/ (but c/) is byte-identical" in output
+    assert "generated/c is byte-identical" in output
 
 
 def _all_files():

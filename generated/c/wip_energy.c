@@ -63,6 +63,7 @@ static const casadi_int casadi_s2[3] = {1, 1, 1};
 
 /* wip_energy:(x[7],p[10])->(T,U) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=arg[0]? arg[0][4] : 0;
@@ -144,6 +145,7 @@ int wip_energy_checkout(void) {
 }
 
 void wip_energy_release(int mem) {
+  (void)mem;
 }
 
 void wip_energy_incref(void) {

@@ -59,6 +59,7 @@ static const casadi_int casadi_s2[3] = {2, 1, 1};
 
 /* wip_wheel_rates:(x[7],p[10])->(wheel_rates[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][4] : 0;
   a1=5.0000000000000000e-01;
@@ -85,6 +86,7 @@ int wip_wheel_rates_checkout(void) {
 }
 
 void wip_wheel_rates_release(int mem) {
+  (void)mem;
 }
 
 void wip_wheel_rates_incref(void) {

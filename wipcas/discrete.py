@@ -1,0 +1,175 @@
+"""The sampled-data (discrete-time) controller and plant of the firmware (issue 4).
+
+Everything here is *composed* from the expressions the Python continuous-time
+loop uses (``wipcas.closedloop``): the controller is ``Controller.law``, the
+plant is ``wip_plant`` of the derived model (``generated/wip_plant.casadi``),
+the reference is ``Trajectory.function()``.  Nothing is retyped.
+
+CasADi functions (orders as in the README, "Orders and units"):
+
+``wip_controller_step(y[7], ref[7], a[n_a], dt) -> (tau[2], a_next[n_a])``
+    planner (19), (21) + corrected controller + one explicit-Euler step of the
+    adaptive parameters, ``a_next = a + dt * a_dot``.
+``wip_controller_init() -> a0[n_a]``
+    ``Controller.initial_adaptive()`` (f-hat = 0, g-hat = nominal g at rest).
+``wip_plant_step(x[7], u[2], p[10], dt) -> x_next[7]``
+    one classical RK4 step of ``wip_plant`` with ``u`` held constant (ZOH).
+``wip_reference(t) -> ref[7]``
+    the scenario's reference.
+
+:mod:`wipcas.cgen.firmware` writes them as C.  :func:`simulate_discrete` is the
+Python discrete closed loop running the same CasADi step functions, the
+reference for the C loop (``embedded/host/wip_sim.c``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .controllers import Controller, ControllerVariant
+from .params import PARAM_NAMES, Params
+
+__all__ = [
+    "DT", "FALL_LIMIT", "paper_scenario", "firmware_controller", "controller_step_function",
+    "controller_init_function", "plant_step_function", "reference_function",
+    "functions", "simulate_discrete", "DiscreteResult",
+]
+
+#: sample time of the firmware, s
+DT = 1e-3
+#: |theta| at which the vehicle has fallen (same as wipcas.closedloop.FALL_ANGLE)
+FALL_LIMIT = math.pi / 2
+
+
+def paper_scenario():
+    """The scenario the firmware is generated for: ``Scenario.paper('corrected')``."""
+    from .scenario import Scenario
+    return Scenario.paper("corrected")
+
+
+def firmware_controller(scenario=None) -> Controller:
+    """The scenario's controller; only the corrected variant is generated for the firmware."""
+    ctrl = (scenario or paper_scenario()).controller
+    if ctrl.variant is not ControllerVariant.CORRECTED:
+        raise ValueError("only the corrected controller is generated for the firmware")
+    return ctrl
+
+
+# --------------------------------------------------------------------------- functions
+def controller_step_function(scenario=None, name: str = "wip_controller_step") -> ca.Function:
+    ctrl = firmware_controller(scenario)
+    y = ca.SX.sym("y", 7)
+    ref = ca.SX.sym("ref", 7)
+    a = ca.SX.sym("a", ctrl.n_adaptive)
+    dt = ca.SX.sym("dt")
+    t = ca.SX.sym("t")
+    tau, a_dot, _ = ctrl.law(t, y, a, ref)
+    if ca.depends_on(ca.vertcat(tau, a_dot), t):
+        raise RuntimeError("Controller.law depends on t: the step function needs a time input")
+    return ca.Function(name, [y, ref, a, dt], [tau, a + dt * a_dot],
+                       ["y", "ref", "a", "dt"], ["tau", "a_next"])
+
+
+def controller_init_function(scenario=None, name: str = "wip_controller_init") -> ca.Function:
+    a0 = ca.DM(firmware_controller(scenario).initial_adaptive())
+    return ca.Function(name, [], [ca.SX(a0)], [], ["a0"])
+
+
+def _load_plant(generated: Path | None) -> ca.Function:
+    """wip_plant of the derived model: from ``generated`` (the directory `make derive`
+    is writing) if given, else the installed model."""
+    if generated is not None:
+        return ca.Function.load(str(Path(generated) / "wip_plant.casadi"))
+    from . import model
+    return model.plant("derived")
+
+
+def plant_step_function(name: str = "wip_plant_step", plant: ca.Function | None = None) -> ca.Function:
+    f = plant or _load_plant(None)
+    x = ca.SX.sym("x", 7)
+    u = ca.SX.sym("u", 2)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    dt = ca.SX.sym("dt")
+    k1 = f(x, u, p)
+    k2 = f(x + dt / 2 * k1, u, p)
+    k3 = f(x + dt / 2 * k2, u, p)
+    k4 = f(x + dt * k3, u, p)
+    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(name, [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
+
+
+def reference_function(scenario=None, name: str = "wip_reference") -> ca.Function:
+    f = (scenario or paper_scenario()).trajectory.function()
+    t = ca.SX.sym("t")
+    return ca.Function(name, [t], [f(t)], ["t"], ["ref"])
+
+
+def functions(generated: Path | None = None, scenario=None, suffix: str = ""):
+    """{file stem: [ca.Function, ...]}; C names get ``suffix`` (e.g. '_f32')."""
+    sc = scenario or paper_scenario()
+    plant = _load_plant(generated)
+    return {
+        "wip_controller_step": [controller_step_function(sc, "wip_controller_step" + suffix),
+                                controller_init_function(sc, "wip_controller_init" + suffix)],
+        "wip_plant_step": [plant_step_function("wip_plant_step" + suffix, plant)],
+        "wip_reference": [reference_function(sc, "wip_reference" + suffix)],
+    }
+
+
+# --------------------------------------------------------------------------- discrete loop
+@dataclass
+class DiscreteResult:
+    t: np.ndarray          # (n+1,)  sample times k*dt
+    x: np.ndarray          # (n+1, 7) plant state at t[k]
+    tau: np.ndarray        # (n, 2)  torque applied over [t[k], t[k+1])
+    a: np.ndarray          # (n+1, n_a) adaptive state at t[k]
+    ref: np.ndarray        # (n, 7)  reference at t[k]
+
+
+@lru_cache(maxsize=4)
+def _step_functions(scenario):
+    return (controller_step_function(scenario), plant_step_function(),
+            reference_function(scenario))
+
+
+def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
+                      tau_max: float = math.inf, x0=None) -> DiscreteResult:
+    """Sampled-data closed loop with the CasADi step functions the C is generated from.
+
+    At t_k = k*dt: ref = wip_reference(t_k); (tau, a) = wip_controller_step(x, ref, a, dt);
+    tau is clipped to [-tau_max, tau_max]; x = wip_plant_step(x, tau, p_true, dt).
+    Initial state: ``ClosedLoop(scenario).initial_state()`` (or ``x0`` = [x (7), a (n_a)]).
+    """
+    from .closedloop import ClosedLoop
+    from .model import PlantVariant
+    sc = scenario or paper_scenario()
+    if isinstance(sc, Params):
+        from .scenario import Scenario
+        sc = Scenario.paper("corrected", vehicle=sc)
+    if sc.vehicle_model is not PlantVariant.DERIVED:
+        raise ValueError("wip_plant_step is generated from the derived plant only")
+    ctrl = firmware_controller(sc)
+    F_c, F_p, F_r = _step_functions(sc)
+    X0 = np.asarray(ClosedLoop(sc).initial_state() if x0 is None else x0, dtype=float)
+    n_a = ctrl.n_adaptive
+    n = int(round(t_end / dt))
+    p = sc.vehicle.as_vector()
+    xs = np.empty((n + 1, 7))
+    as_ = np.empty((n + 1, n_a))
+    taus = np.empty((n, 2))
+    refs = np.empty((n, 7))
+    x, a = X0[:7].copy(), X0[7:].copy()
+    xs[0], as_[0] = x, a
+    for k in range(n):
+        r = np.asarray(F_r(k * dt)).ravel()
+        tau, a_next = F_c(x, r, a, dt)
+        tau = np.clip(np.asarray(tau).ravel(), -tau_max, tau_max)
+        a = np.asarray(a_next).ravel()
+        x = np.asarray(F_p(x, tau, p, dt)).ravel()
+        xs[k + 1], as_[k + 1], taus[k], refs[k] = x, a, tau, r
+    return DiscreteResult(np.arange(n + 1) * dt, xs, taus, as_, refs)
