@@ -13,10 +13,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from wipcas import tune
+from wipcas import model, tune
 from wipcas.closedloop import simulate
 from wipcas.config import load_scenario
 from wipcas.metrics import compute_metrics
+from wipcas.model import Actuation
 from wipcas.outputs import write_text_atomic
 from wipcas.scenario import Scenario
 from wipcas.trajectory import make_trajectory
@@ -28,15 +29,19 @@ CIRCLES = {"paper": (2.0, 0.5), "heavy_short": (2.0, 0.5), "transporter": (3.0, 
            "desktop": (0.5, 0.5)}
 
 
-def _actuations():
-    from wipcas import model
-    act = getattr(model, "Actuation", None)
-    return [None] if act is None else list(act)
+def _actuations() -> list[Actuation]:
+    """Every actuation whose generated model exists in this checkout (others are skipped, said)."""
+    out = []
+    for act in Actuation:
+        try:
+            model.subsystems("derived", act)
+            out.append(act)
+        except ValueError as err:
+            print(f"skipping actuation {act.value!r}: {err}", file=sys.stderr)
+    return out
 
 
-def _with_actuation(sc: Scenario, act) -> Scenario:
-    if act is None:
-        return sc
+def _with_actuation(sc: Scenario, act: Actuation) -> Scenario:
     ctrl = dataclasses.replace(sc.controller, actuation=act)
     return dataclasses.replace(sc, actuation=act, controller=ctrl)
 
@@ -54,11 +59,12 @@ def bases() -> dict[str, Scenario]:
 
 def run(out_dir: Path) -> list[dict]:
     rows = []
+    actuations = _actuations()
     for name, base in bases().items():
         R, w = CIRCLES[name]
         trajs = {"line": base.trajectory, "circle": make_trajectory("circle", radius=R, omega=w)}
-        for act in _actuations():
-            act_name = "wheel" if act is None else act.value
+        for act in actuations:
+            act_name = act.value
             for tname, traj in trajs.items():
                 sc = _with_actuation(dataclasses.replace(
                     base, trajectory=traj, name=f"{name}_{act_name}_{tname}"), act)

@@ -64,25 +64,26 @@ def test_predicted_poles_of_the_simulated_loop_equal_the_requested(name, spec):
     assert d.requested["longitudinal"] == pytest.approx(-omega0 * np.array(spec.longitudinal))
     poles = tune.closed_loop_poles(Controller.build("corrected", p, d.gains), 0.8)
     assert poles.shape == (9,)
-    assert np.max(np.abs(poles - d.requested_all())) < 1e-4 * omega0
+    assert np.max(np.abs(poles - d.requested_all())) < 1e-6 * omega0
 
 
-def test_closed_form_places_the_poles_exactly_without_regularisation():
-    """The quintic of the module docstring is the Jacobian's: with rho -> 0 the closed-form
-    gains (no Newton step) already give the requested longitudinal poles."""
+@pytest.mark.parametrize("rho", [1e-3, 0.05])
+def test_placement_accounts_for_the_regularisation_of_72(rho):
+    """(72) scales the law by 1/(1 + rho) at Theta-hat(0): place() includes it exactly (the
+    poles match for a large rho too), and ignoring it misses coinciding yaw/planner pairs."""
     p = vehicle("heavy_short")
     lin = tune.linearise(p)
-    spec = tune.PoleSpec((2.5, 1.2, 0.7, 0.4, 0.2), yaw=0.9, planner=0.6)
+    spec = tune.PoleSpec((2.5, 1.2, 0.7, 0.4, 0.2), yaw=0.6, planner=0.6)   # a quadruple pole
     req = spec.poles(lin.omega0)
     xi2 = tune.fuzzy_xi0_sq(Controller.build("corrected", p).fuzzy)
-    g = dataclasses.replace(tune._closed_form(lin, req, 1.0, xi2), rho=1e-14)
-    poles = tune.closed_loop_poles(Controller.build("corrected", p, g), 1.0)
     want = tune._sorted(np.concatenate(list(req.values())))
-    assert np.max(np.abs(poles - want)) < 1e-5 * lin.omega0
-    # and rho = 1e-3 alone moves them measurably, which is what the Newton step removes
-    g3 = dataclasses.replace(g, rho=1e-3)
-    poles3 = tune.closed_loop_poles(Controller.build("corrected", p, g3), 1.0)
-    assert np.max(np.abs(poles3 - want)) > 1e-3 * lin.omega0
+    g = tune.place(lin, req, 1.0, xi2, rho=rho)
+    assert g.rho == rho
+    poles = tune.closed_loop_poles(Controller.build("corrected", p, g), 1.0)
+    assert np.max(np.abs(poles - want)) < 1e-3 * lin.omega0     # a 4-fold root: error ~ eps^(1/4)
+    ignored = dataclasses.replace(tune.place(lin, req, 1.0, xi2, rho=1e-15), rho=rho)
+    poles0 = tune.closed_loop_poles(Controller.build("corrected", p, ignored), 1.0)
+    assert np.max(np.abs(poles0 - want)) > 1e-2 * lin.omega0
 
 
 def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():

@@ -19,12 +19,15 @@ Method (README, "Gains for your vehicle: wipcas tune"):
    W = c_v (a_v g_theta - a_theta g_v) / g_s, T = (c g_theta + c_v g_v lambda3) / g_s,
    and lateral (e_omega, F_omega) x (y_e, phi_e): s^2 + k4 s + gamma5 |xi(0)|^2 and
    s^2 + lambda2 s + lambda1 v_ref^2 (the planner (21) along (20)).
-3. **Place the poles** relative to omega_0 (:class:`PoleSpec`).  The five
-   longitudinal gains (c, c_v, k, lambda3, gamma1) follow from the five requested
-   coefficients exactly: T, Gamma, lambda3 and W are explicit in k, and k is a real
-   root of one polynomial of degree 7 (:func:`_solve_longitudinal`); every root
-   that gives positive gains and a g_s of the sign of g_theta is a solution, the
-   one with the smallest k is taken.  The lateral pairs are placed directly.
+3. **Place the poles** relative to omega_0 (:class:`PoleSpec`).  At Theta-hat(0) the
+   regularisation (72) scales the law by eps = 1/(1 + rho) (g-hat = g_nom), which
+   multiplies every coefficient above except the plant's -a_theta by eps; that is
+   included exactly.  The five longitudinal gains (c, c_v, k, lambda3, gamma1) follow
+   from the five requested coefficients: T, Gamma, lambda3 and W are explicit in k,
+   and k is a real root of one polynomial of degree 7 (:func:`_solve_longitudinal`);
+   every root that gives positive gains and a g_s of the sign of g_theta is a
+   solution, the one with the smallest k is taken.  The lateral quartic is split
+   into the yaw and the planner quadratic (:func:`_solve_lateral`).
 4. **Scale the rest by the nominal model**: k1/k2 keep the Section 6 ratio 2:1,
    the normalised g-hat rates (45), (68) (units s^2, see ``Gains``) are 1/Gamma and
    1/Gamma_omega, rho stays 1e-3 (it is normalised by g_nom^2 in the law).
@@ -184,13 +187,17 @@ def _sorted(ev) -> np.ndarray:
     return ev[np.lexsort((ev.imag, np.round(ev.real, 9)))]
 
 
-def _solve_longitudinal(lin: UprightLinearisation, poles) -> dict[str, float]:
-    """(c, c_v, k, lambda3, Gamma) giving the requested quintic (module docstring, step 3)."""
+def _solve_longitudinal(lin: UprightLinearisation, poles, eps: float) -> dict[str, float]:
+    """(c, c_v, k, lambda3, Gamma) giving the requested quintic (module docstring, step 3).
+
+    The law's output is scaled by eps = 1/(1 + rho) at Theta-hat(0) (g-hat = g_nom in (72)),
+    which multiplies every coefficient but the plant's -a_theta by eps."""
     a = np.real(np.poly(poles))
-    a4, a3, a2, a1, a0 = a[1:]
+    a4, a2, a1, a0 = a[1] / eps, a[3] / eps, a[4] / eps, a[5] / eps
+    a3 = (a[2] + lin.a_theta) / eps                  # = Gamma + k T
     P = np.polynomial.Polynomial
     k = P([0.0, 1.0])
-    gam = k * k - a4 * k + (a3 + lin.a_theta)       # from a3, with T = a4 - k
+    gam = k * k - a4 * k + a3                        # from a3, with T = a4 - k
     # a2 = (k + lambda3) W + Gamma T, with lambda3 = a0 Gamma/(a1 Gamma - a0 k), W = a0/(Gamma lambda3),
     # multiplied by Gamma^2:
     h = k * (a1 * gam - a0 * k) + a0 * gam + gam ** 3 * (a4 - k) - a2 * gam ** 2
@@ -213,8 +220,30 @@ def _solve_longitudinal(lin: UprightLinearisation, poles) -> dict[str, float]:
     if not found:
         raise TuneError(
             f"no positive gains place the longitudinal poles at {np.round(poles, 3).tolist()} "
-            f"for this vehicle (omega0 = {lin.omega0:.3f} 1/s); try slower poles")
+            f"for this vehicle (omega0 = {lin.omega0:.3f} 1/s); try other --poles")
     return min(found, key=lambda d: d["k"])
+
+
+def _solve_lateral(yaw, planner, eps: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(k4, Gamma_w), (lambda2, lambda1 v_ref^2) giving the requested lateral quartic.
+
+    Its coefficients are eps times those of (s^2 + k4 s + Gamma_w)(s^2 + lambda2 s + lambda1 v^2)
+    (module docstring, step 2; the leading one is 1), so that product must be
+    Q = s^4 + (W - s^4)/eps with W the requested quartic: Q's roots are paired into two real
+    quadratics, the faster one for the yaw loop when the yaw poles are the faster ones."""
+    w = np.real(np.poly(np.concatenate([yaw, planner])))
+    q = np.concatenate([[1.0], w[1:] / eps])
+    roots = np.roots(q)
+    cplx = [z for z in roots if z.imag > 1e-9 * abs(z)]
+    real = sorted((z.real for z in roots if abs(z.imag) <= 1e-9 * abs(z)), key=abs)
+    pairs = [(z, np.conj(z)) for z in cplx] + [tuple(real[i:i + 2]) for i in range(0, len(real), 2)]
+    quads = sorted((np.real(np.poly(pr)) for pr in pairs), key=lambda c: c[2])   # slow first
+    if len(quads) != 2 or any(np.any(c[1:] <= 0) for c in quads):
+        raise TuneError(f"no positive gains place the lateral poles at yaw {yaw.tolist()}, "
+                        f"planner {planner.tolist()}")
+    slow, fast = quads
+    yaw_q, plan_q = (fast, slow) if abs(yaw[0]) >= abs(planner[0]) else (slow, fast)
+    return (yaw_q[1], yaw_q[2]), (plan_q[1], plan_q[2])
 
 
 def reference_speed(trajectory, t_end: float) -> float:
@@ -228,19 +257,6 @@ def fuzzy_xi0_sq(fuzzy: FuzzySystem) -> float:
     return float(xi @ xi)
 
 
-def _closed_form(lin: UprightLinearisation, req: dict, v_ref: float, xi2: float) -> Gains:
-    """Step 3-4 with rho = 0: the gains placing the requested poles exactly when rho -> 0."""
-    lon = _solve_longitudinal(lin, req["longitudinal"])
-    w_y, w_p = -req["yaw"][0], -req["planner"][0]
-    return _gains(c=lon["c"], c_v=lon["c_v"], k=lon["k"], lambda3=lon["lambda3"],
-                  Gamma=lon["Gamma"], k4=2 * w_y, Gamma_w=w_y ** 2,
-                  lambda1=w_p ** 2 / v_ref ** 2, lambda2=2 * w_p, xi2=xi2)
-
-
-#: The gains the pole placement solves for (the others follow from them, see _gains).
-PLACED = ("c", "c_v", "k", "lambda3", "Gamma", "k4", "Gamma_w", "lambda1", "lambda2")
-
-
 def _gains(c, c_v, k, lambda3, Gamma, k4, Gamma_w, lambda1, lambda2, xi2) -> Gains:
     return Gains(
         c=c, c_v=c_v, k1=K1_SHARE * k, k2=(1 - K1_SHARE) * k, k4=k4,
@@ -252,35 +268,14 @@ def _gains(c, c_v, k, lambda3, Gamma, k4, Gamma_w, lambda1, lambda2, xi2) -> Gai
         rho=RHO)
 
 
-def _placed(g: Gains, xi2: float) -> np.ndarray:
-    return np.array([g.c, g.c_v, g.k1 + g.k2, g.lambda3, g.gamma1 * xi2, g.k4, g.gamma5 * xi2,
-                     g.lambda1, g.lambda2])
-
-
-def _refine(make, gains: Gains, v_ref: float, target: np.ndarray, xi2: float,
-            iterations: int = 12) -> Gains:
-    """Newton on the characteristic polynomial of the loop as simulated (rho included):
-    the nine placed gains (log scale) until its coefficients equal the requested ones."""
-    want = np.real(np.poly(target))[1:]
-
-    def residual(z):
-        g = _gains(*np.exp(z), xi2=xi2)
-        have = np.real(np.poly(closed_loop_poles(make(g), v_ref)))[1:]
-        return (have - want) / np.abs(want)
-
-    z = np.log(_placed(gains, xi2))
-    r = residual(z)
-    for _ in range(iterations):
-        if np.max(np.abs(r)) < 1e-12:
-            break
-        h = 1e-6
-        J = np.column_stack([(residual(z + h * e) - r) / h for e in np.eye(len(z))])
-        z = z - np.linalg.solve(J, r)
-        r = residual(z)
-    if np.max(np.abs(r)) > 1e-8:
-        raise TuneError("the pole placement did not converge on the closed loop as simulated "
-                        f"(relative coefficient error {np.max(np.abs(r)):.1e})")
-    return _gains(*np.exp(z), xi2=xi2)
+def place(lin: UprightLinearisation, req: dict, v_ref: float, xi2: float, rho: float = RHO) -> Gains:
+    """Steps 3-4: the gains that give the loop as simulated exactly the requested poles."""
+    eps = 1.0 / (1.0 + rho)
+    lon = _solve_longitudinal(lin, req["longitudinal"], eps)
+    (k4, gam_w), (l2, l1v2) = _solve_lateral(req["yaw"], req["planner"], eps)
+    return dataclasses.replace(
+        _gains(c=lon["c"], c_v=lon["c_v"], k=lon["k"], lambda3=lon["lambda3"], Gamma=lon["Gamma"],
+               k4=k4, Gamma_w=gam_w, lambda1=l1v2 / v_ref ** 2, lambda2=l2, xi2=xi2), rho=rho)
 
 
 def design(nominal: Params, v_ref: float, spec: PoleSpec = PoleSpec(),
@@ -292,11 +287,7 @@ def design(nominal: Params, v_ref: float, spec: PoleSpec = PoleSpec(),
     lin = linearise(nominal, actuation)
     req = spec.poles(lin.omega0)
     xi2 = fuzzy_xi0_sq(fuzzy)
-    first = _closed_form(lin, req, v_ref, xi2)
-    target = _sorted(np.concatenate(list(req.values())))
-    gains = _refine(lambda g: Controller.build("corrected", nominal, g, fuzzy, actuation), first, v_ref,
-                    target, xi2)
-    return Design(gains, lin, float(v_ref), xi2, req)
+    return Design(place(lin, req, v_ref, xi2), lin, float(v_ref), xi2, req)
 
 
 # --------------------------------------------------------------------------- the loop as simulated
