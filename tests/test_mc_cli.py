@@ -172,7 +172,7 @@ def test_exported_run_replays_its_row(study, tmp_path, k):
     ("runs = 5", "[montecarlo].runs = 5: unknown key; allowed keys in [montecarlo] are"),
     ('distribution = "cauchy"', "[montecarlo].distribution = \"cauchy\": must be one of ['uniform', 'normal']"),
     ("vary = { mass = 0.1 }", "[montecarlo].vary.mass = 0.1: unknown key"),
-    ("vary = { m_p = 1.5 }", "[montecarlo].vary.m_p = 1.5: must be a relative half-width with 0 < w < 1"),
+    ("vary = { m_p = 1.5 }", "[montecarlo].vary.m_p = 1.5: must be a relative half-width w with 0 < w < 1"),
     ('vary = { m_p = "big" }', "[montecarlo].vary.m_p = \"big\": must be a finite number > 0"),
     ("initial = { theta = 0.3 }", "[montecarlo].initial.theta = 0.3: must be a range [lo, hi]"),
     ("initial = { theta = [0.3, -0.3] }", "lo <= hi"),

@@ -66,22 +66,16 @@ class MonteCarloSpec:
         for k, w in vary.items():
             if k not in PARAM_NAMES:
                 raise ValueError(f"montecarlo.vary.{k}: unknown parameter; allowed: {list(PARAM_NAMES)}")
-            if _bad_number(w) or not 0 < w < 1:
-                raise ValueError(f"montecarlo.vary.{k} = {w!r}: must be a relative half-width "
-                                 "w with 0 < w < 1 (the value is drawn from nominal x (1 +- w))")
+            if problem := width_problem(w):
+                raise ValueError(f"montecarlo.vary.{k} = {w!r}: {problem}")
         object.__setattr__(self, "vary", tuple((k, float(vary[k])) for k in PARAM_NAMES if k in vary))
         ini = dict(self.initial)
         for k, rng in ini.items():
             if k not in INITIAL_NAMES:
                 raise ValueError(f"montecarlo.initial.{k}: unknown initial-state field; "
                                  f"allowed: {list(INITIAL_NAMES)}")
-            if (not isinstance(rng, (tuple, list)) or len(rng) != 2 or any(map(_bad_number, rng))
-                    or rng[0] > rng[1]):
-                raise ValueError(f"montecarlo.initial.{k} = {rng!r}: must be a range [lo, hi] "
-                                 "of two finite numbers with lo <= hi")
-            if k == "theta" and max(abs(rng[0]), abs(rng[1])) >= math.pi / 2:
-                raise ValueError(f"montecarlo.initial.theta = {list(rng)!r}: must lie within "
-                                 "(-pi/2, pi/2) (upright)")
+            if problem := range_problem(k, rng):
+                raise ValueError(f"montecarlo.initial.{k} = {rng!r}: {problem}")
         object.__setattr__(self, "initial", tuple((k, (float(ini[k][0]), float(ini[k][1])))
                                                   for k in INITIAL_NAMES if k in ini))
         if self.sensor_noise is not None and not isinstance(self.sensor_noise, Noise):
@@ -101,6 +95,25 @@ class MonteCarloSpec:
         """The spec with ``n`` and/or ``seed`` replaced (command-line overrides)."""
         from dataclasses import replace
         return replace(self, n=self.n if n is None else n, seed=self.seed if seed is None else seed)
+
+
+def width_problem(w) -> str | None:
+    """What is wrong with a relative half-width of ``vary`` (None: nothing)."""
+    if _bad_number(w) or not 0 < w < 1:
+        return ("must be a relative half-width w with 0 < w < 1 (the true value is drawn "
+                "from nominal x (1 +- w))")
+    return None
+
+
+def range_problem(name: str, rng) -> str | None:
+    """What is wrong with an ``initial`` range of field ``name`` (None: nothing)."""
+    if not isinstance(rng, (tuple, list)) or len(rng) != 2 or any(map(_bad_number, rng)):
+        return "must be a range [lo, hi] of two finite numbers"
+    if rng[0] > rng[1]:
+        return "must be a range [lo, hi] with lo <= hi"
+    if name == "theta" and max(abs(rng[0]), abs(rng[1])) >= math.pi / 2:
+        return "must lie within (-pi/2, pi/2) (upright)"
+    return None
 
 
 def _bad_number(x) -> bool:
@@ -148,11 +161,9 @@ def parse_montecarlo(cx, table, noise_parser) -> MonteCarloSpec:
         cx.known("[montecarlo].vary", vary, PARAM_NAMES)
         out = {}
         for k, w in vary.items():
-            w = cx.number(f"[montecarlo].vary.{k}", w)
-            if not w < 1:
-                raise cx.fail(f"[montecarlo].vary.{k}", vary[k], "must be a relative half-width "
-                              "with 0 < w < 1 (the true value is drawn from nominal x (1 +- w))")
-            out[k] = w
+            out[k] = cx.number(f"[montecarlo].vary.{k}", w)
+            if problem := width_problem(out[k]):
+                raise cx.fail(f"[montecarlo].vary.{k}", w, problem)
         kw["vary"] = tuple(out.items())
     if "initial" in t:
         ini = cx.table("[montecarlo].initial", t["initial"])
@@ -162,12 +173,9 @@ def parse_montecarlo(cx, table, noise_parser) -> MonteCarloSpec:
             key = f"[montecarlo].initial.{k}"
             if not isinstance(rng, list) or len(rng) != 2:
                 raise cx.fail(key, rng, "must be a range [lo, hi] of two numbers")
-            lo, hi = (cx.number(key, v, "finite") for v in rng)
-            if lo > hi:
-                raise cx.fail(key, rng, "must be a range [lo, hi] with lo <= hi")
-            if k == "theta" and max(abs(lo), abs(hi)) >= math.pi / 2:
-                raise cx.fail(key, rng, "must lie within (-pi/2, pi/2) (upright)")
-            out[k] = (lo, hi)
+            out[k] = tuple(cx.number(key, v, "finite") for v in rng)
+            if problem := range_problem(k, out[k]):
+                raise cx.fail(key, rng, problem)
         kw["initial"] = tuple(out.items())
     if "sensor_noise" in t:
         noise = cx.table("[montecarlo].sensor_noise", t["sensor_noise"])
