@@ -1,0 +1,67 @@
+"""`wipcas compare`: printed, corrected and lqr on one scenario."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wipcas import compare
+from wipcas.config import load_scenario, scenario_to_toml
+from wipcas.controllers import Gains, LqrGains
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("compare")
+    sc = load_scenario(ROOT / "scenarios" / "paper.toml")
+    sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=4.0))
+    cfg = tmp / "short.toml"
+    cfg.write_text(scenario_to_toml(sc))
+    out = tmp / "cmp"
+    r = subprocess.run([sys.executable, "-m", "wipcas", "compare", "--config", str(cfg),
+                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return out, r, sc
+
+
+def test_compare_writes_table_json_and_figure(compared):
+    out, r, _ = compared
+    for f in ("comparison.md", "comparison.json", "comparison.png", "manifest.json"):
+        assert (out / f).is_file(), f
+    doc = json.loads((out / "comparison.json").read_text())
+    assert list(doc["runs"]) == ["printed", "corrected", "lqr"]
+    runs = doc["runs"]
+    # the printed law falls on the paper scenario; the other two stay up
+    assert runs["printed"]["outcome"] == "fell" and 1.0 < runs["printed"]["t_fall_s"] < 1.3
+    assert runs["corrected"]["outcome"] in ("completed", "settled")
+    assert runs["lqr"]["outcome"] in ("completed", "settled")
+    for v in runs.values():
+        assert v["effort_N2m2s"] > 0 and v["peak_torque_Nm"] > 0
+        assert set(v["final_errors"]) == {"x_e", "y_e", "phi_e"}
+    md = (out / "comparison.md").read_text()
+    assert "| printed | fell at" in md and "| lqr |" in md
+    assert r.stdout.count("| corrected |") == 1
+
+
+def test_each_variant_gets_its_own_gains_and_the_scenario_rest(compared):
+    _, _, sc = compared
+    scs = compare.variant_scenarios(sc)
+    assert scs["corrected"].controller.gains == sc.controller.gains
+    assert scs["printed"].controller.gains == Gains.paper()
+    assert scs["lqr"].controller.gains == LqrGains.defaults()
+    for s in scs.values():
+        assert s.trajectory == sc.trajectory and s.vehicle == sc.vehicle
+        assert s.controller.nominal == sc.controller.nominal
+
+
+def test_effort_is_the_integral_of_the_squared_torques():
+    t = np.linspace(0.0, 2.0, 2001)
+    # tau_l = 1, tau_r = t: integral of 1 + t^2 over [0, 2] = 2 + 8/3
+    assert compare.effort(t, np.ones_like(t), t) == pytest.approx(2 + 8 / 3, rel=1e-6)
