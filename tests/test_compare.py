@@ -65,3 +65,26 @@ def test_effort_is_the_integral_of_the_squared_torques():
     t = np.linspace(0.0, 2.0, 2001)
     # tau_l = 1, tau_r = t: integral of 1 + t^2 over [0, 2] = 2 + 8/3
     assert compare.effort(t, np.ones_like(t), t) == pytest.approx(2 + 8 / 3, rel=1e-6)
+
+
+def test_compare_with_montecarlo_reports_each_variants_success_rate(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "compare_mc.toml")
+    assert sc.montecarlo is not None and sc.montecarlo.n == 40
+    text = (ROOT / "scenarios" / "compare_mc.toml").read_text()
+    text = text.replace("n = 40", "n = 3").replace("t_end = 20.0", "t_end = 3.0")
+    cfg = tmp_path / "mc.toml"
+    cfg.write_text(text)
+    out = tmp_path / "cmp"
+    r = subprocess.run([sys.executable, "-m", "wipcas", "compare", "--config", str(cfg),
+                        "--out", str(out), "--workers", "1", "--quiet"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    runs = json.loads((out / "comparison.json").read_text())["runs"]
+    for v in ("printed", "corrected", "lqr"):
+        mc = runs[v]["mc"]
+        assert mc["n"] == 3 and 0.0 <= mc["success_rate"] <= 1.0
+        lo, hi = mc["success_ci95"]
+        assert lo <= mc["success_rate"] <= hi
+    # the printed law falls in every run
+    assert runs["printed"]["mc"]["n_settled"] == 0
+    assert "MC success rate" in (out / "comparison.md").read_text()
