@@ -1,5 +1,6 @@
 """`wipcas tune` on the vehicles of scenarios/vehicles/ (and the paper's), on a line and on a
-circle, in each actuation mode: the table of README "Gains for your vehicle".
+circle, in each actuation mode, with the corrected and the lqr variant: the table of README
+"Gains for your vehicle".
 
     python -m benchmarks.vehicles [--out DIR]      (make tune-vehicles)
 
@@ -57,7 +58,7 @@ def bases() -> dict[str, Scenario]:
     return out
 
 
-def run(out_dir: Path) -> list[dict]:
+def run(out_dir: Path, variants=("corrected", "lqr")) -> list[dict]:
     rows = []
     actuations = _actuations()
     for name, base in bases().items():
@@ -65,15 +66,16 @@ def run(out_dir: Path) -> list[dict]:
         trajs = {"line": base.trajectory, "circle": make_trajectory("circle", radius=R, omega=w)}
         for act in actuations:
             act_name = act.value
-            for tname, traj in trajs.items():
+            for tname, traj, variant in [(t, tr, v) for t, tr in trajs.items() for v in variants]:
                 sc = _with_actuation(dataclasses.replace(
-                    base, trajectory=traj, name=f"{name}_{act_name}_{tname}"), act)
-                d = tune.design_for(sc)
-                tuned = tune.tuned_scenario(sc, d.gains)
+                    base, trajectory=traj, name=f"{name}_{act_name}_{tname}_{variant}"), act)
+                d = tune.design_for(sc, variant=variant)
+                tuned = tune.tuned_scenario(sc, d.gains, variant)
                 m = compute_metrics(simulate(tuned))
                 write_text_atomic(out_dir / f"{sc.name}.toml",
                                   tune.tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"))
                 rows.append({"vehicle": name, "actuation": act_name, "trajectory": tname,
+                             "variant": variant,
                              "omega0": d.linearisation.omega0, "outcome": m["outcome"],
                              "settle": m["settle_time_s"], "max_theta": m["max_abs_theta"],
                              "peak_torque": max(m["peak_torque"].values())})
@@ -81,23 +83,24 @@ def run(out_dir: Path) -> list[dict]:
     return rows
 
 
-HEADER = ("| vehicle | actuation | trajectory | ω0 (1/s) | outcome | settle (s) | max abs θ (rad) "
-          "| peak torque (N·m) |\n|---|---|---|---|---|---|---|---|")
+HEADER = ("| vehicle | actuation | trajectory | variant | ω0 (1/s) | outcome | settle (s) "
+          "| max abs θ (rad) | peak torque (N·m) |\n|---|---|---|---|---|---|---|---|---|")
 
 
 def _row(r: dict) -> str:
     settle = "—" if r["settle"] is None else f"{r['settle']:.2f}"
-    return (f"| {r['vehicle']} | {r['actuation']} | {r['trajectory']} | {r['omega0']:.2f} | "
+    return (f"| {r['vehicle']} | {r['actuation']} | {r['trajectory']} | {r['variant']} | {r['omega0']:.2f} | "
             f"{r['outcome']} | {settle} | {r['max_theta']:.3f} | {r['peak_torque']:.3g} |")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "out" / "vehicles"))
+    ap.add_argument("--variants", default="corrected,lqr", help="comma-separated (default corrected,lqr)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     print(HEADER)
-    rows = run(out)
+    rows = run(out, tuple(v.strip() for v in args.variants.split(",")))
     table = HEADER + "\n" + "\n".join(_row(r) for r in rows) + "\n"
     write_text_atomic(out / "table.md", table)
     return 0 if all(r["outcome"] == "settled" for r in rows) else 1

@@ -132,3 +132,23 @@ def test_tune_refuses_the_printed_variant(tmp_path, capsys):
 def test_bad_pole_options_are_usage_errors(tmp_path, capsys, args, key):
     code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"), *args])
     assert code == 2 and key in capsys.readouterr().err
+
+
+def test_tune_lqr_uses_brysons_rule_and_settles(tmp_path, capsys):
+    out = tmp_path / "lqr.toml"
+    assert main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(out),
+                 "--variant", "lqr"]) == 0
+    assert "Bryson" in capsys.readouterr().out
+    sc = load_scenario(out)
+    g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle), sc.vehicle
+    assert sc.controller.variant.value == "lqr"
+    assert g.q_theta == pytest.approx(1 / tune.BRYSON_TILT ** 2)
+    # r: the torque that balances gravity at the design tilt, per wheel
+    assert g.r == pytest.approx((2 * abs(lin.g_theta) / (lin.a_theta * tune.BRYSON_TILT)) ** 2)
+    assert np.max(tune.closed_loop_poles(sc.controller, 0.3).real) < 0
+
+
+def test_lqr_does_not_take_pole_options(tmp_path, capsys):
+    code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"),
+                 "--variant", "lqr", "--planner", "0.3"])
+    assert code == 2 and "Bryson" in capsys.readouterr().err

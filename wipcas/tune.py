@@ -177,6 +177,8 @@ class Design:
     """|xi(0, 0)|^2 of the fuzzy basis (enters gamma1, gamma5)."""
     requested: dict
     """name -> requested poles (1/s)."""
+    method: str = "pole placement"
+    """How the gains were made (for the output)."""
 
     def requested_all(self) -> np.ndarray:
         return _sorted(np.concatenate(list(self.requested.values())))
@@ -292,8 +294,8 @@ def design(nominal: Params, v_ref: float, spec: PoleSpec = PoleSpec(),
 
 # --------------------------------------------------------------------------- the loop as simulated
 def closed_loop_poles(controller: Controller, v_ref: float) -> np.ndarray:
-    """Eigenvalues of the Jacobian of the closed loop as simulated (controller law with its
-    adaptive state at Theta-hat(0), generated plant of the believed actuation with the nominal
+    """Eigenvalues of the Jacobian of the closed loop as simulated (controller law -- any
+    variant -- with its adaptive state at Theta-hat(0), generated plant of the believed actuation with the nominal
     parameters; no torque limit: it is not reached in the linear range) about
     straight-line motion at v_ref along +x.  The n_adaptive - 2 eigenvalues of the adaptive
     directions that the loop does not excite at rest (exactly 0) are dropped."""
@@ -307,27 +309,78 @@ def closed_loop_poles(controller: Controller, v_ref: float) -> np.ndarray:
     X0 = np.concatenate([[0, 0, 0, 0, v_ref, 0, 0], controller.initial_adaptive()])
     J = np.array(ca.Function("J", [t, X], [ca.jacobian(rhs, X)])(0.0, X0))
     ev = np.linalg.eigvals(J)
-    keep = np.argsort(np.abs(ev))[n_a - 2:]
+    keep = np.argsort(np.abs(ev))[max(n_a - 2, 0):]      # lqr: no adaptive state
     return _sorted(ev[keep])
 
 
-def tuned_scenario(scenario, gains: Gains, variant=ControllerVariant.CORRECTED):
+def tuned_scenario(scenario, gains, variant=ControllerVariant.CORRECTED):
     """The scenario with its controller's variant and gains replaced (everything else kept)."""
     ctrl = dataclasses.replace(scenario.controller,
                                variant=ControllerVariant.parse(variant, "--variant"), gains=gains)
     return dataclasses.replace(scenario, controller=ctrl)
 
 
+#: lqr (Bryson's rule): the tilt the design allows, rad (Section 6's initial tilt).
+BRYSON_TILT = 0.15
+#: lqr: the planner's double pole and lambda3 at this fraction of the slowest inner-loop pole.
+LQR_PLANNER_FRACTION = 0.5
+
+
+def design_lqr(nominal: Params, v_ref: float, actuation=Actuation.WHEEL) -> Design:
+    """LqrGains for the vehicle ``nominal``: Bryson's rule with scales from the model, the
+    planner (21) slower than the resulting inner loop.
+
+    With theta_max = BRYSON_TILT: theta_dot_max = omega0 theta_max, v_max = g theta_max/omega0
+    (the speed that tilting by theta_max gains in one time constant), omega_max =
+    v_max/(d/2), tau_max = a_theta theta_max/(2 |g_theta|) per wheel (the torque that
+    balances gravity at theta_max); q = 1/max^2, r = 1/tau_max^2.  The planner pair
+    (y_e, phi_e) and lambda3 are placed at LQR_PLANNER_FRACTION of the slowest pole of
+    the LQR inner loop (lqr.design, python-control)."""
+    from . import lqr
+    from .lqr import LqrGains
+    if not (math.isfinite(v_ref) and v_ref > 0):
+        raise TuneError(f"reference speed v_ref = {v_ref!r}: must be a finite number > 0")
+    lin = linearise(nominal, actuation)
+    th = BRYSON_TILT
+    v_max = nominal.g * th / lin.omega0
+    tau_max = lin.a_theta * th / (2 * abs(lin.g_theta))
+    weights = LqrGains(q_v=1 / v_max ** 2, q_theta=1 / th ** 2, q_theta_dot=1 / (lin.omega0 * th) ** 2,
+                       q_omega=(nominal.d / 2 / v_max) ** 2, r=1 / tau_max ** 2,
+                       lambda1=1.0, lambda2=1.0, lambda3=1.0)
+    K, _ = lqr.design(nominal.as_vector(), actuation, weights)
+    A, B = lqr.linearisation(nominal.as_vector(), actuation)
+    inner = np.linalg.eigvals(A - B @ K)
+    w_p = LQR_PLANNER_FRACTION * float(np.min(np.abs(inner.real)))
+    gains = dataclasses.replace(weights, lambda1=w_p ** 2 / v_ref ** 2, lambda2=2 * w_p, lambda3=w_p)
+    req = {"LQR inner loop (v, theta, theta', omega)": _sorted(inner),
+           "planner (y_e, phi_e), as if the inner loop were ideal": np.array([-w_p, -w_p]),
+           "planner x_e (lambda3)": np.array([-w_p])}
+    return Design(gains, lin, float(v_ref), float("nan"), req, "LQR weights by Bryson's rule")
+
+
 def design_for(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.CORRECTED) -> Design:
-    """:func:`design` for a scenario's controller: its nominal model, fuzzy system and reference."""
+    """:func:`design` (corrected) or :func:`design_lqr` (lqr) for a scenario's controller: its
+    nominal model, believed actuation, fuzzy system and reference."""
     variant = ControllerVariant.parse(variant, "--variant")
-    if variant is not ControllerVariant.CORRECTED:
-        raise TuneError(
-            f"--variant = {variant.value!r}: only 'corrected' can be tuned; the printed composite "
-            "law (60) is unstable for every positive gain (derive/composite.py)")
     ctrl = scenario.controller
     v_ref = reference_speed(scenario.trajectory, scenario.sim.t_end)
+    if variant is ControllerVariant.LQR:
+        return design_lqr(ctrl.nominal, v_ref, ctrl.actuation)
+    if variant is not ControllerVariant.CORRECTED:
+        raise TuneError(
+            f"--variant = {variant.value!r}: 'printed' cannot be tuned; its composite law (60) "
+            "is unstable for every positive gain (derive/composite.py)")
     return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, ctrl.actuation)
+
+
+def _fmt_poles(poles) -> str:
+    out = []
+    for z in np.asarray(poles, dtype=complex):
+        if abs(z.imag) < 1e-4 * max(1.0, abs(z)):        # split of a double pole by round-off
+            out.append(f"{z.real:.4g}")
+        else:
+            out.append(f"{z.real:.4g}{z.imag:+.4g}j")
+    return "[" + ", ".join(out) + "]"
 
 
 def tuned_toml(tuned, d: Design, metrics: dict, source: str) -> str:
@@ -336,9 +389,9 @@ def tuned_toml(tuned, d: Design, metrics: dict, source: str) -> str:
     lin = d.linearisation
     head = [
         f"# [controller] gains designed by `wipcas tune --config {source}` for this vehicle:",
-        f"# pole placement on the nominal model linearised upright (omega0 = {lin.omega0:.6g} 1/s,",
-        f"# v_ref = {d.v_ref:.6g} m/s); requested poles (1/s): "
-        + "; ".join(f"{k} {np.round(v.real, 4).tolist()}" for k, v in d.requested.items()) + ".",
+        f"# {d.method} on the nominal model linearised upright (omega0 = {lin.omega0:.6g} 1/s,",
+        f"# v_ref = {d.v_ref:.6g} m/s); requested poles (1/s):",
+        *(f"#   {k}: {_fmt_poles(v)}" for k, v in d.requested.items()),
         f"# Verified by simulation: {metrics['outcome']} at t = {metrics['settle_time_s']:.4g} s, "
         f"max|theta| = {metrics['max_abs_theta']:.4g} rad.",
     ]

@@ -18,13 +18,14 @@ def add_arguments(p) -> None:
     p.add_argument("--config", required=True, help="scenario TOML file (any vehicle; gains ignored)")
     p.add_argument("--out", required=True, help="tuned scenario TOML to write")
     p.add_argument("--variant", default="corrected",
-                   help="controller variant to tune (default corrected; printed cannot be tuned)")
+                   help="controller variant to tune: corrected (default; pole placement) or lqr "
+                        "(Bryson's rule); printed cannot be tuned")
     p.add_argument("--poles", default=None, metavar="A,B,C,D,E",
-                   help="longitudinal poles as multiples of -omega0 (default 2,1,0.6,0.45,0.3)")
+                   help="corrected: longitudinal poles as multiples of -omega0 (default 2,1,0.6,0.45,0.3)")
     p.add_argument("--yaw", type=float, default=None,
-                   help="double pole of the yaw-rate loop, multiple of -omega0 (default 1)")
+                   help="corrected: double pole of the yaw-rate loop, multiple of -omega0 (default 1)")
     p.add_argument("--planner", type=float, default=None,
-                   help="double pole of the lateral planner loop, multiple of -omega0 (default 0.5)")
+                   help="corrected: double pole of the lateral planner loop, multiple of -omega0 (default 0.5)")
 
 
 def _spec(args):
@@ -45,20 +46,11 @@ def _spec(args):
         raise UsageError(f"--poles/--yaw/--planner: {err}") from None
 
 
-def _fmt(poles) -> str:
-    out = []
-    for z in poles:
-        if abs(z.imag) < 1e-4 * max(1.0, abs(z)):   # split of a double pole by round-off
-            out.append(f"{z.real:.4g}")
-        else:
-            out.append(f"{z.real:.4g}{z.imag:+.4g}j")
-    return "[" + ", ".join(out) + "]"
-
-
 def run(args) -> int:
     from ..closedloop import simulate
     from ..config import load_scenario
     from ..controllers import ControllerVariant
+    from ..errors import UsageError
     from ..exitcodes import NOT_SETTLED, for_outcome
     from ..interrupt import raise_if_interrupted
     from ..metrics import compute_metrics
@@ -67,24 +59,27 @@ def run(args) -> int:
 
     variant = ControllerVariant.parse(args.variant, "--variant")
     spec = _spec(args)
+    if variant is ControllerVariant.LQR and (args.poles, args.yaw, args.planner) != (None,) * 3:
+        raise UsageError("--poles, --yaw and --planner place the corrected variant's poles; "
+                         "with --variant lqr the weights follow Bryson's rule (README)")
     scenario = load_scenario(args.config, require_gains=False)
     d = tune.design_for(scenario, spec, variant)
     lin = d.linearisation
     tuned = tune.tuned_scenario(scenario, d.gains, variant)
     predicted = tune.closed_loop_poles(tuned.controller, d.v_ref)
 
-    print(f"wipcas tune: {scenario.name}, variant {variant.value}, designed on the nominal vehicle")
+    print(f"wipcas tune: {scenario.name}, variant {variant.value}, {d.method}, on the nominal vehicle")
     zero = "none" if lin.speed_zero is None else f"{lin.speed_zero:.4g} 1/s"
     print(f"  linearised at upright straight-line motion (wip_subsystems): "
           f"df_theta/dtheta = {lin.a_theta:.4g} 1/s^2, omega0 = {lin.omega0:.4g} 1/s "
           f"(time constant sqrt(l_eff/g) = {1 / lin.omega0:.4g} s, l_eff = {lin.l_eff:.4g} m), "
           f"right-half-plane zero of tau_v -> v: {zero}")
-    print(f"  reference speed v_ref = {d.v_ref:.4g} m/s (RMS of v_d over the run), "
-          f"|xi(0)|^2 = {d.xi0_sq:.4g}")
+    print(f"  reference speed v_ref = {d.v_ref:.4g} m/s (RMS of v_d over the run)"
+          + ("" if variant is ControllerVariant.LQR else f", |xi(0)|^2 = {d.xi0_sq:.4g}"))
     for name, poles in d.requested.items():
-        print(f"  requested {name} poles (1/s): {_fmt(poles)}")
+        print(f"  requested poles, {name} (1/s): {tune._fmt_poles(poles)}")
     print(f"  predicted poles of the closed loop as simulated, linearised on the line at v_ref "
-          f"(1/s): {_fmt(predicted)}")
+          f"(1/s): {tune._fmt_poles(predicted)}")
     print("  gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in d.gains.as_dict().items()))
 
     result = simulate(tuned)
