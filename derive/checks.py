@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import sympy as sp
 
+from . import actuation
 from . import composite
 from . import energies as en
 from . import kinematics as kin
@@ -305,6 +306,7 @@ def run_all():
                                   "integrating it does not conserve T + U.")))
 
     recs.extend(composite.records(Record, AGREES, DIFFERS))
+    recs.extend(actuation.records(Record))
     recs.extend(section6_checks())
     return recs
 

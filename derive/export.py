@@ -20,6 +20,7 @@ import casadi as ca
 import sympy as sp
 
 from . import energies as en
+from . import euler_lagrange as el
 from . import kinematics as kin
 from . import printed as pr
 from . import reduction as red
@@ -83,21 +84,33 @@ SUB_KEYS = ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")
 
 @lru_cache(maxsize=None)
 def _models():
-    M, V, G, B, _, _ = red.reduced_matrices()
-    derived = {"M": M, "V": V, "G": G, "B": B, "sub": sub.derived_subsystems()}
+    out = {}
+    for actuation in el.ACTUATIONS:
+        M, V, G, B, _, _ = red.reduced_matrices(actuation)
+        out[actuation] = {"M": M, "V": V, "G": G, "B": B,
+                          "sub": sub.derived_subsystems(actuation)}
     printed = {"M": pr.M, "V": pr.V, "G": pr.G, "B": pr.B,
                "sub": sub.split_affine(sub.solve_dynamics(pr.M, pr.V, pr.G, pr.B))}
     printed["sub"].pop("_cross")
-    return {"derived": derived, "printed": printed}
+    out["printed"] = printed
+    return out
+
+
+#: (model key, name suffix, what the functions compute), in export order
+VARIANTS = (
+    ("wheel", "", "the derived model (Lagrange-d'Alembert, eqs (12), (13), (16)-(18)), "
+                  "wheel torques reacting on nothing (the paper's B-bar)"),
+    ("printed", "_printed", "the paper's printed M-bar, V_m, G-bar, B-bar (Section 2.3), solved as (6)"),
+    ("body", "_body", "the derived model (Lagrange-d'Alembert, eqs (12), (13), (16)-(18)), "
+                      "motors with the stator on the chassis (reaction -(tau_l + tau_r) on theta)"),
+)
 
 
 def build_functions():
     """All exported CasADi functions with their specs, in a fixed order."""
     out = []
-    for variant, suffix in (("derived", ""), ("printed", "_printed")):
+    for variant, suffix, src in VARIANTS:
         m = _models()[variant]
-        src = ("the derived model (Lagrange-d'Alembert, eqs (12), (13), (16)-(18))" if variant == "derived"
-               else "the paper's printed M-bar, V_m, G-bar, B-bar (Section 2.3), solved as (6)")
         X, U, P, symmap = _sx_args()
         (xdot,) = _matrix_to_sx([_xdot(m["sub"])], symmap)
         spec = Spec(f"wip_plant{suffix}", f"state derivative of {src}", ("x", "u", "p"),

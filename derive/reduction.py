@@ -50,22 +50,36 @@ def _reduced_substitution():
 
 
 def _project(E):
-    """S^T (E - Q) with q' = S z, q'' = S' z + S z' and J_v written through J_phi."""
-    R = S.T * (E.subs(_reduced_substitution(), simultaneous=True) - el.Q)
+    """S^T E with q' = S z, q'' = S' z + S z' and J_v written through J_phi."""
+    R = S.T * E.subs(_reduced_substitution(), simultaneous=True)
     R = R.subs(s.J_v, s.J_v_of_J_phi)
     return R.applyfunc(s.tidy)
 
 
 @lru_cache(maxsize=None)
-def reduce_after():
-    """Reduced equations S^T((12) - Q) = 0: constraint applied after differentiation."""
+def _lhs_after():
     return _project(el.euler_lagrange(en.L))
 
 
 @lru_cache(maxsize=None)
-def reduce_before():
-    """The same with v_lat = 0 substituted in L first (the form of (11))."""
+def _lhs_before():
     return _project(el.euler_lagrange(en.lagrangian_constrained_in_qd()))
+
+
+def _forces(actuation):
+    return _project(el.generalised_forces(actuation))
+
+
+@lru_cache(maxsize=None)
+def reduce_after(actuation="wheel"):
+    """Reduced equations S^T((12) - Q) = 0: constraint applied after differentiation."""
+    return (_lhs_after() - _forces(actuation)).applyfunc(s.tidy)
+
+
+@lru_cache(maxsize=None)
+def reduce_before(actuation="wheel"):
+    """The same with v_lat = 0 substituted in L first (the form of (11))."""
+    return (_lhs_before() - _forces(actuation)).applyfunc(s.tidy)
 
 
 def _nice(e):
@@ -127,9 +141,10 @@ def skew_part(rest):
 
 
 @lru_cache(maxsize=None)
-def reduced_matrices():
-    """(M, V_m, G, B, V_christoffel, W) of the reduced dynamics (6), derived."""
-    M, n, G, B = split(reduce_after())
+def reduced_matrices(actuation="wheel"):
+    """(M, V_m, G, B, V_christoffel, W) of the reduced dynamics (6), derived for
+    ``actuation`` in ``euler_lagrange.ACTUATIONS`` (only B depends on it)."""
+    M, n, G, B = split(reduce_after(actuation))
     Vc = christoffel_V(M)
     W = skew_part((n - Vc * s.z).applyfunc(s.tidy))
     V = (Vc + W).applyfunc(sp.factor)

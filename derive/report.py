@@ -20,9 +20,12 @@ MODEL_NOTES = """\
    after-differentiation equations describe a vehicle whose wheels cannot slide sideways.
 2. **V_m** is the Christoffel matrix of M-bar (which depends on theta only) plus the skew-symmetric
    nonholonomic part W(z).  W is found by coefficient matching, not typed in.
-3. **Wheel torques act on the wheels.** B-bar comes from the virtual work
-   tau_l d(theta_l) + tau_r d(theta_r), using the rolling rates of Section 2.3.  There is no reaction
-   torque on the pendulum, as in the paper's B-bar, whose third row is zero.
+3. **Two actuations.** B-bar comes from the virtual work of the motors, using the rolling rates of
+   Section 2.3.  `wheel` (wip_plant, the paper's): tau_l d(theta_l) + tau_r d(theta_r), no reaction on
+   the pendulum, as in the paper's B-bar, whose third row is zero.  `body` (wip_plant_body): the
+   stators sit on the chassis, the work is tau_l d(theta_l - theta) + tau_r d(theta_r - theta), and the
+   chassis feels -(tau_l + tau_r) (records *B_bar, body-mounted motors* and *g_v, g_theta, body-mounted
+   motors*).
 4. **d is the full track width**, as in the rolling relations of Section 2.3.  The printed B-bar and
    g_omega of (16) are twice the derived yaw input gain d/(2r).
 5. **z = [v, omega, theta']**: the order of the printed M-bar (the text after (12) says [omega, v, theta']).
@@ -62,7 +65,7 @@ def markdown(records) -> str:
         "|---|---|---|",
     ]
     for r in records:
-        mark = "agrees" if r.verdict == "agrees" else "**differs**"
+        mark = "**differs**" if r.verdict == "differs" else r.verdict
         out.append(f"| {_md_escape(r.item)} | {_md_escape(r.equation)} | {mark} |")
     out += ["", "## Items", ""]
     for r in records:

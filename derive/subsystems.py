@@ -50,8 +50,8 @@ def split_affine(zdot):
 
 
 @lru_cache(maxsize=None)
-def derived_subsystems():
-    M, V, G, B, _, _ = red.reduced_matrices()
+def derived_subsystems(actuation="wheel"):
+    M, V, G, B, _, _ = red.reduced_matrices(actuation)
     out = split_affine(solve_dynamics(M, V, G, B))
     if any(c != 0 for c in out.pop("_cross")):
         raise ArithmeticError("tau_v and tau_omega do not decouple as (16)-(18) assume")

@@ -31,8 +31,9 @@ from wipcas import model
 ROOT = Path(__file__).resolve().parent.parent
 CDIR = ROOT / "generated" / "c"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-Wno-unused-parameter", "-O2", "-shared", "-fPIC"]
-NAMES = ["wip_plant", "wip_plant_printed", "wip_matrices", "wip_matrices_printed",
-         "wip_subsystems", "wip_subsystems_printed", "wip_energy", "wip_wheel_rates"]
+NAMES = ["wip_plant", "wip_plant_printed", "wip_plant_body", "wip_matrices", "wip_matrices_printed",
+         "wip_matrices_body", "wip_subsystems", "wip_subsystems_printed", "wip_subsystems_body",
+         "wip_energy", "wip_wheel_rates"]
 REL = 1e-12
 N_POINTS = 60
 DPS = 40
@@ -54,12 +55,14 @@ def _xdot(d):
 def _sympy_outputs(name):
     """SymPy matrices, one per output in the order of the Function.  For the printed
     plant/subsystems these are the printed M, V_m, G, B, solved at 40 digits in _eval_sympy."""
-    if name in ("wip_matrices", "wip_plant", "wip_subsystems"):
-        M, V, G, B, _, _ = red.reduced_matrices()
-        if name == "wip_matrices":
+    if name.removesuffix("_body") in ("wip_matrices", "wip_plant", "wip_subsystems"):
+        actuation = "body" if name.endswith("_body") else "wheel"
+        M, V, G, B, _, _ = red.reduced_matrices(actuation)
+        base = name.removesuffix("_body")
+        if base == "wip_matrices":
             return [M, V, G, B]
-        der = sub.derived_subsystems()
-        return [_xdot(der)] if name == "wip_plant" else [sp.Matrix([der[k]]) for k in KEYS]
+        der = sub.derived_subsystems(actuation)
+        return [_xdot(der)] if base == "wip_plant" else [sp.Matrix([der[k]]) for k in KEYS]
     if name in ("wip_matrices_printed", "wip_plant_printed", "wip_subsystems_printed"):
         return [pr.M, pr.V, pr.G, pr.B]
     if name == "wip_energy":
@@ -158,10 +161,11 @@ def test_casadi_matches_sympy(name):
     assert worst <= REL
 
 
-@pytest.mark.parametrize("variant", ["derived", "printed"])
-def test_plant_equals_solved_matrices(variant):
+@pytest.mark.parametrize("variant, actuation", [("derived", "wheel"), ("printed", "wheel"),
+                                                ("derived", "body")])
+def test_plant_equals_solved_matrices(variant, actuation):
     """wip_plant = [S(q) z; M^-1 (B tau - V_m z - G)] from wip_matrices (numerically)."""
-    plant, mats = model.plant(variant), model.matrices(variant)
+    plant, mats = model.plant(variant, actuation), model.matrices(variant, actuation)
     worst = 0.0
     for x, u, p in _points(40, seed=99):
         M, V, G, B = (np.array(o) for o in mats(x, p))
@@ -170,7 +174,7 @@ def test_plant_equals_solved_matrices(variant):
         want = np.r_[z[0] * np.cos(x[2]), z[0] * np.sin(x[2]), z[1], z[2], zdot]
         got = np.array(plant(x, u, p)).ravel()
         worst = max(worst, _rel(got, want))
-    print(f"{variant}: max relative |plant - solve(matrices)| = {worst:.2e}")
+    print(f"{variant}, {actuation}: max relative |plant - solve(matrices)| = {worst:.2e}")
     assert worst <= 1e-10
 
 

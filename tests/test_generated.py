@@ -14,9 +14,11 @@ import sympy as sp
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
 
-FUNCTIONS = ["wip_plant", "wip_plant_printed", "wip_matrices", "wip_matrices_printed",
-             "wip_subsystems", "wip_subsystems_printed", "wip_energy", "wip_wheel_rates"]
-INPUTS = {"wip_plant": ["x", "u", "p"], "wip_plant_printed": ["x", "u", "p"]}
+FUNCTIONS = ["wip_plant", "wip_plant_printed", "wip_plant_body", "wip_matrices", "wip_matrices_printed",
+             "wip_matrices_body", "wip_subsystems", "wip_subsystems_printed", "wip_subsystems_body",
+             "wip_energy", "wip_wheel_rates"]
+INPUTS = {"wip_plant": ["x", "u", "p"], "wip_plant_printed": ["x", "u", "p"],
+          "wip_plant_body": ["x", "u", "p"]}
 OUTPUTS = {
     "wip_plant": [("xdot", [7, 1])],
     "wip_matrices": [("M", [3, 3]), ("Vm", [3, 3]), ("G", [3, 1]), ("B", [3, 2])],
@@ -26,6 +28,7 @@ OUTPUTS = {
 }
 for _n in ("wip_plant", "wip_matrices", "wip_subsystems"):
     OUTPUTS[_n + "_printed"] = OUTPUTS[_n]
+    OUTPUTS[_n + "_body"] = OUTPUTS[_n]
 # the argument orders, typed here independently of derive/export.py
 ORDER = {
     "x": "x[7] = [x, y, phi, theta, v, omega, theta_dot]",
@@ -34,6 +37,8 @@ ORDER = {
 }
 SIZES = {"x": 7, "u": 2, "p": 10}
 REPORT_KEYS = {"item", "equation", "printed", "derived", "verdict", "detail"}
+#: verdicts on the paper, and "design" for records about wipcas's own modelling
+VERDICTS = ("agrees", "differs", "not checkable", "design")
 
 
 def _inputs(name):
@@ -199,7 +204,7 @@ def test_report_json_schema():
         assert isinstance(r, dict) and set(r) == REPORT_KEYS, r.keys()
         assert all(isinstance(v, str) and v for k, v in r.items() if k != "detail"), r
         assert isinstance(r["detail"], str)
-        assert r["verdict"] in ("agrees", "differs"), r
+        assert r["verdict"] in VERDICTS, r
     pairs = [(r["item"], r["equation"]) for r in recs]
     assert len(pairs) == len(set(pairs)), "duplicate (item, equation) records"
 
@@ -268,7 +273,8 @@ def test_report_details_carry_the_findings():
 def test_report_md_agrees_with_json():
     text = (GEN / "derivation_report.md").read_text()
     recs = _records()
-    rows = re.findall(r"^\| (.+?) \| (.+?) \| (\*\*differs\*\*|agrees) \|$", text, flags=re.M)
+    rows = re.findall(r"^\| (.+?) \| (.+?) \| (\*\*differs\*\*|agrees|not checkable|design) \|$",
+                      text, flags=re.M)
     assert len(rows) == len(recs)
     for (item, eq, verdict), r in zip(rows, recs):
         assert item.replace("\\|", "|") == r["item"] and eq == r["equation"]

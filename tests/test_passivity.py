@@ -3,9 +3,12 @@
 Unforced (tau = 0): E = T + U is conserved along trajectories of the derived plant
 (integrated with CVODES, tight tolerances); the printed plant, whose V_m violates
 Property 2, creates/destroys energy.
-Forced: dE/dt = grad(E) . xdot equals the power of the wheel torques
-tau_l theta_l' + tau_r theta_r' for the derived plant, and not for the printed one
-(the printed B-bar doubles the yaw input gain, and its V_m is not passive).
+Forced: dE/dt = grad(E) . xdot equals the power of the motor torques:
+tau_l theta_l' + tau_r theta_r' for the derived plant with the paper's actuation
+(wheel), and tau_l (theta_l' - theta') + tau_r (theta_r' - theta') for body-mounted
+motors (wip_plant_body), pointwise and integrated along trajectories.  It fails for
+the printed plant (the printed B-bar doubles the yaw input gain, and its V_m is not
+passive) and for each actuation's plant against the other's power.
 """
 from __future__ import annotations
 
@@ -114,19 +117,26 @@ def test_printed_instantaneous_power_imbalance():
 
 
 # ------------------------------------------------------------------ forced power balance
+def _motor_power(actuation, X, U, P):
+    """sum_i tau_i * (rate of the angle motor i turns): the wheel's own, or relative to the body."""
+    rates = model.wheel_rates()(X, P)
+    rel = rates - X[6] if actuation == "body" else rates
+    return U[0] * rel[0] + U[1] * rel[1], ca.fabs(U[0] * rel[0]) + ca.fabs(U[1] * rel[1])
+
+
 @lru_cache(maxsize=None)
-def _power_function(variant):
-    """(dE/dt, wheel power, scale) with dE/dt = dE/dx . f(x, u, p)."""
+def _power_function(variant, actuation="wheel", power_of=None):
+    """(dE/dt, motor power, scale) with dE/dt = dE/dx . f(x, u, p) for the plant of
+    (variant, actuation); the power is that of ``power_of`` (default: the same actuation)."""
     X, U, P = ca.MX.sym("x", 7), ca.MX.sym("u", 2), ca.MX.sym("p", 10)
     T, Upot = model.energy()(X, P)
     E = T + Upot
-    xdot = model.plant(variant)(X, U, P)
+    xdot = model.plant(variant, actuation)(X, U, P)
     grad = ca.jacobian(E, X)
     terms = grad.T * xdot
-    rates = model.wheel_rates()(X, P)
-    power = U[0] * rates[0] + U[1] * rates[1]
-    scale = ca.sum1(ca.fabs(terms)) + ca.fabs(U[0] * rates[0]) + ca.fabs(U[1] * rates[1])
-    return ca.Function(f"power_{variant}", [X, U, P], [ca.sum1(terms), power, scale])
+    power, pscale = _motor_power(power_of or actuation, X, U, P)
+    scale = ca.sum1(ca.fabs(terms)) + pscale
+    return ca.Function(f"power_{variant}_{actuation}", [X, U, P], [ca.sum1(terms), power, scale])
 
 
 def _wheel_yaw_inertia(p):
@@ -209,3 +219,64 @@ def test_forced_power_balance_fails_printed():
           f"median at generic states {np.median(generic):.2e}")
     assert min(rel) > 0.1
     assert np.median(generic) > 1e-2
+
+
+# ------------------------------------------------------------------ both actuations
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_forced_power_balance_each_actuation(actuation):
+    """Pointwise: dE/dt of wip_plant / wip_plant_body is its own motors' power."""
+    f = _power_function("derived", actuation)
+    worst = 0.0
+    for x, u, p in _forced_samples(200, seed=12):
+        dE, power, scale = (float(v) for v in f(x, u, p))
+        worst = max(worst, abs(dE - power) / scale)
+    print(f"{actuation}: max |dE/dt - motor power| / scale = {worst:.2e}")
+    assert worst <= 1e-10
+
+
+@pytest.mark.parametrize("plant_act, power_act", [("wheel", "body"), ("body", "wheel")])
+def test_power_balance_distinguishes_the_actuations(plant_act, power_act):
+    """Each plant violates the other actuation's power by exactly (tau_l + tau_r) theta'
+    (the work of the chassis reaction), so the balance test can tell them apart."""
+    f = _power_function("derived", plant_act, power_of=power_act)
+    rng = np.random.default_rng(13)
+    for x, u, p in _forced_samples(40, seed=13):
+        x = x.copy()
+        x[6] = rng.uniform(0.5, 3.0) * rng.choice([-1, 1])
+        dE, power, scale = (float(v) for v in f(x, u, p))
+        sign = 1.0 if plant_act == "wheel" else -1.0   # wheel plant: dE/dt - body power = +tau_v theta'
+        assert dE - power == pytest.approx(sign * (u[0] + u[1]) * x[6], abs=1e-9 * scale)
+
+
+@lru_cache(maxsize=None)
+def _work_integrator(actuation, t_end, n):
+    """Integrate [x; W] with W' = motor power, constant torques u (a parameter)."""
+    X, U, P, W = ca.MX.sym("x", 7), ca.MX.sym("u", 2), ca.MX.sym("p", 10), ca.MX.sym("W")
+    ode = ca.vertcat(model.plant("derived", actuation)(X, U, P), _motor_power(actuation, X, U, P)[0])
+    grid = np.linspace(0.0, t_end, n)
+    opts = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000}
+    return ca.integrator(f"work_{actuation}", "cvodes",
+                         {"x": ca.vertcat(X, W), "p": ca.vertcat(U, P), "ode": ode},
+                         0.0, grid[1:], opts)
+
+
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_energy_change_equals_motor_work_along_trajectories(actuation):
+    """E(t) - E(0) = integral of the motor power along integrated trajectories with
+    constant torques, while the state moves far (the pendulum swings)."""
+    rng = np.random.default_rng(14)
+    en = model.energy()
+    for k in range(4):
+        p = PAPER if k == 0 else 10.0 ** rng.uniform(-0.5, 0.5, 10)
+        if k:
+            p[4] += _wheel_yaw_inertia(p)
+        x0 = np.r_[0.0, 0.0, 0.0, rng.uniform(-0.5, 0.5), rng.uniform(-1, 1, 3)]
+        u = rng.uniform(-2, 2, 2)
+        xf = np.array(_work_integrator(actuation, 2.0, 41)(x0=np.r_[x0, 0.0], p=np.r_[u, p])["xf"])
+        E = np.array([float(sum(np.array(en(xf[:7, j], p), dtype=float).ravel()))
+                      for j in range(xf.shape[1])])
+        E0 = float(sum(np.array(en(x0, p), dtype=float).ravel()))
+        work = xf[7]
+        scale = max(1.0, np.max(np.abs(work)), abs(E0))
+        assert np.ptp(work) > 1e-2 * scale       # the torques did real work
+        assert np.max(np.abs((E - E0) - work)) <= 1e-7 * scale
