@@ -69,6 +69,7 @@ static const casadi_int casadi_s4[3] = {3, 2, 1};
 
 /* wip_matrices_body:(x[7],p[10])->(M[3x3],Vm[3x3],G[3],B[3x2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[1]? arg[1][3] : 0;
   a0=(2.*a0);
@@ -161,6 +162,7 @@ int wip_matrices_body_checkout(void) {
 }
 
 void wip_matrices_body_release(int mem) {
+  (void)mem;
 }
 
 void wip_matrices_body_incref(void) {

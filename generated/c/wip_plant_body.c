@@ -63,6 +63,7 @@ static const casadi_int casadi_s2[3] = {10, 1, 1};
 
 /* wip_plant_body:(x[7],u[2],p[10])->(xdot[7]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27;
@@ -205,6 +206,7 @@ int wip_plant_body_checkout(void) {
 }
 
 void wip_plant_body_release(int mem) {
+  (void)mem;
 }
 
 void wip_plant_body_incref(void) {

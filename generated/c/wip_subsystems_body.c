@@ -67,6 +67,7 @@ static const casadi_int casadi_s2[3] = {1, 1, 1};
 
 /* wip_subsystems_body:(x[7],p[10])->(f_omega,g_omega,f_v,g_v,f_theta,g_theta) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
   a00=arg[0]? arg[0][3] : 0;
@@ -195,6 +196,7 @@ int wip_subsystems_body_checkout(void) {
 }
 
 void wip_subsystems_body_release(int mem) {
+  (void)mem;
 }
 
 void wip_subsystems_body_incref(void) {
