@@ -242,10 +242,13 @@ def test_reference_accepts_sx_mx_float():
 
 def test_evaluate_shapes():
     traj = make_trajectory("line", speed=1.0, heading=0.0)
-    out = traj.evaluate(np.zeros((2, 3)))
+    out = traj.evaluate(np.zeros(3))
     assert set(out) == set(REF_NAMES)
-    assert all(v.shape == (2, 3) for v in out.values())
+    assert all(v.shape == (3,) for v in out.values())
     assert all(v.shape == (0,) for v in traj.evaluate([]).values())
+    # a 2-D array of times is a mistake (issue 10): named, with the expected shape
+    with pytest.raises(ValueError, match=r"t_array has shape \(2, 3\); expected a 1-D array"):
+        traj.evaluate(np.zeros((2, 3)))
 
 
 def test_trajectory_is_frozen_and_keys_read_only():

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import model
 from .controllers import ControllerVariant
+from .interrupt import guard, raise_if_interrupted
 from .model import STATE_NAMES
 from .scenario import CvodesMethod, IntegratorKind, Scenario
 from .trajectory import REF_NAMES, initial_posture
@@ -165,6 +166,7 @@ def _integrate(cl: ClosedLoop, X0, t_start):
         try:
             out = np.array(Fk(x0=X, p=t0)["xf"]).T
         except RuntimeError as err:
+            raise_if_interrupted()   # a SIGINT inside the RHS is not an integrator failure
             status.update(diverged=True, message=(
                 f"integrator {opts.integrator.value} failed between t = {t0:.3f} s and "
                 f"t = {t0 + n * opts.dt_out:.3f} s: {str(err).splitlines()[-1][:200]}"))
@@ -188,10 +190,17 @@ def closed_loop(scenario: Scenario) -> ClosedLoop:
 
 
 def simulate(scenario: Scenario) -> SimResult:
-    """Run the scenario; never raises for a fall, a divergence or an integrator failure."""
+    """Run the scenario; never raises for a fall, a divergence or an integrator failure.
+    A SIGINT raises KeyboardInterrupt (never a result)."""
+    if not isinstance(scenario, Scenario):
+        hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
+                if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
+        raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
+                        f"got {type(scenario).__name__}{hint}")
     t_start = time.perf_counter()
     cl = closed_loop(scenario)
-    ts, Xs, st = _integrate(cl, cl.initial_state(), t_start)
+    with guard():
+        ts, Xs, st = _integrate(cl, cl.initial_state(), t_start)
     t = np.array(ts)
     Xa = np.array(Xs)
     D = np.array(cl.diag.map(len(t))(t, Xa.T)).T

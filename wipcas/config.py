@@ -44,6 +44,7 @@ import math
 from enum import Enum
 import re
 import tomllib
+import unicodedata
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,8 @@ USED_GAINS = {
     ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k != "c_v"),
     ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES if k not in ("k3", "gamma3", "gamma4")),
 }
+MAX_FILE_BYTES = 1_000_000
+MAX_NAME = 200
 
 
 class ConfigError(ValueError):
@@ -95,16 +98,20 @@ class _Ctx:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
                             "true/false and strings are not numbers)")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:
+            raise self.fail(key, value, f"{allowed} (this integer is beyond the "
+                            "floating-point range)") from None
         if not math.isfinite(x):
             raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
         if (rule == "positive" and not x > 0) or (rule == "nonnegative" and not x >= 0):
             raise self.fail(key, value, allowed)
         return x
 
-    def integer(self, key: str, value: Any, minimum: int = 1) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise self.fail(key, value, f"must be an integer >= {minimum}")
+    def integer(self, key: str, value: Any, minimum: int = 1, maximum: int = 10**9) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+            raise self.fail(key, value, f"must be an integer from {minimum} to {maximum:.0e}")
         return int(value)
 
     def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
@@ -127,14 +134,13 @@ class _Ctx:
 _MISSING = object()
 
 
-def _show(value: Any) -> str:
+def _show(value: Any, limit: int = 60) -> str:
     if isinstance(value, dict):
         return "{...}"
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    return repr(value)
+    text = json.dumps(value) if isinstance(value, str) else repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 # --------------------------------------------------------------------------- loading
@@ -143,15 +149,35 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
 
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
     without gains; see :func:`scenario_from_dict`."""
+    if isinstance(path, bool) or not isinstance(path, (str, Path)) or str(path) == "":
+        raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
+                        "(str or pathlib.Path)")
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a directory, expected a scenario TOML file")
+        raw = path.read_bytes()
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror}") from None
+        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror or err}") from None
+    except ValueError as err:      # e.g. a NUL byte in the path
+        raise ConfigError(f"{path!r}: not a usable path: {err}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: {len(raw):,} bytes; a scenario file may have at most "
+                          f"{MAX_FILE_BYTES:,}")
+    if raw.startswith(b"\xef\xbb\xbf"):      # UTF-8 byte-order mark: harmless, drop it
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[:err.start].count(b"\n") + 1
+        raise ConfigError(f"{path}: not UTF-8 text: byte 0x{raw[err.start]:02x} at line {line} "
+                          "(save the file as UTF-8; TOML requires it)") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    except ValueError as err:      # e.g. an integer literal beyond Python's digit limit
+        raise ConfigError(f"{path}: not usable TOML: {err}") from None
     return scenario_from_dict(data, source=str(path), default_name=path.stem,
                               require_gains=require_gains)
 
@@ -169,8 +195,10 @@ def scenario_from_dict(data: dict, source: str = "<config>",
         if k not in SECTIONS:
             raise cx.fail(k, data[k], f"unknown top-level key or section; allowed: {list(SECTIONS)}")
     name = data.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
-        raise cx.fail("name", name, "must be a non-empty string")
+    if (not isinstance(name, str) or not name.strip() or len(name) > MAX_NAME
+            or any(unicodedata.category(ch).startswith("C") for ch in name)):
+        raise cx.fail("name", name, f"must be a non-empty string of at most {MAX_NAME} "
+                      "printable characters (no newlines, tabs or other control characters)")
 
     if "vehicle" not in data:
         raise cx.fail("[vehicle]", _MISSING, "the section is required")

@@ -129,6 +129,9 @@ class DiscreteResult:
     tau: np.ndarray        # (n, 2)  torque applied over [t[k], t[k+1])
     a: np.ndarray          # (n+1, n_a) adaptive state at t[k]
     ref: np.ndarray        # (n, 7)  reference at t[k]
+    fell: bool = False     # |theta| reached FALL_LIMIT (the arrays end at that sample)
+    t_fall: float | None = None
+    diverged: bool = False  # the state became non-finite (the arrays end before it)
 
 
 @lru_cache(maxsize=4)
@@ -144,20 +147,52 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     At t_k = k*dt: ref = wip_reference(t_k); (tau, a) = wip_controller_step(x, ref, a, dt);
     tau is clipped to [-tau_max, tau_max]; x = wip_plant_step(x, tau, p_true, dt).
     Initial state: ``ClosedLoop(scenario).initial_state()`` (or ``x0`` = [x (7), a (n_a)]).
+    ``scenario`` may be a Params: the paper scenario on that vehicle, whose controller's
+    nominal follows it.  The loop stops at a fall (|theta| >= pi/2: ``fell``, ``t_fall``)
+    or when the state becomes non-finite (``diverged``); the arrays end there.
+    Arguments are validated (TypeError/ValueError naming the argument).
     """
     from .closedloop import ClosedLoop
     from .model import PlantVariant
-    sc = scenario or paper_scenario()
-    if isinstance(sc, Params):
-        from .scenario import Scenario
+    from .scenario import Scenario
+    sc = paper_scenario() if scenario is None else scenario
+    if isinstance(sc, Params):       # the nominal follows the vehicle (no silent mismatch)
         sc = Scenario.paper("corrected", vehicle=sc)
+    if not isinstance(sc, Scenario):
+        raise TypeError(f"simulate_discrete(scenario={sc!r}): expected a Scenario, a Params "
+                        f"or None (got {type(sc).__name__})")
+    dt = _positive_arg("dt", dt)
+    t_end = _positive_arg("t_end", t_end)
+    if isinstance(tau_max, bool) or not isinstance(tau_max, (int, float)) or math.isnan(tau_max) \
+            or not tau_max > 0:
+        raise ValueError(f"simulate_discrete(tau_max={tau_max!r}): expected a number > 0 "
+                         "(N m per wheel; math.inf for no limit)")
+    n = int(round(t_end / dt))
+    if n < 1 or n > 10**8:
+        raise ValueError(f"simulate_discrete: t_end / dt = {t_end / dt:.3g} steps; expected "
+                         "1 to 1e8 (t_end >= dt)")
     if sc.vehicle_model is not PlantVariant.DERIVED:
         raise ValueError("wip_plant_step is generated from the derived plant only")
     ctrl = firmware_controller(sc)
     F_c, F_p, F_r = _step_functions(sc)
-    X0 = np.asarray(ClosedLoop(sc).initial_state() if x0 is None else x0, dtype=float)
     n_a = ctrl.n_adaptive
-    n = int(round(t_end / dt))
+    if x0 is None:
+        X0 = np.asarray(ClosedLoop(sc).initial_state(), dtype=float)
+    else:
+        try:
+            X0 = np.asarray(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"simulate_discrete(x0=...): expected {7 + n_a} numbers "
+                            f"[x (7), a ({n_a})], got {type(x0).__name__}") from None
+        if X0.shape != (7 + n_a,):
+            raise ValueError(f"simulate_discrete(x0=...): has shape {X0.shape}; expected "
+                             f"({7 + n_a},) = [x (7), a ({n_a})]")
+        if not np.all(np.isfinite(X0)):
+            raise ValueError("simulate_discrete(x0=...): must be finite (NaN or inf at "
+                             f"index {int(np.flatnonzero(~np.isfinite(X0))[0])})")
+        if abs(X0[3]) >= FALL_LIMIT:
+            raise ValueError(f"simulate_discrete(x0=...): theta = {X0[3]!r} must satisfy "
+                             "|theta| < pi/2 (upright)")
     p = sc.vehicle.as_vector()
     xs = np.empty((n + 1, 7))
     as_ = np.empty((n + 1, n_a))
@@ -165,11 +200,27 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     refs = np.empty((n, 7))
     x, a = X0[:7].copy(), X0[7:].copy()
     xs[0], as_[0] = x, a
+    fell, t_fall, diverged = False, None, False
     for k in range(n):
         r = np.asarray(F_r(k * dt)).ravel()
         tau, a_next = F_c(x, r, a, dt)
         tau = np.clip(np.asarray(tau).ravel(), -tau_max, tau_max)
         a = np.asarray(a_next).ravel()
         x = np.asarray(F_p(x, tau, p, dt)).ravel()
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(a))):
+            diverged, n = True, k
+            break
         xs[k + 1], as_[k + 1], taus[k], refs[k] = x, a, tau, r
-    return DiscreteResult(np.arange(n + 1) * dt, xs, taus, as_, refs)
+        if abs(x[3]) >= FALL_LIMIT:
+            fell, t_fall, n = True, (k + 1) * dt, k + 1
+            break
+    xs, as_, taus, refs = xs[:n + 1], as_[:n + 1], taus[:n], refs[:n]
+    return DiscreteResult(np.arange(n + 1) * dt, xs, taus, as_, refs, fell, t_fall, diverged)
+
+
+def _positive_arg(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"simulate_discrete({name}={value!r}): expected a number of seconds")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"simulate_discrete({name}={value!r}): expected a finite number > 0 (s)")
+    return float(value)

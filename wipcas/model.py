@@ -22,6 +22,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .options import Option
 
@@ -46,13 +47,68 @@ class Actuation(Option):
     BODY = "body"
 
 
+def _shape(value) -> tuple[int, int] | None:
+    """(rows, cols) of an argument as CasADi will see it; None if it has no shape."""
+    if isinstance(value, (ca.SX, ca.MX, ca.DM)):
+        return value.shape
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return (1, 1)
+    if value is None or isinstance(value, (bool, str, bytes)):
+        return None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim == 0:
+        return (1, 1)
+    if arr.ndim == 1:
+        return (arr.shape[0], 1)
+    return arr.shape  # type: ignore[return-value]
+
+
+class CheckedFunction(ca.Function):
+    """A CasADi Function whose call checks the argument shapes first, so that a wrong
+    argument gives a ValueError naming it and the expected shape (not CasADi's message
+    or a silent scalar broadcast).  Accepted: the declared shape, its transpose, or
+    k evaluations side by side (n x k*m)."""
+
+    def __init__(self, f: ca.Function):
+        super().__init__(f)
+
+    def _check(self, i: int, value) -> None:
+        name = self.name_in(i)
+        n, m = self.size_in(i)
+        shape = _shape(value)
+        if shape is None:
+            raise TypeError(f"{self.name()}: argument {name} = {value!r}: expected a numeric "
+                            f"array or CasADi expression of shape ({n}, {m})")
+        ok = len(shape) == 2 and (shape == (n, m) or shape == (m, n)
+                                  or (shape[0] == n and m > 0 and shape[1] % m == 0 and shape[1] > 0))
+        if not ok:
+            hint = f" {list(STATE_NAMES)}" if name == "x" and n == len(STATE_NAMES) else ""
+            raise ValueError(f"{self.name()}: argument {name} has shape {tuple(shape)}; "
+                             f"expected ({n}, {m}) = {n * m} values{hint}")
+
+    def __call__(self, *args, **kwargs):
+        names = self.name_in()
+        if len(args) > len(names):
+            raise TypeError(f"{self.name()}: takes {len(names)} arguments {names}, got {len(args)}")
+        for i, a in enumerate(args):
+            self._check(i, a)
+        for k, a in kwargs.items():
+            if k not in names:
+                raise TypeError(f"{self.name()}: unknown argument {k!r}; arguments are {names}")
+            self._check(names.index(k), a)
+        return super().__call__(*args, **kwargs)
+
+
 @lru_cache(maxsize=None)
 def load(name: str) -> ca.Function:
-    """Load ``generated/<name>.casadi``."""
+    """Load ``generated/<name>.casadi`` (argument shapes are checked on every call)."""
     path = GENERATED_DIR / f"{name}.casadi"
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: run `make derive` to generate the model")
-    return ca.Function.load(str(path))
+    return CheckedFunction(ca.Function.load(str(path)))
 
 
 def function_name(base: str, variant="derived", actuation="wheel") -> str:

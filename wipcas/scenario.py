@@ -23,22 +23,50 @@ class CvodesMethod(Option):
     BDF = "bdf"         # BDF with Newton iteration: for stiff variants
 
 
+def _real(where, value, allowed):
+    """float(value) for a real number (not bool); ValueError naming ``where`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where} = {_short(value)}: {allowed} (got {type(value).__name__})")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ValueError(f"{where} = {_short(value)}: {allowed} (this integer is beyond the "
+                         "floating-point range)") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where} = {value!r}: {allowed} (nan and inf are not allowed)")
+    return x
+
+
+def _short(value, n: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
 def _positive(where, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    x = _real(where, value, "must be a finite number > 0")
+    if x <= 0:
         raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
-    return float(value)
+    return x
 
 
 def _nonnegative(where, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+    x = _real(where, value, "must be a finite number >= 0")
+    if x < 0:
         raise ValueError(f"{where} = {value!r}: must be a finite number >= 0")
-    return float(value)
+    return x
 
 
 def _finite(where, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{where} = {value!r}: must be a finite number")
-    return float(value)
+    return _real(where, value, "must be a finite number")
+
+
+#: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
+MAX_OUTPUT_POINTS = 1_000_000
+#: cvodes tolerances outside these ranges are either below double precision or too loose to
+#: trust a fall/divergence verdict.
+RTOL_RANGE = (1e-13, 1e-3)
+ATOL_RANGE = (1e-14, 1e-3)
+MAX_STEPS_LIMIT = 10**9
 
 
 @dataclass(frozen=True)
@@ -70,10 +98,27 @@ class SimOptions:
         object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
         object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"sim.max_steps = {self.max_steps!r}: must be an integer >= 1")
+        if (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
+                or not 1 <= self.max_steps <= MAX_STEPS_LIMIT):
+            raise ValueError(f"sim.max_steps = {_short(self.max_steps)}: must be an integer "
+                             f"from 1 to {MAX_STEPS_LIMIT:.0e}")
+        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ValueError(f"sim.{name} = {v!r}: must be from {lo:g} to {hi:g} "
+                                 "(cvodes tolerance)")
         if self.dt_out > self.t_end:
             raise ValueError(f"sim.dt_out = {self.dt_out}: must not exceed sim.t_end = {self.t_end}")
+        n_out = self.t_end / self.dt_out
+        if not n_out <= MAX_OUTPUT_POINTS:
+            raise ValueError(f"sim.t_end = {self.t_end:g} with sim.dt_out = {self.dt_out:g} asks for "
+                             f"{n_out:.3g} output points; at most {MAX_OUTPUT_POINTS:,} are allowed "
+                             "(the output grid is kept in memory): raise dt_out or shorten t_end")
+        if abs(n_out - round(n_out)) > 1e-9 * max(1.0, n_out):
+            lo, hi = math.floor(n_out) * self.dt_out, math.ceil(n_out) * self.dt_out
+            raise ValueError(f"sim.t_end = {self.t_end:g}: must be a whole multiple of sim.dt_out = "
+                             f"{self.dt_out:g} (the output grid would end at "
+                             f"{round(n_out) * self.dt_out:g} s); e.g. t_end = {lo:g} or {hi:g}")
         n = self.dt_out / self.rk_step
         if self.integrator is IntegratorKind.RK and abs(n - round(n)) > 1e-9 * n:
             raise ValueError(f"sim.rk_step = {self.rk_step}: must divide sim.dt_out = {self.dt_out}")
@@ -200,12 +245,31 @@ class Scenario:
                                  f"must be a multiple of sim.rk_step = {sim.rk_step} s (the noise "
                                  "is held over whole integrator steps)")
 
+    def __post_init__(self):
+        for f, kind in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
+                        ("initial", Initial), ("sim", SimOptions)):
+            v = getattr(self, f)
+            if not isinstance(v, kind):
+                raise TypeError(f"Scenario({f}={v!r}): expected a {kind.__name__} "
+                                f"(got {type(v).__name__})")
+        object.__setattr__(self, "vehicle_model",
+                           PlantVariant.parse(self.vehicle_model, "Scenario.vehicle_model"))
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise TypeError(f"Scenario(name={self.name!r}): expected a non-empty str")
+
     @classmethod
     def paper(cls, variant="corrected", **changes) -> "Scenario":
         """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
-        0.5 rad/s is used.  The printed variant also uses the printed reference."""
+        0.5 rad/s is used.  The printed variant also uses the printed reference.
+
+        ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
+        controller's nominal parameters follow ``my`` (a mismatch must be asked for by
+        passing a controller with another nominal)."""
         variant = ControllerVariant.parse(variant, "controller.variant")
-        p = Params.paper()
+        p = changes.get("vehicle", Params.paper())
+        if not isinstance(p, Params):
+            raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
+                            f"(got {type(p).__name__})")
         traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
                 if variant is ControllerVariant.PRINTED
                 else make_trajectory("circle", radius=2.0, omega=0.5))

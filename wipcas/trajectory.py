@@ -135,7 +135,11 @@ def _check_key(kind: TrajectoryKind, spec: _KeySpec, value: Any) -> float:
             f"{where} = {value!r} (type {type(value).__name__}) is not a real number; "
             f"allowed: {spec.describe()} (bool is not accepted)"
         )
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ValueError(f"{where} = {str(value)[:40]}... ({len(str(value))} digits) is beyond "
+                         f"the floating-point range; allowed: {spec.describe()}") from None
     if not math.isfinite(x):
         raise ValueError(f"{where} = {value!r} is not finite; allowed: {spec.describe()}")
     if spec.rule == "positive" and not x > 0.0:
@@ -361,6 +365,10 @@ class Trajectory:
             raise ValueError(
                 f"t_array = {t_array!r}; allowed: an array-like of finite real numbers"
             ) from None
+        if ts.ndim > 1:
+            raise ValueError(
+                f"t_array has shape {ts.shape}; expected a 1-D array of times (N,) or a scalar"
+            )
         if np.asarray(t_array).dtype.kind == "b":
             raise ValueError(
                 f"t_array = {t_array!r} is boolean; allowed: an array-like of finite real numbers"
@@ -413,7 +421,11 @@ def make_trajectory(kind: TrajectoryKind | str, **keys: Any) -> Trajectory:
 
 
 def _check_real(name: str, value: Any) -> float:
-    if not _is_real(value) or not math.isfinite(float(value)):
+    try:
+        finite = _is_real(value) and math.isfinite(float(value))
+    except OverflowError:
+        finite = False
+    if not finite:
         raise ValueError(
             f"{name} = {value!r} (type {type(value).__name__}); "
             "allowed: a finite real number (bool is not accepted)"
