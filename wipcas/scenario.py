@@ -232,6 +232,8 @@ class Scenario:
                 raise ValueError(f"scenario.{name} = {getattr(self, name)!r}: expected a {cls.__name__}")
         if self.push is not None and not isinstance(self.push, Push):
             raise ValueError(f"scenario.push = {self.push!r}: expected a Push or None")
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"scenario.name = {self.name!r}: expected a non-empty str")
         sim = self.sim
         if self.push is not None:
             if self.push.t >= sim.t_end or not _on_grid(self.push.t, sim.dt_out):
@@ -244,18 +246,6 @@ class Scenario:
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: its period 1/rate_hz "
                                  f"must be a multiple of sim.rk_step = {sim.rk_step} s (the noise "
                                  "is held over whole integrator steps)")
-
-    def __post_init__(self):
-        for f, kind in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
-                        ("initial", Initial), ("sim", SimOptions)):
-            v = getattr(self, f)
-            if not isinstance(v, kind):
-                raise TypeError(f"Scenario({f}={v!r}): expected a {kind.__name__} "
-                                f"(got {type(v).__name__})")
-        object.__setattr__(self, "vehicle_model",
-                           PlantVariant.parse(self.vehicle_model, "Scenario.vehicle_model"))
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise TypeError(f"Scenario(name={self.name!r}): expected a non-empty str")
 
     @classmethod
     def paper(cls, variant="corrected", **changes) -> "Scenario":
