@@ -152,6 +152,8 @@ def test_exported_run_replays_its_row(study, tmp_path, k):
     text = exported.read_text()
     assert "[montecarlo]" not in text and "torque_limit = 20.0" in text
     sim = wipcas("sim", "--config", exported, "--out", tmp_path / "sim")
+    assert "Traceback" not in sim.stderr, sim.stderr
+    assert sim.returncode in (0, 3, 4), sim.stderr
     m = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert sim.returncode == {"settled": 0, "completed": 0, "fell": 3, "diverged": 4}[row["outcome"]]
     assert m["outcome"] == row["outcome"]

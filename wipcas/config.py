@@ -53,7 +53,7 @@ from .controllers import Controller, ControllerVariant, Gains, gains_class
 from .mcspec import montecarlo_to_dict, parse_montecarlo
 from .model import STATE_NAMES, Actuation, PlantVariant
 from .params import PARAM_NAMES, Params
-from .scenario import CvodesMethod, Initial, IntegratorKind, Noise, Push, Scenario, SimOptions
+from .scenario import MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise, Push, Scenario, SimOptions
 from .trajectory import TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
@@ -109,9 +109,13 @@ class _Ctx:
             raise self.fail(key, value, allowed)
         return x
 
-    def integer(self, key: str, value: Any, minimum: int = 1, maximum: int = 10**9) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-            raise self.fail(key, value, f"must be an integer from {minimum} to {maximum:.0e}")
+    def integer(self, key: str, value: Any, minimum: int = 1, maximum: int | None = None) -> int:
+        """An integer >= minimum (and <= maximum; default: fits in 64 bits)."""
+        hi = 2**63 - 1 if maximum is None else maximum
+        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= hi:
+            allowed = (f"must be an integer >= {minimum}" if maximum is None
+                       else f"must be an integer from {minimum} to {maximum:.0e}")
+            raise self.fail(key, value, allowed + (" (below 2^63)" if maximum is None else ""))
         return int(value)
 
     def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
@@ -320,7 +324,7 @@ def _sim(cx: _Ctx, t: dict) -> SimOptions:
         elif k == "settle_dwell_s":
             values[k] = cx.number(f"[sim].{k}", v, "nonnegative")
         elif k == "max_steps":
-            values[k] = cx.integer("[sim].max_steps", v)
+            values[k] = cx.integer("[sim].max_steps", v, maximum=MAX_STEPS_LIMIT)
         else:
             values[k] = cx.number(f"[sim].{k}", v)
     try:
