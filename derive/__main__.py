@@ -22,11 +22,26 @@ import sympy as sp
 from . import checks, export, report
 
 
+#: generated/ is installed as the package ``wipcas_generated`` (setup.py maps it), so it
+#: carries an __init__.py; wipcas.model finds the files with importlib.resources
+PACKAGE_INIT = '''"""The model exported by derive/ (Yue et al. 2015), installed as package data.
+
+Written by `{command}` with SymPy {sympy}, CasADi {casadi}.  Do not edit.
+wipcas.model loads the *.casadi files from here with importlib.resources; the
+repository's generated/ directory is this package (setup.py maps it).
+"""
+'''
+
+
 def generate(out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
+    init = out / "__init__.py"
+    init.write_text(PACKAGE_INIT.format(command=export.COMMAND, sympy=sp.__version__,
+                                        casadi=ca.__version__))
     records = checks.run_all()
     written, manifest = export.write_all(out)
     written += report.write(out, records)
+    written.append(init)
     mpath = out / "manifest.json"
     mpath.write_text(json.dumps({
         "generated_by": f"{export.COMMAND}; SymPy {sp.__version__}, CasADi {ca.__version__}",
@@ -43,8 +58,9 @@ C_DIR = "c"
 
 
 def _tree(d: Path):
+    """Files of a generated tree, without c/ and Python's byte-code cache."""
     return sorted(n for n in (p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
-                  if not n.startswith(C_DIR + "/"))
+                  if not n.startswith(C_DIR + "/") and "__pycache__" not in n.split("/"))
 
 
 def check(committed: Path) -> int:

@@ -66,7 +66,9 @@ def test_generated_is_byte_identical_to_a_fresh_regeneration(derive_check):
 
 
 def _all_files():
-    return sorted(p.relative_to(GEN).as_posix() for p in GEN.rglob("*") if p.is_file())
+    """Files of generated/ (Python's byte-code cache of its __init__.py left out)."""
+    return sorted(p.relative_to(GEN).as_posix() for p in GEN.rglob("*")
+                  if p.is_file() and "__pycache__" not in p.relative_to(GEN).parts)
 
 
 def test_generated_contains_the_model_files():

@@ -49,6 +49,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from . import scenario_files
 from .controllers import Controller, ControllerVariant, Gains, gains_class
 from .mcspec import montecarlo_to_dict, parse_montecarlo
 from .model import STATE_NAMES, Actuation, PlantVariant
@@ -152,17 +153,19 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     """Load and validate a TOML scenario file (ConfigError on any problem).
 
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
-    without gains; see :func:`scenario_from_dict`."""
+    without gains; see :func:`scenario_from_dict`.  ``path`` may also name a scenario
+    shipped with wipcas (``paper``, ``vehicles/desktop``; :mod:`wipcas.scenario_files`)."""
     if isinstance(path, bool) or not isinstance(path, (str, Path)) or str(path) == "":
         raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
                         "(str or pathlib.Path)")
-    path = Path(path)
+    path = scenario_files.resolve(path)
     try:
         if path.is_dir():
             raise ConfigError(f"{path}: is a directory, expected a scenario TOML file")
         raw = path.read_bytes()
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror or err}") from None
+        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror or err}; nor is it "
+                          f"the name of a shipped scenario ({', '.join(scenario_files.names())})") from None
     except ValueError as err:      # e.g. a NUL byte in the path
         raise ConfigError(f"{path!r}: not a usable path: {err}") from None
     if len(raw) > MAX_FILE_BYTES:

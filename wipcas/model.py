@@ -1,7 +1,10 @@
 """Access to the exported model: the CasADi functions written by `make derive`.
 
 Nothing numeric is retyped here: every function is loaded from
-``generated/<name>.casadi``, which derive/ produced from the Lagrangian.
+``generated/<name>.casadi``, which derive/ produced from the Lagrangian.  generated/
+is installed as the package ``wipcas_generated`` (setup.py maps it; an editable
+install points at the repository's directory, a wheel carries a copy), and the files
+are found with importlib.resources, so an installed wipcas works from any directory.
 
     plant(variant, actuation)       wip_plant(x[7], u[2], p[10]) -> xdot[7]
     matrices(variant, actuation)    wip_matrices(x, p) -> (M, Vm, G, B)
@@ -9,9 +12,10 @@ Nothing numeric is retyped here: every function is loaded from
     energy()             wip_energy(x, p) -> (T, U)
     wheel_rates()        wip_wheel_rates(x, p) -> [theta_l', theta_r']
 
-``actuation`` is ``wheel`` (the paper's input matrix B-bar: the motor reaction acts on
-the ground through the wheel only) or ``body`` (the stator is mounted on the chassis, so
-the reaction torque acts on the body: ``generated/wip_*_body.casadi``, derived model only).
+``actuation`` is ``wheel`` (the paper's input matrix B-bar: the torques act on the wheels
+and their reaction acts on nothing that is modelled) or ``body`` (the stator is mounted on
+the chassis, so the reaction -(tau_l + tau_r) pitches the body:
+``generated/wip_*_body.casadi``, derived model only).  README, "Actuation".
 
 Orders: x = [x, y, phi, theta, v, omega, theta_dot], u = [tau_l, tau_r],
 p = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g] (see ``wipcas.params``).
@@ -19,6 +23,7 @@ p = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g] (see ``wipcas.params``).
 from __future__ import annotations
 
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -26,7 +31,19 @@ import numpy as np
 
 from .options import Option
 
-GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
+#: the installed package that holds generated/ (see setup.py)
+GENERATED_PACKAGE = "wipcas_generated"
+
+
+def _generated_dir() -> Path | None:
+    try:
+        return Path(str(resources.files(GENERATED_PACKAGE)))
+    except (ModuleNotFoundError, NotADirectoryError):   # not installed (or a stale editable install)
+        return None
+
+
+#: where the generated model is (None if wipcas_generated is not installed)
+GENERATED_DIR = _generated_dir()
 
 STATE_NAMES = ("x", "y", "phi", "theta", "v", "omega", "theta_dot")
 INPUT_NAMES = ("tau_l", "tau_r")
@@ -104,7 +121,11 @@ class CheckedFunction(ca.Function):
 
 @lru_cache(maxsize=None)
 def load(name: str) -> ca.Function:
-    """Load ``generated/<name>.casadi`` (argument shapes are checked on every call)."""
+    """Load ``generated/<name>.casadi`` (package data of ``wipcas_generated``;
+    argument shapes are checked on every call)."""
+    if GENERATED_DIR is None:
+        raise FileNotFoundError(f"the package {GENERATED_PACKAGE} (the generated model) is not "
+                                "installed: reinstall wipcas (`make setup`, or pip install .)")
     path = GENERATED_DIR / f"{name}.casadi"
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: run `make derive` to generate the model")
@@ -120,12 +141,7 @@ def function_name(base: str, variant="derived", actuation="wheel") -> str:
     if variant is PlantVariant.PRINTED:
         raise ValueError("vehicle.actuation = 'body' with vehicle.model = 'printed': the body-mounted "
                          "actuation exists only for the derived model; use model = 'derived'")
-    name = base + "_body"
-    if not (GENERATED_DIR / f"{name}.casadi").is_file():
-        raise ValueError(f"vehicle.actuation = 'body': generated/{name}.casadi is not available "
-                         "(the body-mounted model has not been derived in this checkout); "
-                         "use actuation = 'wheel'")
-    return name
+    return base + "_body"
 
 
 def plant(variant="derived", actuation="wheel") -> ca.Function:

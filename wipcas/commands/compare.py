@@ -15,7 +15,8 @@ ORDER = 25
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--config", required=True, help="scenario TOML file (see scenarios/)")
+    p.add_argument("--config", required=True,
+                   help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
     p.add_argument("--out", required=True,
                    help="directory to write (replaced atomically when complete)")
     add_backend_arguments(p)

@@ -8,7 +8,8 @@ ORDER = 10
 
 def add_arguments(p) -> None:
     from ..figures import FORMATS
-    p.add_argument("--config", required=True, help="scenario TOML file (see scenarios/)")
+    p.add_argument("--config", required=True,
+                   help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
     p.add_argument("--out", required=True,
                    help="run directory to write (replaced atomically when the run is complete)")
     p.add_argument("--format", default="png", metavar="|".join(FORMATS),
