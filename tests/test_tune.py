@@ -152,3 +152,9 @@ def test_lqr_does_not_take_pole_options(tmp_path, capsys):
     code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"),
                  "--variant", "lqr", "--planner", "0.3"])
     assert code == 2 and "Bryson" in capsys.readouterr().err
+
+
+def test_out_that_is_a_directory_is_refused_before_any_work(tmp_path, capsys):
+    assert main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert "is a directory" in captured.err and "verification" not in captured.out

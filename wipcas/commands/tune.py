@@ -9,6 +9,8 @@ written only if that verification run settles; otherwise the exit code says why
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 NAME = "tune"
 HELP = "design the controller gains for a scenario's vehicle and verify them by simulation"
 ORDER = 15
@@ -62,6 +64,8 @@ def run(args) -> int:
     if variant is ControllerVariant.LQR and (args.poles, args.yaw, args.planner) != (None,) * 3:
         raise UsageError("--poles, --yaw and --planner place the corrected variant's poles; "
                          "with --variant lqr the weights follow Bryson's rule (README)")
+    if Path(args.out).is_dir():          # before the work, not after it
+        raise UsageError(f"--out = {args.out}: is a directory, expected the TOML file to write")
     scenario = load_scenario(args.config, require_gains=False)
     d = tune.design_for(scenario, spec, variant)
     lin = d.linearisation
