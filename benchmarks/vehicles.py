@@ -2,7 +2,7 @@
 circle, in each actuation mode, with the corrected and the lqr variant: the table of README
 "Gains for your vehicle".
 
-    python -m benchmarks.vehicles [--out DIR]      (make tune-vehicles)
+    python -m benchmarks.vehicles [--out DIR] [--mismatch]      (make tune-vehicles)
 
 Writes DIR/<vehicle>_<actuation>_<trajectory>.toml (the tuned scenarios) and DIR/table.md,
 and prints the table.  Exit status 1 if any combination does not settle.
@@ -58,8 +58,23 @@ def bases() -> dict[str, Scenario]:
     return out
 
 
-def run(out_dir: Path, variants=("corrected", "lqr")) -> list[dict]:
+def mismatch_factors() -> dict[str, float]:
+    """nominal/true of scenarios/mismatch.toml (the paper vehicle, +-20 % alternating)."""
+    sc = load_scenario(ROOT / "scenarios" / "mismatch.toml")
+    true, nom = sc.vehicle.as_dict(), sc.controller.nominal.as_dict()
+    return {k: nom[k] / true[k] for k in true}
+
+
+def _mismatched(sc: Scenario, factors: dict[str, float]) -> Scenario:
+    nom = sc.vehicle.replace(**{k: getattr(sc.vehicle, k) * f for k, f in factors.items()})
+    return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, nominal=nom))
+
+
+def run(out_dir: Path, variants=("corrected", "lqr"), mismatch: bool = False) -> list[dict]:
+    """Every combination; with ``mismatch`` the nominal model (what the gains are designed
+    on and what the controller believes) is off by the factors of scenarios/mismatch.toml."""
     rows = []
+    factors = mismatch_factors() if mismatch else None
     actuations = _actuations()
     for name, base in bases().items():
         R, w = CIRCLES[name]
@@ -69,6 +84,8 @@ def run(out_dir: Path, variants=("corrected", "lqr")) -> list[dict]:
             for tname, traj, variant in [(t, tr, v) for t, tr in trajs.items() for v in variants]:
                 sc = _with_actuation(dataclasses.replace(
                     base, trajectory=traj, name=f"{name}_{act_name}_{tname}_{variant}"), act)
+                if factors:
+                    sc = dataclasses.replace(_mismatched(sc, factors), name=sc.name + "_mismatch")
                 d = tune.design_for(sc, variant=variant)
                 tuned = tune.tuned_scenario(sc, d.gains, variant)
                 m = compute_metrics(simulate(tuned))
@@ -97,10 +114,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "out" / "vehicles"))
     ap.add_argument("--variants", default="corrected,lqr", help="comma-separated (default corrected,lqr)")
+    ap.add_argument("--mismatch", action="store_true",
+                    help="design on a nominal model off by the factors of scenarios/mismatch.toml")
     args = ap.parse_args(argv)
     out = Path(args.out)
     print(HEADER)
-    rows = run(out, tuple(v.strip() for v in args.variants.split(",")))
+    rows = run(out, tuple(v.strip() for v in args.variants.split(",")), args.mismatch)
     table = HEADER + "\n" + "\n".join(_row(r) for r in rows) + "\n"
     write_text_atomic(out / "table.md", table)
     return 0 if all(r["outcome"] == "settled" for r in rows) else 1

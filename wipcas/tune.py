@@ -392,7 +392,8 @@ def tuned_toml(tuned, d: Design, metrics: dict, source: str) -> str:
         f"# {d.method} on the nominal model linearised upright (omega0 = {lin.omega0:.6g} 1/s,",
         f"# v_ref = {d.v_ref:.6g} m/s); requested poles (1/s):",
         *(f"#   {k}: {_fmt_poles(v)}" for k, v in d.requested.items()),
-        f"# Verified by simulation: {metrics['outcome']} at t = {metrics['settle_time_s']:.4g} s, "
-        f"max|theta| = {metrics['max_abs_theta']:.4g} rad.",
+        (f"# Verified by simulation: settled at t = {metrics['settle_time_s']:.4g} s, "
+         f"max|theta| = {metrics['max_abs_theta']:.4g} rad." if metrics["outcome"] == "settled" else
+         f"# NOT verified: the simulation {metrics['outcome']} ({metrics['message']})."),
     ]
     return "\n".join(head) + "\n" + scenario_to_toml(tuned)
