@@ -75,3 +75,25 @@ def test_wall_budget_gives_clear_message():
     assert r.diverged
     assert "wall-clock budget sim.max_wall_s" in r.message
     assert r.t[-1] < 20.0
+
+
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_the_simulated_plant_is_the_true_actuation(actuation):
+    """The closed loop integrates the generated plant of [vehicle] actuation (not always the
+    wheel one), and its true g_s diagnostic comes from the same model."""
+    import casadi as ca
+    from wipcas import model
+    from wipcas.closedloop import closed_loop
+    sc = Scenario.paper("corrected", actuation=actuation)
+    cl = closed_loop(sc)
+    X0 = cl.initial_state()
+    xdot = np.array(cl.rhs(0.0, X0)).ravel()[:7]
+    d = dict(zip(cl.diag_names, np.array(cl.diag(0.0, X0)).ravel()))
+    tau = np.array([d["tau_l"], d["tau_r"]])
+    p = sc.vehicle.as_vector()
+    want = np.array(model.plant("derived", actuation)(X0[:7], tau, p)).ravel()
+    other = np.array(model.plant("derived", "body" if actuation == "wheel" else "wheel")(X0[:7], tau, p)).ravel()
+    assert np.allclose(xdot, want, rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(xdot - other)) > 1e-3
+    sub = model.subsystems("derived", actuation)(x=ca.DM(X0[:7]), p=p)
+    assert d["g_theta"] == pytest.approx(float(sub["g_theta"]), rel=1e-12)

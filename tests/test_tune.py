@@ -22,11 +22,12 @@ def vehicle(name: str) -> Params:
     return load_scenario(VEHICLES / f"{name}.toml", require_gains=False).vehicle
 
 
-def test_linearisation_matches_finite_differences_of_the_generated_plant():
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_linearisation_matches_finite_differences_of_the_generated_plant(actuation):
     p = vehicle("heavy_short")
     v = 0.7
-    A, B = tune.plant_jacobians(p, v)
-    f = model.plant("derived")
+    A, B = tune.plant_jacobians(p, v, actuation)
+    f = model.plant("derived", actuation)
     x0, u0, h = np.array([0, 0, 0, 0, v, 0, 0.0]), np.zeros(2), 1e-6
     fd_A = np.column_stack([(np.array(f(x0 + h * e, u0, p.as_vector())) - np.array(f(x0 - h * e, u0, p.as_vector()))).ravel() / (2 * h)
                             for e in np.eye(7)])
@@ -35,7 +36,7 @@ def test_linearisation_matches_finite_differences_of_the_generated_plant():
     assert np.allclose(A, fd_A, rtol=1e-6, atol=1e-6 * np.abs(A).max())
     assert np.allclose(B, fd_B, rtol=1e-6, atol=1e-6 * np.abs(B).max())
     # the subsystem numbers the design uses are entries of that Jacobian (rows v', omega', theta'')
-    lin = tune.linearise(p)
+    lin = tune.linearise(p, actuation)
     assert lin.a_theta == pytest.approx(A[6, 3], rel=1e-9)
     assert lin.a_v == pytest.approx(A[4, 3], rel=1e-9)
     assert lin.g_theta == pytest.approx(B[6, 0], rel=1e-9) and lin.g_v == pytest.approx(B[4, 1], rel=1e-9)
@@ -52,17 +53,18 @@ def test_omega0_is_the_unstable_pole_of_the_open_loop(name):
     assert lin.l_eff < p.l          # the base's recoil shortens the equivalent pendulum
 
 
-@pytest.mark.parametrize("name, spec", [
-    ("heavy_short", tune.PoleSpec()),
-    ("desktop", tune.PoleSpec((3.0, 1.5, 0.8, 0.5, 0.25), yaw=0.7, planner=0.3)),
-    ("transporter", tune.PoleSpec((1.5, 1.2, 0.9, 0.6, 0.4), yaw=1.3, planner=0.2)),
+@pytest.mark.parametrize("name, spec, actuation", [
+    ("heavy_short", tune.PoleSpec(), "wheel"),
+    ("heavy_short", tune.PoleSpec(), "body"),
+    ("desktop", tune.PoleSpec((3.0, 1.5, 0.8, 0.5, 0.25), yaw=0.7, planner=0.3), "body"),
+    ("transporter", tune.PoleSpec((1.5, 1.2, 0.9, 0.6, 0.4), yaw=1.3, planner=0.2), "wheel"),
 ])
-def test_predicted_poles_of_the_simulated_loop_equal_the_requested(name, spec):
+def test_predicted_poles_of_the_simulated_loop_equal_the_requested(name, spec, actuation):
     p = vehicle(name)
-    d = tune.design(p, 0.8, spec)
+    d = tune.design(p, 0.8, spec, actuation=actuation)
     omega0 = d.linearisation.omega0
     assert d.requested["longitudinal"] == pytest.approx(-omega0 * np.array(spec.longitudinal))
-    poles = tune.closed_loop_poles(Controller.build("corrected", p, d.gains), 0.8)
+    poles = tune.closed_loop_poles(Controller.build("corrected", p, d.gains, actuation=actuation), 0.8)
     assert poles.shape == (9,)
     assert np.max(np.abs(poles - d.requested_all())) < 1e-6 * omega0
 
@@ -92,13 +94,18 @@ def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():
     assert poles.shape == (9,) and np.max(poles.real) < 0
 
 
-def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys):
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys, actuation):
+    cfg = tmp_path / "heavy.toml"
+    cfg.write_text((VEHICLES / "heavy_short.toml").read_text().replace(
+        "[vehicle]\n", f'[vehicle]\nactuation = "{actuation}"\n'))
     out = tmp_path / "tuned.toml"
-    assert main(["tune", "--config", str(VEHICLES / "heavy_short.toml"), "--out", str(out)]) == 0
+    assert main(["tune", "--config", str(cfg), "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "omega0 = 8.2" in text and "predicted poles" in text and "settled" in text
     sc = load_scenario(out)                                   # every gain explicit: loads
     assert sc.vehicle == vehicle("heavy_short")
+    assert sc.actuation.value == actuation and sc.controller.actuation.value == actuation
     assert sc.controller.gains != Gains.corrected()
     assert "gains designed by `wipcas tune" in out.read_text()
     run = tmp_path / "run"

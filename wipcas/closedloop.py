@@ -70,10 +70,10 @@ class ClosedLoop:
         ref = scenario.trajectory.function()(t)
         tau, a_dot, diag = self.ctrl.law(t, x, a, ref)
         p_true = ca.DM(scenario.vehicle.as_vector())
-        xdot = model.plant(scenario.vehicle_model)(x, tau, p_true)
+        xdot = model.plant(scenario.vehicle_model, scenario.actuation)(x, tau, p_true)
         self.rhs = ca.Function("wip_closed_loop", [t, X], [ca.vertcat(xdot, a_dot)], ["t", "X"], ["Xdot"])
         # diagnostics: references, controller signals, true f and g of the vehicle
-        true = model.subsystems(scenario.vehicle_model)(x=x, p=p_true)
+        true = model.subsystems(scenario.vehicle_model, scenario.actuation)(x=x, p=p_true)
         truth = {k: true[k] for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")}
         if self.ctrl.variant is ControllerVariant.CORRECTED:
             cv = self.ctrl.gains.c_v
