@@ -165,3 +165,13 @@ def test_out_that_is_a_directory_is_refused_before_any_work(tmp_path, capsys):
     assert main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path)]) == 2
     captured = capsys.readouterr()
     assert "is a directory" in captured.err and "verification" not in captured.out
+
+
+def test_variant_defaults_to_the_scenarios(tmp_path, capsys):
+    cfg = tmp_path / "d.toml"
+    cfg.write_text((VEHICLES / "desktop.toml").read_text().replace('variant = "corrected"', 'variant = "lqr"'))
+    assert main(["tune", "--config", str(cfg), "--out", str(tmp_path / "t.toml")]) == 0
+    assert "variant lqr" in capsys.readouterr().out
+    printed = ROOT / "scenarios" / "paper_printed.toml"
+    assert main(["tune", "--config", str(printed), "--out", str(tmp_path / "p.toml")]) == 2
+    assert "--variant corrected" in capsys.readouterr().err

@@ -19,9 +19,9 @@ ORDER = 15
 def add_arguments(p) -> None:
     p.add_argument("--config", required=True, help="scenario TOML file (any vehicle; gains ignored)")
     p.add_argument("--out", required=True, help="tuned scenario TOML to write")
-    p.add_argument("--variant", default="corrected",
-                   help="controller variant to tune: corrected (default; pole placement) or lqr "
-                        "(Bryson's rule); printed cannot be tuned")
+    p.add_argument("--variant", default=None,
+                   help="controller variant to tune: corrected (pole placement) or lqr (Bryson's "
+                        "rule); default: the scenario's [controller] variant. printed cannot be tuned")
     p.add_argument("--poles", default=None, metavar="A,B,C,D,E",
                    help="corrected: longitudinal poles as multiples of -omega0 (default 2,1,0.6,0.45,0.3)")
     p.add_argument("--yaw", type=float, default=None,
@@ -59,14 +59,15 @@ def run(args) -> int:
     from ..outputs import summary_line, write_text_atomic
     from .. import tune
 
-    variant = ControllerVariant.parse(args.variant, "--variant")
+    if Path(args.out).is_dir():          # before the work, not after it
+        raise UsageError(f"--out = {args.out}: is a directory, expected the TOML file to write")
     spec = _spec(args)
+    scenario = load_scenario(args.config, require_gains=False)
+    variant = (scenario.controller.variant if args.variant is None
+               else ControllerVariant.parse(args.variant, "--variant"))
     if variant is ControllerVariant.LQR and (args.poles, args.yaw, args.planner) != (None,) * 3:
         raise UsageError("--poles, --yaw and --planner place the corrected variant's poles; "
                          "with --variant lqr the weights follow Bryson's rule (README)")
-    if Path(args.out).is_dir():          # before the work, not after it
-        raise UsageError(f"--out = {args.out}: is a directory, expected the TOML file to write")
-    scenario = load_scenario(args.config, require_gains=False)
     d = tune.design_for(scenario, spec, variant)
     lin = d.linearisation
     tuned = tune.tuned_scenario(scenario, d.gains, variant)
