@@ -94,7 +94,8 @@ def run(args) -> int:
     if m["outcome"] != "settled":
         code = for_outcome(m["outcome"]) or NOT_SETTLED
         print(f"wipcas tune: verification FAILED ({m['outcome']}): the tuned gains do not settle "
-              f"this scenario; {args.out} not written (try slower --poles)")
+              f"this scenario; {args.out} not written (try other --poles: faster ones follow a "
+              "curving reference more closely, slower ones need less torque)")
         return code
     text = tune.tuned_toml(tuned, d, m, source=str(args.config))
     out = write_text_atomic(args.out, text)
