@@ -46,7 +46,8 @@ test: $(STAMP)
 validate: $(STAMP)
 	$(PY) -m wipcas.validate
 
-## embedded: host C closed loop and Cortex-M4F firmware under QEMU (installs the toolchain if missing)
+## embedded: host C closed loop and Cortex-M4F firmware under QEMU, for the paper vehicle and a
+## user's (scenarios/vehicles/heavy_short_tuned.toml); installs the toolchain if missing
 embedded: $(STAMP)
 	@command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null \
 	  && command -v valgrind >/dev/null && test -e /usr/lib/arm-none-eabi/newlib || { \
@@ -54,6 +55,8 @@ embedded: $(STAMP)
 	  $(SUDO) apt-get update -q && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q \
 	    gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm valgrind; }
 	$(MAKE) -C embedded all PY=$(abspath $(PY))
+	$(MAKE) -C embedded all PY=$(abspath $(PY)) BUILD=build/heavy_short \
+	  SCENARIO=$(abspath scenarios/vehicles/heavy_short_tuned.toml) TAU_MAX=10
 
 ## bench: benchmarks (not tests), results in benchmarks/results.json
 bench: $(STAMP)

@@ -1,8 +1,10 @@
-# Firmware wrapper of the generated controller (issue 4): host closed loop,
-# sanitizers/valgrind, symbol checks, Cortex-M4F build and QEMU run.
-# Run from the repo root as `make -C embedded all`.  Installs nothing; needs gcc,
-# arm-none-eabi-gcc + newlib, qemu-system-arm (valgrind optional), and the
-# generated C in ../generated/c (`make derive`).
+# Firmware of the generated controller (issues 4, 9): host closed loop,
+# sanitizers/valgrind, symbol checks, Cortex-M4F build and QEMU run, for the
+# firmware that `wipcas codegen --config $(SCENARIO) --out $(BUILD)/fw` writes.
+# Run from the repo root as `make -C embedded all` (the paper scenario) or
+# `make -C embedded all SCENARIO=vehicles/heavy_short_tuned.toml TAU_MAX=10`.
+# Installs nothing; needs gcc, arm-none-eabi-gcc + newlib, qemu-system-arm
+# (valgrind optional) and the venv.
 #
 #   make -C embedded all     host + arm + qemu; ends with "embedded: all checks passed"
 #   make -C embedded host    host closed loops (float, double) vs wipcas.discrete.simulate_discrete,
@@ -12,10 +14,13 @@
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
-GENC     := $(ROOT)/generated/c
-FWC      := $(ROOT)/wipcas/cgen/c
+SCENARIO ?= $(ROOT)/scenarios/paper.toml
+TAU_MAX  ?= 50
 BUILD    := build
 GEN      := $(BUILD)/gen
+# the output of `wipcas codegen` for SCENARIO: generated steps, wip_firmware.c/.h, wip_config_<name>
+FW       := $(BUILD)/fw
+FW_STAMP := $(FW)/manifest.json
 QEMU_DIR := qemu
 
 CC       ?= gcc
@@ -28,7 +33,7 @@ VALGRIND ?= valgrind
 
 WARN     := -std=c99 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wfloat-conversion
 GENFLAGS := -fno-tree-loop-distribute-patterns
-INC      := -I$(FWC) -Ihost -I$(QEMU_DIR) -I$(GENC) -I$(GEN)
+INC      := -I$(FW) -Ihost -I$(QEMU_DIR) -I$(GEN)
 HOSTFLAGS:= $(WARN) -O2 -g
 SANFLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 ARCH     := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
@@ -43,27 +48,32 @@ sfx_f64  :=
 single_f32 := 1
 single_f64 := 0
 
-GEN_H    := $(GEN)/wip_scenario.h $(GEN)/wip_qemu_ref.h
-GENERATED:= $(wildcard $(GENC)/wip_controller_step*.[ch] $(GENC)/wip_plant_step*.[ch] \
-                       $(GENC)/wip_reference*.[ch] $(GENC)/wip_controller_dims.h)
-FW_DEPS  := $(FWC)/wip_firmware.h $(GENERATED) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
+GEN_H    := $(GEN)/wip_scenario.h $(GEN)/wip_qemu_ref.h $(GEN)/wip_scenario_config.c
+PY_SRC   := $(wildcard $(ROOT)/wipcas/*.py $(ROOT)/wipcas/cgen/*.py $(ROOT)/wipcas/cgen/c/*) \
+            $(wildcard $(ROOT)/generated/*.casadi)
+FW_DEPS  := $(FW_STAMP) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
 .PHONY: all gen host arm qemu size clean
 all: host arm qemu
 	@echo "embedded: all checks passed"
 
-gen: $(GEN_H)
-$(GEN_H) &: gen_ref.py $(ROOT)/wipcas/discrete.py $(ROOT)/generated/wip_plant.casadi
+gen: $(FW_STAMP) $(GEN_H)
+$(FW_STAMP): $(SCENARIO) $(PY_SRC)
+	$(PY) -m wipcas codegen --config $(SCENARIO) --out $(FW) --tau-max $(TAU_MAX)
+FW_SRCS  := wip_controller_step wip_controller_step_f32 wip_plant_step wip_plant_step_f32 \
+            wip_reference wip_reference_f32 wip_firmware
+$(foreach f,$(FW_SRCS),$(FW)/$(f).c): $(FW_STAMP) ;
+$(GEN_H) &: gen_ref.py $(SCENARIO) $(PY_SRC) $(FW_STAMP)
 	@mkdir -p $(GEN)
-	$(PY) gen_ref.py $(GEN)
+	$(PY) gen_ref.py $(SCENARIO) $(GEN) --tau-max $(TAU_MAX)
 
 # ---------------------------------------------------------------- host objects
 # $(BUILD)/host/<variant>/<name>.o, variant in f32 f64 san_f32 san_f64
 define host_variant
-$(BUILD)/host/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
+$(BUILD)/host/$(1)/%.o: $(FW)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
-	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -c $$< -o $$@
-$(BUILD)/host/$(1)/wip_firmware.o: $(FWC)/wip_firmware.c $(FW_DEPS)
+	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
+$(BUILD)/host/$(1)/wip_scenario_config.o: $(GEN)/wip_scenario_config.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
 $(BUILD)/host/$(1)/%.o: host/%.c $(FW_DEPS)
@@ -72,11 +82,12 @@ $(BUILD)/host/$(1)/%.o: host/%.c $(FW_DEPS)
 $(BUILD)/host/$(1)/%.o: $(QEMU_DIR)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(CC) $$(HOSTFLAGS) $(3) -DWIP_SINGLE=$(single_$(2)) $$(INC) -c $$< -o $$@
-$(BUILD)/host/$(1)/wip_sim: $(addprefix $(BUILD)/host/$(1)/,wip_sim.o wip_firmware.o plant_double.o \
+$(BUILD)/host/$(1)/wip_sim: $(addprefix $(BUILD)/host/$(1)/,wip_sim.o wip_firmware.o wip_scenario_config.o plant_double.o \
         wip_controller_step$(sfx_$(2)).o wip_reference$(sfx_$(2)).o wip_plant_step.o)
 	$$(CC) $(3) $$^ -lm -o $$@
 $(BUILD)/host/$(1)/wip_fwtest: $(addprefix $(BUILD)/host/$(1)/,wip_main.o qemu_reference.o semihost_host.o \
-        wip_firmware.o plant_double.o wip_controller_step$(sfx_$(2)).o wip_reference$(sfx_$(2)).o wip_plant_step.o)
+        wip_firmware.o wip_scenario_config.o plant_double.o wip_controller_step$(sfx_$(2)).o \
+        wip_reference$(sfx_$(2)).o wip_plant_step.o)
 	$$(CC) $(3) $$^ -lm -o $$@
 endef
 $(eval $(call host_variant,f32,f32,))
@@ -94,12 +105,12 @@ host: $(HOST_BINS) $(BUILD)/host/f32/wip_plant_step_f32.o
 	    $(BUILD)/host/f64/wip_plant_step.o $(BUILD)/host/f64/wip_reference.o
 	$(PY) check_objects.py --nm nm --allow wip_controller_step_f32 wip_controller_init_f32 \
 	    -- $(BUILD)/host/f32/wip_firmware.o
-	@echo "== host closed loops (20 s at 1 kHz) vs wipcas.discrete.simulate_discrete"
+	@echo "== host closed loops (the scenario's t_end at 1/dt) vs wipcas.discrete.simulate_discrete"
 	cd $(BUILD)/host/f64 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/f32 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/san_f64 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/san_f32 && ./wip_sim -o wip_sim.csv
-	$(PY) compare_host.py $(BUILD)/host/f64/wip_sim.csv $(BUILD)/host/f32/wip_sim.csv
+	$(PY) compare_host.py $(SCENARIO) $(BUILD)/host/f64/wip_sim.csv $(BUILD)/host/f32/wip_sim.csv --tau-max $(TAU_MAX)
 	@echo "== firmware test on the host, plain and under ASan/UBSan"
 	$(BUILD)/host/f64/wip_fwtest
 	$(BUILD)/host/f32/wip_fwtest
@@ -115,12 +126,12 @@ host: $(HOST_BINS) $(BUILD)/host/f32/wip_plant_step_f32.o
 
 # ---------------------------------------------------------------- arm
 define arm_variant
-$(BUILD)/arm/$(1)/%.o: $(GENC)/%.c $(FW_DEPS)
+$(BUILD)/arm/$(1)/%.o: $(FW)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
-	$$(ARMCC) $$(ARMFLAGS) $$(GENFLAGS) -c $$< -o $$@
-$(BUILD)/arm/$(1)/wip_firmware.o: $(FWC)/wip_firmware.c $(FW_DEPS)
+	$$(ARMCC) $$(ARMFLAGS) $$(GENFLAGS) -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
+$(BUILD)/arm/$(1)/wip_scenario_config.o: $(GEN)/wip_scenario_config.c $(FW_DEPS)
 	@mkdir -p $$(@D)
-	$$(ARMCC) $$(ARMFLAGS) -fno-tree-loop-distribute-patterns -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
+	$$(ARMCC) $$(ARMFLAGS) -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
 $(BUILD)/arm/$(1)/%.o: host/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(ARMCC) $$(ARMFLAGS) -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
@@ -128,7 +139,7 @@ $(BUILD)/arm/$(1)/%.o: $(QEMU_DIR)/%.c $(FW_DEPS)
 	@mkdir -p $$(@D)
 	$$(ARMCC) $$(ARMFLAGS) -fno-tree-loop-distribute-patterns -DWIP_SINGLE=$(single_$(1)) $$(INC) -c $$< -o $$@
 $(BUILD)/arm/$(1)/wip_fw.elf: $(addprefix $(BUILD)/arm/$(1)/,startup.o semihost.o icount.o wip_main.o \
-        qemu_reference.o wip_firmware.o plant_double.o wip_controller_step$(sfx_$(1)).o \
+        qemu_reference.o wip_firmware.o wip_scenario_config.o plant_double.o wip_controller_step$(sfx_$(1)).o \
         wip_reference$(sfx_$(1)).o wip_plant_step.o) $(QEMU_DIR)/mps2_an386.ld
 	$$(ARMCC) $$(LDFLAGS) -Wl,-Map=$$(@D)/wip_fw.map $$(filter %.o,$$^) $$(LDLIBS) -o $$@
 endef
@@ -144,7 +155,7 @@ arm: $(ARM_OBJ_F32) $(ARM_OBJ_F64) $(BUILD)/arm/f32/wip_reference_f32.o
 	$(PY) check_objects.py --nm $(ARMNM) --objdump $(ARMDUMP) \
 	    --allow wip_controller_step_f32 wip_controller_init_f32 -- $(BUILD)/arm/f32/wip_firmware.o
 	$(PY) check_objects.py --nm $(ARMNM) --double --allow wip_controller_step wip_controller_init -- $(ARM_OBJ_F64)
-	$(PY) arm_size.py --size $(ARMSIZE) $(ARM_OBJ_F32) -- $(ARM_OBJ_F64)
+	$(PY) arm_size.py --size $(ARMSIZE) $(ARM_OBJ_F32) --double $(ARM_OBJ_F64)
 
 qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
 	@echo "== $(BUILD)/arm/f32/wip_fw.elf (float) under QEMU mps2-an386, -icount shift=0"

@@ -1,6 +1,6 @@
 """arm-none-eabi-size of the firmware objects, with the 64 KiB text budget (float).
 
-  python arm_size.py [--size SIZE] FLOAT_OBJ... -- DOUBLE_OBJ...
+  python arm_size.py [--size SIZE] FLOAT_OBJ... [--double DOUBLE_OBJ...]
 
 Prints text/data/bss per object and the controller + plant text of each build;
 fails (exit 1) if the float controller + plant text exceeds 64 KiB.
@@ -26,13 +26,11 @@ def sizes(size: str, objs: list[str]) -> dict[str, tuple[int, int, int]]:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", default="arm-none-eabi-size")
-    ap.add_argument("objects", nargs="+")
+    ap.add_argument("objects", nargs="+", help="objects of the float build")
+    ap.add_argument("--double", nargs="*", default=[], help="objects of the double build")
     a = ap.parse_args()
-    f32 = a.objects
-    f64: list[str] = []
-    if "--" in f32:
-        i = f32.index("--")
-        f32, f64 = f32[:i], f32[i + 1:]
+    # (argparse drops a bare "--", so the two lists need an option between them)
+    f32, f64 = a.objects, a.double
     ok = True
     for label, objs in (("float", f32), ("double", f64)):
         if not objs:

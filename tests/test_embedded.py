@@ -1,7 +1,9 @@
-"""Issue 4: generated discrete controller/plant C, firmware wrapper, host and Cortex-M4F checks.
+"""Issues 4 and 9: generated discrete controller/plant C, the firmware configured at run time
+(`wipcas codegen`), firmware API, host and Cortex-M4F checks.
 
-Builds into a temporary directory with `make -C embedded BUILD=...` (gcc; the
-QEMU part is skipped if arm-none-eabi-gcc or qemu-system-arm is missing).
+Builds into temporary directories with `make -C embedded BUILD=... SCENARIO=...` (gcc; the
+QEMU part is skipped if arm-none-eabi-gcc or qemu-system-arm is missing): the paper scenario
+and a user's vehicle (scenarios/vehicles/heavy_short_tuned.toml, gains from `wipcas tune`).
 """
 from __future__ import annotations
 
@@ -31,21 +33,47 @@ need_gcc = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make"
                               reason="gcc/make not installed")
 
 
+PAPER = ROOT / "scenarios" / "paper.toml"
+PAPER_TAU_MAX = 50.0
+USER = ROOT / "scenarios" / "vehicles" / "heavy_short_tuned.toml"   # m_p = 8, l = 0.4, r = 0.1 ...
+
+
 @pytest.fixture(scope="module")
 def build(tmp_path_factory):
+    """Build directory of the paper scenario."""
     return tmp_path_factory.mktemp("embedded_build")
 
 
+@pytest.fixture(scope="module")
+def user_build(tmp_path_factory):
+    """Build directory of the user's vehicle."""
+    return tmp_path_factory.mktemp("embedded_user")
+
+
+def _scenario_args(build):
+    if "embedded_user" in build.name:
+        return [f"SCENARIO={USER}", "TAU_MAX=10"]
+    return [f"SCENARIO={PAPER}", f"TAU_MAX={PAPER_TAU_MAX:g}"]
+
+
 def make(build, *targets, timeout=300):
-    r = subprocess.run(["make", "-s", "-C", str(EMB), f"BUILD={build}", f"PY={sys.executable}", *targets],
+    r = subprocess.run(["make", "-s", "-C", str(EMB), f"BUILD={build}", f"PY={sys.executable}",
+                        *_scenario_args(build), *targets],
                        capture_output=True, text=True, timeout=timeout)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
     return r.stdout
 
 
+def codegen(config, out, *extra):
+    return subprocess.run([sys.executable, "-m", "wipcas", "codegen", "--config", str(config),
+                           "--out", str(out), *extra], capture_output=True, text=True, timeout=300)
+
+
 # ------------------------------------------------------------------ Python side
-def test_step_function_is_controller_law():
-    sc = discrete.paper_scenario()
+@pytest.mark.parametrize("which", ["paper", "user"])
+def test_step_function_is_controller_law(which):
+    from wipcas.config import load_scenario
+    sc = discrete.paper_scenario() if which == "paper" else load_scenario(USER)
     ctrl = sc.controller
     F = discrete.controller_step_function(sc)
     rng = np.random.default_rng(0)
@@ -53,12 +81,28 @@ def test_step_function_is_controller_law():
     ref = np.asarray(sc.trajectory.function()(0.7)).ravel()
     a = ctrl.initial_adaptive() + 0.01 * rng.standard_normal(ctrl.n_adaptive)
     tau, a_dot, _ = ctrl.law(0.0, ca.DM(y), ca.DM(a), ca.DM(ref))
-    tau_c, a_next = F(y, ref, a, 1e-3)
+    tau_c, a_next = F(y, ref, a, 1e-3, ctrl.param_vector())
     np.testing.assert_allclose(np.asarray(tau_c).ravel(), np.asarray(tau).ravel(), rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(np.asarray(a_next).ravel(), a + 1e-3 * np.asarray(a_dot).ravel(),
                                rtol=1e-13, atol=1e-15)
-    a0 = np.asarray(discrete.controller_init_function(sc)()["a0"]).ravel()
-    np.testing.assert_array_equal(a0, ctrl.initial_adaptive())
+    a0 = np.asarray(discrete.controller_init_function(sc)(ctrl.param_vector())).ravel()
+    np.testing.assert_allclose(a0, ctrl.initial_adaptive(), rtol=1e-15, atol=0)
+
+
+def test_one_step_function_serves_every_vehicle():
+    """The vehicle enters only through c: the paper and the user vehicle share the function."""
+    from wipcas.config import load_scenario
+    user = load_scenario(USER)
+    paper = discrete.paper_scenario()
+    assert user.controller.structure == paper.controller.structure
+    F = discrete.controller_step_function(paper)
+    assert str(F.serialize()) == str(discrete.controller_step_function(user).serialize())
+    y = np.array([0.0, 0.0, 0.1, 0.05, 0.0, 0.0, 0.0])
+    ref = np.asarray(user.trajectory.function()(0.0)).ravel()
+    c_p, c_u = paper.controller.param_vector(), user.controller.param_vector()
+    tau_p = np.asarray(F(y, ref, paper.controller.initial_adaptive(), 1e-3, c_p)[0]).ravel()
+    tau_u = np.asarray(F(y, ref, user.controller.initial_adaptive(), 1e-3, c_u)[0]).ravel()
+    assert np.all(np.abs(tau_p - tau_u) > 1e-3)      # c really changes the law
 
 
 def test_plant_step_is_rk4_of_wip_plant():
@@ -106,19 +150,36 @@ def test_generated_c_compiles_with_werror(tmp_path):
 
 
 # ------------------------------------------------------------------ host C
-@need_gcc
-def test_host_closed_loop_matches_python(build):
-    out = make(build, "gen", f"{build}/host/f64/wip_sim", f"{build}/host/f32/wip_sim")
+def _host_loops(build, scenario, tau_max):
+    from wipcas.config import load_scenario
+    make(build, "gen", f"{build}/host/f64/wip_sim", f"{build}/host/f32/wip_sim")
     for v in ("f64", "f32"):
         r = subprocess.run(["./wip_sim", "-o", "wip_sim.csv"], cwd=build / "host" / v,
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stdout + r.stderr
-    res, fails = compare_host.compare(build / "host/f64/wip_sim.csv", build / "host/f32/wip_sim.csv")
+    res, fails = compare_host.compare(load_scenario(scenario), build / "host/f64/wip_sim.csv",
+                                      build / "host/f32/wip_sim.csv", tau_max=tau_max)
     print(res)
     assert not fails, fails
     assert res["double_vs_python_max"] <= 1e-9
     assert res["float_vs_double_max"] < 1e-3
-    del out
+    return res
+
+
+@need_gcc
+def test_host_closed_loop_matches_python(build):
+    _host_loops(build, PAPER, PAPER_TAU_MAX)
+
+
+@need_gcc
+def test_host_closed_loop_of_a_user_vehicle_matches_python(user_build):
+    """The firmware of `wipcas codegen` for a non-paper vehicle (tuned gains): the double C
+    loop equals simulate_discrete within 1e-9, the float one settles."""
+    res = _host_loops(user_build, USER, None)
+    assert res["scenario"] == "heavy_short"
+    # the codegen output the loop was built from is that vehicle's
+    cfg = (user_build / "fw" / "wip_config_heavy_short.c").read_text()
+    assert "(wip_real)8.0,  /* c[0] nominal.m_p */" in cfg and "(wip_real)10.0,  /* tau_max" in cfg
 
 
 @need_gcc
@@ -154,11 +215,80 @@ need_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
 
 @need_gcc
 @need_arm
-def test_cortex_m4f_qemu_budgets(build):
-    out = make(build, "gen", "arm", "qemu", timeout=600)
+def test_cortex_m4f_qemu_budgets(user_build):
+    """The user's vehicle on the Cortex-M4F: QEMU checks pass, float wip_step <= 10,000
+    instructions, controller + plant text <= 64 KiB."""
+    out = make(user_build, "gen", "arm", "qemu", timeout=600)
     print(out)
     assert out.count(" 0 failed") == 2, out
     m = re.search(r"INSTR wip_step \(checks \+ controller \+ saturation\) \(float\): (\d+)", out)
     assert m and int(m.group(1)) <= 10_000, out
     m = re.search(r"SIZE float: controller \+ plant text = (\d+) B", out)
     assert m and int(m.group(1)) <= 64 * 1024, out
+
+
+# ------------------------------------------------------------------ wipcas codegen
+@need_gcc
+def test_codegen_writes_a_firmware_that_compiles_with_werror(tmp_path):
+    from wipcas.config import load_scenario
+    out = tmp_path / "fw"
+    r = codegen(USER, out)
+    assert r.returncode == 0, r.stdout + r.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"wip_config_heavy_short.c", "wip_config_heavy_short.h", "wip_firmware.c", "wip_firmware.h",
+            "wip_controller_step_f32.c", "wip_controller_dims.h"} <= names
+    for single in ("1", "0"):
+        objs = tmp_path / f"o{single}"
+        objs.mkdir()
+        cc = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-DWIP_SINGLE={single}",
+                             "-c", *sorted(str(p) for p in out.glob("*.c"))],
+                            cwd=objs, capture_output=True, text=True, timeout=300)
+        assert cc.returncode == 0, cc.stderr[-4000:]
+    # headers: the vehicle, the command, the argument order
+    sc = load_scenario(USER)
+    cmd = f"wipcas codegen --config {USER} --out {out}"
+    for name in ("wip_config_heavy_short.c", "wip_controller_step_f32.h", "wip_controller_step.c"):
+        head = (out / name).read_text().split("*/")[0]
+        assert cmd in head and "'heavy_short'" in head and "m_p=8" in head, name
+    ctrl_head = (out / "wip_controller_step_f32.h").read_text().split("*/")[0]
+    assert "wip_controller_step_f32(y, ref, a, dt, c)" in ctrl_head
+    assert "c[26] = [" + ", ".join(sc.controller.param_names()) + "]" in ctrl_head
+    # the configuration holds exactly Controller.param_vector()
+    cfg = (out / "wip_config_heavy_short.c").read_text()
+    vals = [float(v) for v in re.findall(r"\(wip_real\)([-0-9.e+]+),  /\* c\[", cfg)]
+    np.testing.assert_array_equal(vals, sc.controller.param_vector())
+
+
+def _body(path):
+    text = path.read_text()
+    return text[text.index("*/") + 2:]
+
+
+def test_codegen_controller_is_the_committed_image(tmp_path):
+    """One image serves any vehicle: the controller C written for a user vehicle is the one
+    `make derive` committed for the paper, byte for byte below the header."""
+    r = codegen(USER, tmp_path / "fw")
+    assert r.returncode == 0, r.stdout + r.stderr
+    for name in ("wip_controller_step.c", "wip_controller_step_f32.c", "wip_controller_step_f32.h",
+                 "wip_controller_dims.h"):
+        assert _body(tmp_path / "fw" / name) == _body(GENC / name), name
+    assert (tmp_path / "fw" / "wip_firmware.c").read_text() == \
+        (ROOT / "wipcas/cgen/c/wip_firmware.c").read_text()
+
+
+def test_codegen_refuses_a_configuration_out_of_range(tmp_path):
+    text = USER.read_text().replace("k1 = 20.11535771943833", "k1 = 2e7")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    r = codegen(bad, tmp_path / "fw")
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "k1 = 20000000.0" in r.stderr and "[1e-09, 1e+06]" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "fw").exists()
+    # no torque limit in the scenario and none given: refused, naming both ways out
+    r = codegen(PAPER, tmp_path / "fw")
+    assert r.returncode == 2 and "torque_limit" in r.stderr and "--tau-max" in r.stderr, r.stderr
+    r = codegen(PAPER, tmp_path / "fw", "--tau-max", "1e5")
+    assert r.returncode == 2 and "tau_max = 100000.0" in r.stderr, r.stderr
+    r = codegen(PAPER, tmp_path / "fw", "--tau-max", "50", "--dt", "1e30")
+    assert r.returncode == 2 and "dt = 1e+30" in r.stderr, r.stderr
+    assert not (tmp_path / "fw").exists()

@@ -7,11 +7,14 @@ the reference is ``Trajectory.function()``.  Nothing is retyped.
 
 CasADi functions (orders as in the README, "Orders and units"):
 
-``wip_controller_step(y[7], ref[7], a[n_a], dt) -> (tau[2], a_next[n_a])``
+``wip_controller_step(y[7], ref[7], a[n_a], dt, c[n_c]) -> (tau[2], a_next[n_a])``
     planner (19), (21) + corrected controller + one explicit-Euler step of the
-    adaptive parameters, ``a_next = a + dt * a_dot``.
-``wip_controller_init() -> a0[n_a]``
-    ``Controller.initial_adaptive()`` (f-hat = 0, g-hat = nominal g at rest).
+    adaptive parameters, ``a_next = a + dt * a_dot``.  ``c`` =
+    ``Controller.param_vector()`` (nominal parameters, then gains) is an input:
+    the function depends only on the controller structure, so one firmware
+    image serves any vehicle.
+``wip_controller_init(c[n_c]) -> a0[n_a]``
+    ``initial_adaptive(structure, c)`` (f-hat = 0, g-hat = nominal g at rest).
 ``wip_plant_step(x[7], u[2], p[10], dt) -> x_next[7]``
     one classical RK4 step of ``wip_plant`` with ``u`` held constant (ZOH).
 ``wip_reference(t) -> ref[7]``
@@ -31,8 +34,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .controllers import Controller, ControllerVariant
-from .params import PARAM_NAMES, Params
+from .controllers import Controller, ControllerStructure, ControllerVariant, initial_adaptive, law
+from .model import STATE_NAMES, Actuation
+from .params import PARAM_NAMES
 
 __all__ = [
     "DT", "FALL_LIMIT", "paper_scenario", "firmware_controller", "controller_step_function",
@@ -56,40 +60,55 @@ def firmware_controller(scenario=None) -> Controller:
     """The scenario's controller; only the corrected variant is generated for the firmware."""
     ctrl = (scenario or paper_scenario()).controller
     if ctrl.variant is not ControllerVariant.CORRECTED:
-        raise ValueError("only the corrected controller is generated for the firmware")
+        raise ValueError(f"controller.variant = {ctrl.variant.value!r}: only the corrected "
+                         "controller is generated for the firmware")
     return ctrl
+
+
+def _structure(scenario_or_structure) -> ControllerStructure:
+    if isinstance(scenario_or_structure, ControllerStructure):
+        return scenario_or_structure
+    return firmware_controller(scenario_or_structure).structure
 
 
 # --------------------------------------------------------------------------- functions
 def controller_step_function(scenario=None, name: str = "wip_controller_step") -> ca.Function:
-    ctrl = firmware_controller(scenario)
+    """(y, ref, a, dt, c) -> (tau, a_next) for the scenario's controller structure (or a
+    ``ControllerStructure``); c = ``Controller.param_vector()`` is an input."""
+    st = _structure(scenario)
     y = ca.SX.sym("y", 7)
     ref = ca.SX.sym("ref", 7)
-    a = ca.SX.sym("a", ctrl.n_adaptive)
+    a = ca.SX.sym("a", st.n_adaptive)
     dt = ca.SX.sym("dt")
+    c = ca.SX.sym("c", st.n_c)
     t = ca.SX.sym("t")
-    tau, a_dot, _ = ctrl.law(t, y, a, ref)
+    tau, a_dot, _ = law(st, t, y, a, ref, c)
     if ca.depends_on(ca.vertcat(tau, a_dot), t):
-        raise RuntimeError("Controller.law depends on t: the step function needs a time input")
-    return ca.Function(name, [y, ref, a, dt], [tau, a + dt * a_dot],
-                       ["y", "ref", "a", "dt"], ["tau", "a_next"])
+        raise RuntimeError("the law depends on t: the step function needs a time input")
+    return ca.Function(name, [y, ref, a, dt, c], [tau, a + dt * a_dot],
+                       ["y", "ref", "a", "dt", "c"], ["tau", "a_next"])
 
 
 def controller_init_function(scenario=None, name: str = "wip_controller_init") -> ca.Function:
-    a0 = ca.DM(firmware_controller(scenario).initial_adaptive())
-    return ca.Function(name, [], [ca.SX(a0)], [], ["a0"])
+    """(c) -> a0 = ``initial_adaptive(structure, c)``."""
+    st = _structure(scenario)
+    c = ca.SX.sym("c", st.n_c)
+    return ca.Function(name, [c], [initial_adaptive(st, c)], ["c"], ["a0"])
 
 
-def _load_plant(generated: Path | None) -> ca.Function:
-    """wip_plant of the derived model: from ``generated`` (the directory `make derive`
-    is writing) if given, else the installed model."""
+def _load_plant(generated: Path | None, actuation=Actuation.WHEEL) -> ca.Function:
+    """wip_plant of the derived model for the true ``actuation``: from ``generated`` (the
+    directory `make derive` is writing) if given, else the installed model."""
     if generated is not None:
-        return ca.Function.load(str(Path(generated) / "wip_plant.casadi"))
+        suffix = "_body" if Actuation.parse(actuation, "vehicle.actuation") is Actuation.BODY else ""
+        return ca.Function.load(str(Path(generated) / f"wip_plant{suffix}.casadi"))
     from . import model
-    return model.plant("derived")
+    return model.plant("derived", actuation)
 
 
 def plant_step_function(name: str = "wip_plant_step", plant: ca.Function | None = None) -> ca.Function:
+    """(x, u, p, dt) -> x_next: one classical RK4 step of ``plant`` (default: the derived
+    wheel-actuated wip_plant) with u held constant."""
     f = plant or _load_plant(None)
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)
@@ -104,6 +123,7 @@ def plant_step_function(name: str = "wip_plant_step", plant: ca.Function | None 
 
 
 def reference_function(scenario=None, name: str = "wip_reference") -> ca.Function:
+    """(t) -> ref[7]: the scenario's reference, its keys as constants."""
     f = (scenario or paper_scenario()).trajectory.function()
     t = ca.SX.sym("t")
     return ca.Function(name, [t], [f(t)], ["t"], ["ref"])
@@ -112,7 +132,7 @@ def reference_function(scenario=None, name: str = "wip_reference") -> ca.Functio
 def functions(generated: Path | None = None, scenario=None, suffix: str = ""):
     """{file stem: [ca.Function, ...]}; C names get ``suffix`` (e.g. '_f32')."""
     sc = scenario or paper_scenario()
-    plant = _load_plant(generated)
+    plant = _load_plant(generated, sc.actuation)
     return {
         "wip_controller_step": [controller_step_function(sc, "wip_controller_step" + suffix),
                                 controller_init_function(sc, "wip_controller_init" + suffix)],
@@ -134,26 +154,29 @@ class DiscreteResult:
     diverged: bool = False  # the state became non-finite (the arrays end before it)
 
 
-@lru_cache(maxsize=4)
-def _step_functions(scenario):
-    return (controller_step_function(scenario), plant_step_function(),
-            reference_function(scenario))
+@lru_cache(maxsize=8)
+def _step_functions(structure: ControllerStructure, actuation: Actuation):
+    return (controller_step_function(structure),
+            plant_step_function(plant=_load_plant(None, actuation)))
 
 
 def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
                       tau_max: float = math.inf, x0=None) -> DiscreteResult:
     """Sampled-data closed loop with the CasADi step functions the C is generated from.
 
-    At t_k = k*dt: ref = wip_reference(t_k); (tau, a) = wip_controller_step(x, ref, a, dt);
-    tau is clipped to [-tau_max, tau_max]; x = wip_plant_step(x, tau, p_true, dt).
+    At t_k = k*dt: ref = wip_reference(t_k); (tau, a) = wip_controller_step(x, ref, a, dt, c)
+    with c = ``Controller.param_vector()``; tau is clipped to [-tau_max, tau_max];
+    x = wip_plant_step(x, tau, p_true, dt) (the true actuation's plant).
     Initial state: ``ClosedLoop(scenario).initial_state()`` (or ``x0`` = [x (7), a (n_a)]).
     ``scenario`` may be a Params: the paper scenario on that vehicle, whose controller's
     nominal follows it.  The loop stops at a fall (|theta| >= pi/2: ``fell``, ``t_fall``)
     or when the state becomes non-finite (``diverged``); the arrays end there.
+    Sensor noise and pushes are not part of this loop: such a scenario is refused.
     Arguments are validated (TypeError/ValueError naming the argument).
     """
     from .closedloop import ClosedLoop
     from .model import PlantVariant
+    from .params import Params
     from .scenario import Scenario
     sc = paper_scenario() if scenario is None else scenario
     if isinstance(sc, Params):       # the nominal follows the vehicle (no silent mismatch)
@@ -172,9 +195,15 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
         raise ValueError(f"simulate_discrete: t_end / dt = {t_end / dt:.3g} steps; expected "
                          "1 to 1e8 (t_end >= dt)")
     if sc.vehicle_model is not PlantVariant.DERIVED:
-        raise ValueError("wip_plant_step is generated from the derived plant only")
+        raise ValueError("vehicle.model = 'printed': wip_plant_step is generated from the "
+                         "derived plant only")
+    if sc.push is not None or any(getattr(sc.noise, k) for k in STATE_NAMES):
+        raise ValueError(f"scenario {sc.name!r}: [noise] and [push] are not modelled by "
+                         "simulate_discrete; remove them")
     ctrl = firmware_controller(sc)
-    F_c, F_p, F_r = _step_functions(sc)
+    F_c, F_p = _step_functions(ctrl.structure, sc.actuation)
+    F_r = sc.trajectory.function()
+    c = ctrl.param_vector()
     n_a = ctrl.n_adaptive
     if x0 is None:
         X0 = np.asarray(ClosedLoop(sc).initial_state(), dtype=float)
@@ -203,7 +232,7 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     fell, t_fall, diverged = False, None, False
     for k in range(n):
         r = np.asarray(F_r(k * dt)).ravel()
-        tau, a_next = F_c(x, r, a, dt)
+        tau, a_next = F_c(x, r, a, dt, c)
         tau = np.clip(np.asarray(tau).ravel(), -tau_max, tau_max)
         a = np.asarray(a_next).ravel()
         x = np.asarray(F_p(x, tau, p, dt)).ravel()

@@ -89,16 +89,17 @@ def read_csv(path: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- output location
-def _is_run_dir(d: Path) -> bool:
-    """True if ``d`` is empty or holds only what a run directory holds (safe to replace)."""
+def _is_run_dir(d: Path, suffixes=_RUN_FILE_SUFFIXES) -> bool:
+    """True if ``d`` is empty or holds only files with ``suffixes`` (what a run directory
+    holds: safe to replace)."""
     try:
         entries = list(d.iterdir())
     except OSError:
         return False
-    return all(e.is_file() and e.suffix in _RUN_FILE_SUFFIXES for e in entries)
+    return all(e.is_file() and e.suffix in suffixes for e in entries)
 
 
-def check_out_dir(out_dir) -> Path:
+def check_out_dir(out_dir, suffixes=_RUN_FILE_SUFFIXES) -> Path:
     """Check, before a run, that ``out_dir`` can be written: not empty, not an existing
     file or a non-run directory, every existing ancestor a writable directory; creates
     a staging directory beside it and removes it again (the real test).  Returns the
@@ -112,7 +113,7 @@ def check_out_dir(out_dir) -> Path:
     if out.exists() or out.is_symlink():
         if not out.is_dir():
             raise OutputError(f"--out = {out_dir}: exists and is not a directory")
-        if not _is_run_dir(out):
+        if not _is_run_dir(out, suffixes):
             raise OutputError(f"--out = {out_dir}: an existing directory that is not a wipcas "
                               "run directory (it holds other files or directories); "
                               "choose a new or empty directory")
@@ -177,11 +178,12 @@ def _swap_into_place(staging: Path, out: Path) -> None:
 
 
 @contextmanager
-def staged_dir(out_dir):
+def staged_dir(out_dir, suffixes=_RUN_FILE_SUFFIXES):
     """Yield a staging directory beside ``out_dir`` (checked by :func:`check_out_dir`); when
     the block succeeds, write its manifest and rename it into place (replacing an earlier
-    directory there), else remove it.  Used by every command that writes a directory."""
-    out = check_out_dir(out_dir)
+    directory there), else remove it.  Used by every command that writes a directory;
+    ``suffixes``: the files an existing ``out_dir`` may hold to be replaced."""
+    out = check_out_dir(out_dir, suffixes)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
         yield staging

@@ -1,7 +1,7 @@
-/* Host closed loop: the paper scenario (Scenario.paper('corrected'), 20 s at
- * 1 kHz, circle R = 2 m, omega = 0.5 rad/s) with the firmware API (wip_init /
- * wip_step, float or double by WIP_SINGLE), the reference from the generated
- * wip_reference[_f32] and the double RK4 plant wip_plant_step (ZOH torque).
+/* Host closed loop: the scenario of build/gen/wip_scenario.h (its wip_config_<name>
+ * from `wipcas codegen`, t_end, initial state, true vehicle) with the firmware API
+ * (wip_init / wip_step, float or double by WIP_SINGLE), the reference from the
+ * generated wip_reference[_f32] and the double RK4 plant wip_plant_step (ZOH torque).
  *
  *   wip_sim [-o out.csv] [-t T_END] [-s TAU_MAX]
  *
@@ -43,15 +43,19 @@ int main(int argc, char **argv)
     int i, st = WIP_OK;
     FILE *f;
 
-    wip_default_config(&cfg);
+    cfg = *WIP_SCN_CONFIG;
     for (i = 1; i + 1 < argc; i += 2) {
         if (!strcmp(argv[i], "-o")) path = argv[i + 1];
         else if (!strcmp(argv[i], "-t")) t_end = atof(argv[i + 1]);
         else if (!strcmp(argv[i], "-s")) cfg.tau_max = (wip_real)atof(argv[i + 1]);
         else { fprintf(stderr, "usage: %s [-o out.csv] [-t T_END] [-s TAU_MAX]\n", argv[0]); return 2; }
     }
-    cfg.dt = (wip_real)dt;
-    if (wip_init(&ctx, &cfg) != WIP_OK) { fprintf(stderr, "wip_init failed\n"); return 1; }
+    dt = (double)cfg.dt;
+    if (wip_init(&ctx, &cfg) != WIP_OK) {
+        fprintf(stderr, "wip_init: %s (field %s)\n", wip_status_name(ctx.last_status),
+                wip_config_field_name(ctx.bad_field));
+        return 1;
+    }
     f = fopen(path, "w");
     if (!f) { perror(path); return 2; }
     fprintf(f, "k,t,x,y,phi,theta,v,omega,theta_dot,tau_l,tau_r,status\n");
@@ -80,8 +84,8 @@ int main(int argc, char **argv)
         }
     }
     fclose(f);
-    printf("wip_sim (%s): %ld steps of %g s, %lu saturated, final x = %.6f y = %.6f theta = %.3g, status %s\n",
-           WIP_SINGLE ? "float" : "double", k < n ? k : n, dt, ctx.n_saturated, x[0], x[1], x[3],
+    printf("wip_sim %s (%s): %ld steps of %g s, %lu saturated, final x = %.6f y = %.6f theta = %.3g, status %s\n",
+           WIP_SCN_NAME, WIP_SINGLE ? "float" : "double", k < n ? k : n, dt, ctx.n_saturated, x[0], x[1], x[3],
            wip_status_name(st));
     return st == WIP_OK ? 0 : 1;
 }

@@ -71,7 +71,7 @@ static void single_steps(void)
     double et = 0.0, ea = 0.0, e;
     int c, i;
     for (c = 0; c < QREF_N_CASES; c++) {
-        check(wip_init(&ctx, 0) == WIP_OK, "wip_init", c);
+        check(wip_init(&ctx, WIP_SCN_CONFIG) == WIP_OK, "wip_init", c);
         for (i = 0; i < WIP_N_STATE; i++) y[i] = (wip_real)qref_case_y[c][i];
         for (i = 0; i < WIP_N_REF; i++) ref[i] = (wip_real)qref_case_ref[c][i];
         for (i = 0; i < WIP_N_ADAPTIVE; i++) ctx.a[i] = (wip_real)qref_case_a[c][i];
@@ -101,7 +101,7 @@ static void closed_loop(void)
     wip_real y[WIP_N_STATE], ref[WIP_N_REF], tau[WIP_N_TAU], xr[7];
     long k;
     int i, st;
-    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    check(wip_init(&ctx, WIP_SCN_CONFIG) == WIP_OK, "wip_init", 0);
     memcpy(x, wip_scn_x0, sizeof x);
     for (k = 0; k <= QREF_N_STEPS; k++) {
         if (k % QREF_EVERY == 0) {
@@ -146,7 +146,7 @@ static void bad_inputs(void)
     };
     int n = (int)(sizeof cases / sizeof cases[0]), c, i, k;
     cases[0].v = nan_v; cases[1].v = inf_v; cases[2].v = -inf_v; cases[3].v = nan_v;
-    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    check(wip_init(&ctx, WIP_SCN_CONFIG) == WIP_OK, "wip_init", 0);
     for (c = 0; c < n; c++) {
         for (i = 0; i < WIP_N_STATE; i++) y[i] = (wip_real)qref_case_y[1][i];
         for (i = 0; i < WIP_N_REF; i++) ref[i] = (wip_real)qref_case_ref[1][i];
@@ -184,8 +184,11 @@ static void api_contract(void)
         {WIP_FIELD_TAU_MAX, (wip_real)-5}, {WIP_FIELD_TAU_MAX, 0}, {WIP_FIELD_TAU_MAX, (wip_real)1e5},
         {WIP_FIELD_FALL_LIMIT, (wip_real)100}, {WIP_FIELD_FALL_LIMIT, (wip_real)1.6},
         {WIP_FIELD_INPUT_LIMIT, 0}, {WIP_FIELD_INPUT_LIMIT, (wip_real)1e30},
+        {WIP_FIELD_C + 0, 0}, {WIP_FIELD_C + 0, (wip_real)-8}, {WIP_FIELD_C + 3, DENORMAL},
+        {WIP_FIELD_C + 6, (wip_real)1e30}, {WIP_FIELD_C + WIP_N_PARAM, 0},
+        {WIP_FIELD_C + WIP_N_C - 1, (wip_real)-0.1}, {WIP_FIELD_C + WIP_N_C - 1, (wip_real)0},
     };
-    bad[4].v = nan_v; bad[7].v = inf_v; bad[11].v = nan_v;
+    bad[4].v = nan_v; bad[7].v = inf_v; bad[11].v = nan_v; bad[13].v = nan_v; bad[17].v = inf_v;
     for (i = 0; i < WIP_N_STATE; i++) y[i] = (wip_real)qref_case_y[1][i];
     for (i = 0; i < WIP_N_REF; i++) ref[i] = (wip_real)qref_case_ref[1][i];
 
@@ -200,27 +203,33 @@ static void api_contract(void)
           "NULL ctx counted in wip_n_rejected_null_ctx", 0);
     n += 5;
 
-    /* wip_init: every out-of-range value refused, with its field named */
+    /* wip_init: NULL cfg; every out-of-range value refused, with its field named */
+    check(wip_init(&ctx, 0) == WIP_ERR_NULL, "wip_init NULL cfg", 0);
+    check(strcmp(wip_config_field_name(WIP_FIELD_C), "nominal.m_p") == 0
+          && strcmp(wip_config_field_name(WIP_FIELD_TAU_MAX), "tau_max") == 0
+          && strcmp(wip_config_field_name(WIP_N_CONFIG_FIELDS), "unknown") == 0, "field names", 0);
+    n += 2;
     for (k = 0; k < (int)(sizeof bad / sizeof bad[0]); k++) {
-        wip_default_config(&cfg);
+        cfg = *WIP_SCN_CONFIG;
         if (bad[k].field == WIP_FIELD_DT) cfg.dt = bad[k].v;
         else if (bad[k].field == WIP_FIELD_TAU_MAX) cfg.tau_max = bad[k].v;
         else if (bad[k].field == WIP_FIELD_FALL_LIMIT) cfg.fall_limit = bad[k].v;
-        else cfg.input_limit = bad[k].v;
+        else if (bad[k].field == WIP_FIELD_INPUT_LIMIT) cfg.input_limit = bad[k].v;
+        else cfg.c[bad[k].field - WIP_FIELD_C] = bad[k].v;
         st = wip_init(&ctx, &cfg);
         check(st == WIP_ERR_CONFIG && ctx.bad_field == bad[k].field, "wip_init bad config", k);
         check(wip_step(&ctx, y, ref, tau) == WIP_ERR_NOT_INIT && ctx.n_rejected == 1ul,
               "step after failed init", k);
         n++;
     }
-    wip_default_config(&cfg);
+    cfg = *WIP_SCN_CONFIG;
     cfg.dt = (wip_real)WIP_DT_MIN; cfg.tau_max = (wip_real)WIP_TAU_MAX_MAX;
     cfg.fall_limit = (wip_real)WIP_FALL_LIMIT_MAX; cfg.input_limit = (wip_real)WIP_INPUT_LIMIT_MIN * 100;
     check(wip_init(&ctx, &cfg) == WIP_OK && ctx.bad_field == WIP_FIELD_NONE, "bounds accepted", 0);
     n++;
 
     /* wip_step re-validates ctx.cfg: a corrupted value is refused, never used */
-    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    check(wip_init(&ctx, WIP_SCN_CONFIG) == WIP_OK, "wip_init", 0);
     memcpy(a0, ctx.a, sizeof a0);
     ctx.cfg.tau_max = nan_v;
     tau[0] = tau[1] = (wip_real)123;
@@ -228,18 +237,23 @@ static void api_contract(void)
           && tau[0] == (wip_real)0 && tau[1] == (wip_real)0, "NaN tau_max after init", 0);
     ctx.cfg.tau_max = (wip_real)-5;
     check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && tau[0] == (wip_real)0, "negative tau_max after init", 0);
-    ctx.cfg.tau_max = (wip_real)WIP_TAU_MAX_DEFAULT;
+    ctx.cfg.tau_max = WIP_SCN_CONFIG->tau_max;
     ctx.cfg.dt = (wip_real)1e30;
     check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_DT, "huge dt after init", 0);
     check(memcmp(a0, ctx.a, sizeof a0) == 0 && ctx.n_rejected == 3ul, "refused steps counted, a untouched", 0);
-    ctx.cfg.dt = (wip_real)WIP_DT_DEFAULT;
+    n += 1;
+    ctx.cfg.dt = WIP_SCN_CONFIG->dt;
+    ctx.cfg.c[WIP_N_PARAM + 1] = -ctx.cfg.c[WIP_N_PARAM + 1];   /* gain k1 < 0 */
+    check(wip_step(&ctx, y, ref, tau) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_C + WIP_N_PARAM + 1
+          && strcmp(wip_config_field_name(ctx.bad_field), "k1") == 0, "negative gain after init", 0);
+    ctx.cfg.c[WIP_N_PARAM + 1] = WIP_SCN_CONFIG->c[WIP_N_PARAM + 1];
     ctx.cfg.tau_max = (wip_real)1;   /* valid change: used, |tau| <= 1 */
     check(wip_step(&ctx, y, ref, tau) == WIP_OK && ABSR(tau[0]) <= (wip_real)1 && ABSR(tau[1]) <= (wip_real)1,
           "valid cfg change used", 0);
     n += 5;
 
     /* a NaN in the adaptive state: one WIP_ERR_ADAPTIVE_RESET, a = a0, then normal steps */
-    check(wip_init(&ctx, 0) == WIP_OK, "wip_init", 0);
+    check(wip_init(&ctx, WIP_SCN_CONFIG) == WIP_OK, "wip_init", 0);
     ctx.a[5] = nan_v;
     check(wip_step(&ctx, y, ref, tau) == WIP_ERR_ADAPTIVE_RESET && tau[0] == (wip_real)0
           && ctx.n_adaptive_resets == 1ul && ctx.n_rejected == 1ul, "NaN in a: reset", 0);
@@ -256,7 +270,7 @@ static void api_contract(void)
 }
 
 /* ---- timing ---- */
-static const casadi_real *t_arg[4];
+static const casadi_real *t_arg[5];
 static casadi_real *t_res[2];
 static casadi_real t_tau[2], t_a[WIP_N_ADAPTIVE], t_y[7], t_ref[7], t_dt;
 typedef int (*cfn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
@@ -319,9 +333,9 @@ static void timing(void)
     for (i = 0; i < WIP_N_ADAPTIVE; i++) t_a[i] = (casadi_real)qref_case_a[c][i];
     u[0] = qref_case_tau[c][0]; u[1] = qref_case_tau[c][1];
     t_dt = (casadi_real)WIP_SCN_DT;
-    t_arg[0] = t_y; t_arg[1] = t_ref; t_arg[2] = t_a; t_arg[3] = &t_dt;
+    t_arg[0] = t_y; t_arg[1] = t_ref; t_arg[2] = t_a; t_arg[3] = &t_dt; t_arg[4] = WIP_SCN_CONFIG->c;
     t_res[0] = t_tau; t_res[1] = ctx.a;   /* a_next must not alias a */
-    (void)wip_init(&ctx, 0);
+    (void)wip_init(&ctx, WIP_SCN_CONFIG);
     icount_init();
     ipt = icount_calibrate();
     sh_puts("icount: "); sh_put_fixed(ipt, 3); sh_puts(" instructions per SysTick tick\n");

@@ -2,10 +2,15 @@
 
 :func:`write_firmware` writes into one directory, for a scenario:
 
-``wip_controller_step[_f32].c/.h``  controller step and init (CasADi)
+``wip_controller_step[_f32].c/.h``  controller step and init (CasADi); vehicle-independent:
+                                    the nominal parameters and gains are the input c
 ``wip_plant_step[_f32].c/.h``       one RK4 step of the derived plant (HIL/tests)
 ``wip_reference[_f32].c/.h``        the scenario's reference ``(t) -> ref[7]``
-``wip_controller_dims.h``           sizes and defaults shared by both precisions
+``wip_controller_dims.h``           sizes, defaults and the wip_config fields with their ranges
+
+:func:`write_kit` (``wipcas codegen``) adds ``wip_config_<name>.c/.h`` (the
+scenario's validated configuration) and the hand-written firmware API
+``wip_firmware.c/.h``: a directory that compiles on its own.
 
 Every file starts with a header block: what it is, the command that made it,
 the CasADi version of this run and the SymPy/CasADi versions of the model
@@ -14,6 +19,8 @@ the CasADi version of this run and the SymPy/CasADi versions of the model
 from __future__ import annotations
 
 import json
+import re
+from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -22,9 +29,14 @@ from .. import discrete
 from ..controllers import Controller
 from ..params import PARAM_NAMES
 from ..trajectory import REF_NAMES
+from .config import SCALARS, FirmwareConfig, fields
 from .writer import c_comment, write_c, write_text
 
-__all__ = ["PRECISIONS", "model_versions", "write_firmware"]
+__all__ = ["PRECISIONS", "model_versions", "write_firmware", "write_config", "write_kit",
+           "c_identifier", "FIRMWARE_API"]
+
+#: the hand-written firmware API, shipped as package data (wipcas/cgen/c/)
+FIRMWARE_API = ("wip_firmware.h", "wip_firmware.c")
 
 #: (precision of c_precision, file/function suffix)
 PRECISIONS = (("double", ""), ("single", "_f32"))
@@ -39,6 +51,20 @@ _TAU_DOC = "tau[2] = [tau_l, tau_r]  (N*m, unsaturated wheel torques)"
 _P_DOC = ("p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]  "
           "(kg, kg, kg, kg*m^2, kg*m^2, kg*m^2, m, m, m, m/s^2)")
 _DT_DOC = "dt  (s, sample time; the firmware uses 1e-3)"
+
+
+def c_identifier(name: str) -> str:
+    """``name`` as a C identifier suffix (non-alphanumerics -> '_'); ValueError if empty."""
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    if not ident.strip("_"):
+        raise ValueError(f"scenario name {name!r}: needs a letter or digit to name wip_config_<name>")
+    return ident
+
+
+def _vehicle_line(sc) -> str:
+    return (f"Scenario '{sc.name}': vehicle p = ["
+            + ", ".join(f"{k}={v:g}" for k, v in sc.vehicle.as_dict().items())
+            + f"], actuation {sc.actuation.value}.")
 
 
 def model_versions(generated: Path | None = None) -> str:
@@ -68,24 +94,29 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
     ctrl = discrete.firmware_controller(sc)
     if stem == "wip_controller_step":
         n = ctrl.fuzzy.n_rules
+        names = ctrl.param_names()
         return [
             f"wip_controller_step{suf}: one sample of the corrected adaptive fuzzy / sliding-mode",
-            "controller of Yue et al. (2015) (wipcas.controllers.Controller.law): planner (19), (21),",
+            "controller of Yue et al. (2015) (wipcas.controllers.law): planner (19), (21),",
             f"{len(ctrl.blocks)} fuzzy blocks x {n} rules, and one explicit-Euler step a_next = a + dt*a_dot.",
-            "Nominal parameters Params.paper() and gains Gains.corrected() are baked-in constants:",
-            "  nominal p = [" + ", ".join(f"{k}={v:g}" for k, v in ctrl.nominal.as_dict().items()) + "]",
-            "  gains: " + ", ".join(f"{k}={v:g}" for k, v in ctrl.gains.as_dict().items()),
+            f"Structure: variant {ctrl.variant.value}, believed actuation {ctrl.actuation.value}, "
+            f"fuzzy system of Section 6 ({n} rules).",
+            "Vehicle-independent: the nominal parameters and the gains are the input c, so one image",
+            f"serves any vehicle.  Written for: {_vehicle_line(sc)}",
             *common,
-            f"wip_controller_step{suf}(y, ref, a, dt) -> (tau, a_next):",
+            f"wip_controller_step{suf}(y, ref, a, dt, c) -> (tau, a_next):",
             f"  {_Y_DOC}", f"  {_REF_DOC}", f"  {_adaptive_doc(ctrl)}", f"  {_DT_DOC}",
+            f"  c[{len(names)}] = [" + ", ".join(names) + "]",
+            "    (Controller.param_vector(): nominal p in kg, kg*m^2, m, m/s^2, then the gains)",
             f"  -> {_TAU_DOC}", f"  -> a_next[{ctrl.n_adaptive}], same order as a",
-            f"wip_controller_init{suf}() -> a0[{ctrl.n_adaptive}]: Controller.initial_adaptive(),",
+            f"wip_controller_init{suf}(c) -> a0[{ctrl.n_adaptive}]: initial_adaptive(structure, c),",
             "  f-hat = 0, g-hat = nominal g at the upright rest state (every rule).",
         ]
     if stem == "wip_plant_step":
         return [
             f"wip_plant_step{suf}: one classical RK4 step of wip_plant (derived model, eqs (12), (13),",
-            "(16)-(18)) with the torque held constant over the step (zero-order hold).",
+            f"(16)-(18), actuation {sc.actuation.value}) with the torque held constant over the step",
+            "(zero-order hold).  For hardware-in-the-loop tests; the true vehicle is the input p.",
             *common,
             f"wip_plant_step{suf}(x, u, p, dt) -> x_next:",
             f"  {_X_DOC}", f"  {_U_DOC}", f"  {_P_DOC}", "  dt  (s, step)",
@@ -102,11 +133,13 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
 
 
 def _dims_header(sc, command: str, versions: str) -> str:
-    """Sizes and defaults shared by the double and float builds (no casadi_real in it)."""
+    """Sizes, defaults and the wip_config fields (no casadi_real in it: both precisions)."""
     ctrl = discrete.firmware_controller(sc)
+    names = ctrl.param_names()
     lines = [
         "wip_controller_dims.h: sizes of wip_controller_step / wip_plant_step / wip_reference",
-        "(double and _f32) and the defaults, for the firmware wrapper.",
+        "(double and _f32), the defaults and the fields of wip_config with their ranges",
+        "(wipcas/cgen/config.py), for the firmware API wip_firmware.h.",
         f"Generated by `{command}` via wipcas/cgen/firmware.py.  Do not edit.",
         f"Model: {versions}; this file: CasADi {ca.__version__}.",
     ]
@@ -117,11 +150,20 @@ def _dims_header(sc, command: str, versions: str) -> str:
         ("WIP_N_PARAM", str(len(PARAM_NAMES)), "p: [" + ", ".join(PARAM_NAMES) + "]"),
         ("WIP_N_RULES", str(ctrl.fuzzy.n_rules), "fuzzy rules per block"),
         ("WIP_N_ADAPTIVE", str(ctrl.n_adaptive), "a: [" + ", ".join(ctrl.blocks) + "]"),
+        ("WIP_N_C", str(len(names)), "c: nominal p (PARAM_NAMES), then the gains"),
         ("WIP_DT_DEFAULT", repr(discrete.DT), "sample time, s"),
         ("WIP_FALL_LIMIT_DEFAULT", repr(discrete.FALL_LIMIT),
          "|theta| limit, rad (pi/2, as wipcas.closedloop)"),
     ]
+    for f in SCALARS:
+        defs += [(f"WIP_{f.name.upper()}_MIN", repr(f.lo), f"{f.name}, {f.unit}"),
+                 (f"WIP_{f.name.upper()}_MAX", repr(f.hi), f"{f.name}, {f.unit}")]
+    flds = fields(names)
+    defs.append(("WIP_N_CONFIG_FIELDS", str(len(flds)), "dt, tau_max, fall_limit, input_limit, c[0..]"))
     body = "".join(f"#define {n} {v}  /* {d} */\n" for n, v, d in defs)
+    body += ("/* X(name, lower, upper): the fields of wip_config in order (the bad_field index),\n"
+             " * with their inclusive ranges.  c[i] is field 4 + i. */\n#define WIP_CONFIG_FIELDS(X) \\\n"
+             + " \\\n".join(f'    X("{f.name}", {f.lo!r}, {f.hi!r})' for f in flds) + "\n")
     return (c_comment(lines) + "#ifndef WIP_CONTROLLER_DIMS_H\n#define WIP_CONTROLLER_DIMS_H\n"
             + body + "#endif\n")
 
@@ -142,4 +184,46 @@ def write_firmware(out: Path, scenario=None, command: str = "wipcas codegen",
         for stem, fns in discrete.functions(generated, sc, suf).items():
             written += write_c(fns, stem + suf, out, precision, _header(stem, suf, sc, common))
     written.append(write_text(out / "wip_controller_dims.h", _dims_header(sc, command, versions)))
+    return written
+
+
+def write_config(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list[Path]:
+    """``wip_config_<name>.c/.h``: the validated configuration ``cfg`` as a const wip_config."""
+    ident = c_identifier(cfg.name)
+    flds = fields(cfg.c_names)
+    lines = [
+        f"wip_config_{ident}: the firmware configuration of scenario '{scenario.name}', validated",
+        "against the ranges of wip_controller_dims.h (wip_init checks them again).",
+        _vehicle_line(scenario),
+        "Nominal parameters (what the controller believes): ["
+        + ", ".join(f"{k}={v:g}" for k, v in scenario.controller.nominal.as_dict().items()) + "].",
+        f"Generated by `{command}` via wipcas/cgen/firmware.py.  Do not edit.",
+        "Field order of wip_config: dt (s), tau_max (N*m), fall_limit (rad), input_limit,",
+        f"  c[{len(cfg.c)}] = [" + ", ".join(cfg.c_names) + "]",
+        "Use: wip_init(&ctx, &wip_config_" + ident + ");  (or copy it, change a field, wip_init the copy)",
+    ]
+    head = c_comment(lines)
+    guard = f"WIP_CONFIG_{ident.upper()}_H"
+    h = (head + f"#ifndef {guard}\n#define {guard}\n#include \"wip_firmware.h\"\n"
+         f"extern const wip_config wip_config_{ident};\n#endif\n")
+    vals = cfg.values()
+    rows = [f"    (wip_real){v!r},  /* {f.name}, {f.unit} */" for f, v in zip(flds[:4], vals[:4])]
+    rows.append("    {")
+    rows += [f"        (wip_real){v!r},  /* c[{i}] {f.name} */"
+             for i, (f, v) in enumerate(zip(flds[4:], vals[4:]))]
+    rows.append("    }")
+    c = (head + f"#include \"wip_config_{ident}.h\"\n\nconst wip_config wip_config_{ident} = {{\n"
+         + "\n".join(rows) + "\n};\n")
+    return [write_text(out / f"wip_config_{ident}.h", h), write_text(out / f"wip_config_{ident}.c", c)]
+
+
+def write_kit(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list[Path]:
+    """Everything the firmware of ``scenario``'s vehicle needs, into ``out``: the generated
+    steps (:func:`write_firmware`), ``wip_config_<name>.c/.h`` and the firmware API."""
+    out = Path(out)
+    written = write_firmware(out, scenario, command=command)
+    written += write_config(out, scenario, cfg, command)
+    api = resources.files(__package__).joinpath("c")
+    for name in FIRMWARE_API:
+        written.append(write_text(out / name, api.joinpath(name).read_text(encoding="ascii")))
     return written

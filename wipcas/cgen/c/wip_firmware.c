@@ -34,36 +34,42 @@ static casadi_real s_a_next[WIP_N_ADAPTIVE];
 
 typedef char wip_real_is_casadi_real[(sizeof(wip_real) == sizeof(casadi_real)) ? 1 : -1];
 
-void wip_default_config(wip_config *cfg)
-{
-    if (!cfg)
-        return;
-    cfg->dt = (wip_real)WIP_DT_DEFAULT;
-    cfg->tau_max = (wip_real)WIP_TAU_MAX_DEFAULT;
-    cfg->fall_limit = (wip_real)WIP_FALL_LIMIT_DEFAULT;
-    cfg->input_limit = (wip_real)WIP_INPUT_LIMIT_DEFAULT;
-}
-
 static unsigned long s_rejected_null_ctx;  /* wip_step calls with ctx == NULL */
 
 unsigned long wip_n_rejected_null_ctx(void) { return s_rejected_null_ctx; }
 
-/* lo <= v <= hi with constant bounds (folded at compile time); false for NaN */
-#define IN_RANGE(v, lo, hi) ((v) >= (wip_real)(lo) && (v) <= (wip_real)(hi))
+/* the fields of wip_config with their ranges (wip_controller_dims.h) */
+#define FIELD_NAME(name, lo, hi) name,
+#define FIELD_LO(name, lo, hi) (wip_real)(lo),
+#define FIELD_HI(name, lo, hi) (wip_real)(hi),
+static const char *const s_field_name[WIP_N_CONFIG_FIELDS] = { WIP_CONFIG_FIELDS(FIELD_NAME) };
+static const wip_real s_field_lo[WIP_N_CONFIG_FIELDS] = { WIP_CONFIG_FIELDS(FIELD_LO) };
+static const wip_real s_field_hi[WIP_N_CONFIG_FIELDS] = { WIP_CONFIG_FIELDS(FIELD_HI) };
+typedef char wip_config_fields_match[(WIP_N_CONFIG_FIELDS == WIP_FIELD_C + WIP_N_C) ? 1 : -1];
+
+static wip_real field_value(const wip_config *cfg, int i)
+{
+    switch (i) {
+    case WIP_FIELD_DT: return cfg->dt;
+    case WIP_FIELD_TAU_MAX: return cfg->tau_max;
+    case WIP_FIELD_FALL_LIMIT: return cfg->fall_limit;
+    case WIP_FIELD_INPUT_LIMIT: return cfg->input_limit;
+    default: return cfg->c[i - WIP_FIELD_C];
+    }
+}
 
 int wip_config_check(const wip_config *cfg, int *bad_field)
 {
-    int bad = WIP_FIELD_NONE;
+    int i, bad = WIP_FIELD_NONE;
     if (!cfg)
         return WIP_ERR_NULL;
-    if (!IN_RANGE(cfg->dt, WIP_DT_MIN, WIP_DT_MAX))
-        bad = WIP_FIELD_DT;
-    else if (!IN_RANGE(cfg->tau_max, WIP_TAU_MAX_MIN, WIP_TAU_MAX_MAX))
-        bad = WIP_FIELD_TAU_MAX;
-    else if (!IN_RANGE(cfg->fall_limit, WIP_FALL_LIMIT_MIN, WIP_FALL_LIMIT_MAX))
-        bad = WIP_FIELD_FALL_LIMIT;
-    else if (!IN_RANGE(cfg->input_limit, WIP_INPUT_LIMIT_MIN, WIP_INPUT_LIMIT_MAX))
-        bad = WIP_FIELD_INPUT_LIMIT;
+    for (i = 0; i < WIP_N_CONFIG_FIELDS; i++) {
+        wip_real v = field_value(cfg, i);
+        if (!(v >= s_field_lo[i] && v <= s_field_hi[i])) {   /* false for NaN */
+            bad = i;
+            break;
+        }
+    }
     if (bad_field)
         *bad_field = bad;
     return bad == WIP_FIELD_NONE ? WIP_OK : WIP_ERR_CONFIG;
@@ -71,20 +77,18 @@ int wip_config_check(const wip_config *cfg, int *bad_field)
 
 const char *wip_config_field_name(int field)
 {
-    switch (field) {
-    case WIP_FIELD_NONE: return "none";
-    case WIP_FIELD_DT: return "dt";
-    case WIP_FIELD_TAU_MAX: return "tau_max";
-    case WIP_FIELD_FALL_LIMIT: return "fall_limit";
-    case WIP_FIELD_INPUT_LIMIT: return "input_limit";
-    default: return "unknown";
-    }
+    if (field == WIP_FIELD_NONE)
+        return "none";
+    if (field < 0 || field >= WIP_N_CONFIG_FIELDS)
+        return "unknown";
+    return s_field_name[field];
 }
 
-/* a = wip_controller_init() */
-static int adaptive_init(wip_ctx *ctx)
+/* ctx->a = wip_controller_init(c) */
+static int adaptive_init(wip_ctx *ctx, const wip_config *cfg)
 {
     int i;
+    s_arg[0] = cfg->c;
     s_res[0] = s_a_next;
     if (CTRL_INIT(s_arg, s_res, s_iw, s_w, 0) != 0)
         return WIP_ERR_NUMERIC;
@@ -96,24 +100,35 @@ static int adaptive_init(wip_ctx *ctx)
     return WIP_OK;
 }
 
+/* field by field: a struct assignment of this size becomes a memcpy call */
+static void copy_config(wip_config *dst, const wip_config *src)
+{
+    int i;
+    dst->dt = src->dt;
+    dst->tau_max = src->tau_max;
+    dst->fall_limit = src->fall_limit;
+    dst->input_limit = src->input_limit;
+    for (i = 0; i < WIP_N_C; i++)
+        dst->c[i] = src->c[i];
+}
+
 int wip_init(wip_ctx *ctx, const wip_config *cfg)
 {
-    wip_config c;
     int st;
     if (!ctx)
         return WIP_ERR_NULL;
     ctx->magic = 0u;
     ctx->n_steps = ctx->n_saturated = ctx->n_rejected = ctx->n_adaptive_resets = 0ul;
-    if (cfg)
-        c = *cfg;
-    else
-        wip_default_config(&c);
-    st = wip_config_check(&c, &ctx->bad_field);
+    ctx->bad_field = WIP_FIELD_NONE;
+    if (!cfg)
+        return ctx->last_status = WIP_ERR_NULL;
+    if (cfg != &ctx->cfg)
+        copy_config(&ctx->cfg, cfg);
+    st = wip_config_check(&ctx->cfg, &ctx->bad_field);   /* the copy: what wip_step will use */
     if (st == WIP_OK)
-        st = adaptive_init(ctx);
+        st = adaptive_init(ctx, &ctx->cfg);
     if (st != WIP_OK)
         return ctx->last_status = st;
-    ctx->cfg = c;
     ctx->last_status = WIP_OK;
     ctx->magic = WIP_MAGIC;
     return WIP_OK;
@@ -126,7 +141,9 @@ int wip_reset_adaptive(wip_ctx *ctx)
         return WIP_ERR_NULL;
     if (ctx->magic != WIP_MAGIC)
         return WIP_ERR_NOT_INIT;
-    st = adaptive_init(ctx);
+    if (wip_config_check(&ctx->cfg, &ctx->bad_field) != WIP_OK)
+        return WIP_ERR_CONFIG;
+    st = adaptive_init(ctx, &ctx->cfg);
     if (st == WIP_OK)
         ctx->n_adaptive_resets++;
     return st;
@@ -188,6 +205,7 @@ int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP
     s_arg[1] = ref;
     s_arg[2] = ctx->a;
     s_arg[3] = &dt;
+    s_arg[4] = ctx->cfg.c;
     s_res[0] = s_tau;
     s_res[1] = s_a_next;
     if (CTRL_STEP(s_arg, s_res, s_iw, s_w, 0) != 0)

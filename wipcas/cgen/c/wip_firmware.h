@@ -1,17 +1,20 @@
 /* wip_firmware: 1 kHz corrected adaptive fuzzy controller of the WIP vehicle
  * (Yue et al. 2015), wrapping the CasADi-generated wip_controller_step[_f32].
+ * Hand-written (wipcas/cgen/c/); `wipcas codegen` copies it next to the generated C.
  *
  * Precision: compile everything with -DWIP_SINGLE=1 (default; float, uses
- * generated/c/wip_controller_step_f32.c) or -DWIP_SINGLE=0 (double, uses
- * generated/c/wip_controller_step.c).  wip_real is the matching type.
+ * wip_controller_step_f32.c) or -DWIP_SINGLE=0 (double, uses
+ * wip_controller_step.c).  wip_real is the matching type.
  *
  * Orders and units (SI):
  *   y[7]   = [x, y, phi, theta, v, omega, theta_dot]    m, m, rad, rad, m/s, rad/s, rad/s
  *   ref[7] = [x_d, y_d, phi_d, v_d, omega_d, v_d_dot, omega_d_dot]
  *                                                       m, m, rad, m/s, rad/s, m/s^2, rad/s^2
  *   tau[2] = [tau_l, tau_r]                             N*m (left, right wheel)
- * The nominal vehicle (Params.paper()) and the gains (Gains.corrected()) are
- * constants of the generated code; see its header comment.
+ * The vehicle is configured at run time: wip_config holds the nominal parameters
+ * and the gains (c, the order of wip_controller_dims.h), the sample time and the
+ * limits.  `wipcas codegen --config FILE --out DIR` writes a validated one as
+ * wip_config_<name>.c.  One firmware image serves any vehicle.
  *
  * Memory: no heap, no stdio.  All state lives in the caller's wip_ctx; the
  * CasADi work arrays are file-scope statics of wip_firmware.c, so wip_step is
@@ -32,11 +35,11 @@ typedef float wip_real;
 typedef double wip_real;
 #endif
 
-/* Status codes of wip_init / wip_step.  On any non-zero status wip_step has
- * written tau = {0, 0} (when tau != NULL) and left the adaptive state untouched. */
+/* Status codes of wip_init / wip_step, in the order wip_step checks them.  On any
+ * non-zero status wip_step has written tau = {0, 0} (when tau != NULL). */
 typedef enum {
     WIP_OK = 0,              /* torques computed, adaptive state advanced by one step */
-    WIP_ERR_NULL = 1,        /* a NULL pointer argument (ctx, y, ref or cfg values) */
+    WIP_ERR_NULL = 1,        /* a NULL pointer argument (ctx, y, ref, tau; cfg of wip_init) */
     WIP_ERR_NOT_INIT = 2,    /* ctx was not initialised by a successful wip_init */
     WIP_ERR_Y_NONFINITE = 3, /* some y[i] is NaN or +-inf */
     WIP_ERR_REF_NONFINITE = 4, /* some ref[i] is NaN or +-inf */
@@ -44,58 +47,49 @@ typedef enum {
     WIP_ERR_FALLEN = 6,      /* |theta| = |y[3]| >= cfg.fall_limit: vehicle has fallen */
     WIP_ERR_NUMERIC = 7,     /* controller produced a non-finite torque or adaptive state */
     WIP_ERR_CONFIG = 8,      /* a cfg value is NaN/inf or outside its range; ctx->bad_field names it */
-    WIP_ERR_ADAPTIVE_RESET = 9 /* ctx->a was not finite: reset to wip_controller_init(), tau = 0 */
+    WIP_ERR_ADAPTIVE_RESET = 9 /* ctx->a was not finite: reset to wip_controller_init(c), tau = 0 */
 } wip_status;
 
-/* Run-time configuration (wip_default_config fills the defaults).  Ranges
- * (checked by wip_init and again by every wip_step; bounds inclusive): */
-#define WIP_DT_MIN 1e-5            /* s */
-#define WIP_DT_MAX 0.1             /* s */
-#define WIP_TAU_MAX_MIN 1e-3       /* N*m */
-#define WIP_TAU_MAX_MAX 1e4        /* N*m */
-#define WIP_FALL_LIMIT_MIN 1e-2    /* rad */
-#define WIP_FALL_LIMIT_MAX 1.5707963267948966  /* rad, pi/2 */
-#define WIP_INPUT_LIMIT_MIN 1.0
-#define WIP_INPUT_LIMIT_MAX 1e7
+/* Run-time configuration.  Every field has an inclusive range
+ * (WIP_CONFIG_FIELDS in wip_controller_dims.h), checked by wip_init and again
+ * by every wip_step. */
 typedef struct {
-    wip_real dt;           /* sample time, s (default WIP_DT_DEFAULT = 1e-3) */
-    wip_real tau_max;      /* torque saturation |tau_l|, |tau_r| <= tau_max, N*m (default 50) */
-    wip_real fall_limit;   /* |theta| fall limit, rad (default pi/2) */
-    wip_real input_limit;  /* |y[i]|, |ref[i]| range limit (default 1e6) */
+    wip_real dt;           /* sample time, s */
+    wip_real tau_max;      /* torque saturation |tau_l|, |tau_r| <= tau_max, N*m */
+    wip_real fall_limit;   /* |theta| fall limit, rad */
+    wip_real input_limit;  /* |y[i]|, |ref[i]| range limit */
+    wip_real c[WIP_N_C];   /* nominal parameters (kg, kg*m^2, m, m/s^2), then the gains */
 } wip_config;
-/* Field indices of wip_config, as reported in ctx->bad_field (WIP_FIELD_NONE: none). */
+
+/* Field indices of wip_config, as reported in ctx->bad_field (c[i] is WIP_FIELD_C + i). */
 enum { WIP_FIELD_NONE = -1, WIP_FIELD_DT = 0, WIP_FIELD_TAU_MAX, WIP_FIELD_FALL_LIMIT,
-       WIP_FIELD_INPUT_LIMIT, WIP_N_CONFIG_FIELDS };
+       WIP_FIELD_INPUT_LIMIT, WIP_FIELD_C };
 
 typedef struct {
     wip_real a[WIP_N_ADAPTIVE];  /* adaptive parameters, order in wip_controller_step.h */
-    wip_config cfg;
+    wip_config cfg;              /* copy of the configuration (re-checked by wip_step) */
     unsigned long n_steps;       /* successful steps */
     unsigned long n_saturated;   /* steps where at least one torque was clipped */
     unsigned long n_rejected;    /* calls of wip_step with non-zero status (ctx != NULL) */
-    unsigned long n_adaptive_resets; /* resets of a to wip_controller_init() */
+    unsigned long n_adaptive_resets; /* resets of a to wip_controller_init(c) */
     int last_status;             /* wip_status of the last call */
     int bad_field;               /* WIP_ERR_CONFIG: index of the offending cfg field, else WIP_FIELD_NONE */
     unsigned int magic;          /* set by wip_init */
 } wip_ctx;
 
-#define WIP_TAU_MAX_DEFAULT 50.0
-#define WIP_INPUT_LIMIT_DEFAULT 1e6
-
-void wip_default_config(wip_config *cfg);
-
-/* Initialise ctx: cfg (NULL = defaults) is validated and copied, the counters
- * are zeroed and the adaptive state is set to wip_controller_init() =
- * Controller.initial_adaptive() (f-hat = 0, g-hat = nominal g at rest).
- * Returns WIP_OK, WIP_ERR_NULL (ctx NULL) or WIP_ERR_CONFIG (ctx->bad_field
- * names the field; ctx is then uninitialised but its counters are zero). */
+/* Initialise ctx: cfg is validated and copied, the counters are zeroed and the
+ * adaptive state is set to wip_controller_init(cfg->c) (f-hat = 0, g-hat =
+ * nominal g at rest).  Returns WIP_OK, WIP_ERR_NULL (ctx or cfg NULL),
+ * WIP_ERR_CONFIG (ctx->bad_field names the field) or WIP_ERR_NUMERIC; on error
+ * ctx is uninitialised, but its counters are zero. */
 int wip_init(wip_ctx *ctx, const wip_config *cfg);
 
 /* WIP_OK, or WIP_ERR_CONFIG with *bad_field (if not NULL) set to the first
  * field that is NaN/inf or outside its range; WIP_ERR_NULL if cfg is NULL. */
 int wip_config_check(const wip_config *cfg, int *bad_field);
 
-/* Name of a wip_config field index ("dt", "tau_max", ...; "none", "unknown"). */
+/* Name of a wip_config field index ("dt", "tau_max", "nominal.m_p", "k1", ...;
+ * "none" for WIP_FIELD_NONE, "unknown" otherwise). */
 const char *wip_config_field_name(int field);
 
 /* One controller sample: checks y/ref, computes tau (saturated to cfg.tau_max)
@@ -103,8 +97,8 @@ const char *wip_config_field_name(int field);
 int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP_N_REF],
              wip_real tau[WIP_N_TAU]);
 
-/* Reset ctx->a to wip_controller_init() (counted in ctx->n_adaptive_resets).
- * Returns WIP_OK, WIP_ERR_NULL, WIP_ERR_NOT_INIT or WIP_ERR_NUMERIC. */
+/* Reset ctx->a to wip_controller_init(ctx->cfg.c) (counted in ctx->n_adaptive_resets).
+ * Returns WIP_OK, WIP_ERR_NULL, WIP_ERR_NOT_INIT, WIP_ERR_CONFIG or WIP_ERR_NUMERIC. */
 int wip_reset_adaptive(wip_ctx *ctx);
 
 /* Calls of wip_step with ctx == NULL since start-up (they have no ctx to be

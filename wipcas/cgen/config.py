@@ -1,0 +1,114 @@
+"""The firmware's run-time configuration ``wip_config``: its fields, ranges and values.
+
+One list, :func:`fields`, is the source of truth for both sides:
+
+* C: ``wip_controller_dims.h`` gets it as the X-macro ``WIP_CONFIG_FIELDS`` (name,
+  lower, upper bound), from which ``wip_firmware.c`` builds the checks of
+  ``wip_init`` and ``wip_step``;
+* Python: :func:`firmware_config` validates a scenario's values against it before
+  ``wipcas codegen`` writes ``wip_config_<name>.c``.
+
+Field order (the ``bad_field`` index of ``wip_init``/``wip_step``): ``dt``,
+``tau_max``, ``fall_limit``, ``input_limit``, then the controller parameter vector
+``c = Controller.param_vector()``: the nominal parameters (PARAM_NAMES order,
+``nominal.m_p`` ...) and the gains (``c``, ``k1``, ...), as ``c[i]`` of the struct.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..params import PARAM_NAMES
+
+__all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",
+           "DT_DEFAULT", "FALL_LIMIT_DEFAULT", "INPUT_LIMIT_DEFAULT"]
+
+DT_DEFAULT = 1e-3
+FALL_LIMIT_DEFAULT = math.pi / 2
+INPUT_LIMIT_DEFAULT = 1e6
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    lo: float
+    hi: float
+    unit: str
+
+    def check(self, value: float) -> str | None:
+        """None if ``lo <= value <= hi`` (inclusive), else the reason."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{self.name} = {value!r}: must be a finite number in [{self.lo:g}, {self.hi:g}] {self.unit}"
+        if not self.lo <= value <= self.hi:
+            return f"{self.name} = {value!r}: must be in [{self.lo:g}, {self.hi:g}] {self.unit}"
+        return None
+
+
+#: the four scalar fields of wip_config, in struct order
+SCALARS: tuple[Field, ...] = (
+    Field("dt", 1e-5, 0.1, "s"),
+    Field("tau_max", 1e-3, 1e4, "N*m"),
+    Field("fall_limit", 1e-2, math.pi / 2, "rad"),
+    Field("input_limit", 1.0, 1e7, "(units of y, ref)"),
+)
+
+# ranges of the nominal parameters: from a 10 cm desktop robot to a rider on a transporter,
+# with margin; the lower bounds also refuse zero and denormal values
+_PARAM_RANGE = {
+    "m_p": (1e-3, 1e4, "kg"), "m_c": (1e-3, 1e4, "kg"), "m_w": (1e-3, 1e4, "kg"),
+    "J_w": (1e-9, 1e4, "kg*m^2"), "J_phi": (1e-9, 1e4, "kg*m^2"), "J_c": (1e-9, 1e4, "kg*m^2"),
+    "r": (1e-3, 10.0, "m"), "l": (1e-3, 100.0, "m"), "d": (1e-3, 100.0, "m"),
+    "g": (0.1, 100.0, "m/s^2"),
+}
+assert tuple(_PARAM_RANGE) == PARAM_NAMES
+#: every gain of the corrected controller is > 0; this range has decades of margin
+#: around the tuned gains of the vehicles in scenarios/vehicles
+_GAIN_RANGE = (1e-9, 1e6, "(gain)")
+
+
+def fields(param_names) -> tuple[Field, ...]:
+    """The fields of wip_config for a controller whose c has names ``param_names``."""
+    out = list(SCALARS)
+    for name in param_names:
+        key = name[len("nominal."):] if name.startswith("nominal.") else None
+        lo, hi, unit = _PARAM_RANGE[key] if key is not None else _GAIN_RANGE
+        out.append(Field(name, lo, hi, unit))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class FirmwareConfig:
+    """Validated values of wip_config for one scenario (``firmware_config``)."""
+
+    name: str
+    dt: float
+    tau_max: float
+    fall_limit: float
+    input_limit: float
+    c: tuple[float, ...]
+    c_names: tuple[str, ...]
+
+    def values(self) -> list[float]:
+        return [self.dt, self.tau_max, self.fall_limit, self.input_limit, *self.c]
+
+
+def firmware_config(scenario, dt: float = DT_DEFAULT, tau_max: float | None = None,
+                    fall_limit: float = FALL_LIMIT_DEFAULT,
+                    input_limit: float = INPUT_LIMIT_DEFAULT) -> FirmwareConfig:
+    """wip_config values of ``scenario``'s controller: c = ``param_vector()``, tau_max =
+    ``tau_max`` or else ``[controller] torque_limit`` (which must then be finite).
+    ValueError naming every field out of range."""
+    from ..discrete import firmware_controller
+    ctrl = firmware_controller(scenario)
+    if tau_max is None:
+        if not math.isfinite(ctrl.torque_limit):
+            raise ValueError(f"scenario {scenario.name!r}: the firmware needs a finite torque limit: "
+                             "set [controller] torque_limit (N*m per wheel) or pass --tau-max")
+        tau_max = ctrl.torque_limit
+    cfg = FirmwareConfig(scenario.name, dt, tau_max, fall_limit, input_limit,
+                         tuple(float(v) for v in ctrl.param_vector()), tuple(ctrl.param_names()))
+    bad = [r for f, v in zip(fields(cfg.c_names), cfg.values()) if (r := f.check(v))]
+    if bad:
+        raise ValueError(f"scenario {scenario.name!r}: firmware configuration out of range: "
+                         + "; ".join(bad))
+    return cfg
