@@ -71,6 +71,9 @@ def model_versions(generated: Path | None = None) -> str:
     """'SymPy X, CasADi Y' of the model derivation (``manifest.json``)."""
     if generated is None:
         from ..model import GENERATED_DIR as generated
+        if generated is None:
+            raise FileNotFoundError("the generated model (package wipcas_generated) is not "
+                                    "installed: reinstall wipcas (`make setup`, or pip install .)")
     v = json.loads((Path(generated) / "manifest.json").read_text())["versions"]
     return f"SymPy {v['sympy']}, CasADi {v['casadi']}"
 
