@@ -91,3 +91,21 @@ def test_wipcas_sim_runs_outside_the_repository(installed):
     assert "fell" in proc.stdout and (work / "printed" / "metrics.json").is_file()
     proc = _run([str(script), "sim", "--config", "no_such", "--out", "x"], cwd=work, env=env)
     assert proc.returncode == 2 and "no_such" in proc.stderr and "paper" in proc.stderr
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_wipcas_codegen_runs_outside_the_repository(installed):
+    """A pip-installed wipcas writes the firmware of a shipped vehicle (API from the package
+    data of wipcas.cgen), and it compiles with -Werror."""
+    work, env = installed["work"], installed["env"]
+    script = installed["site"] / "bin" / "wipcas"
+    proc = _run([str(script), "codegen", "--config", "vehicles/heavy_short_tuned", "--out", "fw"],
+                cwd=work, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    fw = work / "fw"
+    assert (fw / "wip_firmware.c").read_text() == (ROOT / "wipcas/cgen/c/wip_firmware.c").read_text()
+    assert (fw / "wip_config_heavy_short.c").is_file()
+    cc = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
+                         *sorted(str(p) for p in fw.glob("*.c"))], cwd=work, capture_output=True,
+                        text=True, timeout=300)
+    assert cc.returncode == 0, cc.stderr[-3000:]

@@ -1,7 +1,7 @@
 /* Cortex-M4F (QEMU mps2-an386) test of the firmware API:
  *   1. single controller steps vs host reference (double CasADi, wip_qemu_ref.h),
  *   2. closed loop wip_step + double RK4 plant for QREF_N_STEPS steps (2 s) vs
- *      wipcas.codegen.simulate_discrete at every QREF_EVERY-th step,
+ *      wipcas.discrete.simulate_discrete at every QREF_EVERY-th step,
  *   3. bad input: NaN / inf / huge / fallen -> documented status, zero torque,
  *      adaptive state untouched,
  *   4. API contract: NULL before NOT_INIT, every rejection counted, config
