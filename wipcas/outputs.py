@@ -224,7 +224,8 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
         _write_text(staging / "claims.md",
                     claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
-        write_figures(result.columns, metrics, staging, formats=formats)
+        if formats:                      # () = no figures (batch runs)
+            write_figures(result.columns, metrics, staging, formats=formats)
     return metrics
 
 
@@ -309,7 +310,8 @@ def summary_line(m: dict) -> str:
     """One line (no newline inside, whatever the scenario name holds)."""
     settle = "never" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f} s"
     pk = m["peak_torque"]
-    text = (f"{m['scenario']} [{m['variant']}]: {m['outcome']}: {m['message']}; settle {settle}; "
+    what = m["message"] if m["message"] == m["outcome"] else f"{m['outcome']}: {m['message']}"
+    text = (f"{m['scenario']} [{m['variant']}]: {what}; settle {settle}; "
             f"max|theta| {_num(m['max_abs_theta'], '.3f', ' rad')}; peak torque "
             f"L {_num(pk['left'], '.2f')} / R {_num(pk['right'], '.2f')} N m; "
             f"wall {_num(m['wall_time_s'], '.2f', ' s')}")

@@ -12,17 +12,21 @@ def add_arguments(p) -> None:
                    help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
     p.add_argument("--out", required=True,
                    help="run directory to write (replaced atomically when the run is complete)")
-    p.add_argument("--format", default="png", metavar="|".join(FORMATS),
-                   help="figure format(s), comma-separated (default png, at 200 dpi)")
+    p.add_argument("--format", default="png", metavar="|".join(FORMATS + ("none",)),
+                   help="figure format(s), comma-separated (default png, at 200 dpi); "
+                        "none: no figures")
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
     from ..errors import UsageError
     from ..figures import FORMATS
     fmts = tuple(f.strip().lower() for f in str(text).split(","))
+    if fmts == ("none",):
+        return ()
     bad = [f for f in fmts if f not in FORMATS]
     if bad or not fmts:
-        raise UsageError(f"--format = {text!r}: each must be one of {list(FORMATS)}")
+        raise UsageError(f"--format = {text!r}: each must be one of {list(FORMATS)}, "
+                         "or none")
     return tuple(dict.fromkeys(fmts))
 
 
