@@ -33,15 +33,26 @@ repository's generated/ directory is this package (setup.py maps it).
 '''
 
 
+def _stage(n: int, what: str, t0: float) -> None:
+    """One progress line per stage (stderr, so that stdout keeps only the results)."""
+    print(f"derive: [{n}/4] {what} ... (t = {time.perf_counter() - t0:.1f} s)",
+          file=sys.stderr, flush=True)
+
+
 def generate(out: Path) -> list[Path]:
+    t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     init = out / "__init__.py"
     init.write_text(PACKAGE_INIT.format(command=export.COMMAND, sympy=sp.__version__,
                                         casadi=ca.__version__))
+    _stage(1, "deriving the model and checking every printed closed form against it", t0)
     records = checks.run_all()
+    _stage(2, f"exporting the CasADi functions into {out}", t0)
     written, manifest = export.write_all(out)
+    _stage(3, "writing the derivation report", t0)
     written += report.write(out, records)
     written.append(init)
+    _stage(4, "writing the manifest", t0)
     mpath = out / "manifest.json"
     mpath.write_text(json.dumps({
         "generated_by": f"{export.COMMAND}; SymPy {sp.__version__}, CasADi {ca.__version__}",

@@ -6,8 +6,9 @@ cases.  For each: no exception escapes ``wipcas.cli.main`` (no traceback), the e
 code is 0, 2, 3 or 4; an exit 2 names the key (or the file / --out); a run writes a
 complete run directory whose metrics.json is strict JSON (every number finite or null).
 Runs are tiny (t_end = 0.05 s, max_wall_s = 20 s).  Most runs skip the figures
-(``--format none``); the 1e308 cases write them, so that huge and non-finite values
-also go through the figures.
+(``--format none``, figures cost seconds each); the 1e308 cases of FIGURE_KEYS write
+them, so that non-finite values also go through the figures (test_hardening.py tests
+the figures on NaN, inf and huge columns directly).
 """
 from __future__ import annotations
 
@@ -39,6 +40,8 @@ BAD_VALUES = {
     "zero": "0", "negative": "-1.5", "string": '"abc"', "bool": "true", "array": "[1.0, 2.0]",
     "table": "{ a = 1 }",
 }
+#: 1e308 in these keys goes through the figures too (NaN torques; NaN reference and axes)
+FIGURE_KEYS = ("m_p", "radius")
 _SIM_NUMERIC = tuple(f.name for f in fields(SimOptions) if f.type in ("float", "int"))
 _NOISE_NUMERIC = tuple(f.name for f in fields(Noise))
 
@@ -84,7 +87,7 @@ def _cases() -> list[tuple[str, dict]]:
         for vname, v in BAD_VALUES.items():
             cases.append((f"{section}.{key}={vname}",
                           dict(text=scenario_text(section, key, v), names=(key, section.split(".")[-1]),
-                               figures=vname == "1e308" and section in ("vehicle", "trajectory"))))
+                               figures=vname == "1e308" and key in FIGURE_KEYS)))
     base = scenario_text()
     structural = {
         "empty_file": "",

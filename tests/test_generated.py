@@ -62,6 +62,8 @@ def test_generated_is_byte_identical_to_a_fresh_regeneration(derive_check):
     print(output)
     assert returncode == 0, output
     assert "generated/ (but c/) is byte-identical" in output
+    # `make derive` says what it is doing, stage by stage (issue 10)
+    assert all(f"derive: [{k}/4] " in output for k in range(1, 5)), output
     assert "generated/c is byte-identical" in output
 
 

@@ -1,5 +1,10 @@
+"""``python -m wipcas``: the command line (a SIGINT while it loads is also one line, exit 130)."""
 import sys
 
-from .cli import main
+try:
+    from .cli import main
+except KeyboardInterrupt:
+    print("wipcas: interrupted (SIGINT)", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -51,3 +51,32 @@ def guard():
         _depth -= 1
         if _depth == 0:
             signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def held_c_stderr():
+    """Hold what C code (CasADi, SUNDIALS) writes to file descriptor 2 while active, and
+    pass it on at the end -- unless a SIGINT arrived: then it is only their complaint
+    about the interrupted right-hand side ("rhs failed: KeyboardInterrupt") and is
+    dropped, so that an interrupt prints exactly one line."""
+    import os
+    import sys
+    import tempfile
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if not interrupted():
+                held.seek(0)
+                data = held.read()
+                while data:
+                    data = data[os.write(2, data):]

@@ -34,13 +34,14 @@ def run(args) -> int:
     from ..closedloop import simulate
     from ..config import load_scenario
     from ..exitcodes import for_outcome
-    from ..interrupt import raise_if_interrupted
+    from ..interrupt import held_c_stderr, raise_if_interrupted
     from ..outputs import check_out_dir, summary_line, write_run
 
     formats = parse_formats(args.format)
     scenario = load_scenario(args.config)
     check_out_dir(args.out)            # before the run, not after it
-    result = simulate(scenario)
+    with held_c_stderr():
+        result = simulate(scenario)
     raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
     metrics = write_run(result, args.out, formats=formats)
     print(summary_line(metrics))
