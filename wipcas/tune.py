@@ -1,6 +1,7 @@
-"""Gains of the corrected controller for any vehicle, designed from its model (``wipcas tune``).
+"""Gains for any vehicle, designed from its model (``wipcas tune``): pole placement for the
+corrected controller (:func:`design`), Bryson's rule for the lqr baseline (:func:`design_lqr`).
 
-Method (README, "Gains for your vehicle: wipcas tune"):
+Method for ``corrected`` (README, "Gains for your vehicle: wipcas tune"):
 
 1. **Linearise the nominal model** -- the controller's own belief -- about upright
    straight-line motion (theta = theta' = omega = 0, any speed).  Every number comes
@@ -56,7 +57,8 @@ from .params import Params
 from .trajectory import make_trajectory
 
 __all__ = ["UprightLinearisation", "PoleSpec", "Design", "TuneError", "linearise",
-           "plant_jacobians", "design", "closed_loop_poles", "reference_speed", "tuned_scenario"]
+           "plant_jacobians", "place", "design", "design_lqr", "design_for", "closed_loop_poles",
+           "reference_speed", "tuned_scenario", "tuned_toml"]
 
 #: Section 6 split of the surface gain k = k1 + k2 (k1 = 4, k2 = 2).
 K1_SHARE = 2.0 / 3.0
