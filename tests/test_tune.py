@@ -22,6 +22,17 @@ def vehicle(name: str) -> Params:
     return load_scenario(VEHICLES / f"{name}.toml", require_gains=False).vehicle
 
 
+def test_the_vehicles_are_consistent_and_an_order_of_magnitude_from_the_paper():
+    paper = Params.paper()
+    mass = {n: (lambda p: p.m_p + p.m_c + 2 * p.m_w)(vehicle(n)) for n in
+            ("heavy_short", "transporter", "desktop")}
+    for n in mass:
+        assert vehicle(n).consistency_issues() == [], n
+    m0 = paper.m_p + paper.m_c + 2 * paper.m_w
+    assert mass["transporter"] > 9 * m0 and mass["desktop"] < m0 / 10
+    assert vehicle("desktop").l < paper.l / 10 and vehicle("heavy_short").r == paper.r / 5
+
+
 @pytest.mark.parametrize("actuation", ["wheel", "body"])
 def test_linearisation_matches_finite_differences_of_the_generated_plant(actuation):
     p = vehicle("heavy_short")
