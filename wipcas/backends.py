@@ -48,10 +48,16 @@ class LocalBackend:
                 if on_done:
                     on_done(i, out[i])
             return out
+        # The first task runs here, before the pool forks: the closed loop it builds (and
+        # compiles, on a cold cache) is then inherited by every worker instead of being
+        # built once per worker.
+        out[0] = fn(*tasks[0])
+        if on_done:
+            on_done(0, out[0])
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
-            futures = {pool.submit(fn, *task): i for i, task in enumerate(tasks)}
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks) - 1), mp_context=ctx) as pool:
+            futures = {pool.submit(fn, *task): i for i, task in enumerate(tasks) if i > 0}
             try:
                 for fut in as_completed(futures):
                     i = futures[fut]

@@ -81,7 +81,8 @@ class Progress:
 
 def run_points(batch: Batch, points: list[RunPoint], backend, progress=None) -> list[dict]:
     """The rows of ``points`` (in their order), computed in chunks on ``backend``."""
-    parts = chunks(points, backend.n_workers)
+    # a first chunk of one run: the local backend runs it before forking (see LocalBackend.map)
+    parts = [points[:1], *chunks(points[1:], backend.n_workers)] if points else []
     done = (lambda i, rows: progress(len(rows))) if progress else None
     results = backend.map(run_chunk, [(batch, part) for part in parts], done)
     return [r for part in results for r in part]
