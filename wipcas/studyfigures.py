@@ -48,15 +48,18 @@ def outcome_scatter(rows: list[dict], names: list[str], title: str, path: Path) 
             y = [r["settle_time_s"] if o == "settled" else top * (1 + 0.05 * OUTCOMES.index(o))
                  for r in sel]
             ax.scatter([r[name] for r in sel], y, s=8, color=COLOURS[o], label=f"{o} ({len(sel)})")
+        ax.axhline(top * 0.97, color="grey", lw=0.6, ls=":")
         ax.set(xlabel=name, ylabel="settle time (s)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
     if not names:
         axes.flat[0].text(0.5, 0.5, "nothing varied", ha="center", va="center")
-    fig.suptitle(f"{title}\n(not settled: drawn above the settled runs)", fontsize=10)
-    fig.tight_layout()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
+    fig.suptitle(f"{title}\n(runs that did not settle: above the dotted line)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
