@@ -170,8 +170,10 @@ def test_a_new_run_replaces_the_old_one_completely(good_run, tmp_path):
 
 
 # --------------------------------------------------------------------------- SIGINT
+#: minutes of cvodes work (tight BDF over 10^4 s): a run that is surely interrupted mid-way
 LONG = scenario_text().replace("t_end = 0.05\ndt_out = 0.01", "t_end = 10000.0\ndt_out = 0.1\n"
-                                "rtol = 1e-12\natol = 1e-13\nmethod = \"bdf\"").replace(
+                                "integrator = \"cvodes\"\nrtol = 1e-12\natol = 1e-13\n"
+                                "method = \"bdf\"").replace(
     "max_wall_s = 20.0", "max_wall_s = 600.0")
 
 

@@ -43,7 +43,12 @@ def _no_data(ax) -> None:
 
 
 def _title(fig, info: dict, what: str) -> None:
-    sub = f"{info.get('scenario')} ({info.get('variant')} controller): {info.get('message')}"
+    msg, outcome = info.get("message"), info.get("outcome")
+    if outcome == "settled" and isinstance(info.get("settle_time_s"), (int, float)):
+        msg = f"settled at t = {info['settle_time_s']:.2f} s"
+    elif outcome and outcome != msg and not str(msg).startswith(str(outcome)):
+        msg = f"{outcome}: {msg}"
+    sub = f"{info.get('scenario')} ({info.get('variant')} controller): {msg}"
     fig.suptitle(f"{what}\n{' '.join(sub.split())}", fontsize=10)
 
 
@@ -126,6 +131,7 @@ def _zoom_inset(ax, t, series, info) -> None:
     ins.tick_params(labelsize=7)
     ins.grid(True, alpha=0.3)
     ax.indicate_inset_zoom(ins, edgecolor="0.4")
+    ax.legend(fontsize=8, loc="lower right")      # the inset takes the upper right
 
 
 def _fig_errors(c, info) -> Figure:
