@@ -186,3 +186,17 @@ def test_variant_defaults_to_the_scenarios(tmp_path, capsys):
     printed = ROOT / "scenarios" / "paper_printed.toml"
     assert main(["tune", "--config", str(printed), "--out", str(tmp_path / "p.toml")]) == 2
     assert "--variant corrected" in capsys.readouterr().err
+
+
+def test_compare_on_another_vehicle_tunes_the_other_variants_and_says_so():
+    from wipcas import compare
+    from wipcas.lqr import LqrGains
+    base = load_scenario(VEHICLES / "heavy_short.toml", require_gains=False)
+    sc = tune.tuned_scenario(base, tune.design_for(base).gains)
+    chosen = compare.variant_gains(sc)
+    assert chosen["corrected"] == (sc.controller.gains, "the scenario's")
+    assert chosen["lqr"][1].startswith("tuned") and chosen["lqr"][0] != LqrGains.defaults()
+    assert chosen["lqr"][0] == tune.design_for(sc, variant="lqr").gains
+    assert chosen["printed"][0] == Gains.paper() and "cannot be tuned" in chosen["printed"][1]
+    md = compare.comparison_markdown(sc, {})
+    assert "`lqr` tuned (wipcas tune)" in md

@@ -7,7 +7,8 @@
 Every variant runs the scenario's vehicle, reference, initial state, simulation
 options, nominal parameters, believed actuation and torque limit.  The scenario's
 own variant keeps the scenario's gains; the other variants use their defaults
-(``Gains.paper()`` for printed, ``Gains.corrected()``, ``LqrGains.defaults()``).
+(``Gains.paper()`` for printed, ``Gains.corrected()``, ``LqrGains.defaults()``) on the
+paper's vehicle, and gains designed by ``wipcas.tune`` on any other (:func:`variant_gains`).
 The printed controller therefore runs the scenario's reference here, not the
 printed one of ``scenarios/paper_printed.toml``.
 """
@@ -19,17 +20,39 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .controllers import Controller, ControllerVariant, default_gains
+from .params import Params
 from .scenario import Scenario
 
 VARIANTS = (ControllerVariant.PRINTED, ControllerVariant.CORRECTED, ControllerVariant.LQR)
 COLORS = {"printed": "tab:red", "corrected": "tab:blue", "lqr": "tab:green"}
 
 
+def variant_gains(scenario: Scenario) -> dict[str, tuple[object, str]]:
+    """{variant: (gains, where they come from)}.  The scenario's own variant keeps its gains.
+    On the paper's vehicle the others use their defaults; on any other vehicle the Section 6
+    gains do not carry over, so corrected and lqr get gains designed by ``wipcas.tune``
+    for it (printed cannot be tuned and keeps Gains.paper(), which the output says)."""
+    from . import tune
+    ctrl = scenario.controller
+    paper = scenario.vehicle == Params.paper()
+    out = {}
+    for v in VARIANTS:
+        if ctrl.variant is v:
+            out[v.value] = (ctrl.gains, "the scenario's")
+        elif paper or v is ControllerVariant.PRINTED:
+            out[v.value] = (default_gains(v), "the defaults" if paper else
+                            "Section 6 (printed cannot be tuned; not the paper's vehicle)")
+        else:
+            out[v.value] = (tune.design_for(scenario, variant=v).gains, "tuned (wipcas tune)")
+    return out
+
+
 def variant_scenarios(scenario: Scenario) -> dict[str, Scenario]:
     out = {}
     ctrl = scenario.controller
+    chosen = variant_gains(scenario)
     for v in VARIANTS:
-        gains = ctrl.gains if ctrl.variant is v else default_gains(v)
+        gains, _ = chosen[v.value]
         c = Controller.build(v, ctrl.nominal, gains, ctrl.fuzzy, ctrl.actuation, ctrl.torque_limit)
         out[v.value] = dataclasses.replace(scenario, controller=c, name=f"{scenario.name}_{v.value}")
     return out
@@ -74,8 +97,8 @@ def comparison_markdown(scenario: Scenario, rows: dict, mc: dict | None = None) 
              f"reference `{scenario.trajectory.kind.value}` {dict(scenario.trajectory.keys)}; "
              f"t_end = {scenario.sim.t_end:g} s; torque limit "
              f"{scenario.controller.torque_limit:g} N m.", "",
-             f"Gains: the scenario's for `{scenario.controller.variant.value}`, the defaults for "
-             "the others. Settle: the band of metrics.json (|x_e|, |y_e| < 0.02 m, |phi_e|, "
+             "Gains: " + "; ".join(f"`{v}` {src}" for v, (_, src) in variant_gains(scenario).items())
+             + ". Settle: the band of metrics.json (|x_e|, |y_e| < 0.02 m, |phi_e|, "
              "|theta| < 0.02 rad to the end). Effort: the integral of tau_l^2 + tau_r^2 over "
              "the run (until the fall if it fell). Final errors at the end of the run (or the fall).",
              ""]
