@@ -154,6 +154,9 @@ def _cases() -> list[tuple[str, dict]]:
     }
     for name, data in encoding.items():
         cases.append((f"encoding:{name}", dict(raw=data, names=())))
+    for name, path in (("dev_zero", "/dev/zero"), ("dev_null", "/dev/null"), ("directory", "/tmp"),
+                       ("missing", "/nonexistent/x.toml"), ("empty_path", "")):
+        cases.append((f"path:{name}", dict(path=path, names=())))
     return cases
 
 
@@ -182,8 +185,10 @@ def _finite_or_null(x, where="metrics"):
 
 
 def check_case(tmp: Path, name: str, case: dict) -> int:
-    cfg = tmp / "case.toml"
-    if "raw" in case:
+    cfg = Path(case["path"]) if "path" in case else tmp / "case.toml"
+    if "path" in case:
+        pass
+    elif "raw" in case:
         cfg.write_bytes(case["raw"])
     else:
         cfg.write_text(case["text"], encoding="utf-8")
@@ -195,7 +200,7 @@ def check_case(tmp: Path, name: str, case: dict) -> int:
     if rc == 2:
         msg = stderr.strip()
         assert "\n" not in msg and msg.startswith("wipcas: error: "), (name, msg)
-        assert str(cfg) in msg, (name, msg)          # a ConfigError naming the file
+        assert str(cfg) in msg or (case.get("path") == "" and '--config = ""' in msg), (name, msg)
         for word in case["names"]:
             assert word in msg, (name, word, msg)
         assert not out.exists(), name
@@ -213,7 +218,7 @@ def check_case(tmp: Path, name: str, case: dict) -> int:
 
 
 def test_corpus_size():
-    numeric = [c for c, _ in CASES if not c.startswith(("structure:", "encoding:"))]
+    numeric = [c for c, _ in CASES if not c.startswith(("structure:", "encoding:", "path:"))]
     assert len(numeric) == len(numeric_keys()) * len(BAD_VALUES) and len(CASES) >= 200
 
 

@@ -155,22 +155,25 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
     without gains; see :func:`scenario_from_dict`.  ``path`` may also name a scenario
     shipped with wipcas (``paper``, ``vehicles/desktop``; :mod:`wipcas.scenario_files`)."""
-    if isinstance(path, bool) or not isinstance(path, (str, Path)) or str(path) == "":
+    if isinstance(path, bool) or not isinstance(path, (str, Path)):
         raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
                         "(str or pathlib.Path)")
+    if str(path).strip() == "":
+        raise ConfigError('--config = "": must name a scenario TOML file')
     path = scenario_files.resolve(path)
     try:
         if path.is_dir():
             raise ConfigError(f"{path}: is a directory, expected a scenario TOML file")
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:          # bounded: /dev/zero or a huge file cannot hang it
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as err:
         raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror or err}; nor is it "
                           f"the name of a shipped scenario ({', '.join(scenario_files.names())})") from None
     except ValueError as err:      # e.g. a NUL byte in the path
         raise ConfigError(f"{path!r}: not a usable path: {err}") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError(f"{path}: {len(raw):,} bytes; a scenario file may have at most "
-                          f"{MAX_FILE_BYTES:,}")
+        raise ConfigError(f"{path}: more than {MAX_FILE_BYTES:,} bytes; a scenario file may "
+                          f"have at most {MAX_FILE_BYTES:,}")
     if raw.startswith(b"\xef\xbb\xbf"):      # UTF-8 byte-order mark: harmless, drop it
         raw = raw[3:]
     try:
