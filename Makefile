@@ -29,13 +29,14 @@ check-generated: $(STAMP)
 	$(PY) -m derive --check generated
 	$(PY) -m wipcas.cgen --check generated
 
-## sim: the paper scenario, both controller variants, into out/
+## sim: the paper scenario, both controller variants (and claim (e) from a wrong g-hat_omega(0)), into out/
 ## (the printed controller falls: exit 3 is its expected result; any other failure stops make)
 sim: $(STAMP)
 	$(PY) -m wipcas sim --config scenarios/paper.toml --out out/paper_corrected
 	$(PY) -m wipcas sim --config scenarios/paper_printed.toml --out out/paper_printed; \
 	  rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 3 ] || exit $$rc
-	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed --out out/claims.md
+	$(PY) -m wipcas sim --config scenarios/paper_ghat0.toml --out out/paper_ghat0
+	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed out/paper_ghat0 --out out/claims.md
 
 ## test: the whole suite, then the MuJoCo cross-check
 test: $(STAMP)

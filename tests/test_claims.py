@@ -98,3 +98,21 @@ def test_d_bands_reject_an_estimate_that_only_follows_a_vanishing_signal():
     d = {c.key: c for c in claims.evaluate(cols, {"fell": False})}["d_s"]
     assert d.verdict == claims.FAILS
     assert "fhat_s: max err" in d.measured and d.measured.count("OUT") == 2
+
+
+def test_claim_e_from_a_wrong_initial_ghat_omega():
+    """scenarios/paper_ghat0.toml starts ghat_omega at half the nominal g_omega: (e) is then
+    evaluated from a wrong estimate, not trivially."""
+    from pathlib import Path
+    from wipcas.config import load_scenario
+    sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "paper_ghat0.toml")
+    assert sc.controller.gains.ghat_omega0_scale == 0.5
+    n = sc.controller.fuzzy.n_rules
+    a0 = sc.controller.initial_adaptive()
+    g_w = sc.controller.nominal_gains_upright()["g_omega"]
+    assert np.allclose(a0[3 * n:], 0.5 * g_w)               # Theta_g_omega block
+    assert np.allclose(Scenario.paper("corrected").controller.initial_adaptive()[3 * n:], g_w)
+    res = simulate(sc)
+    e = {c.key: c for c in claims.evaluate(res.columns, compute_metrics(res))}["e"]
+    assert "a wrong initial estimate" in e.measured and "trivially" not in e.verdict
+    assert e.verdict == claims.HOLDS

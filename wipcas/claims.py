@@ -281,7 +281,9 @@ def deviations(scenario) -> list[str]:
     if variant in ("printed", "corrected"):
         out.append(f"gamma5, gamma6 = {k.gamma5:g}, {k.gamma6:g} (not given); the fuzzy inputs "
                    "are (theta, theta'), 25 rules; Theta-hat_f(0) = 0 and Theta-hat_g(0) = the "
-                   "nominal g at rest (not given)")
+                   "nominal g at rest (not given)"
+                   + (f", with g-hat_omega(0) scaled by ghat_omega0_scale = {k.ghat_omega0_scale:g}"
+                      if k.ghat_omega0_scale != 1.0 else ""))
     tr = scenario.trajectory
     if tr.kind.value == "circle":
         R, w = tr.keys["radius"], tr.keys["omega"]

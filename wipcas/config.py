@@ -72,8 +72,9 @@ PRESETS = ("paper",)
 GAIN_SOURCES = ("defaults",)
 #: The gains each variant's law uses (the others are carried but unused).
 USED_GAINS = {
-    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k != "c_v"),
-    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES if k not in ("k3", "gamma3", "gamma4")),
+    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k not in ("c_v", "ghat_omega0_scale")),
+    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES
+                                       if k not in ("k3", "gamma3", "gamma4", "ghat_omega0_scale")),
 }
 MAX_FILE_BYTES = 1_000_000
 MAX_NAME = 200

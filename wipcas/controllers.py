@@ -86,6 +86,10 @@ class Gains:
     """Regularisation of 1/g-hat in (72)."""
     c_v: float
     """Corrected variant only: weight of the velocity error e_v in the sliding surface, 1/m."""
+    ghat_omega0_scale: float
+    """Initial estimate: g-hat_omega(0) = ghat_omega0_scale x the nominal g_omega at rest
+    (every rule of Theta-hat_g_omega).  1 (the default) starts at the nominal value; the
+    paper gives no Theta-hat(0).  Another value tests claim (e) from a wrong start."""
 
     def __post_init__(self):
         for f in fields(self):
@@ -102,7 +106,7 @@ class Gains:
         gamma2=gamma4=1, rho=0.001.  gamma5, gamma6 (not given) are taken equal to gamma3, gamma4."""
         return cls(c=2.0, k1=4.0, k2=2.0, k3=2.0, k4=1.0, lambda1=2.0, lambda2=1.0, lambda3=2.0,
                    gamma1=10.0, gamma2=1.0, gamma3=10.0, gamma4=1.0, gamma5=10.0, gamma6=1.0,
-                   rho=1e-3, c_v=0.1)
+                   rho=1e-3, c_v=0.1, ghat_omega0_scale=1.0)
 
     @classmethod
     def corrected(cls) -> "Gains":
@@ -223,15 +227,16 @@ def nominal_gains(structure: ControllerStructure, c) -> dict:
 def initial_adaptive(structure: ControllerStructure, c):
     """Theta-hat(0) as an expression of c: f-hat = 0 and g-hat = the nominal gain at rest
     (every rule), so that g-hat(0) has the right sign and size (the paper does not give
-    Theta-hat(0))."""
+    Theta-hat(0)); g-hat_omega(0) is scaled by the gain ``ghat_omega0_scale``."""
     n = structure.fuzzy.n_rules
     if structure.variant is ControllerVariant.LQR:
         return ca.DM.zeros(0, 1)
     g = nominal_gains(structure, c)
+    g_w0 = _SymGains(c).ghat_omega0_scale * g["g_omega"]
     if structure.variant is ControllerVariant.PRINTED:
-        parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g["g_omega"]]
+        parts = [0.0, g["g_theta"], 0.0, g["g_v"], 0.0, g_w0]
     else:
-        parts = [0.0, g["g_s"], 0.0, g["g_omega"]]
+        parts = [0.0, g["g_s"], 0.0, g_w0]
     return ca.vertcat(*[ca.repmat(v, n, 1) for v in parts])
 
 

@@ -13,7 +13,7 @@
 #define WIP_N_PARAM 10  /* p: [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g] */
 #define WIP_N_RULES 25  /* fuzzy rules per block */
 #define WIP_N_ADAPTIVE 100  /* a: [Theta_f_s, Theta_g_s, Theta_f_omega, Theta_g_omega] */
-#define WIP_N_C 26  /* c: nominal p (PARAM_NAMES), then the gains */
+#define WIP_N_C 27  /* c: nominal p (PARAM_NAMES), then the gains */
 #define WIP_DT_DEFAULT 0.001  /* sample time, s */
 #define WIP_FALL_LIMIT_DEFAULT 1.5707963267948966  /* |theta| limit, rad (pi/2, as wipcas.closedloop) */
 #define WIP_DT_MIN 1e-05  /* dt, s */
@@ -24,7 +24,7 @@
 #define WIP_FALL_LIMIT_MAX 1.5707963267948966  /* fall_limit, rad */
 #define WIP_INPUT_LIMIT_MIN 1.0  /* input_limit, (units of y, ref) */
 #define WIP_INPUT_LIMIT_MAX 10000000.0  /* input_limit, (units of y, ref) */
-#define WIP_N_CONFIG_FIELDS 30  /* dt, tau_max, fall_limit, input_limit, c[0..] */
+#define WIP_N_CONFIG_FIELDS 31  /* dt, tau_max, fall_limit, input_limit, c[0..] */
 /* X(name, lower, upper): the fields of wip_config in order (the bad_field index),
  * with their inclusive ranges.  c[i] is field 4 + i. */
 #define WIP_CONFIG_FIELDS(X) \
@@ -57,5 +57,6 @@
     X("gamma5", 1e-09, 1000000.0) \
     X("gamma6", 1e-09, 1000000.0) \
     X("rho", 1e-09, 1000000.0) \
-    X("c_v", 1e-09, 1000000.0)
+    X("c_v", 1e-09, 1000000.0) \
+    X("ghat_omega0_scale", 1e-09, 1000000.0)
 #endif

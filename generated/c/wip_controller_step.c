@@ -13,7 +13,7 @@
  *   ref[7] = [x_d, y_d, phi_d, v_d, omega_d, v_d_dot, omega_d_dot]  (m, m, rad, m/s, rad/s, m/s^2, rad/s^2)
  *   a[100] = [Theta_f_s[25], Theta_g_s[25], Theta_f_omega[25], Theta_g_omega[25]]  (adaptive fuzzy parameters, rule order of wipcas.fuzzy)
  *   dt  (s, sample time; the firmware uses 1e-3)
- *   c[26] = [nominal.m_p, nominal.m_c, nominal.m_w, nominal.J_w, nominal.J_phi, nominal.J_c, nominal.r, nominal.l, nominal.d, nominal.g, c, k1, k2, k3, k4, lambda1, lambda2, lambda3, gamma1, gamma2, gamma3, gamma4, gamma5, gamma6, rho, c_v]
+ *   c[27] = [nominal.m_p, nominal.m_c, nominal.m_w, nominal.J_w, nominal.J_phi, nominal.J_c, nominal.r, nominal.l, nominal.d, nominal.g, c, k1, k2, k3, k4, lambda1, lambda2, lambda3, gamma1, gamma2, gamma3, gamma4, gamma5, gamma6, rho, c_v, ghat_omega0_scale]
  *     (Controller.param_vector(): nominal p in kg, kg*m^2, m, m/s^2, then the gains)
  *   -> tau[2] = [tau_l, tau_r]  (N*m, unsaturated wheel torques)
  *   -> a_next[100], same order as a
@@ -98,10 +98,10 @@ int wip_controller_step_casadi_real_size(void) { return (int) sizeof(casadi_real
 static const casadi_int casadi_s0[3] = {7, 1, 1};
 static const casadi_int casadi_s1[3] = {100, 1, 1};
 static const casadi_int casadi_s2[3] = {1, 1, 1};
-static const casadi_int casadi_s3[3] = {26, 1, 1};
+static const casadi_int casadi_s3[3] = {27, 1, 1};
 static const casadi_int casadi_s4[3] = {2, 1, 1};
 
-/* wip_controller_step:(y[7],ref[7],a[100],dt,c[26])->(tau[2],a_next[100]) */
+/* wip_controller_step:(y[7],ref[7],a[100],dt,c[27])->(tau[2],a_next[100]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
@@ -1248,7 +1248,7 @@ int wip_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-/* wip_controller_init:(c[26])->(a0[100]) */
+/* wip_controller_init:(c[27])->(a0[100]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -1364,12 +1364,14 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][72]=a00;
   if (res[0]!=0) res[0][73]=a00;
   if (res[0]!=0) res[0][74]=a00;
-  a00=5.0000000000000000e-01;
-  a01=arg[0]? arg[0][4] : 0;
-  a00=(a00/a01);
-  a01=arg[0]? arg[0][8] : 0;
+  a00=arg[0]? arg[0][26] : 0;
+  a01=5.0000000000000000e-01;
+  a07=arg[0]? arg[0][4] : 0;
+  a01=(a01/a07);
+  a07=arg[0]? arg[0][8] : 0;
+  a01=(a01*a07);
+  a01=(a01/a02);
   a00=(a00*a01);
-  a00=(a00/a02);
   if (res[0]!=0) res[0][75]=a00;
   if (res[0]!=0) res[0][76]=a00;
   if (res[0]!=0) res[0][77]=a00;

@@ -13,7 +13,7 @@
  *   ref[7] = [x_d, y_d, phi_d, v_d, omega_d, v_d_dot, omega_d_dot]  (m, m, rad, m/s, rad/s, m/s^2, rad/s^2)
  *   a[100] = [Theta_f_s[25], Theta_g_s[25], Theta_f_omega[25], Theta_g_omega[25]]  (adaptive fuzzy parameters, rule order of wipcas.fuzzy)
  *   dt  (s, sample time; the firmware uses 1e-3)
- *   c[26] = [nominal.m_p, nominal.m_c, nominal.m_w, nominal.J_w, nominal.J_phi, nominal.J_c, nominal.r, nominal.l, nominal.d, nominal.g, c, k1, k2, k3, k4, lambda1, lambda2, lambda3, gamma1, gamma2, gamma3, gamma4, gamma5, gamma6, rho, c_v]
+ *   c[27] = [nominal.m_p, nominal.m_c, nominal.m_w, nominal.J_w, nominal.J_phi, nominal.J_c, nominal.r, nominal.l, nominal.d, nominal.g, c, k1, k2, k3, k4, lambda1, lambda2, lambda3, gamma1, gamma2, gamma3, gamma4, gamma5, gamma6, rho, c_v, ghat_omega0_scale]
  *     (Controller.param_vector(): nominal p in kg, kg*m^2, m, m/s^2, then the gains)
  *   -> tau[2] = [tau_l, tau_r]  (N*m, unsaturated wheel torques)
  *   -> a_next[100], same order as a
