@@ -68,7 +68,7 @@ def test_initial_adaptive_symbolic():
 
 def test_wrong_c_length_is_named():
     ctrl = Controller.build("corrected", Params.paper())
-    with pytest.raises(ValueError, match="parameter vector c: expected 26"):
+    with pytest.raises(ValueError, match="parameter vector c: expected 27"):
         law(ctrl.structure, 0.0, ca.DM.zeros(7), ca.DM.zeros(ctrl.n_adaptive), ca.DM.zeros(7),
             np.zeros(3))
 

@@ -71,3 +71,16 @@ def test_inconsistent_rigid_vehicle_is_rejected():
         V.RigidVehicle(I_c_pitch=1.0, I_c_yaw=0.1)
     with pytest.raises(ValueError, match="m_p"):
         V.RigidVehicle(m_p=-1.0)
+
+
+@pytest.mark.skipif(not hasattr(model, "Actuation"), reason="no body-mounted model generated")
+def test_body_mounted_motors_match_wip_plant_body_and_not_the_wheel_model():
+    """Hinge motors (stator on the chassis) against wip_plant_body; the paper's wheel
+    model misses the reaction -(tau_l + tau_r) on the pendulum and fails."""
+    const = next(c for c in V.CASES if c.name == "constant torques")
+    body = V.Case(const.name, const.x0, const.t_end, const.torque, "body")
+    t, mj = V.run_mujoco(VEH, body, 1e-4)
+    good = V.deviations(V.run_model(VEH.params(), body, t), mj)
+    wrong = V.deviations(V.run_model(VEH.params(), const, t), mj)   # wheel-mode model
+    assert max(good.values()) < V.THRESHOLDS["theta"]
+    assert wrong["theta"] > 10 * V.THRESHOLDS["theta"]

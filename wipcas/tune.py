@@ -269,7 +269,7 @@ def _gains(c, c_v, k, lambda3, Gamma, k4, Gamma_w, lambda1, lambda2, xi2) -> Gai
         gamma5=Gamma_w / xi2, gamma6=1.0 / Gamma_w,      # (67); (68) normalised
         # used by the printed variant only; scaled like their corrected counterparts
         k3=lambda3, gamma3=Gamma / xi2, gamma4=1.0 / Gamma,
-        rho=RHO)
+        rho=RHO, ghat_omega0_scale=1.0)                # g-hat_omega(0) = the nominal g_omega
 
 
 def place(lin: UprightLinearisation, req: dict, v_ref: float, xi2: float, rho: float = RHO) -> Gains:

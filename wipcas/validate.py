@@ -188,8 +188,8 @@ CASES = (
     Case("turning", (0, 0, 0, 0.05, 1.0, 0.8, 0), 1.0, Torque(const=(-0.3, 0.3))),
     Case("spinning in place", (0, 0, 0.3, 0.1, 0, 3.0, 0), 1.0),
     Case("swinging below the axle", (0, 0, 0, math.pi - 0.6, 0.5, 1.0, 0), 2.0),
-    Case("constant wheel torques", (0, 0, 0, 0, 0, 0, 0), 1.0, Torque(const=(0.5, 1.0))),
-    Case("sinusoidal wheel torques", (0, 0, 0, math.pi, 0, 0, 0), 2.0,
+    Case("constant torques", (0, 0, 0, 0, 0, 0, 0), 1.0, Torque(const=(0.5, 1.0))),
+    Case("sinusoidal torques", (0, 0, 0, math.pi, 0, 0, 0), 2.0,
          Torque(amp=(2.0, 3.0), freq=(1.0, 1.5))),
 )
 
