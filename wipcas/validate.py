@@ -185,7 +185,7 @@ class Case:
 CASES = (
     Case("falling from a tilt", (0, 0, 0, 0.1, 0, 0, 0), 1.0),
     Case("moving forward", (0, 0, 0, 0.02, 1.0, 0, 0), 1.0),
-    Case("turning", (0, 0, 0, 0.05, 1.0, 0.8, 0), 1.0, Torque(const=(-0.3, 0.3))),
+    Case("turning", (0, 0, 0, 0.05, 1.0, 0.8, 0), 1.0, Torque(const=(-0.2, 0.4))),
     Case("spinning in place", (0, 0, 0.3, 0.1, 0, 3.0, 0), 1.0),
     Case("swinging below the axle", (0, 0, 0, math.pi - 0.6, 0.5, 1.0, 0), 2.0),
     Case("constant torques", (0, 0, 0, 0, 0, 0, 0), 1.0, Torque(const=(0.5, 1.0))),
