@@ -252,7 +252,7 @@ def test_codegen_writes_a_firmware_that_compiles_with_werror(tmp_path):
         assert cmd in head and "'heavy_short'" in head and "m_p=8" in head, name
     ctrl_head = (out / "wip_controller_step_f32.h").read_text().split("*/")[0]
     assert "wip_controller_step_f32(y, ref, a, dt, c)" in ctrl_head
-    assert "c[26] = [" + ", ".join(sc.controller.param_names()) + "]" in ctrl_head
+    assert f"c[{sc.controller.structure.n_c}] = [" + ", ".join(sc.controller.param_names()) + "]" in ctrl_head
     # the configuration holds exactly Controller.param_vector()
     cfg = (out / "wip_config_heavy_short.c").read_text()
     vals = [float(v) for v in re.findall(r"\(wip_real\)([-0-9.e+]+),  /\* c\[", cfg)]
