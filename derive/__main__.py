@@ -20,6 +20,7 @@ import casadi as ca
 import sympy as sp
 
 from . import checks, export, report
+from .record import Record
 
 
 #: generated/ is installed as the package ``wipcas_generated`` (setup.py maps it), so it
@@ -101,9 +102,8 @@ def main(argv=None) -> int:
     if args.check:
         return check(args.check)
     written = generate(args.out)
-    recs = json.loads((args.out / "derivation_report.json").read_text())
-    n_diff = sum(r["verdict"] == "differs" for r in recs)
-    print(f"derive: {len(recs)} items checked ({n_diff} differ from the paper), "
+    recs = [Record(**r) for r in json.loads((args.out / "derivation_report.json").read_text())]
+    print(f"derive: {report.summary_line(recs).replace('**', '')}; "
           f"{len(written)} files written to {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 

@@ -18,8 +18,7 @@ from . import reduction as red
 from . import subsystems as sub
 from . import symbols as s
 
-#: the verdict of records about wipcas's own modelling, not about the paper
-DESIGN = "design"
+from .record import DESIGN
 
 
 def _in_z(expr):

@@ -9,37 +9,23 @@ numbers are checked for physical consistency.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import numpy as np
 import sympy as sp
 
 from . import actuation
 from . import composite
+from . import control
 from . import energies as en
 from . import kinematics as kin
 from . import printed as pr
 from . import reduction as red
 from . import subsystems as sub
 from . import symbols as s
+from .record import AGREES, DIFFERS, Record
 
-AGREES, DIFFERS = "agrees", "differs"
 SEED = 20150817  # the paper's acceptance date; any fixed seed will do
 N_POINTS = 40
 REL_TOL = 1e-9
-
-
-@dataclass(frozen=True)
-class Record:
-    item: str
-    equation: str
-    printed: str
-    derived: str
-    verdict: str
-    detail: str
-
-    def as_dict(self):
-        return asdict(self)
 
 
 def _str(e):
@@ -290,6 +276,7 @@ def run_all():
     recs.append(compare("theta'' with virtual input v'", "(37)", pr.eq37, sub.virtual_input_form(),
                         note_agree="Third row of (6) solved for theta''; the gyroscopic terms do not "
                                    "enter this row."))
+    recs.extend(control.records_all(B))
 
     # properties
     recs.append(property1(M, "derived"))
@@ -305,7 +292,7 @@ def run_all():
                 "" if p == 0 else " The printed model creates or destroys energy; "
                                   "integrating it does not conserve T + U.")))
 
-    recs.extend(composite.records(Record, AGREES, DIFFERS))
+    recs.extend(composite.records())
     recs.extend(actuation.records(Record))
     recs.extend(section6_checks())
     return recs

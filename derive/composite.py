@@ -11,6 +11,8 @@ here from the derived subsystems (16)-(18).
 """
 import sympy as sp
 
+from .record import AGREES, DESIGN, DIFFERS, Record
+
 from . import subsystems as sub
 from . import symbols as s
 
@@ -50,7 +52,7 @@ def single_surface():
     return _charpoly(tau)
 
 
-def records(Record, AGREES, DIFFERS):
+def records():
     lin = _linear_terms()
     coeffs = composite_printed()
     const = sp.factor(sp.simplify(coeffs[-1].subs(lin)))
@@ -68,10 +70,11 @@ def records(Record, AGREES, DIFFERS):
     qc = single_surface()
     qc_sub = [sp.factor(sp.simplify(cf.subs(lin))) for cf in qc]
     out.append(Record(
-        "single sliding surface s = theta' + c theta + c_v e_v, linearised", "(38), corrected",
+        "single sliding surface s = theta' + c theta + c_v e_v, linearised",
+        "corrected controller (replaces (38) with (60))",
         "(not in the paper)",
         f"characteristic polynomial coefficients [lambda^3 .. lambda^0] = {sp.sstr(qc_sub)}",
-        AGREES,
+        DESIGN,
         "The surface of the corrected controller.  With c_v < m_p l / J_theta every coefficient is "
         "positive when c_v k J_theta < (c + k) m_p l, and Routh-Hurwitz adds a2 a1 > a0; the corrected "
         "gains on the paper vehicle satisfy both (tests/test_composite.py)."))

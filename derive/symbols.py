@@ -83,3 +83,39 @@ def tidy(expr):
     for angle in (phi, theta):
         e = sp.expand(_reduce_sin_powers(e, angle))
     return e
+
+
+# ---- Sections 3-5: planner and adaptive fuzzy control (used by derive/control.py)
+# posture errors (19) and velocities of the reference / the planner (21)
+x_e, y_e, phi_e = sp.symbols("x_e y_e phi_e", real=True)
+x_d, y_d, phi_d = sp.symbols("x_d y_d phi_d", real=True)
+v_d, omega_d = sp.symbols("v_d omega_d", real=True)
+v_c, omega_c = sp.symbols("v_c omega_c", real=True)
+vdot_c, omegadot_c = sp.symbols("vdot_c omegadot_c", real=True)
+lambda1, lambda2, lambda3 = sp.symbols("lambda1 lambda2 lambda3", positive=True)
+#: the lambda of (47), which the paper never defines
+lam47 = sp.Symbol("lambda", real=True)
+
+# design gains of (38), (43)-(72)
+c_s = sp.Symbol("c", positive=True)
+k1, k2, k3, k4 = sp.symbols("k1 k2 k3 k4", positive=True)
+gamma1, gamma2, gamma3, gamma4, gamma5, gamma6 = sp.symbols("gamma1:7", positive=True)
+rho = sp.Symbol("rho", positive=True)
+
+#: number of fuzzy basis functions in the symbolic checks; every identity checked is a
+#: sum over the components, so any size gives the same verdict
+N_BASIS = 3
+xi = sp.Matrix(sp.symbols(f"xi1:{N_BASIS + 1}", real=True))
+eta = sp.Matrix(sp.symbols(f"eta1:{N_BASIS + 1}", real=True))
+#: Theta-hat (estimates), Theta* (optimal, (39)-(40)), and the rates of Theta-hat
+Th_f = sp.Matrix(sp.symbols(f"Thf1:{N_BASIS + 1}", real=True))
+Th_g = sp.Matrix(sp.symbols(f"Thg1:{N_BASIS + 1}", real=True))
+Th_fs = sp.Matrix(sp.symbols(f"Thfs1:{N_BASIS + 1}", real=True))
+Th_gs = sp.Matrix(sp.symbols(f"Thgs1:{N_BASIS + 1}", real=True))
+dTh_f = sp.Matrix(sp.symbols(f"dThf1:{N_BASIS + 1}", real=True))
+dTh_g = sp.Matrix(sp.symbols(f"dThg1:{N_BASIS + 1}", real=True))
+#: minimum approximation errors (41)-(42), (52)-(53), (64)-(65)
+eps_f, eps_g = sp.symbols("epsilon_f epsilon_g", real=True)
+#: a subsystem's error (s, e_v or e_omega), its rate, and its control input (u_theta, u_v, tau_omega)
+err, err_dot, u_in = sp.symbols("e edot u", real=True)
+s_surf, e_v, e_w = sp.symbols("s e_v e_omega", real=True)

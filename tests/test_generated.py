@@ -244,6 +244,37 @@ EXPECTED = {
     ("T_w", "(7)"): "agrees", ("T_c", "(8)"): "agrees", ("T_p", "(9)"): "agrees",
     ("U", "(10)"): "agrees", ("L", "(11)"): "agrees", ("S(q)", "(13)"): "agrees",
     ("constraint substitution order", "(11)-(13)"): "differs",
+    # Sections 2.4-5 (issue 11): the findings each record must carry
+    ("Euler-Lagrange equations with generalised forces", "(12)"): "agrees",
+    ("tau_v = tau_l + tau_r", "(14)"): "agrees",
+    ("tau_omega = -tau_l + tau_r", "(15)"): "agrees",
+    ("posture error dynamics", "(20)"): "agrees",
+    ("V1' along the posture errors", "(23)"): "differs",
+    ("V1' with the planner (21)", "(24)"): "agrees",
+    ("generic adaptive laws", "(35)-(36)"): "not checkable",
+    ("sliding surface, as printed", "(38)"): "agrees",
+    ("minimum approximation errors, theta-subsystem", "(41)-(42)"): "differs",
+    ("control law, theta-subsystem", "(43)"): "differs",
+    ("adaptive law f-hat, theta-subsystem", "(44)"): "agrees",
+    ("adaptive law g-hat, theta-subsystem", "(45)"): "agrees",
+    ("Lyapunov function, theta-subsystem", "(46)"): "agrees",
+    ("V' chain, theta-subsystem", "(47)"): "differs",
+    ("V' in closed loop, theta-subsystem", "(48)"): "differs",
+    ("velocity error dynamics", "(49)"): "differs",
+    ("control law, v-subsystem", "(54)"): "differs",
+    ("adaptive law f-hat, v-subsystem", "(55)"): "agrees",
+    ("adaptive law g-hat, v-subsystem", "(56)"): "agrees",
+    ("V' chain, v-subsystem", "(58)"): "differs",
+    ("V' in closed loop, v-subsystem", "(59)"): "differs",
+    ("yaw-rate error dynamics", "(61)"): "differs",
+    ("control law, omega-subsystem", "(66)"): "differs",
+    ("adaptive law f-hat, omega-subsystem", "(67)"): "agrees",
+    ("adaptive law g-hat, omega-subsystem", "(68)"): "agrees",
+    ("V' chain, omega-subsystem", "(70)"): "differs",
+    ("regularised inverse of g-hat", "(72)"): "agrees",
+    ("single sliding surface s = theta' + c theta + c_v e_v, linearised",
+     "corrected controller (replaces (38) with (60))"): "design",
+    ("B_bar, body-mounted motors (actuation = body)", "(12), Section 2.3"): "design",
 }
 # entrywise: only the gyroscopic/sign entries of V_m and the yaw row of B-bar differ
 for _i in range(1, 4):
@@ -283,5 +314,58 @@ def test_report_md_agrees_with_json():
     for (item, eq, verdict), r in zip(rows, recs):
         assert item.replace("\\|", "|") == r["item"] and eq == r["equation"]
         assert verdict.strip("*") == r["verdict"]
-    n_diff = sum(r["verdict"] == "differs" for r in recs)
-    assert f"{len(recs)} items checked; **{n_diff} differ**" in text
+    n = {v: sum(r["verdict"] == v for r in recs) for v in VERDICTS}
+    assert (f"{len(recs)} records: {len(recs) - n['design']} on the paper's equations "
+            f"({n['agrees']} agree, **{n['differs']} differ**, {n['not checkable']} not checkable) "
+            f"and {n['design']} design records") in text
+
+
+def _numbers(equation):
+    """Equation numbers named by an `equation` field: (49), (62)-(65) or (62)–(65)."""
+    nums = set()
+    for a, b in re.findall(r"\((\d+)\)(?:\s*[-\u2013]\s*\((\d+)\))?", equation):
+        nums |= set(range(int(a), int(b or a) + 1))
+    return nums
+
+
+def test_report_covers_every_numbered_equation_7_to_72():
+    """Issue 11: a record on the paper (not a design record) for every number (7)..(72)."""
+    recs = _records()
+    covered = set()
+    for r in recs:
+        if r["verdict"] != "design":
+            covered |= _numbers(r["equation"])
+    missing = sorted(set(range(7, 73)) - covered)
+    assert not missing, f"no record for equations {missing}"
+    assert all(r["detail"].strip() for r in recs)
+
+
+def test_design_records_are_not_counted_as_agreements():
+    recs = _records()
+    design = [r for r in recs if r["verdict"] == "design"]
+    assert design and all("(38)" not in r["equation"] or "corrected" in r["equation"] for r in design)
+    printed38 = [r for r in recs if r["equation"] == "(38)"]
+    assert printed38 and printed38[0]["verdict"] == "agrees" and "c_v" not in printed38[0]["printed"]
+
+
+def test_report_findings_of_issue_11():
+    recs = {(r["item"], r["equation"]): r for r in _records()}
+    d = {k[1]: v["detail"] for k, v in recs.items()}
+    assert "2*omega*x_e*y_e" in d["(23)"]
+    assert "2*c*s*thetadot" in d["(48)"]
+    assert "J_theta m_p l omega^2 sin(theta)/Omega" in d["(49)"]
+    assert "drops the -v_c'" in d["(58)"]
+    assert "factor 2 in g_omega" in d["(61)"]
+    assert "printed twice" in d["(35)-(36)"] and "Xi = -s" in d["(35)-(36)"]
+    assert "2*epsilon_f" in d["(41)-(42)"]
+
+
+def test_readme_states_the_report_count():
+    """The README's summary of findings quotes the regenerated report's count."""
+    recs = _records()
+    n = {v: sum(r["verdict"] == v for r in recs) for v in VERDICTS}
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    want = (f"{len(recs)} records: {len(recs) - n['design']} on the paper's equations "
+            f"({n['agrees']} agree, {n['differs']} differ, {n['not checkable']} not checkable) "
+            f"and {n['design']} design records")
+    assert want in readme, want
