@@ -40,7 +40,7 @@ from .fuzzy import FuzzySystem
 from .options import Option
 from .params import PARAM_NAMES, Params
 from . import lqr
-from .lqr import LQR_GAIN_NAMES, LqrGains
+from .lqr import LQR_GAIN_NAMES, LqrGains, check_gain_fields
 from .planner import PlannerGains, PlannerGainsExpr, planner, planner_rates, posture_error
 
 
@@ -92,13 +92,7 @@ class Gains:
     paper gives no Theta-hat(0).  Another value tests claim (e) from a wrong start."""
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"controller.{f.name} = {v!r}: expected a number")
-            if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"controller.{f.name} = {v!r}: must be finite and > 0")
-            object.__setattr__(self, f.name, float(v))
+        check_gain_fields(self)
 
     @classmethod
     def paper(cls) -> "Gains":

@@ -42,6 +42,18 @@ K_NAMES = tuple(f"K[{i},{j}]" for i in range(2) for j in range(4))
 N_NAMES = tuple(f"N[{i},{j}]" for i in range(3) for j in range(2))
 
 
+def check_gain_fields(gains) -> None:
+    """Every field of a frozen gains dataclass is a finite number > 0 (stored as float);
+    ValueError naming ``controller.<field>`` otherwise.  Used by Gains and LqrGains."""
+    for f in fields(gains):
+        v = getattr(gains, f.name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"controller.{f.name} = {v!r}: expected a number")
+        if not math.isfinite(v) or v <= 0:
+            raise ValueError(f"controller.{f.name} = {v!r}: must be finite and > 0")
+        object.__setattr__(gains, f.name, float(v))
+
+
 @dataclass(frozen=True)
 class LqrGains:
     """Weights of the LQR inner loop and gains of the planner (21).  All > 0."""
@@ -64,13 +76,7 @@ class LqrGains:
     """Planner gain of (21) on x_e, 1/s (the paper's sigma3)."""
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"controller.{f.name} = {v!r}: expected a number")
-            if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"controller.{f.name} = {v!r}: must be finite and > 0")
-            object.__setattr__(self, f.name, float(v))
+        check_gain_fields(self)
 
     @classmethod
     def defaults(cls, variant=None) -> "LqrGains":
