@@ -89,7 +89,8 @@ def test_property2_derived_skew(p, x):
     # M depends on theta only: dM/dt = theta' dM/dtheta
     others = np.delete(dMdx, 3, axis=1)
     assert np.all(others == 0.0)
-    np.testing.assert_allclose(Md, x[6] * dMdx[:, 3].reshape(3, 3, order="F"), rtol=1e-13, atol=0)
+    # atol only matters for a subnormal theta' (products there keep fewer significant bits)
+    np.testing.assert_allclose(Md, x[6] * dMdx[:, 3].reshape(3, 3, order="F"), rtol=1e-13, atol=1e-290)
     N = Md - 2 * Vm
     scale = max(np.max(np.abs(Md)), np.max(np.abs(Vm)), 1e-300)
     assert np.max(np.abs(N + N.T)) <= 1e-12 * scale, N + N.T
