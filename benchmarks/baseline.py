@@ -9,7 +9,7 @@ fuzzy basis (Section 6 sets, inputs theta / theta_dot, 25 rules) and the
 ``wipcas/planner.py`` and ``wipcas/controllers.py`` (corrected variant).
 
 Nothing of wipcas is used for the dynamics.  The initial state X0 is passed in
-by the caller (the harness takes it from ``ClosedLoop(...).initial_state()`` as
+by the caller (the harness takes it from ``wipcas.closedloop.initial_state`` as
 the brief requires), as are the numeric gains / parameters, so that both sides
 run exactly the same scenario.
 """

@@ -1,16 +1,21 @@
 """Benchmark harness: baseline (NumPy + SciPy) vs wipcas vs generated C.
 
-    python -m benchmarks.run [--repeats 5] [--batch 200] [--quick] [--out benchmarks/results.json]
+    python -m benchmarks.run [--repeats 5] [--batch 1000] [--quick] [--out benchmarks/results.json]
 
-Sections (see the table printed at the end and ``results.json``):
-  1 baseline      hand-written NumPy closed loop + solve_ivp RK45 (benchmarks/baseline.py);
+Sections (see the table printed at the end, ``results.json`` and ``benchmarks/README.md``):
+  1 reference     cvodes rtol 1e-10 atol 1e-12 (wipcas simulate); every path's accuracy is
+                  max |theta - theta_ref| on the output grid
+  2 baseline      hand-written NumPy closed loop + solve_ivp RK45 (benchmarks/baseline.py);
                   must reproduce wipcas (max |dtheta| <= 1e-5 rad, asserted)
-  2 wipcas        simulate(scenario) (cvodes); + jit-compiled rhs variant (kept if faster)
-  3 wipcas rk     SimOptions(integrator='rk', rk_step=1e-3)
+  3 wipcas        simulate(): rk (default, compiled) warm; cold (new process, empty cache:
+                  graph + C generation + compile + run) and cached (new process, library on
+                  disk); cvodes (rtol 1e-6); the same rk loop on CasADi's VM
   4 C             embedded/host/wip_sim.c closed loop (if present), micro-benchmarks
-  5 batch         N scenarios with +-20 % parameter mismatch, serial vs thread map
-Every timed item: warm-up, then >= --repeats runs; min / median / max; ratios are
-baseline median / item median from this same run.
+  5 batch         N paper scenarios with +-20 % mismatch of the true vehicle, states and
+                  metrics, simulate_batch(workers=2); each sampled batch run == its single run
+  6 mc            `wipcas mc --n 1000` on scenarios/robust.toml as a whole process
+Every warm item: warm-up, then >= --repeats runs; min / median / max; ratios are baseline
+median / item median from this same run.  ``summary`` holds the headline figures.
 """
 from __future__ import annotations
 
@@ -37,16 +42,20 @@ import sympy
 
 from benchmarks import baseline as B
 from benchmarks import compiled as C
-from wipcas.closedloop import ClosedLoop, simulate
+from wipcas.closedloop import closed_loop, initial_state, pack, simulate, structure_of
 from wipcas.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
+# issue 8 targets: (goal, stretch, "higher"/"lower" is better)
 TARGETS = {
-    "wipcas_speedup": 35.0,      # x faster than baseline
-    "c_loop_ms": 20.0,           # 20 s at 1 kHz
-    "controller_step_ns": 500.0,
-    "batch_runs_per_s": 100.0,
+    "single_run_speedup": (40.0, 60.0, "higher"),      # x the baseline, warm, full output
+    "cold_start_s": (15.0, None, "lower"),             # first run, compilation included
+    "batch_runs_per_s": (1000.0, 2000.0, "higher"),    # 2 cores
+    "mc_1000_wall_s": (5.0, None, "lower"),            # wipcas mc --n 1000, whole process
+    "c_loop_ms": (20.0, None, "lower"),                # 20 s at 1 kHz, embedded C
+    "controller_step_ns": (500.0, None, "lower"),
 }
+REF_TOL = {"rtol": 1e-10, "atol": 1e-12}
 C_DIR = Path(__file__).resolve().parent / "c"
 
 
@@ -94,26 +103,92 @@ def machine_info():
 QUICK = False
 
 
-def target(value, goal, better="lower"):
+def target(key, value, reason=None):
+    """{goal, value, ratio (value against goal, > 1 = better than the goal), status}."""
+    goal, stretch, better = TARGETS[key]
+    out = {"goal": f"{'>=' if better == 'higher' else '<='} {goal:g}", "value": value}
     if QUICK:
-        return "n/a (--quick sizes)"
+        out["status"] = "n/a (--quick sizes)"
+        return out
     if value is None:
-        return "not available"
-    ok = value <= goal if better == "lower" else value >= goal
-    return "met" if ok else "missed"
+        out["status"] = "not available" + (f": {reason}" if reason else "")
+        return out
+    ratio = value / goal if better == "higher" else goal / value
+    out["ratio"] = ratio
+    met = ratio >= 1.0
+    st = "met" if met else "missed"
+    if met and stretch is not None:
+        st += " (stretch " + ("met" if (value >= stretch if better == "higher" else value <= stretch)
+                              else "missed") + f", {stretch:g})"
+    out["status"] = st
+    return out
 
 
 def log(msg):
     print(msg, flush=True)
 
 
-# ----------------------------------------------------------------------------- sections
-def section_baseline_and_wipcas(sc, args, res):
-    opts = sc.sim
-    cl = ClosedLoop(sc)
-    X0 = cl.initial_state()
+def theta_err(theta, ref):
+    return float(np.max(np.abs(np.asarray(theta) - ref)))
 
-    # --- 1. baseline -------------------------------------------------------------
+
+COLD_CODE = """
+import sys, time, json
+t0 = time.perf_counter()
+from wipcas.scenario import Scenario, SimOptions
+from wipcas.closedloop import simulate, closed_loop, structure_of
+sc = Scenario.paper("corrected")
+if len(sys.argv) > 1:
+    sc = Scenario.paper("corrected", sim=SimOptions(t_end=float(sys.argv[1])))
+t1 = time.perf_counter()
+cl = closed_loop(structure_of(sc)); cl.step
+t2 = time.perf_counter()
+lib = cl.compiled
+t3 = time.perf_counter()
+r = simulate(sc)
+t4 = time.perf_counter()
+print(json.dumps({"total_s": t4 - t0, "import_s": t1 - t0, "build_graph_s": t2 - t1,
+                  "compile_or_load_s": t3 - t2, "first_run_s": t4 - t3, "compiled": lib is not None,
+                  "message": r.message, "theta_end": float(r.columns["theta"][-1])}))
+"""
+
+
+def cold_runs(args, cache_dir):
+    """Cold (empty cache) and cached (library on disk) first runs in new processes."""
+    out = {}
+    env = dict(os.environ, WIPCAS_CACHE_DIR=str(cache_dir))
+    shutil.rmtree(cache_dir, ignore_errors=True)
+    extra = ["0.5"] if args.quick else []
+    for label in ("cold", "cached"):
+        p = subprocess.run([sys.executable, "-c", COLD_CODE, *extra], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+        if p.returncode != 0:
+            out[label] = {"status": "failed", "error": p.stderr[-800:]}
+            continue
+        out[label] = json.loads(p.stdout.strip().splitlines()[-1])
+    out["label_cold"] = ("new process, empty cache: import + build the CasADi graph + generate C "
+                         "+ cc -O3 + load + first simulate()")
+    out["label_cached"] = ("new process, compiled library on disk: import + build the graph "
+                           "+ load + first simulate()")
+    return out
+
+
+def section_wipcas(sc, args, res):
+    opts = sc.sim
+    X0 = initial_state(sc)
+    items = res["items"]
+
+    # --- 1. tight reference ------------------------------------------------------
+    log("[1] reference: cvodes rtol 1e-10 atol 1e-12 ...")
+    sc_ref = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="cvodes", **REF_TOL))
+    ref = simulate(sc_ref)
+    if ref.message != "completed":
+        raise RuntimeError(f"reference run did not complete: {ref.message}")
+    th_ref = ref.columns["theta"]
+    res["reference"] = {"label": "wipcas simulate(), cvodes rtol 1e-10 atol 1e-12 (Adams, compiled rhs)",
+                        "wall_s": ref.wall_time_s}
+
+    # --- 2. baseline -------------------------------------------------------------
     t0 = time.perf_counter()
     sub = B.lambdify_subsystems()
     setup_s = time.perf_counter() - t0
@@ -126,128 +201,132 @@ def section_baseline_and_wipcas(sc, args, res):
     assert sc.trajectory.kind.value == "circle"
     cfg = dataclasses.replace(cfg, radius=tk["radius"], omega_ref=tk["omega"])
     loop = B.BaselineClosedLoop(cfg, sub)
-    # pointwise check of the right-hand side against ClosedLoop.rhs
+    # pointwise check of the right-hand side against the wipcas closed loop
+    cl = closed_loop(structure_of(sc))
+    P = pack(sc)
     rng = np.random.default_rng(0)
     rhs_err = 0.0
     for _ in range(50):
         X = X0 + 0.1 * rng.standard_normal(X0.size)
         t = float(rng.uniform(0, opts.t_end))
-        a, b = loop.rhs(t, X), np.array(cl.rhs(t, X)).ravel()
+        a, b = loop.rhs(t, X), np.array(cl.rhs(t, X, P)).ravel()
         rhs_err = max(rhs_err, float(np.max(np.abs(a - b) / (1 + np.abs(b)))))
 
-    def run_baseline():
-        return B.simulate(loop, X0, opts.t_end, opts.dt_out, opts.rtol, opts.atol)
-
-    log("[1] baseline (NumPy + solve_ivp RK45) ...")
-    st_base, (tb, Xb, binfo) = timed(run_baseline, args.repeats)
-    res["items"]["baseline"] = {
-        "label": "baseline NumPy + scipy solve_ivp RK45 (rtol 1e-6, atol 1e-8)",
-        "time": st_base, "nfev": binfo["nfev"], "setup_s_sympy_derive_and_lambdify": setup_s,
+    log("[2] baseline (NumPy + solve_ivp RK45) ...")
+    st_base, (tb, Xb, binfo) = timed(
+        lambda: B.simulate(loop, X0, opts.t_end, opts.dt_out, 1e-6, 1e-8), args.repeats)
+    items["baseline"] = {
+        "label": "baseline NumPy + scipy solve_ivp RK45 (rtol 1e-6, atol 1e-8), warm",
+        "time": st_base, "nfev": binfo["nfev"], "theta_err": theta_err(Xb[:, 3], th_ref),
+        "setup_s_sympy_derive_and_lambdify": setup_s,
         "note": "setup (SymPy derivation + lambdify) not timed; rhs evaluations per run = nfev"}
 
-    # --- 2. wipcas API -----------------------------------------------------------
-    log("[2] wipcas simulate (cvodes) ...")
-    st_api, r = timed(lambda: simulate(sc), args.repeats)
+    # --- 3. wipcas paths -----------------------------------------------------------
+    log("[3] wipcas simulate(), rk (default, compiled) ...")
+    st_rk, r = timed(lambda: simulate(sc), args.repeats)
     if r.message != "completed":
         raise RuntimeError(f"wipcas simulate did not complete: {r.message}")
-    res["items"]["wipcas_cvodes"] = {"label": "wipcas simulate(), cvodes rtol 1e-6 atol 1e-8",
-                                      "time": st_api,
-                                      "note": "includes building ClosedLoop + integrator + diagnostics"}
-
-    # --- agreement (asserted) ------------------------------------------------------
+    items["wipcas_rk"] = {
+        "label": f"wipcas simulate() rk {opts.rk_step * 1e3:g} ms compiled, warm, full output",
+        "time": st_rk, "theta_err": theta_err(r.columns["theta"], th_ref),
+        "note": "states + 33 diagnostic columns; the compiled library is loaded (cached)"}
     if tb.shape != r.t.shape or np.max(np.abs(tb - r.t)) > 1e-9:
         raise AssertionError("baseline and wipcas output grids differ")
     dth = float(np.max(np.abs(Xb[:, 3] - r.columns["theta"])))
-    # tight reference (one cvodes call over the whole grid, rtol 1e-10): informational
-    tt = ca.SX.sym("t")
-    XX = ca.SX.sym("X", X0.size)
-    grid = list(r.t[1:])
-    Fref = ca.integrator("Fref", "cvodes", {"x": XX, "t": tt, "ode": cl.rhs(tt, XX)}, 0.0, grid,
-                         {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 1000000})
-    th_ref = np.concatenate([[X0[3]], np.array(Fref(x0=X0)["xf"])[3]])
-    agreement = {
+    res["agreement"] = {
         "max_abs_dtheta_baseline_vs_wipcas": dth, "tol": AGREEMENT_TOL,
         "passed": dth <= AGREEMENT_TOL, "checked": True,
-        "rhs_max_rel_err_vs_ClosedLoop_rhs": rhs_err,
-        "tight_reference": "cvodes rtol 1e-10 atol 1e-12 on ClosedLoop.rhs, one call",
-        "baseline_vs_tight_max_abs_dtheta": float(np.max(np.abs(Xb[:, 3] - th_ref))),
-        "wipcas_vs_tight_max_abs_dtheta": float(np.max(np.abs(r.columns["theta"] - th_ref))),
-    }
-    res["agreement"] = agreement
+        "rhs_max_rel_err_vs_closedloop_rhs": rhs_err,
+        "tight_reference": res["reference"]["label"],
+        "baseline_vs_tight_max_abs_dtheta": items["baseline"]["theta_err"],
+        "wipcas_vs_tight_max_abs_dtheta": items["wipcas_rk"]["theta_err"]}
     log(f"    max |dtheta| baseline vs wipcas = {dth:.3g} rad (tol {AGREEMENT_TOL:g})")
     assert dth <= AGREEMENT_TOL, (
         f"baseline does not reproduce wipcas: max |dtheta| = {dth:.3g} > {AGREEMENT_TOL:g}")
 
-    # --- 2b. compiled variants ---------------------------------------------------
-    dt = opts.dt_out
-    n_grid = int(round(opts.t_end / dt))
+    log("[3b] wipcas simulate(), cvodes rtol 1e-6 ...")
+    sc_cv = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="cvodes"))
+    st_cv, rc = timed(lambda: simulate(sc_cv), args.repeats)
+    items["wipcas_cvodes"] = {
+        "label": "wipcas simulate() cvodes Adams rtol 1e-6 atol 1e-8, compiled rhs, warm",
+        "time": st_cv, "theta_err": theta_err(rc.columns["theta"], th_ref)}
+
+    log("[3c] wipcas simulate(vm=True): the rk loop on CasADi's virtual machine ...")
+    st_vm, rv = timed(lambda: simulate(sc, vm=True), max(1, min(3, args.repeats)))
+    items["wipcas_rk_vm"] = {
+        "label": "wipcas simulate(vm=True): same rk loop on CasADi's VM (no C compiler), warm",
+        "time": st_vm, "theta_err": theta_err(rv.columns["theta"], th_ref),
+        "max_abs_diff_vs_compiled": float(np.max(np.abs(rv.columns["theta"] - r.columns["theta"])))}
+
     if args.quick:
-        res["items"]["wipcas_cvodes_jit"] = {"label": "wipcas ClosedLoop + cvodes, jit rhs (-O2)",
-                                             "skipped": "--quick"}
+        res["cold"] = {"skipped": "--quick"}
     else:
-        log("[2b] wipcas ClosedLoop + cvodes with jit-compiled rhs ...")
+        log("[3d] cold and cached first runs (new processes) ...")
+        res["cold"] = cold_runs(args, Path(__file__).resolve().parent / "build" / "cold_cache")
+    return X0
+
+
+def section_batch(sc, args, res):
+    from wipcas.closedloop import simulate_batch
+    from wipcas.metrics import compute_metrics
+    N = args.batch
+    rng = np.random.default_rng(20150101)
+    names = [k for k in sc.vehicle.as_dict() if k != "g"]       # gravity is not uncertain
+    scs = []
+    for i in range(N):
+        v = sc.vehicle.replace(**{k: sc.vehicle.as_dict()[k] * rng.uniform(0.8, 1.2) for k in names})
+        scs.append(dataclasses.replace(sc, vehicle=v, name=f"batch_{i}"))
+    simulate_batch(scs[:4], workers=2)                            # warm-up (thread map built)
+    out = {"label": f"batch: {N} paper runs, true vehicle +-20 % uniform on the 9 physical "
+                    "parameters (seed 20150101, controller keeps the nominal), rk compiled, "
+                    "states + diagnostics + metrics, simulate_batch(workers=2)", "N": N}
+    samples = []
+    for _ in range(max(1, min(3, args.repeats))):
         t0 = time.perf_counter()
-        jit_F = {}
+        rs = simulate_batch(scs, workers=2)
+        ms = [compute_metrics(x) for x in rs]
+        samples.append(N / (time.perf_counter() - t0))
+    out["runs_per_s"] = stats(samples, "runs/s")
+    out["outcomes"] = {k: sum(m["outcome"] == k for m in ms) for k in ("settled", "completed", "fell", "diverged")}
+    # the broken benchmark's lesson: check batch runs against single runs
+    idx = sorted(set(int(i) for i in rng.integers(0, N, 5)))
+    same = all(np.array_equal(rs[i].columns[k], simulate(scs[i]).columns[k], equal_nan=True)
+               for i in idx for k in ("theta", "tau_l", "x_e"))
+    out["batch_equals_single"] = {"checked_runs": idx, "bit_identical": bool(same)}
+    if not same:
+        raise AssertionError("a batch run differs from its single run")
+    out["distinct_theta_at_2s"] = len({float(x.columns["theta"][min(200, len(x.t) - 1)]) for x in rs[:8]})
+    return out
 
-        def make_jit(n):
-            if n not in jit_F:
-                jit_F[n] = C.segment_integrator(cl, n, dt, "cvodes", opts.rtol, opts.atol,
-                                                extra=C.JIT_OPTS)
-            return jit_F[n]
-        make_jit(min(n_grid, 50))
-        build_s = time.perf_counter() - t0
-        try:
-            st_jit, Xj = timed(lambda: C.run_segmented(make_jit, X0, opts.t_end, dt), args.repeats)
-            djit = float(np.max(np.abs(Xj[:, 3] - r.columns["theta"])))
-            kept = st_jit["median"] < st_api["median"]
-            res["items"]["wipcas_cvodes_jit"] = {
-                "label": "wipcas ClosedLoop + cvodes, jit rhs (-O2), simulate()'s segment loop",
-                "time": st_jit, "jit_build_s": build_s, "max_abs_dtheta_vs_api": djit,
-                "kept": kept, "note": "integrator built once (not timed); no diagnostics pass"}
-        except Exception as err:  # keep only if it works here
-            res["items"]["wipcas_cvodes_jit"] = {"label": "wipcas cvodes jit", "error": str(err)[:300],
-                                                 "kept": False}
-    # diagnostic: what a non-stiff cvodes setting would give (needs a wipcas change)
-    log("[2c] diagnostic: cvodes Adams + functional iteration (same segments) ...")
-    ad = {}
 
-    def make_adams(n):
-        if n not in ad:
-            ad[n] = C.segment_integrator(cl, n, dt, "cvodes", opts.rtol, opts.atol,
-                                         extra={"linear_multistep_method": "adams",
-                                                "nonlinear_solver_iteration": "functional"})
-        return ad[n]
-    st_ad, Xa = timed(lambda: C.run_segmented(make_adams, X0, opts.t_end, dt), args.repeats)
-    res["items"]["diag_cvodes_adams"] = {
-        "label": "diagnostic: ClosedLoop.rhs + cvodes adams/functional (not a SimOptions setting)",
-        "time": st_ad, "max_abs_dtheta_vs_api": float(np.max(np.abs(Xa[:, 3] - r.columns["theta"]))),
-        "note": "integrators built once (not timed)"}
-
-    # --- 3. wipcas rk ----------------------------------------------------------------
-    log("[3] wipcas simulate (rk, rk_step = 1 ms) ...")
-    sc_rk = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="rk", rk_step=1e-3))
-    st_rk, rrk = timed(lambda: simulate(sc_rk), args.repeats)
-    # effective step: compare with rk integrators that really step at 10 ms / 1 ms
-    X10 = C.run_segmented(lambda n: C.segment_integrator(cl, n, dt, "rk", rk_step=dt), X0, opts.t_end, dt)
-    F1 = {}
-
-    def make_rk1(n):
-        if n not in F1:
-            F1[n] = C.segment_integrator(cl, n, dt, "rk", rk_step=1e-3)
-        return F1[n]
-    st_rk1, X1 = timed(lambda: C.run_segmented(make_rk1, X0, opts.t_end, dt), args.repeats)
-    e10 = float(np.max(np.abs(rrk.columns["theta"] - X10[:, 3])))
-    e1 = float(np.max(np.abs(rrk.columns["theta"] - X1[:, 3])))
-    eff = "10 ms (= dt_out)" if e10 < e1 else "1 ms"
-    res["items"]["wipcas_rk"] = {
-        "label": "wipcas simulate(), SimOptions(integrator='rk', rk_step=1e-3)", "time": st_rk,
-        "effective_step": eff, "max_abs_dtheta_vs_rk_10ms": e10, "max_abs_dtheta_vs_rk_1ms": e1,
-        "note": ("CasADi 3.8 'number_of_finite_elements' counts steps over the whole segment grid; "
-                 "wipcas passes dt_out/rk_step, so rk_step is not honoured") if e10 < e1 else ""}
-    res["items"]["rk_1ms_true"] = {
-        "label": "ClosedLoop.rhs + rk really at 1 ms (number_of_finite_elements fixed), segment loop",
-        "time": st_rk1, "note": "integrators built once (not timed); what wipcas rk would cost when fixed"}
-    return cl, X0, rrk
+def section_mc(args):
+    if args.quick:
+        return {"skipped": "--quick"}
+    cfg = ROOT / "scenarios" / "robust.toml"
+    try:
+        import wipcas.commands.mc  # noqa: F401  (is the subcommand there?)
+    except ImportError as err:
+        return {"status": "not available", "reason": f"wipcas mc is not in this checkout ({err})"}
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", "1000",
+               "--seed", "0", "--out", str(Path(tmp) / "mc"), "--quiet"]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        wall = time.perf_counter() - t0
+        summ = Path(tmp) / "mc" / "summary.json"
+        summary = json.loads(summ.read_text()) if summ.is_file() else None
+    out = {"label": "wipcas mc --config scenarios/robust.toml --n 1000 --seed 0 --quiet, whole "
+                    "process (start-up, compile cache warm)", "cmd": " ".join(cmd[1:]),
+           "exit_status": p.returncode, "wall_s": wall if p.returncode == 0 else None}
+    if summary:
+        out["summary"] = {k: summary.get(k) for k in ("n", "n_settled", "n_fell", "n_diverged",
+                                                     "success_rate", "success_ci95", "runs_per_s",
+                                                     "backend")}
+    if p.returncode != 0:
+        out["status"] = "failed"
+        out["stderr"] = p.stderr[-800:]
+    return out
 
 
 def section_c(sc, cl, X0, args, res, build):
@@ -375,40 +454,6 @@ def section_c(sc, cl, X0, args, res, build):
     return out
 
 
-def section_batch(sc, X0, args, res):
-    N = args.batch
-    h = 1e-3
-    t_end = sc.sim.t_end
-    out_every = 0.1 if t_end >= 0.1 else t_end
-    pv = sc.vehicle.as_vector()
-    rng = np.random.default_rng(20150101)
-    factors = rng.uniform(0.8, 1.2, (10, N))
-    factors[9] = 1.0   # gravity is not uncertain
-    P = pv[:, None] * factors
-    Z0 = np.tile(np.concatenate([[0.0], X0])[:, None], (1, N))
-    jit = not args.quick
-    t0 = time.perf_counter()
-    step = C.batch_step(sc, h, jit=jit)
-    run1 = C.batch_run_function(step, t_end, h, out_every)
-    build_s = time.perf_counter() - t0
-    # sanity: nominal parameters reproduce the 1 ms RK4 of the fixed-parameter loop
-    z_nom = np.array(run1(Z0[:, 0], pv))
-    out = {"label": f"batch: {N} runs, +-20 % uniform mismatch of the 9 physical parameters "
-                    f"(seed 20150101), RK4 1 ms, {t_end:g} s, output every {out_every:g} s",
-           "N": N, "compiled": "jit -O2" if jit else "CasADi VM (--quick)", "build_s": build_s,
-           "nominal_final_theta": float(z_nom[4, -1])}
-    for mode, F in (("serial", run1.map(N)), ("thread2", run1.map(N, "thread", 2))):
-        log(f"[5] batch {mode} ...")
-        st, Z = timed(lambda: np.array(F(Z0, P)), max(1, args.repeats))
-        thr = [N / s for s in st["samples"]]
-        out[mode] = {"time": st, "runs_per_s": stats(thr, "runs/s")}
-    n_out = Z.shape[1] // N            # map concatenates the runs horizontally
-    final_theta = Z[4, n_out - 1::n_out]   # row 4 of Z = [t, X] is theta
-    out["fell_or_nonfinite"] = int(np.sum(~np.isfinite(final_theta) | (np.abs(final_theta) >= np.pi / 2)))
-    out["max_abs_final_theta"] = float(np.nanmax(np.abs(final_theta)))
-    return out
-
-
 # ----------------------------------------------------------------------------- report
 def ratio(base, item):
     try:
@@ -420,34 +465,43 @@ def ratio(base, item):
 def summarise(res):
     it = res["items"]
     base = it["baseline"]
-    for k, v in it.items():
-        if "time" in v and v["time"]:
+    for v in it.values():
+        if v.get("time"):
             v["speedup_vs_baseline"] = ratio(base, v)
-    wip = [k for k in ("wipcas_cvodes", "wipcas_cvodes_jit")
-           if "time" in it.get(k, {}) and (k == "wipcas_cvodes" or it[k].get("kept"))]
-    best = min(wip, key=lambda k: it[k]["time"]["median"])
-    sp = it[best]["speedup_vs_baseline"]
     c = res["c"]
     emb = c["embedded_loop"].get("time")
     if emb and res["config"]["t_end"] != 20.0:
         emb = None  # the target is for the 20 s loop
     ctrl = c["controller_step"].get("time")
-    b = res["batch"]
-    bt = max(b["serial"]["runs_per_s"]["median"], b["thread2"]["runs_per_s"]["median"])
+    cold = res.get("cold", {}).get("cold", {})
+    mc = res.get("mc", {})
+    mc_reason = mc.get("reason") or mc.get("skipped") or (mc.get("stderr") and "wipcas mc failed")
+    rk = it["wipcas_rk"]
+    fair = rk["theta_err"] <= base["theta_err"]
+    res["summary"] = {
+        "single_run_speedup": rk["speedup_vs_baseline"] if fair else None,
+        "single_run_ms": rk["time"]["median"] * 1e3,
+        "baseline_ms": base["time"]["median"] * 1e3,
+        "cold_start_s": cold.get("total_s"),
+        "cold_compile_s": cold.get("compile_or_load_s"),
+        "batch_runs_per_s": res["batch"]["runs_per_s"]["median"],
+        "mc_1000_wall_s": mc.get("wall_s"),
+        "baseline_theta_err": base["theta_err"],
+        "wipcas_theta_err": rk["theta_err"],
+        "note": ("speed-ups count only when the wipcas error (max |theta - theta_ref|, reference "
+                 "cvodes rtol 1e-10) is no larger than the baseline's; shared 2-core machine"),
+    }
+    if mc.get("wall_s") is None:
+        res["summary"]["mc_1000_wall_s_reason"] = mc_reason or "not measured"
+    s = res["summary"]
     res["targets"] = {
-        "wipcas_speedup": {"goal": f">= {TARGETS['wipcas_speedup']:g}x", "value": sp, "item": best,
-                           "status": target(sp, TARGETS["wipcas_speedup"], "higher")},
-        "c_loop_ms": {"goal": f"<= {TARGETS['c_loop_ms']:g} ms",
-                      "value": emb["median"] if emb else None,
-                      "status": target(emb["median"] if emb else None, TARGETS["c_loop_ms"]),
-                      "proxy_value": c.get("proxy_loop", {}).get("time", {}) and c["proxy_loop"]["time"]["median"]},
-        "controller_step_ns": {"goal": f"<= {TARGETS['controller_step_ns']:g} ns",
-                               "value": ctrl["median"] if ctrl else None,
-                               "status": target(ctrl["median"] if ctrl else None, TARGETS["controller_step_ns"]),
-                               "proxy_value": c.get("proxy_controller_step", {}).get("time", {}) and
-                               c["proxy_controller_step"]["time"]["median"]},
-        "batch_runs_per_s": {"goal": f">= {TARGETS['batch_runs_per_s']:g} runs/s", "value": bt,
-                             "status": target(bt, TARGETS["batch_runs_per_s"], "higher")},
+        "single_run_speedup": target("single_run_speedup", s["single_run_speedup"],
+                                     None if fair else "wipcas less accurate than the baseline"),
+        "cold_start_s": target("cold_start_s", s["cold_start_s"], "not measured (--quick)"),
+        "batch_runs_per_s": target("batch_runs_per_s", s["batch_runs_per_s"]),
+        "mc_1000_wall_s": target("mc_1000_wall_s", s["mc_1000_wall_s"], s.get("mc_1000_wall_s_reason")),
+        "c_loop_ms": target("c_loop_ms", emb["median"] if emb else None),
+        "controller_step_ns": target("controller_step_ns", ctrl["median"] if ctrl else None),
     }
 
 
@@ -460,45 +514,100 @@ def fmt_t(st):
     return f"{st['min']:9.2f} {st['median']:9.2f} {st['max']:9.2f} {u}"
 
 
-def print_table(res):
-    lines = ["", f"wipcas benchmarks  ({res['machine']['cpu_model']}, {res['machine']['cores']} cores, "
-             f"load {res['machine']['load_avg_at_start']}, {res['machine']['date']}; shared machine)",
-             f"{'item':58s} {'min':>9s} {'median':>9s} {'max':>9s}     x baseline"]
-    for k, v in res["items"].items():
-        if "time" in v:
-            r = v.get("speedup_vs_baseline")
-            extra = "" if k != "wipcas_cvodes_jit" else ("  (kept)" if v.get("kept") else "  (not kept: slower)")
-            lines.append(f"{v['label'][:58]:58s} {fmt_t(v['time'])}  {r:8.2f}x{extra}" if r else
-                         f"{v['label'][:58]:58s} {fmt_t(v['time'])}")
-        else:
-            lines.append(f"{v.get('label', k)[:58]:58s} {v.get('skipped') and 'skipped (' + v['skipped'] + ')' or v.get('error', '')}")
-    for k, v in res["c"].items():
-        lab = v.get("label", k)
-        lines.append(f"{lab[:58]:58s} {fmt_t(v.get('time')) if v.get('time') else v.get('status') or ('skipped (' + v['skipped'] + ')' if 'skipped' in v else v.get('error', ''))}")
+def table_rows(res):
+    """(item, median, x baseline, theta error, note) rows: the stdout table and the README."""
+    rows = []
+    it = res["items"]
+    for k in ("baseline", "wipcas_rk", "wipcas_cvodes", "wipcas_rk_vm"):
+        v = it.get(k)
+        if not v or not v.get("time"):
+            continue
+        r = v.get("speedup_vs_baseline")
+        rows.append((v["label"], f"{v['time']['median'] * 1e3:.2f} ms", f"{r:.1f}" if r else "",
+                     f"{v['theta_err']:.1e}", ""))
+    cold = res.get("cold", {})
+    for key in ("cold", "cached"):
+        v = cold.get(key)
+        if isinstance(v, dict) and "total_s" in v:
+            rows.append((cold[f"label_{key}"], f"{v['total_s']:.2f} s", "", "",
+                         f"compile/load {v['compile_or_load_s']:.2f} s, graph {v['build_graph_s']:.2f} s, "
+                         f"import {v['import_s']:.2f} s"))
     b = res["batch"]
-    for mode in ("serial", "thread2"):
-        st = b[mode]["runs_per_s"]
-        lines.append(f"{('batch ' + mode + ', N=' + str(b['N']) + ' (' + b['compiled'] + ')')[:58]:58s} "
-                     f"{st['min']:9.1f} {st['median']:9.1f} {st['max']:9.1f} runs/s")
+    rows.append((b["label"], f"{b['runs_per_s']['median']:.0f} runs/s", "", "",
+                 f"batch == single: {b['batch_equals_single']['bit_identical']}"))
+    mc = res.get("mc", {})
+    if mc.get("wall_s") is not None:
+        sm = mc.get("summary") or {}
+        rows.append((mc["label"], f"{mc['wall_s']:.2f} s", "", "",
+                     f"success rate {sm.get('success_rate')}, CI95 {sm.get('success_ci95')}"))
+    else:
+        rows.append(("wipcas mc --n 1000", "not measured", "", "",
+                     res["summary"].get("mc_1000_wall_s_reason", "")))
+    for k, v in res["c"].items():
+        if v.get("time"):
+            st = v["time"]
+            rows.append((v.get("label", k), f"{st['median']:.3g} {st['unit']}", "", "", ""))
+    return rows
+
+
+def print_table(res):
+    m = res["machine"]
+    lines = ["", f"wipcas benchmarks  ({m['cpu_model']}, {m['cores']} cores, load "
+             f"{m['load_avg_at_start']}, {m['date']}; shared machine)",
+             f"{'item':70s} {'median':>16s} {'x base':>7s} {'theta err':>9s}"]
+    for lab, med, r, err, note in table_rows(res):
+        lines.append(f"{lab[:70]:70s} {med:>16s} {r:>7s} {err:>9s}  {note}")
     a = res["agreement"]
     lines.append(f"agreement: max |dtheta| baseline vs wipcas = {a['max_abs_dtheta_baseline_vs_wipcas']:.3g} rad "
-                 f"(tol {a['tol']:g}) -> {'PASSED' if a['passed'] else 'FAILED'}; vs tight reference: "
-                 f"baseline {a['baseline_vs_tight_max_abs_dtheta']:.2g}, wipcas {a['wipcas_vs_tight_max_abs_dtheta']:.2g}")
+                 f"(tol {a['tol']:g}) -> {'PASSED' if a['passed'] else 'FAILED'}")
     lines.append("targets:")
     for k, v in res["targets"].items():
         val = v["value"]
-        extra = f" (proxy {v['proxy_value']:.3g})" if v.get("proxy_value") else ""
-        lines.append(f"  {k:22s} goal {v['goal']:18s} value {('%.3g' % val) if val is not None else '-':>8s}"
-                     f"{extra}  -> {v['status']}")
+        ratio_s = f"  ratio {v['ratio']:.2f}" if "ratio" in v else ""
+        lines.append(f"  {k:20s} goal {v['goal']:10s} value {('%.4g' % val) if val is not None else '-':>9s}"
+                     f"{ratio_s}  -> {v['status']}")
     print("\n".join(lines), flush=True)
+
+
+README_BEGIN = "<!-- bench-table:begin (written by benchmarks/run.py) -->"
+README_END = "<!-- bench-table:end -->"
+
+
+def readme_table(res):
+    m = res["machine"]
+    out = [README_BEGIN, "",
+           f"Measured {m['date']} on a shared 2-core machine ({m['cpu_model']}, load "
+           f"{m['load_avg_at_start']} at start; other jobs may have run): numbers are noisy.",
+           "θ err = max |θ − θ_ref| over the run, θ_ref from cvodes at rtol 1e-10, atol 1e-12.", "",
+           "| item | median | × baseline | θ err | note |", "|---|---|---|---|---|"]
+    for lab, med, r, err, note in table_rows(res):
+        out.append(f"| {lab} | {med} | {r} | {err} | {note} |")
+    out += ["", "| target | goal | value | ratio | status |", "|---|---|---|---|---|"]
+    for k, v in res["targets"].items():
+        val = v["value"]
+        out.append(f"| {k} | {v['goal']} | {('%.4g' % val) if val is not None else '-'} | "
+                   f"{('%.2f' % v['ratio']) if 'ratio' in v else '-'} | {v['status']} |")
+    out += ["", README_END]
+    return "\n".join(out)
+
+
+def write_atomic(path: Path, text: str):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--batch", type=int, default=200)
-    ap.add_argument("--quick", action="store_true", help="tiny sizes (t_end 0.5 s, N 4, 1 repeat, no jit)")
+    ap.add_argument("--batch", type=int, default=1000)
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny sizes (t_end 0.5 s, N 4, 1 repeat, no cold/mc runs)")
     ap.add_argument("--out", default="benchmarks/results.json")
+    ap.add_argument("--readme", default=None,
+                    help="README to update between the bench-table markers (default: "
+                         "benchmarks/README.md unless --quick)")
     args = ap.parse_args(argv)
     global QUICK
     QUICK = args.quick
@@ -512,19 +621,32 @@ def main(argv=None):
         sc = dataclasses.replace(sc, sim=SimOptions(t_end=0.5))
     res = {"machine": machine_info(), "config": {"repeats": args.repeats, "batch": args.batch,
                                                  "quick": args.quick, "t_end": sc.sim.t_end,
-                                                 "dt_out": sc.sim.dt_out, "scenario": sc.name},
+                                                 "dt_out": sc.sim.dt_out, "rk_step": sc.sim.rk_step,
+                                                 "scenario": sc.name},
            "items": {}}
     build = Path(__file__).resolve().parent / "build" / ("quick" if args.quick else "full")
-    cl, X0, _ = section_baseline_and_wipcas(sc, args, res)
+    X0 = section_wipcas(sc, args, res)
     log("[4] C ...")
-    res["c"] = section_c(sc, cl, X0, args, res, build)
-    res["batch"] = section_batch(sc, X0, args, res)
+    res["c"] = section_c(sc, None, X0, args, res, build)
+    log("[5] batch ...")
+    res["batch"] = section_batch(sc, args, res)
+    log("[6] wipcas mc --n 1000 ...")
+    res["mc"] = section_mc(args)
     summarise(res)
     print_table(res)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=2, default=float))
-    log(f"wrote {out}")
+    write_atomic(Path(args.out), json.dumps(res, indent=2, default=float))
+    log(f"wrote {args.out}")
+    readme = args.readme or (None if args.quick else str(Path(__file__).resolve().parent / "README.md"))
+    if readme:
+        p = Path(readme)
+        text = p.read_text() if p.is_file() else ""
+        table = readme_table(res)
+        if README_BEGIN in text and README_END in text:
+            text = text[:text.index(README_BEGIN)] + table + text[text.index(README_END) + len(README_END):]
+        else:
+            text = text.rstrip() + "\n\n" + table + "\n"
+        write_atomic(p, text)
+        log(f"updated {readme}")
     return 0
 
 

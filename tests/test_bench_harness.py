@@ -19,7 +19,8 @@ def test_bench_harness_quick(tmp_path):
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads(out.read_text())
 
-    for key in ("machine", "config", "items", "agreement", "c", "batch", "targets"):
+    for key in ("machine", "config", "items", "agreement", "reference", "c", "batch", "mc",
+                "summary", "targets"):
         assert key in res, key
     m = res["machine"]
     for key in ("cpu_model", "cores", "python", "numpy", "scipy", "casadi", "sympy", "date"):
@@ -30,14 +31,15 @@ def test_bench_harness_quick(tmp_path):
     a = res["agreement"]
     assert a["checked"] is True and a["passed"] is True
     assert a["max_abs_dtheta_baseline_vs_wipcas"] <= a["tol"] == 1e-5
-    assert "baseline_vs_tight_max_abs_dtheta" in a
 
     items = res["items"]
-    for key in ("baseline", "wipcas_cvodes", "wipcas_rk"):
+    for key in ("baseline", "wipcas_rk", "wipcas_cvodes", "wipcas_rk_vm"):
         st = items[key]["time"]
         assert st["min"] <= st["median"] <= st["max"] and st["n"] >= 1
         assert items[key]["speedup_vs_baseline"] > 0
+        assert 0 <= items[key]["theta_err"] < 1e-5, key         # against the tight reference
     assert items["baseline"]["speedup_vs_baseline"] == pytest.approx(1.0)
+    assert items["wipcas_rk_vm"]["max_abs_diff_vs_compiled"] < 1e-12
 
     # C section: every entry is either timed or says why not
     for key in ("embedded_loop", "wip_plant", "controller_step"):
@@ -45,9 +47,17 @@ def test_bench_harness_quick(tmp_path):
         assert "time" in v or "status" in v, key
 
     b = res["batch"]
-    assert b["N"] >= 1
-    for mode in ("serial", "thread2"):
-        assert b[mode]["runs_per_s"]["median"] > 0
-    for k in ("wipcas_speedup", "c_loop_ms", "controller_step_ns", "batch_runs_per_s"):
+    assert b["N"] >= 1 and b["runs_per_s"]["median"] > 0
+    assert b["batch_equals_single"]["bit_identical"] is True
+    assert b["distinct_theta_at_2s"] == min(8, b["N"])           # the runs are different vehicles
+
+    s = res["summary"]
+    for k in ("single_run_speedup", "batch_runs_per_s", "mc_1000_wall_s", "baseline_theta_err",
+              "wipcas_theta_err"):
+        assert k in s, k
+    assert s["baseline_theta_err"] == items["baseline"]["theta_err"]
+    assert s["mc_1000_wall_s"] is not None or s["mc_1000_wall_s_reason"]
+    for k in ("single_run_speedup", "cold_start_s", "batch_runs_per_s", "mc_1000_wall_s",
+              "c_loop_ms", "controller_step_ns"):
         assert "status" in res["targets"][k]
     assert "baseline" in p.stdout and "targets:" in p.stdout

@@ -55,7 +55,8 @@ def test_unstable_config_reports_fall():
 
 def test_rk_agrees_with_cvodes():
     short = dict(t_end=2.0, dt_out=0.01)
-    a = simulate(Scenario.paper("corrected", sim=SimOptions(**short, rtol=1e-9, atol=1e-11)))
+    a = simulate(Scenario.paper("corrected", sim=SimOptions(**short, rtol=1e-9, atol=1e-11,
+                                                            integrator=IntegratorKind.CVODES)))
     b = simulate(Scenario.paper("corrected", sim=SimOptions(**short, integrator=IntegratorKind.RK,
                                                             rk_step=1e-3)))
     assert a.message == b.message == "completed"
@@ -64,7 +65,8 @@ def test_rk_agrees_with_cvodes():
 
 
 def test_tiny_max_steps_gives_clear_message():
-    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=2.0, max_steps=3)))
+    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=2.0, max_steps=3,
+                                                            integrator=IntegratorKind.CVODES)))
     assert r.diverged and not r.fell
     assert r.message.startswith("integrator cvodes failed between t = ")
     assert r.wall_time_s < 10

@@ -1,32 +1,52 @@
-"""The closed loop planner -> controllers -> plant, integrated by CasADi.
+"""The closed loop planner -> controllers -> plant, built once per structure (docs/core.md).
 
-The plant states and every adaptive parameter vector Theta-hat form one ODE
-state X = [x (7), a (n_adaptive)], integrated with ``cvodes`` (default) or the
-fixed-step ``rk`` plugin, segment by segment on the output grid so that a fall
-(|theta| >= pi/2), a divergence or an integrator failure stops the run with a
-clear message instead of a hang.
+A **structure** is (controller structure, plant model, true actuation, trajectory kind).
+For each one the closed loop is built once, with everything a user may vary between
+runs as the input ``P``:
+
+    X = [x (7), a (n_a)]                                   state
+    P = [p_true (10), c (n_c), k (n_k), torque_limit, h]   :func:`pack` (the one place)
+    n (7)                                                  held sensor noise
+
+* ``rhs(t, X, P) -> Xdot`` (no noise) and ``rhs_noisy(t, X, P, n)``: the plant (12), (13),
+  (16)-(18) of the true vehicle driven by the law of ``wipcas.controllers`` (measured
+  state y = x + n), tau = clip(tau_law, +-torque_limit).
+* ``diag(t, X, P, n) -> D``: the columns of :data:`ClosedLoop.diag_names` (references,
+  controller signals, applied torques, the true vehicle's f and g).
+* ``step(Z, P, U) -> (Z', P, D)``: one classical RK4 step (``casadi.simpleRK``) of length
+  ``h``, Z = [step index j, X], U = [n (7), theta_dot kick]; the state is frozen once
+  |theta| passed pi/2 + FREEZE_MARGIN or the plant state left 1e6; D = diag at the step's
+  start (shares its sub-expressions with the first RK stage).
+* ``chunk_big`` / ``chunk_small``: ``step`` accumulated over CHUNK_BIG / CHUNK_SMALL steps
+  (``mapaccum``; Z and P are carried through the accumulator, U has one column per step).
+
+These functions are code-generated and compiled once (``wipcas.compiler``).  The drivers
+that run them (fixed step and cvodes) are in ``wipcas.integration``; :func:`simulate` and
+:func:`simulate_batch` are the entry points.
 """
 from __future__ import annotations
 
+import hashlib
 import math
-import time
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
 
 from . import model
-from .controllers import ControllerVariant
-from .interrupt import guard, raise_if_interrupted
-from .model import STATE_NAMES
-from .scenario import CvodesMethod, IntegratorKind, Scenario
-from .trajectory import REF_NAMES, initial_posture
+from .controllers import GAIN_NAMES, ControllerStructure, ControllerVariant, law
+from .model import STATE_NAMES, Actuation, PlantVariant
+from .params import PARAM_NAMES
+from .scenario import Scenario
+from .trajectory import REF_NAMES, TrajectoryKind, initial_posture, key_names, trajectory_function
 
 FALL_ANGLE = math.pi / 2
 DIVERGENCE_LIMIT = 1e6
-SEGMENT_S = 1.0
 FREEZE_MARGIN = 0.2
+CHUNK_BIG = 1000
+CHUNK_SMALL = 50
+TRUTH_NAMES = ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")
 
 
 @dataclass
@@ -57,157 +77,202 @@ class SimResult:
         return plot_all(self.columns, self.metrics)
 
 
-class ClosedLoop:
-    """Symbolic closed loop of a scenario (built once)."""
+# --------------------------------------------------------------------------- structure and P
+@dataclass(frozen=True)
+class Structure:
+    """What fixes the graph of the closed loop; everything else is in P."""
 
-    def __init__(self, scenario: Scenario):
-        self.scenario = scenario
-        self.ctrl = scenario.controller
-        self.n_a = self.ctrl.n_adaptive
+    controller: ControllerStructure
+    plant: PlantVariant
+    actuation: Actuation
+    trajectory: TrajectoryKind
+
+
+def structure_of(scenario: Scenario) -> Structure:
+    return Structure(scenario.controller.structure, scenario.vehicle_model, scenario.actuation,
+                     scenario.trajectory.kind)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Names and slices of the entries of P."""
+
+    names: tuple[str, ...]
+    slices: dict = field(hash=False, compare=False)
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+
+@lru_cache(maxsize=None)
+def layout(structure: Structure) -> Layout:
+    parts = [("p_true", [f"vehicle.{k}" for k in PARAM_NAMES]),
+             ("c", structure.controller.param_names()),
+             ("k", [f"trajectory.{k}" for k in key_names(structure.trajectory)]),
+             ("torque_limit", ["torque_limit"]),
+             ("h", ["rk_step"])]
+    names, slices, i = [], {}, 0
+    for part, entries in parts:
+        slices[part] = slice(i, i + len(entries))
+        names.extend(entries)
+        i += len(entries)
+    return Layout(tuple(names), slices)
+
+
+def pack(scenario: Scenario) -> np.ndarray:
+    """P of a scenario (see :func:`layout` for the names)."""
+    ctrl = scenario.controller
+    return np.concatenate([scenario.vehicle.as_vector(), ctrl.param_vector(),
+                           scenario.trajectory.param_vector(),
+                           [ctrl.torque_limit, scenario.sim.rk_step]])
+
+
+def unpack(structure: Structure, P) -> dict[str, np.ndarray]:
+    """{part: values} of a P vector (the inverse of :func:`pack`)."""
+    lay = layout(structure)
+    P = np.asarray(P, dtype=float).ravel()
+    if P.size != lay.size:
+        raise ValueError(f"P: expected {lay.size} entries {list(lay.names)}, got {P.size}")
+    return {part: P[s] for part, s in lay.slices.items()}
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """X(0) = [x(0), a(0)]: posture from the posture error (19) at t = 0, tilt and rates from
+    ``scenario.initial``, adaptive parameters from ``Controller.initial_adaptive``."""
+    ini = scenario.initial
+    X0, Y0, phi0 = initial_posture(scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
+    x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
+    return np.concatenate([x0, scenario.controller.initial_adaptive()])
+
+
+# --------------------------------------------------------------------------- the closed loop
+class ClosedLoop:
+    """The CasADi functions of one structure (built once; see the module docstring)."""
+
+    def __init__(self, structure: Structure):
+        self.structure = structure
+        cs = structure.controller
+        self.n_a = cs.n_adaptive
+        self.nx = 7 + self.n_a
+        lay = layout(structure)
+        self.layout = lay
+        # deterministic across processes (Python's str hash is not): names the C functions
+        self.tag = "wcl_" + hashlib.sha256(repr(structure).encode()).hexdigest()[:12]
+
         t = ca.SX.sym("t")
-        X = ca.SX.sym("X", 7 + self.n_a)
+        X = ca.SX.sym("X", self.nx)
+        P = ca.SX.sym("P", lay.size)
+        n = ca.SX.sym("n", 7)
+        s = lay.slices
+        p_true, c, k = P[s["p_true"]], P[s["c"]], P[s["k"]]
+        limit = P[s["torque_limit"]]
         x, a = X[:7], X[7:]
-        ref = scenario.trajectory.function()(t)
-        tau, a_dot, diag = self.ctrl.law(t, x, a, ref)
-        p_true = ca.DM(scenario.vehicle.as_vector())
-        xdot = model.plant(scenario.vehicle_model, scenario.actuation)(x, tau, p_true)
-        self.rhs = ca.Function("wip_closed_loop", [t, X], [ca.vertcat(xdot, a_dot)], ["t", "X"], ["Xdot"])
-        # diagnostics: references, controller signals, true f and g of the vehicle
-        true = model.subsystems(scenario.vehicle_model, scenario.actuation)(x=x, p=p_true)
-        truth = {k: true[k] for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")}
-        if self.ctrl.variant is ControllerVariant.CORRECTED:
-            cv = self.ctrl.gains.c_v
+        ref = trajectory_function(structure.trajectory)(t, k)
+        tau_law, a_dot, diag = law(cs, t, x + n, a, ref, c)
+        tau = ca.fmin(ca.fmax(tau_law, -limit), limit)          # saturation after the law
+        xdot = model.plant(structure.plant, structure.actuation)(x, tau, p_true)
+        Xdot = ca.vertcat(xdot, a_dot)
+        true = model.subsystems(structure.plant, structure.actuation)(x=x, p=p_true)
+        truth = {name: true[name] for name in TRUTH_NAMES}
+        if cs.variant is ControllerVariant.CORRECTED:
+            cv = c[len(PARAM_NAMES) + GAIN_NAMES.index("c_v")]
             truth["f_s"] = truth["f_theta"] + cv * truth["f_v"]
             truth["g_s"] = truth["g_theta"] + cv * truth["g_v"]
-        names = list(REF_NAMES) + list(diag) + ["tau_l", "tau_r"] + list(truth)
-        exprs = [ref[i] for i in range(len(REF_NAMES))] + list(diag.values()) + [tau[0], tau[1]] + list(truth.values())
-        self.diag_names = names
-        self.diag = ca.Function("wip_diagnostics", [t, X], [ca.vertcat(*exprs)], ["t", "X"], ["diag"])
+        self.diag_names = (list(REF_NAMES) + list(diag) + ["tau_l", "tau_r"] + list(truth))
+        D = ca.vertcat(ref, *diag.values(), tau, *truth.values())
 
-    def initial_state(self) -> np.ndarray:
-        ini = self.scenario.initial
-        X0, Y0, phi0 = initial_posture(self.scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
-        x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
-        return np.concatenate([x0, self.ctrl.initial_adaptive()])
+        self.rhs_noisy = ca.Function(f"{self.tag}_rhs", [t, X, P, n], [Xdot],
+                                     ["t", "X", "P", "n"], ["Xdot"])
+        self.rhs = ca.Function("wip_closed_loop", [t, X, P], [self.rhs_noisy(t, X, P, ca.DM.zeros(7))],
+                               ["t", "X", "P"], ["Xdot"])
+        self.diag = ca.Function(f"{self.tag}_diag", [t, X, P, n], [D], ["t", "X", "P", "n"], ["D"])
+        self.n_diag = len(self.diag_names)
 
-    @lru_cache(maxsize=4)
-    def segment_integrator(self, n_out: int) -> ca.Function:
-        """Integrator over n_out output steps starting at tau = 0; the start time t0 enters as p.
-        Built once per closed loop and segment length."""
-        opts = self.scenario.sim
-        tau_ = ca.SX.sym("tau")
-        t0 = ca.SX.sym("t0")
-        X = ca.SX.sym("X", 7 + self.n_a)
-        # Freeze the state once the vehicle has fallen or diverged, so that one call over the
-        # whole run never grinds through a meaningless post-fall motion.  The margin makes
-        # the output grid see |theta| >= pi/2 before the freeze takes effect.
+    # ---------------------------------------------------------------- fixed step
+    @cached_property
+    def step(self) -> ca.Function:
+        """One RK4 step (casadi.simpleRK) with freeze, kick and the diagnostics at its start."""
+        P = ca.SX.sym("P", self.layout.size)
+        h = P[self.layout.slices["h"]]
+        # simpleRK integrates an autonomous f(x, p): carry the time as a state
+        tX = ca.SX.sym("tX", 1 + self.nx)
+        q = ca.SX.sym("q", self.layout.size + 7)
+        f = ca.Function("f", [tX, q], [ca.vertcat(1, self.rhs_noisy(tX[0], tX[1:], q[:-7], q[-7:]))])
+        rk4 = ca.simpleRK(f, 1, 4)
+        Z = ca.SX.sym("Z", 1 + self.nx)
+        U = ca.SX.sym("U", 8)
+        j, X, n, kick = Z[0], Z[1:], U[:7], U[7]
+        t = j * h
+        X_rk = rk4(ca.vertcat(t, X), ca.vertcat(P, n), h)[1:]
         alive = ca.logic_and(ca.fabs(X[3]) < FALL_ANGLE + FREEZE_MARGIN,
-                             ca.mmax(ca.fabs(X)) < DIVERGENCE_LIMIT)
-        ode = ca.if_else(alive, self.rhs(t0 + tau_, X), ca.DM.zeros(X.numel()))
-        dae = {"x": X, "p": t0, "t": tau_, "ode": ode}
-        grid = [opts.dt_out * (k + 1) for k in range(n_out)]
-        if opts.integrator is IntegratorKind.CVODES:
-            io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_steps,
-                  "linear_multistep_method": opts.method.value}
-            if opts.method is CvodesMethod.ADAMS:
-                io["nonlinear_solver_iteration"] = "functional"
-            return ca.integrator("F", "cvodes", dae, 0.0, grid, io)
-        # number_of_finite_elements counts the RK steps over the whole grid (CasADi 3.8)
-        n_fe = n_out * int(round(opts.dt_out / opts.rk_step))
-        return ca.integrator("F", "rk", dae, 0.0, grid, {"number_of_finite_elements": n_fe})
+                             ca.sumsqr(X[:7]) < DIVERGENCE_LIMIT ** 2)
+        X_next = ca.if_else(alive, X_rk, X)
+        X_next = ca.vertcat(X_next[:6], X_next[6] + kick, X_next[7:])
+        D = self.diag(t, X, P, n)
+        return ca.Function(f"{self.tag}_step", [Z, P, U], [ca.vertcat(j + 1, X_next), P, D],
+                           ["Z", "P", "U"], ["Z_next", "P_next", "D"], {"cse": True})
+
+    def chunk(self, n_steps: int, name: str) -> ca.Function:
+        """``n_steps`` steps: (Z0, P, U[8 x n]) -> (Z[nz x n] after each step, D[nd x n] at
+        each step's start)."""
+        acc = self.step.mapaccum(f"{self.tag}_{name}_acc", n_steps, [0, 1], [0, 1])
+        Z0 = ca.MX.sym("Z0", 1 + self.nx)
+        P = ca.MX.sym("P", self.layout.size)
+        U = ca.MX.sym("U", 8, n_steps)
+        Zs, _, Ds = acc(Z0, P, U)
+        return ca.Function(f"{self.tag}_{name}", [Z0, P, U], [Zs, Ds], ["Z0", "P", "U"], ["Z", "D"])
+
+    @cached_property
+    def chunks_vm(self) -> dict[int, ca.Function]:
+        return {CHUNK_BIG: self.chunk(CHUNK_BIG, "chunk_big"),
+                CHUNK_SMALL: self.chunk(CHUNK_SMALL, "chunk_small")}
+
+    @cached_property
+    def compiled(self) -> dict | None:
+        """{size: compiled chunk} or None (no compiler: the virtual machine is used)."""
+        from .compiler import compiled
+        lib = compiled(list(self.chunks_vm.values()), self.tag)
+        return None if lib is None else {size: lib[f.name()] for size, f in self.chunks_vm.items()}
+
+    @cached_property
+    def compiled_cvodes(self) -> dict | None:
+        """{"rhs", "diag"} compiled for the cvodes driver (the library also holds the
+        Jacobian of rhs, which cvodes needs), or None."""
+        from .compiler import compiled
+        lib = compiled([self.rhs_noisy, self.rhs_noisy.jacobian(), self.diag], self.tag + "_cv")
+        return None if lib is None else {"rhs": lib[self.rhs_noisy.name()],
+                                         "diag": lib[self.diag.name()]}
+
+    def chunks(self, vm: bool = False) -> dict[int, ca.Function]:
+        lib = None if vm else self.compiled
+        return self.chunks_vm if lib is None else lib
 
 
-def _events(ts_prev, th_prev, seg_t, out):
-    """(kind, index, t_event) of the first fall or divergence in a block of output, or None."""
-    bad = ~np.all(np.isfinite(out), axis=1) | (np.max(np.abs(out), axis=1) > DIVERGENCE_LIMIT)
-    th = out[:, 3]
-    fall_idx = np.flatnonzero(np.abs(th) >= FALL_ANGLE)
-    if fall_idx.size and (not bad.any() or fall_idx[0] <= np.flatnonzero(bad)[0]):
-        i = int(fall_idx[0])
-        prev_t, prev_th = (ts_prev, th_prev) if i == 0 else (seg_t[i - 1], th[i - 1])
-        frac = (FALL_ANGLE - abs(prev_th)) / max(abs(th[i]) - abs(prev_th), 1e-300)
-        return "fell", i, float(prev_t + min(max(frac, 0.0), 1.0) * (seg_t[i] - prev_t))
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        return "diverged", i, float(seg_t[i])
-    return None
+@lru_cache(maxsize=16)
+def closed_loop(structure: Structure) -> ClosedLoop:
+    """The closed loop of a structure, built once per process."""
+    return ClosedLoop(structure)
 
 
-def _integrate(cl: ClosedLoop, X0, t_start):
-    """Integrate on the output grid, segment by segment (SEGMENT_S), so that a failure is
-    located, the output before it is kept and the wall-clock budget is checked."""
-    opts = cl.scenario.sim
-    n_total = int(round(opts.t_end / opts.dt_out))
-    ts, Xs = [0.0], [X0]
-    status = {"fell": False, "t_fall": None, "diverged": False, "message": "completed"}
-
-    def consume(seg_t, out):
-        ev = _events(ts[-1], Xs[-1][3], seg_t, out)
-        keep = len(seg_t) if ev is None else (ev[1] + 1 if ev[0] == "fell" else ev[1])
-        ts.extend(seg_t[:keep])
-        Xs.extend(out[:keep])
-        if ev is None:
-            return False
-        if ev[0] == "fell":
-            status.update(fell=True, t_fall=ev[2], message=f"fell at t = {ev[2]:.3f} s (|theta| reached pi/2)")
-        else:
-            status.update(diverged=True, message=(f"diverged at t = {ev[2]:.3f} s "
-                                                  f"(state not finite or above {DIVERGENCE_LIMIT:g})"))
-        return True
-
-    grid = [opts.dt_out * (k + 1) for k in range(n_total)]
-    per_seg = max(1, int(round(SEGMENT_S / opts.dt_out)))
-    F = cl.segment_integrator(per_seg)
-    X, k = X0, 0
-    while k < n_total:
-        n = min(per_seg, n_total - k)
-        t0 = k * opts.dt_out
-        Fk = F if n == per_seg else cl.segment_integrator(n)
-        try:
-            out = np.array(Fk(x0=X, p=t0)["xf"]).T
-        except RuntimeError as err:
-            raise_if_interrupted()   # a SIGINT inside the RHS is not an integrator failure
-            status.update(diverged=True, message=(
-                f"integrator {opts.integrator.value} failed between t = {t0:.3f} s and "
-                f"t = {t0 + n * opts.dt_out:.3f} s: {str(err).splitlines()[-1][:200]}"))
-            break
-        if consume(grid[k:k + n], out):
-            break
-        X = out[-1]
-        k += n
-        if time.perf_counter() - t_start > opts.max_wall_s:
-            status.update(diverged=True, message=(
-                f"stopped at t = {ts[-1]:.3f} s: wall-clock budget sim.max_wall_s = "
-                f"{opts.max_wall_s} s exceeded"))
-            break
-    return ts, Xs, status
-
-
-@lru_cache(maxsize=8)
-def closed_loop(scenario: Scenario) -> ClosedLoop:
-    """The symbolic closed loop of a scenario, built once (scenarios are frozen)."""
-    return ClosedLoop(scenario)
-
-
-def simulate(scenario: Scenario) -> SimResult:
+# --------------------------------------------------------------------------- entry points
+def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
     """Run the scenario; never raises for a fall, a divergence or an integrator failure.
-    A SIGINT raises KeyboardInterrupt (never a result)."""
+    A SIGINT raises KeyboardInterrupt (never a result).
+
+    ``vm=True`` runs CasADi's virtual machine instead of the compiled code (to check it)."""
     if not isinstance(scenario, Scenario):
         hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
                 if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
         raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
                         f"got {type(scenario).__name__}{hint}")
-    t_start = time.perf_counter()
-    cl = closed_loop(scenario)
-    with guard():
-        ts, Xs, st = _integrate(cl, cl.initial_state(), t_start)
-    t = np.array(ts)
-    Xa = np.array(Xs)
-    D = np.array(cl.diag.map(len(t))(t, Xa.T)).T
-    cols = {"t": t}
-    for i, nme in enumerate(STATE_NAMES):
-        cols[nme] = Xa[:, i]
-    for i, nme in enumerate(cl.diag_names):
-        cols[nme] = D[:, i]
-    return SimResult(t, cols, st["fell"], st["t_fall"], st["diverged"], st["message"],
-                     time.perf_counter() - t_start, scenario)
+    from .integration import run
+    return run([scenario], vm=vm, workers=1)[0]
+
+
+def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[SimResult]:
+    """Run scenarios of one structure and the same time grid together (CasADi thread map
+    over ``workers`` threads for the fixed-step integrator).  Each result equals the
+    scenario's single run."""
+    from .integration import run
+    return run(list(scenarios), vm=vm, workers=workers)

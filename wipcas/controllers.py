@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -234,6 +235,12 @@ def initial_adaptive(structure: ControllerStructure, c):
     return ca.vertcat(*[ca.repmat(v, n, 1) for v in parts])
 
 
+@lru_cache(maxsize=None)
+def _initial_adaptive_function(structure: ControllerStructure) -> ca.Function:
+    c = ca.SX.sym("c", structure.n_c)
+    return ca.Function("initial_adaptive", [c], [initial_adaptive(structure, c)], ["c"], ["a0"])
+
+
 def law(structure: ControllerStructure, t, y, a, ref, c):
     """Torques, adaptive-state derivative and named diagnostics.
 
@@ -400,7 +407,7 @@ class Controller:
 
     def initial_adaptive(self) -> np.ndarray:
         """Theta-hat(0) (see :func:`initial_adaptive`), numeric."""
-        return np.array(initial_adaptive(self.structure, self.param_vector())).ravel()
+        return np.asarray(_initial_adaptive_function(self.structure)(self.param_vector())).ravel()
 
     def law(self, t, x, a, ref):
         """:func:`law` with this controller's numeric c.

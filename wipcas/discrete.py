@@ -167,14 +167,14 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     At t_k = k*dt: ref = wip_reference(t_k); (tau, a) = wip_controller_step(x, ref, a, dt, c)
     with c = ``Controller.param_vector()``; tau is clipped to [-tau_max, tau_max];
     x = wip_plant_step(x, tau, p_true, dt) (the true actuation's plant).
-    Initial state: ``ClosedLoop(scenario).initial_state()`` (or ``x0`` = [x (7), a (n_a)]).
+    Initial state: ``wipcas.closedloop.initial_state(scenario)`` (or ``x0`` = [x (7), a (n_a)]).
     ``scenario`` may be a Params: the paper scenario on that vehicle, whose controller's
     nominal follows it.  The loop stops at a fall (|theta| >= pi/2: ``fell``, ``t_fall``)
     or when the state becomes non-finite (``diverged``); the arrays end there.
     Sensor noise and pushes are not part of this loop: such a scenario is refused.
     Arguments are validated (TypeError/ValueError naming the argument).
     """
-    from .closedloop import ClosedLoop
+    from .closedloop import initial_state
     from .model import PlantVariant
     from .params import Params
     from .scenario import Scenario
@@ -206,7 +206,7 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     c = ctrl.param_vector()
     n_a = ctrl.n_adaptive
     if x0 is None:
-        X0 = np.asarray(ClosedLoop(sc).initial_state(), dtype=float)
+        X0 = np.asarray(initial_state(sc), dtype=float)
     else:
         try:
             X0 = np.asarray(x0, dtype=float)

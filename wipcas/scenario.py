@@ -14,8 +14,8 @@ from .trajectory import Trajectory, make_trajectory
 
 
 class IntegratorKind(Option):
-    CVODES = "cvodes"   # variable-step BDF/Adams (SUNDIALS), the default
-    RK = "rk"           # CasADi's fixed-step RK4, the one that can be code-generated
+    RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled: the default
+    CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
 
 
 class CvodesMethod(Option):
@@ -75,17 +75,19 @@ class SimOptions:
     """Simulated time, s."""
     dt_out: float = 0.01
     """Output grid step, s."""
-    integrator: IntegratorKind = IntegratorKind.CVODES
+    integrator: IntegratorKind = IntegratorKind.RK
+    """``rk`` (default; fixed step rk_step, compiled whole run) or ``cvodes``."""
     method: CvodesMethod = CvodesMethod.ADAMS
     """cvodes linear multistep method."""
     rtol: float = 1e-6
     """cvodes relative tolerance."""
     atol: float = 1e-8
     """cvodes absolute tolerance."""
-    rk_step: float = 1e-3
-    """Fixed step of the rk integrator, s (must divide dt_out)."""
+    rk_step: float = 0.01
+    """Fixed step of the rk integrator, s (must divide dt_out).  10 ms keeps the error on
+    theta below 1e-9 rad on the paper scenario (README, "Integrators")."""
     max_steps: int = 100000
-    """cvodes step budget per call (a failing integrator stops, never hangs)."""
+    """cvodes step budget per output interval (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
     settle_dwell_s: float = 2.0
@@ -240,17 +242,26 @@ class Scenario:
                 raise ValueError(f"push.t = {self.push.t}: must lie on the output grid "
                                  f"(a multiple of sim.dt_out = {sim.dt_out}) and before "
                                  f"sim.t_end = {sim.t_end}")
+        if self.noise.active and sim.t_end * self.noise.rate_hz > 10 * MAX_OUTPUT_POINTS:
+            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz:g}: {sim.t_end:g} s of noise "
+                             f"would need more than {10 * MAX_OUTPUT_POINTS:,} samples")
         if self.noise.active and sim.integrator is IntegratorKind.RK:
             period = 1.0 / self.noise.rate_hz
             if period < sim.rk_step * (1 - 1e-9) or not _on_grid(period, sim.rk_step):
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: its period 1/rate_hz "
                                  f"must be a multiple of sim.rk_step = {sim.rk_step} s (the noise "
                                  "is held over whole integrator steps)")
+        if self.noise.active and sim.integrator is IntegratorKind.CVODES:
+            period = 1.0 / self.noise.rate_hz
+            if not (_on_grid(period, sim.dt_out) or _on_grid(sim.dt_out, period)):
+                raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
+                                 f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
+                                 f"of sim.dt_out = {sim.dt_out} s")
 
     @classmethod
     def paper(cls, variant="corrected", **changes) -> "Scenario":
         """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
-        0.5 rad/s is used.  The printed variant also uses the printed reference.
+        0.5 rad/s is used.  The printed variant also uses the printed reference, and cvodes.
 
         ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
         controller's nominal parameters follow ``my`` (a mismatch must be asked for by
@@ -266,5 +277,9 @@ class Scenario:
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
                     controller=Controller.build(variant, p),
                     trajectory=traj, name=f"paper_{variant.value}")
+        if variant is ControllerVariant.PRINTED:
+            # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
+            # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
+            base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
         base.update(changes)
         return cls(**base)
