@@ -85,12 +85,12 @@ def test_the_simulated_plant_is_the_true_actuation(actuation):
     wheel one), and its true g_s diagnostic comes from the same model."""
     import casadi as ca
     from wipcas import model
-    from wipcas.closedloop import closed_loop
+    from wipcas.closedloop import closed_loop, initial_state, pack, structure_of
     sc = Scenario.paper("corrected", actuation=actuation)
-    cl = closed_loop(sc)
-    X0 = cl.initial_state()
-    xdot = np.array(cl.rhs(0.0, X0)).ravel()[:7]
-    d = dict(zip(cl.diag_names, np.array(cl.diag(0.0, X0)).ravel()))
+    cl = closed_loop(structure_of(sc))
+    X0, P = initial_state(sc), pack(sc)
+    xdot = np.array(cl.rhs(0.0, X0, P)).ravel()[:7]
+    d = dict(zip(cl.diag_names, np.array(cl.diag(0.0, X0, P, np.zeros(7))).ravel()))
     tau = np.array([d["tau_l"], d["tau_r"]])
     p = sc.vehicle.as_vector()
     want = np.array(model.plant("derived", actuation)(X0[:7], tau, p)).ravel()

@@ -45,7 +45,7 @@ def test_pack_layout_round_trip():
     np.testing.assert_array_equal(parts["k"], sc.trajectory.param_vector())
     assert parts["torque_limit"][0] == np.inf and parts["h"][0] == sc.sim.rk_step
     # one changed field changes exactly its named entry
-    other = paper(vehicle=sc.vehicle.replace(m_p=3.3))
+    other = dataclasses.replace(sc, vehicle=sc.vehicle.replace(m_p=3.3))   # the true vehicle only
     diff = np.flatnonzero(pack(other) != P)
     assert [lay.names[i] for i in diff] == ["vehicle.m_p"]
     with pytest.raises(ValueError, match="expected 40 entries"):
