@@ -138,9 +138,9 @@ def test_simulate_discrete_validates(kw, exc, words):
 
 
 def test_simulate_discrete_rejects_non_finite_x0():
-    from wipcas.closedloop import ClosedLoop
+    from wipcas.closedloop import initial_state
     from wipcas.discrete import simulate_discrete
-    x0 = ClosedLoop(wipcas.Scenario.paper()).initial_state()
+    x0 = initial_state(wipcas.Scenario.paper())
     x0[4] = np.nan
     with pytest.raises(ValueError, match="x0.*finite.*index 4"):
         simulate_discrete(None, t_end=0.01, x0=x0)

@@ -151,6 +151,10 @@ class ClosedLoop:
     """The CasADi functions of one structure (built once; see the module docstring)."""
 
     def __init__(self, structure: Structure):
+        if not isinstance(structure, Structure):
+            raise TypeError(f"ClosedLoop({type(structure).__name__}): expected a Structure; use "
+                            "closed_loop(structure_of(scenario)), and initial_state(scenario) "
+                            "for X(0)")
         self.structure = structure
         cs = structure.controller
         self.n_a = cs.n_adaptive

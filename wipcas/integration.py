@@ -49,7 +49,8 @@ def noise_samples(scenario: Scenario, n_samples: int) -> np.ndarray | None:
     if not nz.active:
         return None
     rng = np.random.default_rng(nz.seed)
-    return rng.standard_normal((n_samples, 7)) * np.asarray(nz.std)
+    with np.errstate(over="ignore"):       # an absurd std gives inf: the run then diverges
+        return rng.standard_normal((n_samples, 7)) * np.asarray(nz.std)
 
 
 def _grid(sc: Scenario) -> tuple[int, int]:
