@@ -48,7 +48,7 @@ def test_pack_layout_round_trip():
     other = dataclasses.replace(sc, vehicle=sc.vehicle.replace(m_p=3.3))   # the true vehicle only
     diff = np.flatnonzero(pack(other) != P)
     assert [lay.names[i] for i in diff] == ["vehicle.m_p"]
-    with pytest.raises(ValueError, match="expected 40 entries"):
+    with pytest.raises(ValueError, match=f"expected {lay.size} entries"):
         unpack(st, P[:-1])
 
 
