@@ -115,6 +115,9 @@ def test_mc_outputs(study):
     assert header == ["run", "m_p", "J_c", "l", "theta", "theta_dot", "outcome", "settle_time_s",
                       "t_fall_s", "max_abs_theta", "peak_torque", "final_position_error"]
     assert [x["run"] for x in rows] == list(range(6))
+    # the study's torque limit holds in every run, and binds in some (theta(0) up to 0.3 rad)
+    assert all(x["peak_torque"] <= 20.0 for x in rows)
+    assert any(x["peak_torque"] == 20.0 for x in rows)
     s = json.loads((out / "summary.json").read_text())
     for k in ("n", "n_settled", "n_fell", "n_diverged", "success_rate", "success_ci95",
               "settle_time_s", "wall_time_s", "runs_per_s", "backend"):

@@ -195,3 +195,19 @@ def test_montecarlo_section_round_trips_through_toml(tmp_path):
     back = load_scenario(p).montecarlo
     assert back.initial == (("theta", (-0.3, 0.3)),) and back.distribution is Distribution.NORMAL
     assert dataclasses.replace(back, initial=(), distribution="uniform") == spec
+
+
+def test_study_noise_and_torque_limit_reach_every_run(base):
+    from wipcas.scenario import Noise
+    spec = MonteCarloSpec(n=3, seed=1, vary=VARY, torque_limit=25.0,
+                          sensor_noise=Noise(theta=0.002, theta_dot=0.01))
+    batch, points = plan(base, spec)
+    scs = [batch.scenario(p) for p in points]
+    assert all(s.controller.torque_limit == 25.0 and s.noise.theta == 0.002 for s in scs)
+    assert len({s.noise.seed for s in scs}) == 3          # a noise stream of its own per run
+    assert [s.noise.seed for s in scs] == [p.noise_seed for p in points]
+    quiet = plan(base, dataclasses.replace(spec, sensor_noise=None))[0].scenario(points[0])
+    assert not quiet.noise.active and quiet.noise == base.noise   # no noise: nothing to seed
+    rows, rows_quiet = run_chunk(batch, points[:1]), run_chunk(
+        plan(base, dataclasses.replace(spec, sensor_noise=None))[0], points[:1])
+    assert rows[0]["final_position_error"] != rows_quiet[0]["final_position_error"]   # noise acts

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .closedloop import simulate
+from .closedloop import simulate_batch
 from .metrics import compute_metrics
 from .sampling import RunPoint, apply_point
 from .scenario import Scenario
@@ -55,6 +55,9 @@ def row(point: RunPoint, result) -> dict:
     }
 
 
-def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
-    """Simulate the runs of ``points`` and return their rows, in the order of ``points``."""
-    return [row(p, simulate(batch.scenario(p))) for p in points]
+def run_chunk(batch: Batch, points: list[RunPoint], threads: int = 1) -> list[dict]:
+    """Simulate the runs of ``points`` together (one ``simulate_batch`` on ``threads``
+    threads; each of its results equals the run's own ``simulate``) and return their rows,
+    in the order of ``points``."""
+    results = simulate_batch([batch.scenario(p) for p in points], workers=threads)
+    return [row(p, r) for p, r in zip(points, results)]
