@@ -85,7 +85,7 @@ def roa_heatmap(theta: np.ndarray, theta_dot: np.ndarray, rows: list[dict], titl
     for o in OUTCOMES:
         a1.scatter([], [], marker="s", color=COLOURS[o],
                    label=f"{o} ({int(np.sum(code == OUTCOMES.index(o)))})")
-    a1.legend(fontsize=8, loc="upper right")
+    a1.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=len(OUTCOMES))
     a1.set(xlabel="theta_dot(0) (rad/s)", ylabel="theta(0) (rad)", title="outcome")
     m = a2.pcolormesh(X, Y, np.ma.masked_invalid(st), cmap="viridis")
     fig.colorbar(m, ax=a2, label="settle time (s)")
@@ -93,5 +93,5 @@ def roa_heatmap(theta: np.ndarray, theta_dot: np.ndarray, rows: list[dict], titl
            title="settle time (blank: not settled)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
