@@ -81,8 +81,9 @@ class _Inputs:
 # --------------------------------------------------------------------------- events
 def _first_event(t, X):
     """(kind, k) of the first fall or bad state on the grid rows, or None."""
-    bad = ~np.all(np.isfinite(X), axis=1) | (np.max(np.abs(X), axis=1) > DIVERGENCE_LIMIT)
-    fall = np.abs(X[:, 3]) >= FALL_ANGLE
+    absX = np.abs(X)
+    bad = ~(absX.max(axis=1) <= DIVERGENCE_LIMIT)          # also NaN
+    fall = absX[:, 3] >= FALL_ANGLE
     kb = int(np.argmax(bad)) if bad.any() else None
     kf = int(np.argmax(fall)) if fall.any() else None
     if kf is not None and (kb is None or kf <= kb):
@@ -211,8 +212,9 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
     P = np.ascontiguousarray(np.stack([pack(sc) for sc in scs]))
     Z = np.zeros((N, nz))
     Z[:, 1:] = np.stack([initial_state(sc) for sc in scs])
-    X = np.full((N, n_out + 1, 7), np.nan)
-    D = np.full((N, n_out + 1, nd), np.nan)
+    # every row a result keeps is written below (rows after its end are never read)
+    X = np.empty((N, n_out + 1, 7))
+    D = np.empty((N, n_out + 1, nd))
     X[:, 0] = Z[:, 1:8]
     inputs = [_Inputs(sc, total) for sc in scs]
     ends: list = [None] * N            # (kind, k) once a run has ended
