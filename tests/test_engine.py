@@ -263,3 +263,14 @@ def test_compiled_library_is_cached_by_content(monkeypatch, tmp_path):
     g = ca.Function("h1core_cache_probe", [x], [4 * x])   # other content, other key
     assert float(compiler.compiled([g], "probe")["h1core_cache_probe"](2.0)) == 8.0
     assert len(list(tmp_path.glob("probe_*.so"))) == 2
+
+
+def test_concurrent_threads_give_the_single_run_numbers():
+    from concurrent.futures import ThreadPoolExecutor
+    base = paper()
+    scs = [dataclasses.replace(base, vehicle=base.vehicle.replace(m_p=2.6 + 0.2 * i)) for i in range(4)]
+    want = [simulate(sc) for sc in scs]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        got = list(pool.map(simulate, scs * 2))
+    for g, w in zip(got, want * 2):
+        assert_same(g, w)

@@ -24,6 +24,7 @@ its time in the message.
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import casadi as ca
@@ -179,7 +180,9 @@ _callers: dict = {}
 
 def _caller(cl: ClosedLoop, K: int, N: int, vm: bool) -> _Caller:
     """The chunk of K steps, mapped over N runs on N threads (N = 1: the chunk itself)."""
-    key = (cl.structure, K, N, vm, cl.compiled is None)
+    # one buffer per thread: a FunctionBuffer holds its arguments and work memory, so two
+    # threads (e.g. Dask worker threads) must not share one
+    key = (cl.structure, K, N, vm, cl.compiled is None, threading.get_ident())
     if key not in _callers:
         f = cl.chunks(vm)[K]
         if N > 1:
