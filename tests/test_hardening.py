@@ -396,3 +396,18 @@ def test_sim_writes_the_requested_formats(tmp_path):
     assert "fig5_xy.svg" in names and "fig_torques.pdf" in names and "fig5_xy.png" not in names
     manifest = json.loads((out / "manifest.json").read_text())
     assert set(manifest["files"]) == names - {"manifest.json"}
+
+
+# --------------------------------------------------------------------------- other subcommands
+@pytest.mark.parametrize("argv, words", [
+    (["mc", "--n", "9" * 400], "--n = 9999"),
+    (["mc", "--n", "1000001"], "<= 1000000"),
+    (["roa", "--theta", "0:1:99999999", "--theta-dot", "0:0:1"], "at most 1000 per axis"),
+])
+def test_study_sizes_are_bounded(tmp_path, argv, words):
+    """A study that would run forever is a usage error, before any run."""
+    cfg = tmp_path / "ok.toml"
+    cfg.write_text(scenario_text())
+    rc, _, err = run_cli([argv[0], "--config", str(cfg), "--out", str(tmp_path / "o"), *argv[1:]])
+    assert rc == exitcodes.USAGE and words in err and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()

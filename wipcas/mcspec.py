@@ -31,6 +31,8 @@ INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 DEFAULT_N = 100
 DEFAULT_SEED = 0
 MAX_SEED = 2**63 - 1
+#: At most this many runs in one study (issue 10: bound what a configuration can demand).
+MAX_RUNS = 1_000_000
 
 
 class Distribution(Option):
@@ -58,7 +60,7 @@ class MonteCarloSpec:
     """N*m per wheel for every run, or None: the scenario's ``[controller] torque_limit``."""
 
     def __post_init__(self):
-        _int("montecarlo.n", self.n, 1, None)
+        _int("montecarlo.n", self.n, 1, MAX_RUNS)
         _int("montecarlo.seed", self.seed, 0, MAX_SEED)
         object.__setattr__(self, "distribution",
                            Distribution.parse(self.distribution, "montecarlo.distribution"))
@@ -123,7 +125,8 @@ def _bad_number(x) -> bool:
 def _int(where, value, lo, hi):
     if isinstance(value, bool) or not isinstance(value, int) or value < lo or (hi is not None and value > hi):
         bound = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
-        raise ValueError(f"{where} = {value!r}: must be {bound}")
+        shown = repr(value) if len(repr(value)) <= 60 else f"{repr(value)[:60]}... ({len(repr(value))} characters)"
+        raise ValueError(f"{where} = {shown}: must be {bound}")
 
 
 def montecarlo_to_dict(spec: MonteCarloSpec) -> dict:

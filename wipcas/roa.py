@@ -18,6 +18,8 @@ from .sampling import RunPoint
 from .scenario import Scenario
 
 COLUMNS = ("run", "theta", "theta_dot")
+#: At most this many points per axis (so a grid has at most 10^6 runs; issue 10).
+MAX_GRID = 1000
 
 
 def parse_grid(flag: str, text: str, limit: float | None = None) -> np.ndarray:
@@ -33,6 +35,8 @@ def parse_grid(flag: str, text: str, limit: float | None = None) -> np.ndarray:
         raise ValueError(f"{flag} = {text!r}: {rule}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or n < 1 or (n == 1 and lo != hi):
         raise ValueError(f"{flag} = {text!r}: {rule}")
+    if n > MAX_GRID:
+        raise ValueError(f"{flag} = {text!r}: N = {n} points; at most {MAX_GRID} per axis")
     if limit is not None and max(abs(lo), abs(hi)) >= limit:
         raise ValueError(f"{flag} = {text!r}: |value| must stay below {limit:.6g} (upright)")
     return np.linspace(lo, hi, n)
