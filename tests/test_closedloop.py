@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -99,3 +100,21 @@ def test_the_simulated_plant_is_the_true_actuation(actuation):
     assert np.max(np.abs(xdot - other)) > 1e-3
     sub = model.subsystems("derived", actuation)(x=ca.DM(X0[:7]), p=p)
     assert d["g_theta"] == pytest.approx(float(sub["g_theta"]), rel=1e-12)
+
+
+def test_paper_vehicle_with_body_motors_settles_with_tuned_gains():
+    """Issue 9 §2: the corrected controller settles the paper scenario with actuation = "body".
+    scenarios/paper_body.toml carries the gains `wipcas tune` designs for it; the controller
+    believes body motors too, and the run integrates the body-mode plant."""
+    from wipcas.config import load_scenario
+    from wipcas.model import Actuation
+    sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "paper_body.toml")
+    assert sc.actuation is Actuation.BODY and sc.controller.actuation is Actuation.BODY
+    res = simulate(sc)
+    m = res.metrics
+    assert m["outcome"] == "settled", m["message"]
+    assert m["settle_time_s"] < 10.0
+    # the same gains on the wheel-mode plant are a different closed loop (it may even fall)
+    other = simulate(dataclasses.replace(sc, actuation=Actuation.WHEEL))
+    n = min(len(other.t), len(res.t))
+    assert np.max(np.abs(other.states[:n, 3] - res.states[:n, 3])) > 1e-2
