@@ -185,6 +185,8 @@ def test_exported_run_replays_its_row(study, tmp_path, k):
     ("sensor_noise = { seed = 3 }", "[montecarlo].sensor_noise.seed = 3: not allowed here"),
     ("torque_limit = 0", "[montecarlo].torque_limit = 0: must be a finite number > 0"),
     ("seed = -2", "[montecarlo].seed = -2: must be an integer >= 0"),
+    # a rule across sections: the held noise must span whole rk steps (10 ms here)
+    ("sensor_noise = { theta = 0.002, rate_hz = 30.0 }", "[montecarlo].sensor_noise.rate_hz = 30.0: its period"),
 ])
 def test_bad_montecarlo_keys_exit_2(tmp_path, section, match):
     cfg = tmp_path / "bad.toml"

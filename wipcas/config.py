@@ -226,10 +226,13 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     montecarlo = (parse_montecarlo(cx, data["montecarlo"], lambda sec, t: _noise(cx, t, sec))
                   if "montecarlo" in data else None)
     try:
-        return Scenario(vehicle=vehicle, vehicle_model=model,
-                        controller=Controller.build(variant, nominal, gains, **extra),
-                        trajectory=trajectory, initial=initial, sim=sim, name=name,
-                        actuation=actuation, noise=noise, push=push, montecarlo=montecarlo)
+        scenario = Scenario(vehicle=vehicle, vehicle_model=model,
+                            controller=Controller.build(variant, nominal, gains, **extra),
+                            trajectory=trajectory, initial=initial, sim=sim, name=name,
+                            actuation=actuation, noise=noise, push=push, montecarlo=montecarlo)
+        if montecarlo is not None:
+            montecarlo.check_with(scenario)
+        return scenario
     except ValueError as err:  # cross-section rules (push on the grid, noise period vs rk_step)
         raise ConfigError(f"{cx.source}: {err}") from None
 

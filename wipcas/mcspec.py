@@ -20,7 +20,7 @@ the same support and a physical parameter stays positive.  The sampling rule is 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from .options import Option
 from .params import PARAM_NAMES
@@ -93,9 +93,18 @@ class MonteCarloSpec:
         """The varied quantities, in draw order (vehicle parameters, then initial state)."""
         return tuple(k for k, _ in self.vary) + tuple(k for k, _ in self.initial)
 
+    def check_with(self, scenario) -> None:
+        """ValueError if the study-wide sensor noise cannot run with ``scenario`` (its
+        rate against the rk step); the message names ``[montecarlo].sensor_noise``."""
+        if self.sensor_noise is None:
+            return
+        try:
+            replace(scenario, noise=self.sensor_noise, montecarlo=None)
+        except ValueError as err:
+            raise ValueError(str(err).replace("noise.", "[montecarlo].sensor_noise.", 1)) from None
+
     def with_run_count(self, n: int | None = None, seed: int | None = None) -> "MonteCarloSpec":
         """The spec with ``n`` and/or ``seed`` replaced (command-line overrides)."""
-        from dataclasses import replace
         return replace(self, n=self.n if n is None else n, seed=self.seed if seed is None else seed)
 
 

@@ -6,13 +6,14 @@
     summary = summarise(rows, wall_time_s, backend.name)
 
 The rows depend only on (scenario, spec): not on the backend, the number of
-workers or the chunking.  ``export_run`` writes one run as a plain scenario file
+workers or the chunking.  ``export_scenario`` gives one run as a plain scenario file
 that ``wipcas sim`` reproduces.
 """
 from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 
 from .backends import chunks
 from .batch import Batch, run_chunk
@@ -24,7 +25,7 @@ from .scenario import Scenario
 def study_spec(scenario: Scenario, n: int | None = None, seed: int | None = None) -> MonteCarloSpec:
     """The scenario's ``[montecarlo]`` spec (defaults if it has none), with the
     command line's ``n`` and ``seed`` (validated: ValueError naming --n / --seed)."""
-    spec = getattr(scenario, "montecarlo", None) or MonteCarloSpec()
+    spec = scenario.montecarlo or MonteCarloSpec()
     for flag, v in (("--n", n), ("--seed", seed)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < (1 if flag == "--n" else 0)):
             raise ValueError(f"{flag} = {v!r}: must be an integer >= {1 if flag == '--n' else 0}")
@@ -56,7 +57,6 @@ def export_scenario(scenario: Scenario, spec: MonteCarloSpec, k: int) -> Scenari
     if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < spec.n:
         raise ValueError(f"--export-run = {k!r}: must be a run index with 0 <= K < n = {spec.n}")
     sc = make_batch(scenario, spec).scenario(sample_point(spec, scenario, k))
-    from dataclasses import replace
     return replace(sc, name=f"{scenario.name}_run{k}")
 
 
