@@ -133,6 +133,10 @@ def _cases() -> list[tuple[str, dict]]:
             "max_wall_s = 20.0", "max_wall_s = 10.0"),
         "t_end_1e308": base.replace("t_end = 0.05", "t_end = 1e308"),
         "rtol_huge": base.replace("t_end = 0.05", "t_end = 0.05\nrtol = 1e308"),
+        # 10^9 RK steps: stopped by the wall-clock budget inside the integration (exit 4)
+        "rk_step_tiny_budget": base.replace("t_end = 0.05", 't_end = 1.0\nintegrator = "rk"\n'
+                                            "rk_step = 1e-9").replace("max_wall_s = 20.0",
+                                                                     "max_wall_s = 1.0"),
         "rk_step_not_dividing": base.replace("t_end = 0.05", 't_end = 0.05\nintegrator = "rk"\nrk_step = 0.003'),
         "push_after_end": base + "\n[push]\nt = 1.0\ntheta_dot = 0.1\n",
         "push_off_grid": base + "\n[push]\nt = 0.015\ntheta_dot = 0.1\n",

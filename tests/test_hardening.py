@@ -398,6 +398,23 @@ def test_sim_writes_the_requested_formats(tmp_path):
     assert set(manifest["files"]) == names - {"manifest.json"}
 
 
+def test_tiny_rk_step_stops_at_the_wall_clock_budget(tmp_path):
+    """Issue 10: integrator = "rk", rk_step = 1e-9, max_wall_s = 5 ran for minutes (the budget
+    was checked only between 1 s segments).  Now the budget holds inside the integration:
+    exit 4, 'wall-clock budget' in the summary.  (The subprocess timeout only guards the suite.)"""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(scenario_text().replace("t_end = 0.05", 't_end = 1.0\nintegrator = "rk"\n'
+                                           "rk_step = 1e-9").replace("max_wall_s = 20.0",
+                                                                    "max_wall_s = 2.0"))
+    r = subprocess.run([sys.executable, "-m", "wipcas", "sim", "--config", str(cfg), "--out",
+                        str(tmp_path / "run"), "--format", "none"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == exitcodes.DIVERGED, (r.stdout, r.stderr)
+    assert "wall-clock budget sim.max_wall_s = 2.0 s exceeded" in r.stdout
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["outcome"] == "diverged"
+
+
 # --------------------------------------------------------------------------- other subcommands
 @pytest.mark.parametrize("argv, words", [
     (["mc", "--n", "9" * 400], "--n = 9999"),
