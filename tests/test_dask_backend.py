@@ -37,6 +37,7 @@ def test_dask_rows_equal_local_rows(cluster):
         pids = dask.client.run(lambda: __import__("os").getpid())
     finally:
         dask.close()
+    assert dask.name == "dask " + cluster.scheduler_address + " (2 worker threads)"  # after close
     assert remote == local                       # exactly, value for value
     assert sum(seen) == spec.n and len(seen) > 1   # chunked, progress per chunk
     assert len(set(pids.values())) == 2
@@ -51,3 +52,24 @@ def test_unreachable_scheduler_is_a_clean_error():
         make_backend(workers=2, scheduler="tcp://127.0.0.1:8786")
     with pytest.raises(BackendError, match="--workers = 0"):
         make_backend(workers=0)
+
+
+def test_wipcas_mc_on_the_cluster_writes_the_local_runs(cluster, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from wipcas.studyio import read_rows
+    cfg = tmp_path / "study.toml"
+    cfg.write_text(Path(__file__).resolve().parent.parent.joinpath("scenarios", "robust.toml")
+                   .read_text().replace("t_end = 20.0", "t_end = 2.0"))
+    outs = {}
+    for label, flags in (("dask", ["--scheduler", cluster.scheduler_address]), ("local", ["--workers", "1"])):
+        outs[label] = tmp_path / label
+        r = subprocess.run([sys.executable, "-m", "wipcas", "mc", "--config", cfg, "--n", "16",
+                            "--out", outs[label], "--quiet", *flags], capture_output=True, text=True,
+                           timeout=300, cwd=Path(__file__).resolve().parent.parent)
+        assert r.returncode == 0, r.stderr
+    assert read_rows(outs["dask"] / "runs.csv") == read_rows(outs["local"] / "runs.csv")
+    import json
+    assert json.loads((outs["dask"] / "summary.json").read_text())["backend"].startswith("dask tcp://")

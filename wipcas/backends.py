@@ -87,6 +87,7 @@ class DaskBackend:
             raise BackendError("--scheduler needs the Dask extra: pip install 'wipcas[cluster]' "
                                "(dask and distributed)") from None
         self.address = address
+        self._name = None
         try:
             self.client = Client(address, timeout=f"{timeout_s}s")
         except (OSError, TimeoutError) as err:
@@ -98,12 +99,17 @@ class DaskBackend:
         return max(1, sum(w.get("nthreads", 1) for w in
                           self.client.scheduler_info().get("workers", {}).values()))
 
+    def _describe(self) -> str:
+        return f"dask {self.address} ({self.n_workers} worker threads)"
+
     @property
     def name(self) -> str:
-        return f"dask {self.address} ({self.n_workers} worker threads)"
+        """The cluster as the last ``map`` found it (also after ``close``)."""
+        return self._name or self._describe()
 
     def map(self, fn, tasks, on_done=None) -> list:
         from distributed import as_completed as dask_completed
+        self._name = self._describe()
         futures = [self.client.submit(fn, *task, pure=False) for task in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(tasks)
