@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass
 
 from .closedloop import simulate_batch
-from .metrics import compute_metrics
 from .sampling import RunPoint, apply_point
 from .scenario import Scenario
 
@@ -40,7 +39,7 @@ def _number(x) -> float | None:
 
 def row(point: RunPoint, result) -> dict:
     """The row of one run: ``run``, the varied quantities, then RESULT_COLUMNS."""
-    m = getattr(result, "metrics", None) or compute_metrics(result)
+    m = result.metrics
     c = result.columns
     peaks = [v for v in m["peak_torque"].values() if v is not None]
     return {
@@ -55,9 +54,9 @@ def row(point: RunPoint, result) -> dict:
     }
 
 
-def run_chunk(batch: Batch, points: list[RunPoint], threads: int = 1) -> list[dict]:
-    """Simulate the runs of ``points`` together (one ``simulate_batch`` on ``threads``
-    threads; each of its results equals the run's own ``simulate``) and return their rows,
-    in the order of ``points``."""
-    results = simulate_batch([batch.scenario(p) for p in points], workers=threads)
+def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
+    """Simulate the runs of ``points`` together (one ``simulate_batch``; each of its results
+    equals the run's own ``simulate``) and return their rows, in the order of ``points``.
+    Parallelism is the backend's: one chunk runs on one thread."""
+    results = simulate_batch([batch.scenario(p) for p in points])
     return [row(p, r) for p, r in zip(points, results)]
