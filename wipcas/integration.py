@@ -152,8 +152,8 @@ def run(scenarios: list[Scenario], vm: bool = False, workers: int = 1) -> list[S
                 raise ValueError(f"scenarios[{i}].sim.{f} = {getattr(sc.sim, f)!r} differs from "
                                  f"scenarios[0].sim.{f} = {getattr(scenarios[0].sim, f)!r}; a batch "
                                  "shares its time grid")
-    cl = closed_loop(st)
-    with guard():
+    with guard():          # building (and compiling) counts as part of the run for SIGINT
+        cl = closed_loop(st)
         if scenarios[0].sim.integrator is IntegratorKind.RK:
             return _run_fixed(cl, scenarios, vm, workers)
         return [_run_cvodes(cl, sc, vm) for sc in scenarios]
