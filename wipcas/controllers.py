@@ -390,11 +390,11 @@ class Controller:
     # ------------------------------------------------------------------ sizes
     @property
     def blocks(self) -> tuple[str, ...]:
-        return ADAPTIVE_BLOCKS[self.variant]
+        return self.structure.blocks
 
     @property
     def n_adaptive(self) -> int:
-        return len(self.blocks) * self.fuzzy.n_rules
+        return self.structure.n_adaptive
 
     def adaptive_names(self) -> list[str]:
         return [f"{b}[{i}]" for b in self.blocks for i in range(self.fuzzy.n_rules)]
