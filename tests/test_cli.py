@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -132,3 +133,16 @@ def test_in_process_main(tmp_path, capsys):
                    'speed = 1.0\nheading = 0.0\n')
     assert main(["sim", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
     assert "[vehicle].m_p = true" in capsys.readouterr().err
+
+
+def test_a_closed_pipe_is_not_a_traceback():
+    """`wipcas scenarios | head -0`: the reader has left before wipcas writes; it exits quietly."""
+    r, w = os.pipe()
+    os.close(r)                                    # every write to w now fails with EPIPE
+    try:
+        proc = subprocess.run([sys.executable, "-m", "wipcas", "scenarios"], stdout=w,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0

@@ -11,6 +11,7 @@ not hidden.  Exit codes: :mod:`wipcas.exitcodes`.
 from __future__ import annotations
 
 import argparse
+import os
 import importlib
 import pkgutil
 import sys
@@ -66,6 +67,10 @@ def main(argv=None) -> int:
     except ValueError as err:            # UsageError, ConfigError, validating constructors
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE
+    except BrokenPipeError:              # `wipcas scenarios | head`: the reader left, not an error
+        # Python would report the pipe again when it flushes stdout at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":
