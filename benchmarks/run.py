@@ -391,15 +391,15 @@ def section_c(sc, cl, X0, args, res, build):
         out["wip_plant"] = {"label": "generated/c/wip_plant.c", "status": "not available",
                             "error": str(err)[:500]}
     # --- controller step (generated/c/wip_controller_step.c, optional) --------------
-    # its interface (header): wip_controller_step(y[7], ref[7], a[100], dt) -> (tau[2], a_next[100])
+    # its interface (header): wip_controller_step(y[7], ref[7], a[100], dt, c[n_c]) -> (tau[2], a_next[100])
     ref0 = np.array(sc.trajectory.function()(0.5)).ravel()
     if ctrl_c.is_file():
         try:
             out["controller_step"] = {
                 "label": "generated/c/wip_controller_step.c, ns per call",
                 "time": micro("wip_controller_step", [ctrl_c],
-                              [*X0[:7], *ref0, *X0[7:], 1e-3], [gen]),
-                "inputs": "y = initial state, ref = reference at t = 0.5 s, a = Theta-hat(0), dt = 1 ms"}
+                              [*X0[:7], *ref0, *X0[7:], 1e-3, *sc.controller.param_vector()], [gen]),
+                "inputs": "y = initial state, ref = reference at t = 0.5 s, a = Theta-hat(0), dt = 1 ms, c = the controller's param_vector()"}
         except Exception as err:
             out["controller_step"] = {"label": "generated/c/wip_controller_step.c",
                                       "status": "not available", "error": str(err)[:500]}
