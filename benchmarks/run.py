@@ -10,7 +10,8 @@ Sections (see the table printed at the end, ``results.json`` and ``benchmarks/RE
   3 wipcas        simulate(): rk (default, compiled) warm; cold (new process, empty cache:
                   graph + C generation + compile + run) and cached (new process, library on
                   disk); cvodes (rtol 1e-6); the same rk loop on CasADi's VM
-  4 C             embedded/host/wip_sim.c closed loop (if present), micro-benchmarks
+  4 C             the loop of embedded/host/wip_sim.c (benchmarks/c/fw_loop.c, no I/O) on the
+                  firmware `make -C embedded gen` writes into benchmarks/build/; micro-benchmarks
   5 batch         N paper scenarios with +-20 % mismatch of the true vehicle, states and
                   metrics, simulate_batch(workers=2); each sampled batch run == its single run
   6 mc            `wipcas mc --n 1000` on scenarios/robust.toml as a whole process
@@ -329,43 +330,66 @@ def section_mc(args):
     return out
 
 
+EMBEDDED_LABEL = "embedded firmware API closed loop (double), 1 kHz, timed in C"
+
+
+def embedded_inputs(edir):
+    """The firmware of the paper scenario, written into edir/fw (``wipcas codegen``) and
+    edir/gen (gen_ref.py: wip_scenario.h) by the ``gen`` target of embedded/Makefile, so the
+    scenario, --tau-max and the commands are the Makefile's (nothing retyped here)."""
+    cmd = ["make", "--no-print-directory", "-C", str(ROOT / "embedded"), "gen",
+           f"BUILD={edir}", f"PY={sys.executable}"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{(p.stdout + p.stderr)[-1500:]}")
+    return edir / "fw", edir / "gen"
+
+
+def embedded_loop(args, edir):
+    """benchmarks/c/fw_loop.c (the loop of embedded/host/wip_sim.c, no I/O) on the firmware of
+    the paper scenario; compiled like the other C items (gcc -O2), double (WIP_SINGLE=0)."""
+    for tool in ("make", "gcc"):
+        if shutil.which(tool) is None:
+            return {"label": EMBEDDED_LABEL, "status": f"not available: {tool} not found"}
+    try:
+        fw, gen = embedded_inputs(edir)
+        host = ROOT / "embedded" / "host"
+        srcs = [C_DIR / "fw_loop.c", fw / "wip_firmware.c", host / "plant_double.c",
+                ROOT / "embedded" / "qemu" / "qemu_reference.c", gen / "wip_scenario_config.c",
+                *(fw / f"{n}.c" for n in ("wip_controller_step", "wip_reference", "wip_plant_step"))]
+        exe = C.gcc(srcs, edir / "fw_loop", defines=["WIP_SINGLE=0"],
+                    includes=[fw, host, ROOT / "embedded" / "qemu", gen])
+    except Exception as err:
+        return {"label": EMBEDDED_LABEL, "status": "not available (build failed)",
+                "error": str(err)[-800:]}
+    cmd = [str(exe), str(max(1, args.repeats) + 1)] + (["0.5"] if args.quick else [])
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    ms = [float(v) for v in re.findall(r"loop_ms ([0-9.]+)", p.stdout)][1:]  # first = warm-up
+    fin = re.search(r"final theta (\S+) status (\S+) steps (\d+) dt (\S+) saturated (\d+)", p.stdout)
+    out = {"label": EMBEDDED_LABEL, "exit_status": p.returncode,
+           "final_theta": float(fin.group(1)) if fin else None,
+           "status_name": fin.group(2) if fin else None,
+           "steps": int(fin.group(3)) if fin else None,
+           "dt": float(fin.group(4)) if fin else None,
+           "n_saturated": int(fin.group(5)) if fin else None,
+           "inputs": f"make -C embedded gen BUILD={edir.relative_to(ROOT)} (embedded/Makefile: wipcas "
+                     "codegen for its SCENARIO and TAU_MAX, gen_ref.py -> wip_scenario.h)",
+           "note": "benchmarks/c/fw_loop.c: loop of embedded/host/wip_sim.c without CSV I/O, "
+                   "wip_init included in each timed repeat"}
+    if p.returncode == 0 and ms and out["status_name"] == "WIP_OK":
+        out["time"] = stats(ms, "ms")
+    else:
+        out["status"] = ("not available (run failed: " + (p.stdout + p.stderr)[-300:] + ")")
+    return out
+
+
 def section_c(sc, cl, X0, args, res, build):
     out = {}
     gen = ROOT / "generated" / "c"
-    emb = ROOT / "embedded" / "host" / "wip_sim.c"
-    ctrl_c, plant_step_c = gen / "wip_controller_step.c", gen / "wip_plant_step.c"
-    # --- embedded closed loop (optional) -------------------------------------------
+    ctrl_c = gen / "wip_controller_step.c"
+    # --- embedded closed loop ------------------------------------------------------
     # benchmarks/c/fw_loop.c = the loop of embedded/host/wip_sim.c without I/O, timed in C
-    edir = ROOT / "embedded"
-    need = [emb, ctrl_c, plant_step_c, gen / "wip_reference.c", edir / "wip_firmware.c",
-            edir / "wip_firmware.h", edir / "host" / "plant_double.c",
-            edir / "build" / "gen" / "wip_scenario.h"]
-    missing = [str(p.relative_to(ROOT)) for p in need if not p.is_file()]
-    if missing:
-        out["embedded_loop"] = {"label": "embedded closed loop (wip_step + wip_plant_step, 1 kHz)",
-                                "status": "not available", "missing": missing}
-    else:
-        try:
-            exe = C.gcc([C_DIR / "fw_loop.c", edir / "wip_firmware.c", edir / "host" / "plant_double.c",
-                         ctrl_c, gen / "wip_reference.c", plant_step_c], build / "fw_loop",
-                        defines=["WIP_SINGLE=0"],
-                        includes=[edir, edir / "host", edir / "qemu", gen, edir / "build" / "gen"])
-            cmd = [str(exe), str(max(1, args.repeats) + 1)] + (["0.5"] if args.quick else [])
-            p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-            ms = [float(v) for v in re.findall(r"loop_ms ([0-9.]+)", p.stdout)][1:]  # first = warm-up
-            fin = re.search(r"final theta (\S+) status (\S+)", p.stdout)
-            out["embedded_loop"] = {
-                "label": "embedded firmware API closed loop (double), 1 kHz, timed in C",
-                "time": stats(ms, "ms") if ms else None, "exit_status": p.returncode,
-                "final_theta": float(fin.group(1)) if fin else None,
-                "status_name": fin.group(2) if fin else None,
-                "note": "benchmarks/c/fw_loop.c: loop of embedded/host/wip_sim.c without CSV I/O"}
-            if not ms:
-                out["embedded_loop"]["status"] = "not available (run failed: " + p.stderr[-300:] + ")"
-        except Exception as err:
-            out["embedded_loop"] = {"label": "embedded closed loop", "status": "not available",
-                                    "error": str(err)[:800]}
-
+    out["embedded_loop"] = embedded_loop(args, build / "embedded")
     n_calls = 20000 if args.quick else 2000000
 
     def micro(fn_name, sources, inputs, includes):
@@ -469,8 +493,9 @@ def summarise(res):
         if v.get("time"):
             v["speedup_vs_baseline"] = ratio(base, v)
     c = res["c"]
-    emb = c["embedded_loop"].get("time")
-    if emb and res["config"]["t_end"] != 20.0:
+    el = c["embedded_loop"]
+    emb = el.get("time")
+    if emb and abs(el["steps"] * el["dt"] - 20.0) > 1e-9:
         emb = None  # the target is for the 20 s loop
     ctrl = c["controller_step"].get("time")
     cold = res.get("cold", {}).get("cold", {})
@@ -546,7 +571,9 @@ def table_rows(res):
     for k, v in res["c"].items():
         if v.get("time"):
             st = v["time"]
-            rows.append((v.get("label", k), f"{st['median']:.3g} {st['unit']}", "", "", ""))
+            note = (f"{v['steps']} steps, {v['status_name']}, final θ {v['final_theta']:.3g} rad"
+                    if k == "embedded_loop" else "")
+            rows.append((v.get("label", k), f"{st['median']:.3g} {st['unit']}", "", "", note))
     return rows
 
 

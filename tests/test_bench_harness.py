@@ -1,6 +1,8 @@
 """The benchmark harness runs end to end with --quick and writes a well-formed JSON.
 No timing assertions (the machine is shared; numbers are re-measured elsewhere)."""
 import json
+import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -45,6 +47,20 @@ def test_bench_harness_quick(tmp_path):
     for key in ("embedded_loop", "wip_plant", "controller_step"):
         v = res["c"][key]
         assert "time" in v or "status" in v, key
+
+    # the embedded firmware loop (benchmarks/c/fw_loop.c on `make -C embedded gen` output) is
+    # built and timed whenever the tools are there: 0.5 s at the firmware's dt, ending WIP_OK
+    emb = res["c"]["embedded_loop"]
+    if shutil.which("gcc") and shutil.which("make"):
+        assert "status" not in emb, emb
+        assert emb["exit_status"] == 0 and emb["status_name"] == "WIP_OK", emb
+        assert emb["dt"] > 0 and emb["steps"] == round(0.5 / emb["dt"]), emb
+        assert emb["time"]["n"] == 1 and emb["time"]["median"] > 0
+        assert math.isfinite(emb["final_theta"]) and abs(emb["final_theta"]) < 1.0
+        assert "embedded firmware API closed loop" in p.stdout
+    else:
+        assert emb["status"].startswith("not available")
+    assert res["targets"]["c_loop_ms"]["status"] == "n/a (--quick sizes)"
 
     b = res["batch"]
     assert b["N"] >= 1 and b["runs_per_s"]["median"] > 0
