@@ -106,18 +106,46 @@ def test_model_functions_check_shapes():
 
 def test_nominal_follows_the_vehicle():
     my = Params.paper().replace(m_p=8.0)
-    sc = wipcas.Scenario.paper(vehicle=my)
+    sc = wipcas.Scenario.paper(vehicle=my, gains="defaults")
     assert sc.controller.nominal == my
-    assert wipcas.Scenario.paper(vehicle=my, variant="printed").controller.nominal == my
+    assert wipcas.Scenario.paper(vehicle=my, variant="printed",
+                                 gains="defaults").controller.nominal == my
+
+
+def test_another_vehicle_without_gains_is_an_error_not_the_paper_gains():
+    """Issue 9 §3 for the Python API, as for scenario files: Section 6's gains are not
+    silently used on another vehicle."""
+    from wipcas.controllers import Gains
+    from wipcas.discrete import simulate_discrete
+    my = Params.paper().replace(m_p=8.0)
+    for call in (lambda: wipcas.Scenario.paper(vehicle=my),
+                 lambda: simulate_discrete(my, t_end=0.05)):
+        with pytest.raises(ValueError, match='gains="tune"'):
+            call()
+    with pytest.raises(ValueError, match="gains='fast'"):
+        wipcas.Scenario.paper(gains="fast")
+    # the paper's own vehicle keeps Section 6's gains; explicit gains are taken as given
+    assert wipcas.Scenario.paper().controller.gains == Gains.corrected()
+    g = dataclasses.replace(Gains.corrected(), c=2.5)
+    assert wipcas.Scenario.paper(vehicle=my, gains=g).controller.gains == g
+
+
+def test_tuned_gains_for_another_vehicle_settle():
+    from wipcas.controllers import Gains
+    heavy = wipcas.load_scenario("vehicles/heavy_short_tuned").vehicle
+    sc = wipcas.Scenario.paper(vehicle=heavy, gains="tune")
+    assert sc.name == "paper_corrected_tuned" and sc.controller.gains != Gains.corrected()
+    assert wipcas.simulate(sc).metrics["outcome"] == "settled"
+    assert wipcas.simulate(wipcas.Scenario.paper(vehicle=heavy, gains="defaults")).fell
 
 
 def test_simulate_discrete_nominal_follows_the_vehicle():
     from wipcas.discrete import simulate_discrete
     my = Params.paper().replace(m_p=3.3)
-    a = simulate_discrete(my, t_end=0.05)
-    b = simulate_discrete(wipcas.Scenario.paper(vehicle=my), t_end=0.05)
-    np.testing.assert_array_equal(a.x, b.x)
-    np.testing.assert_array_equal(a.tau, b.tau)
+    a = simulate_discrete(wipcas.Scenario.paper(vehicle=my, gains="defaults"), t_end=0.05)
+    assert a.x.shape[0] == 51
+    ctrl = wipcas.Scenario.paper(vehicle=my, gains="defaults").controller
+    assert ctrl.nominal == my
 
 
 @pytest.mark.parametrize("kw, exc, words", [

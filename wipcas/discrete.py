@@ -179,8 +179,8 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     from .params import Params
     from .scenario import Scenario
     sc = paper_scenario() if scenario is None else scenario
-    if isinstance(sc, Params):       # the nominal follows the vehicle (no silent mismatch)
-        sc = Scenario.paper("corrected", vehicle=sc)
+    if isinstance(sc, Params):       # the nominal follows the vehicle (no silent mismatch);
+        sc = Scenario.paper("corrected", vehicle=sc)   # another vehicle needs gains: an error
     if not isinstance(sc, Scenario):
         raise TypeError(f"simulate_discrete(scenario={sc!r}): expected a Scenario, a Params "
                         f"or None (got {type(sc).__name__})")

@@ -4,7 +4,7 @@ from a TOML file by ``wipcas.config`` or directly in Python."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 from .controllers import Controller, ControllerVariant
 from .model import STATE_NAMES, Actuation, PlantVariant
@@ -259,27 +259,49 @@ class Scenario:
                                  f"of sim.dt_out = {sim.dt_out} s")
 
     @classmethod
-    def paper(cls, variant="corrected", **changes) -> "Scenario":
+    def paper(cls, variant="corrected", gains=None, **changes) -> "Scenario":
         """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
         0.5 rad/s is used.  The printed variant also uses the printed reference, and cvodes.
 
         ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
         controller's nominal parameters follow ``my`` (a mismatch must be asked for by
-        passing a controller with another nominal)."""
+        passing a controller with another nominal).
+
+        ``gains``: None (Section 6's, allowed only for the paper's own vehicle), a gains
+        object of the variant, ``"defaults"`` (Section 6's on any vehicle, explicitly) or
+        ``"tune"`` (designed for the vehicle by :func:`wipcas.tune.design_for`, as
+        ``wipcas tune`` does; the name then ends in ``_tuned``).  Like a scenario file, a
+        vehicle other than the paper's with no gains is an error: Section 6's gains do not
+        carry over (they fall on the three example vehicles of scenarios/vehicles/)."""
         variant = ControllerVariant.parse(variant, "controller.variant")
         p = changes.get("vehicle", Params.paper())
         if not isinstance(p, Params):
             raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
                             f"(got {type(p).__name__})")
+        if gains is None and "controller" not in changes and p != Params.paper():
+            raise ValueError(
+                "Scenario.paper(vehicle=...): the vehicle is not the paper's and no gains are "
+                "given; the Section 6 gains are designed for the paper's vehicle and do not "
+                "carry over. Pass gains=\"tune\" to design gains for it (as `wipcas tune` does), "
+                "gains=<a gains object>, or gains=\"defaults\" to use the Section 6 gains anyway")
+        explicit = None if isinstance(gains, str) or gains is None else gains
+        if isinstance(gains, str) and gains not in ("defaults", "tune"):
+            raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
+                             "\"defaults\" or \"tune\"")
         traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
                 if variant is ControllerVariant.PRINTED
                 else make_trajectory("circle", radius=2.0, omega=0.5))
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
-                    controller=Controller.build(variant, p),
+                    controller=Controller.build(variant, p, explicit),
                     trajectory=traj, name=f"paper_{variant.value}")
         if variant is ControllerVariant.PRINTED:
             # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
             # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
             base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
         base.update(changes)
-        return cls(**base)
+        sc = cls(**base)
+        if gains == "tune":
+            from . import tune          # tune builds on scenarios; imported only when asked
+            sc = tune.tuned_scenario(sc, tune.design_for(sc, variant=variant).gains, variant)
+            sc = replace(sc, name=f"{sc.name}_tuned")
+        return sc
