@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .controllers import Controller, ControllerVariant, default_gains
+from .metrics import settle_criterion
 from .params import Params
 from .scenario import Scenario
 
@@ -98,8 +99,7 @@ def comparison_markdown(scenario: Scenario, rows: dict, mc: dict | None = None) 
              f"t_end = {scenario.sim.t_end:g} s; torque limit "
              f"{scenario.controller.torque_limit:g} N m.", "",
              "Gains: " + "; ".join(f"`{v}` {src}" for v, (_, src) in variant_gains(scenario).items())
-             + ". Settle: the band of metrics.json (|x_e|, |y_e| < 0.02 m, |phi_e|, "
-             "|theta| < 0.02 rad to the end). Effort: the integral of tau_l^2 + tau_r^2 over "
+             + f". Settle: {settle_criterion(scenario.sim.settle_dwell_s)}. Effort: the integral of tau_l^2 + tau_r^2 over "
              "the run (until the fall if it fell). Final errors at the end of the run (or the fall).",
              ""]
     head = ["variant", "outcome", "settle [s]", "max abs theta [rad]", "peak torque [N m]",

@@ -34,6 +34,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .closedloop import FALL_ANGLE
 from .controllers import Controller, ControllerStructure, ControllerVariant, initial_adaptive, law
 from .model import STATE_NAMES, Actuation
 from .params import PARAM_NAMES
@@ -46,8 +47,8 @@ __all__ = [
 
 #: sample time of the firmware, s
 DT = 1e-3
-#: |theta| at which the vehicle has fallen (same as wipcas.closedloop.FALL_ANGLE)
-FALL_LIMIT = math.pi / 2
+#: |theta| at which the vehicle has fallen (the continuous loop's)
+FALL_LIMIT = FALL_ANGLE
 
 
 def paper_scenario():

@@ -18,6 +18,13 @@ ANG_TOL = 0.02
 OUTCOMES = ("settled", "completed", "fell", "diverged")
 
 
+def settle_criterion(dwell: float) -> str:
+    """The settling rule of ``settle_time_s`` in words (metrics.json, comparison.md)."""
+    return (f"|x_e|,|y_e| < {POS_TOL} m and |phi_e|,|theta| < {ANG_TOL} rad "
+            "at every sample from this time to the end of the run, and the run "
+            f"lasts at least settle_dwell_s = {dwell:g} s after it")
+
+
 def settle_time(t: np.ndarray, ok: np.ndarray, dwell: float = 0.0) -> float | None:
     """Earliest t_s such that ``ok`` holds at every sample from t_s to the end of the run
     and the run lasts at least ``dwell`` s after t_s; None otherwise (also if it does not
@@ -104,9 +111,7 @@ def compute_metrics(result) -> dict:
         "final_theta": _f(c["theta"][-1]),
         "settle_time_s": settle,
         "settle_dwell_s": dwell,
-        "settle_criterion": (f"|x_e|,|y_e| < {POS_TOL} m and |phi_e|,|theta| < {ANG_TOL} rad "
-                             "at every sample from this time to the end of the run, and the run "
-                             f"lasts at least settle_dwell_s = {dwell:g} s after it"),
+        "settle_criterion": settle_criterion(dwell),
         "max_abs_theta": _maxabs(c["theta"]),
         "peak_torque": {"left": _maxabs(c["tau_l"]), "right": _maxabs(c["tau_r"])},
         "torque_limit_Nm": _f(getattr(sc.controller, "torque_limit", math.inf)),

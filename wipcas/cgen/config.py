@@ -18,13 +18,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..closedloop import FALL_ANGLE
 from ..params import PARAM_NAMES
 
 __all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",
            "DT_DEFAULT", "FALL_LIMIT_DEFAULT", "INPUT_LIMIT_DEFAULT"]
 
 DT_DEFAULT = 1e-3
-FALL_LIMIT_DEFAULT = math.pi / 2
+FALL_LIMIT_DEFAULT = FALL_ANGLE          # the fall of wipcas.closedloop
 INPUT_LIMIT_DEFAULT = 1e6
 
 
@@ -48,7 +49,7 @@ class Field:
 SCALARS: tuple[Field, ...] = (
     Field("dt", 1e-5, 0.1, "s"),
     Field("tau_max", 1e-3, 1e4, "N*m"),
-    Field("fall_limit", 1e-2, math.pi / 2, "rad"),
+    Field("fall_limit", 1e-2, FALL_ANGLE, "rad"),
     Field("input_limit", 1.0, 1e7, "(units of y, ref)"),
 )
 
