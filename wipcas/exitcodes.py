@@ -5,7 +5,17 @@
     3    the vehicle fell
     4    it diverged, the integrator failed, or a budget was exceeded
     5    wipcas tune: the verification run completed but did not settle (nothing written)
+    69   a study lost its workers or its scheduler (no progress within --dask-timeout, or a
+         local worker killed twice): the runs finished so far are kept as a *partial* study
+    70   internal error (a bug in wipcas): one line and a hint to report it
+    74   an operating-system error writing an output or the compile cache (disk full, file
+         too large, I/O error, name too long): one line naming the path and the error
+    129  hung up (SIGHUP)
     130  interrupted (SIGINT)
+    143  terminated (SIGTERM)
+
+129/130/143 follow the shell's 128 + signal number convention; 69, 70 and 74 are
+sysexits.h's EX_UNAVAILABLE, EX_SOFTWARE and EX_IOERR.
 """
 from __future__ import annotations
 
@@ -14,7 +24,12 @@ USAGE = 2
 FELL = 3
 DIVERGED = 4
 NOT_SETTLED = 5
+UNAVAILABLE = 69
+INTERNAL = 70
+IO_ERROR = 74
+HANGUP = 129
 INTERRUPTED = 130
+TERMINATED = 143
 
 #: metrics["outcome"] -> exit code (docs/core.md).
 OUTCOME_EXIT = {"settled": OK, "completed": OK, "fell": FELL, "diverged": DIVERGED}
@@ -25,7 +40,12 @@ HELP = """exit status:
   3    the vehicle fell
   4    it diverged, the integrator failed, or a budget was exceeded
   5    wipcas tune: the verification run did not settle (nothing written)
-  130  interrupted (SIGINT)"""
+  69   a study lost its workers or scheduler (partial results kept, marked partial)
+  70   internal error (a bug in wipcas; please report it)
+  74   operating-system error writing an output or the cache (disk full, I/O error, ...)
+  129  hung up (SIGHUP)
+  130  interrupted (SIGINT)
+  143  terminated (SIGTERM)"""
 
 
 def for_outcome(outcome: str) -> int:
