@@ -131,7 +131,12 @@ def generate(functions: list[ca.Function], name: str) -> str:
         cg.add(f)
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
-        return (Path(tmp) / f"{name}.c").read_text()
+        text = (Path(tmp) / f"{name}.c").read_text()
+    # CasADi does not report a failed write (disk full, file size limit): check the file
+    if cg.dump() not in text or not text.endswith("#endif\n"):
+        raise BuildError(f"CasADi wrote an incomplete C file in {tmp} (disk full or file size "
+                         "limit?)")
+    return text
 
 
 def library_key(source: str, cc: str) -> str:
@@ -181,21 +186,23 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
     if cc is None:
         _note("no C compiler found")
         return None
-    source = generate(functions, name)
-    key = library_key(source, cc)
     names = [f.name() for f in functions]
-    try:
-        lib = cache_dir() / f"{name}_{key}.so"
-    except RuntimeError as err:             # Path.home() without a home directory
-        _note(f"no compile cache directory ({err}); set {ENV_CACHE}")
-        return None
+    lib = None
     with _lock:
         try:
+            source = generate(functions, name)
+            key = library_key(source, cc)
+            try:
+                lib = cache_dir() / f"{name}_{key}.so"
+            except RuntimeError as err:             # Path.home() without a home directory
+                _note(f"no compile cache directory ({err}); set {ENV_CACHE}")
+                return None
             return _cached(source, name, key, names, cc, lib)
         except BuildError as err:
             _note(str(err))
         except OSError as err:
-            _note(f"compile cache {err.filename or lib.parent}: {_os_error(err)}")
+            where = err.filename or (lib.parent if lib is not None else tempfile.gettempdir())
+            _note(f"compile cache {where}: {_os_error(err)}")
         return None
 
 

@@ -14,6 +14,17 @@ checked often even for tiny tolerances, and the chunks -- hence the numbers -- d
 depend on the clock); ``sim.max_steps`` bounds the steps per output interval.  Calls break only where the right-hand side jumps: at noise
 samples and at the push.
 
+Threads: every CasADi Function a run calls is its thread's own (one FunctionBuffer per thread
+for ``rk``, one cvodes integrator per thread -- ``threading.local`` -- for ``cvodes``: an
+integrator's memory and its statistics are per instance), and every Function is built under
+one process-wide lock (CasADi's symbolic construction is not thread-safe).  So runs on
+several threads give their sequential numbers bit for bit.
+
+Budget: ``sim.max_wall_s`` bounds the integration only.  The compilation happens before the
+clock starts (it has its own timeout, ``$WIPCAS_CC_TIMEOUT``, see ``wipcas.compiler``), and
+the time spent building integrators or mapped functions (or waiting for another thread's
+build) is not counted, so a run's outcome does not depend on a cold or warm cache.
+
 Both: the noise is a ``numpy.random.default_rng(noise.seed)`` stream of samples at
 ``noise.rate_hz``, held between samples, added to the controller's measurement only; the
 push adds ``push.theta_dot`` to theta_dot at ``push.t``; a fall (|theta| >= pi/2) is
@@ -26,6 +37,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from contextlib import contextmanager
 
 import casadi as ca
 import numpy as np
@@ -40,6 +52,32 @@ from .scenario import CvodesMethod, IntegratorKind, Scenario
 WORK_STEPS = 2000
 #: SimOptions fields that must agree within a batch (they fix the time grid).
 GRID_FIELDS = ("t_end", "dt_out", "integrator", "rk_step", "max_wall_s")
+
+
+#: held while CasADi Functions are built (closed loops, compiled libraries, integrators, maps)
+_build_lock = threading.RLock()
+
+
+class _Budget:
+    """The wall-clock time a run spends integrating: building Functions is excluded."""
+
+    def __init__(self, limit: float):
+        self.limit = limit
+        self.t0 = time.perf_counter()
+        self.excluded = 0.0
+
+    @contextmanager
+    def building(self):
+        """Build Functions under the build lock; the time (and any wait) is not counted."""
+        t = time.perf_counter()
+        try:
+            with _build_lock:
+                yield
+        finally:
+            self.excluded += time.perf_counter() - t
+
+    def exceeded(self) -> bool:
+        return time.perf_counter() - self.t0 - self.excluded > self.limit
 
 
 # --------------------------------------------------------------------------- inputs
@@ -152,9 +190,15 @@ def run(scenarios: list[Scenario], vm: bool = False, workers: int = 1) -> list[S
                 raise ValueError(f"scenarios[{i}].sim.{f} = {getattr(sc.sim, f)!r} differs from "
                                  f"scenarios[0].sim.{f} = {getattr(scenarios[0].sim, f)!r}; a batch "
                                  "shares its time grid")
+    rk = scenarios[0].sim.integrator is IntegratorKind.RK
     with guard():          # building (and compiling) counts as part of the run for SIGINT
-        cl = closed_loop(st)
-        if scenarios[0].sim.integrator is IntegratorKind.RK:
+        with _build_lock:  # compile now: the budget covers the integration only
+            cl = closed_loop(st)
+            if rk:
+                cl.chunks(vm)
+            elif not vm:
+                cl.compiled_cvodes
+        if rk:
             return _run_fixed(cl, scenarios, vm, workers)
         return [_run_cvodes(cl, sc, vm) for sc in scenarios]
 
@@ -178,19 +222,22 @@ class _Caller:
 _callers: dict = {}
 
 
-def _caller(cl: ClosedLoop, K: int, N: int, vm: bool) -> _Caller:
+def _caller(cl: ClosedLoop, K: int, N: int, vm: bool, budget: _Budget) -> _Caller:
     """The chunk of K steps, mapped over N runs on N threads (N = 1: the chunk itself)."""
     # one buffer per thread: a FunctionBuffer holds its arguments and work memory, so two
     # threads (e.g. Dask worker threads) must not share one
     key = (cl.structure, K, N, vm, cl.compiled is None, threading.get_ident())
-    if key not in _callers:
-        f = cl.chunks(vm)[K]
-        if N > 1:
-            f = f.map(N, "thread", N)
-        if len(_callers) > 64:
-            _callers.clear()
-        _callers[key] = _Caller(f)
-    return _callers[key]
+    caller = _callers.get(key)
+    if caller is None:
+        with budget.building():
+            f = cl.chunks(vm)[K]
+            if N > 1:
+                f = f.map(N, "thread", N)
+            caller = _Caller(f)
+            if len(_callers) > 64:
+                _callers.clear()
+            _callers[key] = caller
+    return caller
 
 
 def _run_fixed(cl: ClosedLoop, scs: list[Scenario], vm: bool, workers: int) -> list[SimResult]:
@@ -206,6 +253,7 @@ def _run_fixed(cl: ClosedLoop, scs: list[Scenario], vm: bool, workers: int) -> l
 
 def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]:
     t_start = time.perf_counter()
+    budget = _Budget(scs[0].sim.max_wall_s)
     N = len(scs)
     n_out, m = _grid(scs[0])
     n_steps = n_out * m
@@ -224,7 +272,6 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
     need = [total] * N                 # steps needed for the rows a run keeps
     bufs = {}
     j = 0
-    budget = scs[0].sim.max_wall_s
     while j < min(total, max(need)):
         K = CHUNK_BIG if total - j >= CHUNK_BIG else CHUNK_SMALL
         if K not in bufs:
@@ -232,7 +279,7 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
         U, Zs, Ds = bufs[K]
         for r in range(N):
             inputs[r].block(j, K, U[r])
-        _caller(cl, K, N, vm)(Z, P, U, Zs, Ds)
+        _caller(cl, K, N, vm, budget)(Z, P, U, Zs, Ds)
         # grid point k: the state after step k*m - 1, the diagnostics at the start of step k*m
         first = (j + m) // m                       # first k with k*m - 1 >= j
         last = min((j + K) // m, n_out)
@@ -251,7 +298,7 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
                 if ev is not None:
                     ends[r] = (ev[0], k_lo + ev[1])
                     need[r] = (k_lo + ev[1]) * m + 1
-        if time.perf_counter() - t_start > budget and j < min(total, max(need)):
+        if budget.exceeded() and j < min(total, max(need)):
             k_last = min((j - 1) // m, n_out)
             for r in range(N):
                 if ends[r] is None or need[r] > j:
@@ -263,15 +310,36 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
 
 
 # --------------------------------------------------------------------------- cvodes
-_integrators: dict = {}
+_local = threading.local()      # .integrators: this thread's cvodes integrators
 
 
-def _cvodes(cl: ClosedLoop, sc: Scenario, q: int, delta: float, vm: bool) -> ca.Function:
-    """cvodes over the relative grid delta * (1..q); p = [t0, P, n]."""
+def _thread_integrators() -> dict:
+    """The calling thread's integrators (freed with the thread): an integrator's memory,
+    and the statistics the chunking reads, must not be shared by two threads."""
+    cache = getattr(_local, "integrators", None)
+    if cache is None:
+        cache = _local.integrators = {}
+    return cache
+
+
+def _cvodes(cl: ClosedLoop, sc: Scenario, q: int, delta: float, vm: bool,
+            budget: _Budget) -> ca.Function:
+    """This thread's cvodes over the relative grid delta * (1..q); p = [t0, P, n]."""
     o = sc.sim
     key = (cl.structure, q, delta, o.rtol, o.atol, o.method, o.max_steps, vm)
-    if key in _integrators:
-        return _integrators[key]
+    cache = _thread_integrators()
+    F = cache.get(key)
+    if F is None:
+        with budget.building():
+            F = _make_cvodes(cl, sc, q, delta, vm)
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = F
+    return F
+
+
+def _make_cvodes(cl: ClosedLoop, sc: Scenario, q: int, delta: float, vm: bool) -> ca.Function:
+    o = sc.sim
     tau = ca.SX.sym("tau")
     X = ca.SX.sym("X", cl.nx)
     p = ca.SX.sym("p", 1 + cl.layout.size + 7)
@@ -289,12 +357,8 @@ def _cvodes(cl: ClosedLoop, sc: Scenario, q: int, delta: float, vm: bool) -> ca.
             "linear_multistep_method": o.method.value}
     if o.method is CvodesMethod.ADAMS:
         opts["nonlinear_solver_iteration"] = "functional"
-    F = ca.integrator("F", "cvodes", {"x": X, "t": tau, "p": p, "ode": ode}, 0.0,
-                      [delta * (i + 1) for i in range(q)], opts)
-    if len(_integrators) > 64:
-        _integrators.clear()
-    _integrators[key] = F
-    return F
+    return ca.integrator("F", "cvodes", {"x": X, "t": tau, "p": p, "ode": ode}, 0.0,
+                         [delta * (i + 1) for i in range(q)], opts)
 
 
 def _pieces(sc: Scenario, n_out: int, r: int) -> list[int]:
@@ -312,6 +376,7 @@ def _pieces(sc: Scenario, n_out: int, r: int) -> list[int]:
 def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
     t_start = time.perf_counter()
     o = sc.sim
+    budget = _Budget(o.max_wall_s)
     n_out = int(round(o.t_end / o.dt_out))
     # sub-grid: the output grid, refined when the noise is sampled faster than it
     rate_out = 1.0 / o.dt_out
@@ -339,7 +404,7 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
             q = min(q_pref, stop - i)
             q = 1 << (q.bit_length() - 1)              # a power of two: few integrators
             t0 = i * delta
-            F = _cvodes(cl, sc, q, delta, vm)
+            F = _cvodes(cl, sc, q, delta, vm, budget)
             try:
                 out = np.array(F(x0=Xc, p=np.concatenate([[t0], P, noise_at(t0)]))["xf"]).T
             except RuntimeError as err:
@@ -371,7 +436,7 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
             # chunk by work (deterministic: by cvodes's step count, not by the clock)
             q_pref = int(min(4096, max(1, q * 2 if work < WORK_STEPS // 2 else
                                         (q // 2 if work > 2 * WORK_STEPS else q))))
-            if time.perf_counter() - t_start > o.max_wall_s and i < n_out * r:
+            if budget.exceeded() and i < n_out * r:
                 end = ("budget", i // r)
                 break
         if end is not None:
@@ -386,6 +451,7 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
     lib = None if vm else cl.compiled_cvodes
     diag = cl.diag if lib is None else lib["diag"]
     D = np.full((n_out + 1, cl.n_diag), np.nan)
-    D[:kmax + 1] = np.array(diag.map(kmax + 1)(tk[None, :], Xs.T, np.tile(P[:, None], kmax + 1),
-                                               nk.T)).T
+    with budget.building():
+        diag_map = diag.map(kmax + 1)
+    D[:kmax + 1] = np.array(diag_map(tk[None, :], Xs.T, np.tile(P[:, None], kmax + 1), nk.T)).T
     return _result(sc, t, X, D, cl.diag_names, end, t_start)
