@@ -253,7 +253,6 @@ def _run_fixed(cl: ClosedLoop, scs: list[Scenario], vm: bool, workers: int) -> l
 
 def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]:
     t_start = time.perf_counter()
-    budget = _Budget(scs[0].sim.max_wall_s)
     N = len(scs)
     n_out, m = _grid(scs[0])
     n_steps = n_out * m
@@ -271,6 +270,8 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
     ends: list = [None] * N            # (kind, k) once a run has ended
     need = [total] * N                 # steps needed for the rows a run keeps
     bufs = {}
+    # the budget starts now: P (an LQR design, say) and the noise are set-up, not integration
+    budget = _Budget(scs[0].sim.max_wall_s)
     j = 0
     while j < min(total, max(need)):
         K = CHUNK_BIG if total - j >= CHUNK_BIG else CHUNK_SMALL
@@ -376,7 +377,6 @@ def _pieces(sc: Scenario, n_out: int, r: int) -> list[int]:
 def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
     t_start = time.perf_counter()
     o = sc.sim
-    budget = _Budget(o.max_wall_s)
     n_out = int(round(o.t_end / o.dt_out))
     # sub-grid: the output grid, refined when the noise is sampled faster than it
     rate_out = 1.0 / o.dt_out
@@ -396,6 +396,8 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
             return np.zeros(7)
         return samples[min(int(math.floor(time_s * sc.noise.rate_hz + 1e-9)), len(samples) - 1)]
 
+    # the budget starts now: P (an LQR design, say) and the noise are set-up, not integration
+    budget = _Budget(o.max_wall_s)
     end = None
     i = 0                 # sub-grid index reached
     q_pref = 64
