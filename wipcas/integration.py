@@ -195,9 +195,9 @@ def run(scenarios: list[Scenario], vm: bool = False, workers: int = 1) -> list[S
         with _build_lock:  # compile now: the budget covers the integration only
             cl = closed_loop(st)
             if rk:
-                cl.chunks(vm)
+                cl.chunks(vm)                 # compiles (once per process and structure)
             elif not vm:
-                cl.compiled_cvodes
+                _ = cl.compiled_cvodes        # compiles (a cached_property)
         if rk:
             return _run_fixed(cl, scenarios, vm, workers)
         return [_run_cvodes(cl, sc, vm) for sc in scenarios]
