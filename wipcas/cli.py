@@ -17,6 +17,7 @@ import pkgutil
 import sys
 
 from . import commands, exitcodes
+from .errors import IOFault
 from .interrupt import guard
 
 DESCRIPTION = """\
@@ -64,6 +65,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("wipcas: interrupted (SIGINT); earlier results are unchanged", file=sys.stderr)
         return exitcodes.INTERRUPTED
+    except IOFault as err:               # the system failed writing an output (disk full, EIO, ...)
+        print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.IO_ERROR
     except ValueError as err:            # UsageError, ConfigError, validating constructors
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE

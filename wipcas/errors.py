@@ -1,4 +1,5 @@
-"""Errors the command line reports as one line with exit code 2 (never a traceback).
+"""Errors the command line reports as one line (never a traceback): exit 2, or 74 for
+:class:`IOFault`.
 
 ``UsageError`` is the base of every error caused by what the user gave: a
 configuration value (:class:`wipcas.config.ConfigError`), an output location
@@ -17,3 +18,10 @@ class OutputError(UsageError):
 
 class RunDirError(UsageError):
     """A run directory is missing, incomplete or inconsistent."""
+
+
+class IOFault(Exception):
+    """An operating-system error while writing an output (disk full, file too large, an
+    I/O error, a name too long): exit 74 (:data:`wipcas.exitcodes.IO_ERROR`).  Not a
+    UsageError: the input was fine, the system failed.  The message names the path and
+    the error; the staging files are removed and an earlier result is unchanged."""

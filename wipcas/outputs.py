@@ -6,38 +6,31 @@
 
 Atomicity: everything is written into a temporary directory beside ``out_dir``;
 ``manifest.json`` (every file's size and SHA-256) is written last; then the
-directory is renamed into place (an earlier run directory there is replaced in
-two renames with SIGINT blocked, and removed afterwards).  A failed or
+directory is swapped into place (:mod:`wipcas.outdir`: an earlier directory there
+is replaced only if wipcas wrote it, and removed afterwards).  A failed or
 interrupted run leaves an earlier result untouched; a reader checks the manifest.
 """
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import math
-import os
-import shutil
-import signal
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from .errors import OutputError, RunDirError
+from .errors import RunDirError
 from .model import STATE_NAMES
+from .outdir import (FORMAT, MANIFEST, check_out_dir, check_out_file, export_path,  # noqa: F401
+                     recover, sha256 as _sha256, staged_dir, write_manifest, write_text_atomic)
 from .trajectory import REF_NAMES
 
-MANIFEST = "manifest.json"
-FORMAT = "wipcas-run/1"
 _ORDER = (("t",) + STATE_NAMES + REF_NAMES
           + ("x_e", "y_e", "phi_e", "v_c", "omega_c", "v_c_dot", "omega_c_dot", "e_v", "e_omega", "s",
              "u_theta", "u_v", "tau_v", "tau_omega", "tau_l", "tau_r"))
 #: metrics.json keys a reader relies on.
 REQUIRED_METRICS = ("scenario", "variant", "outcome", "fell", "t_fall", "diverged", "message",
                     "settle_time_s", "max_abs_theta", "peak_torque", "wall_time_s")
-_RUN_FILE_SUFFIXES = (".csv", ".json", ".toml", ".md", ".png", ".svg", ".pdf")
 
 
 # --------------------------------------------------------------------------- CSV
@@ -89,110 +82,12 @@ def read_csv(path: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- output location
-def _is_run_dir(d: Path, suffixes=_RUN_FILE_SUFFIXES) -> bool:
-    """True if ``d`` is empty or holds only files with ``suffixes`` (what a run directory
-    holds: safe to replace)."""
-    try:
-        entries = list(d.iterdir())
-    except OSError:
-        return False
-    return all(e.is_file() and e.suffix in suffixes for e in entries)
-
-
-def check_out_dir(out_dir, suffixes=_RUN_FILE_SUFFIXES) -> Path:
-    """Check, before a run, that ``out_dir`` can be written: not empty, not an existing
-    file or a non-run directory, every existing ancestor a writable directory; creates
-    a staging directory beside it and removes it again (the real test).  Returns the
-    resolved path; OutputError naming ``--out`` otherwise."""
-    if out_dir is None or str(out_dir).strip() == "":
-        raise OutputError('--out = "": must name a run directory (an empty path would write '
-                          "into the current directory)")
-    if "\x00" in str(out_dir):
-        raise OutputError(f"--out = {str(out_dir)!r}: must not contain a NUL character")
-    out = Path(os.path.abspath(os.fspath(out_dir)))
-    if out.exists() or out.is_symlink():
-        if not out.is_dir():
-            raise OutputError(f"--out = {out_dir}: exists and is not a directory")
-        if not _is_run_dir(out, suffixes):
-            raise OutputError(f"--out = {out_dir}: an existing directory that is not a wipcas "
-                              "run directory (it holds other files or directories); "
-                              "choose a new or empty directory")
-    anc = out.parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise OutputError(f"--out = {out_dir}: {anc} is not a directory")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.mkdtemp(prefix=f".{out.name}.check-", dir=out.parent)
-        os.rmdir(probe)
-    except OSError as err:
-        raise OutputError(f"--out = {out_dir}: cannot write in {out.parent}: "
-                          f"{err.strerror or err}") from None
-    return out
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def write_manifest(d: Path) -> dict:
-    """manifest.json of every file in ``d`` (written last)."""
-    files = {p.name: {"bytes": p.stat().st_size, "sha256": _sha256(p)}
-             for p in sorted(d.iterdir()) if p.is_file() and p.name != MANIFEST}
-    from . import __version__
-    manifest = {"format": FORMAT, "wipcas_version": __version__, "files": files}
-    _write_text(d / MANIFEST, json.dumps(manifest, indent=2) + "\n")
-    return manifest
+# (the replace rule, staging, the swap and recovery: wipcas.outdir)
 
 
 def _write_text(path: Path, text: str) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _swap_into_place(staging: Path, out: Path) -> None:
-    """Rename ``staging`` to ``out``; an existing ``out`` is moved aside first and removed
-    after.  SIGINT is blocked meanwhile so that the two renames are not separated."""
-    old = None
-    mask = hasattr(signal, "pthread_sigmask")
-    if mask:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-            os.rmdir(old)
-            os.rename(out, old)
-        os.rename(staging, out)
-    finally:
-        if mask:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-@contextmanager
-def staged_dir(out_dir, suffixes=_RUN_FILE_SUFFIXES):
-    """Yield a staging directory beside ``out_dir`` (checked by :func:`check_out_dir`); when
-    the block succeeds, write its manifest and rename it into place (replacing an earlier
-    directory there), else remove it.  Used by every command that writes a directory;
-    ``suffixes``: the files an existing ``out_dir`` may hold to be replaced."""
-    out = check_out_dir(out_dir, suffixes)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
-        yield staging
-        write_manifest(staging)
-        os.chmod(staging, 0o755)
-        _swap_into_place(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
 
 
 def _json_safe(x):
@@ -229,33 +124,14 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
     return metrics
 
 
-def write_text_atomic(path, text: str) -> Path:
-    """Write a text file atomically (temporary file beside it, then rename)."""
-    if path is None or str(path).strip() == "":
-        raise OutputError('--out = "": must name a file')
-    p = Path(os.path.abspath(os.fspath(path)))
-    if p.is_dir():
-        raise OutputError(f"--out = {path}: is a directory, expected a file")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.tmp-", dir=p.parent)
-    except OSError as err:
-        raise OutputError(f"--out = {path}: cannot write in {p.parent}: {err.strerror or err}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
-
-
 # --------------------------------------------------------------------------- reading
 def verify_run_dir(run_dir) -> dict:
-    """The manifest of a complete, consistent run directory; RunDirError otherwise."""
+    """The manifest of a complete, consistent run directory; RunDirError otherwise.
+    A directory a killed run left hidden beside ``run_dir`` is restored first
+    (:func:`wipcas.outdir.recover`)."""
     d = Path(run_dir)
+    if not d.exists():
+        recover(d, clean=False)
     if not d.is_dir():
         raise RunDirError(f"{d}: not a directory: is it a `wipcas sim` run directory?")
     mf = d / MANIFEST

@@ -10,7 +10,8 @@ ORDER = 20
 
 def add_arguments(p) -> None:
     p.add_argument("--runs", nargs="+", required=True, help="run directories of `wipcas sim`")
-    p.add_argument("--out", required=True, help="markdown file to write")
+    p.add_argument("--out", required=True,
+                   help="markdown file to write (new, or a file an earlier wipcas wrote)")
 
 
 def _deviations(run_dir: Path) -> list[str]:
@@ -24,8 +25,9 @@ def _deviations(run_dir: Path) -> list[str]:
 
 def run(args) -> int:
     from .. import claims
-    from ..outputs import read_run, write_text_atomic
+    from ..outputs import check_out_file, read_run, write_text_atomic
 
+    check_out_file(args.out)
     runs = []
     for d in args.runs:
         cols, metrics = read_run(d)
@@ -35,7 +37,7 @@ def run(args) -> int:
     if len(set(labels)) < len(labels):  # same scenario twice: use the directories
         runs = [(str(d), m, c) for d, (_, m, c) in zip(args.runs, runs)]
     text = claims.to_markdown(runs)
-    out = write_text_atomic(args.out, text)
+    out = write_text_atomic(args.out, text, "md", "claims")
     for label, _, cl in runs:
         print(f"{label}: " + ", ".join(f"({c.key}) {c.verdict}" for c in cl))
     print(f"wrote {out}")

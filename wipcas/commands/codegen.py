@@ -18,13 +18,12 @@ NAME = "codegen"
 HELP = "write the firmware C (controller, API, validated wip_config) for a scenario's vehicle"
 ORDER = 40
 
-_SUFFIXES = (".c", ".h", ".json")
-
 
 def add_arguments(p) -> None:
     p.add_argument("--config", required=True, help="scenario TOML file (its vehicle, nominal model and gains)")
     p.add_argument("--out", required=True,
-                   help="directory to write (new, empty, or an earlier codegen output; replaced atomically)")
+                   help="directory to write: new, empty, or an earlier codegen output that nobody changed "
+                        "(its manifest.json lists exactly its files); replaced atomically")
     p.add_argument("--tau-max", type=float, default=None, metavar="N*m",
                    help="torque limit per wheel (default: [controller] torque_limit, which must then be set)")
     p.add_argument("--dt", type=float, default=None, metavar="S",
@@ -53,9 +52,9 @@ def run(args) -> int:
                               tau_max=args.tau_max)
     except ValueError as err:
         raise UsageError(f"{args.config}: {err}") from None
-    check_out_dir(args.out, _SUFFIXES)
+    check_out_dir(args.out)
     command = command_line(args)
-    with staged_dir(args.out, _SUFFIXES) as d:
+    with staged_dir(args.out) as d:
         written = write_kit(d, scenario, cfg, command)
     ctrl = scenario.controller
     print(f"wipcas codegen: {scenario.name}: {len(written)} files in {args.out} "

@@ -21,10 +21,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=None, help="master seed (default: [montecarlo] seed, else 0)")
     p.add_argument("--out", required=True,
                    help="study directory to write (replaced atomically when complete); with "
-                        "--export-run, the directory that receives run_K.toml")
+                        "--export-run: the file to write if it ends in .toml and is not an "
+                        "existing directory, else the directory that receives run_K.toml")
     p.add_argument("--export-run", type=int, default=None, metavar="K",
                    help="do not run the study: write run K as a plain scenario file "
-                        "OUT/run_K.toml that `wipcas sim` reproduces")
+                        "(OUT, or OUT/run_K.toml) that `wipcas sim` reproduces")
     add_backend_arguments(p)
 
 
@@ -35,7 +36,7 @@ def run(args) -> int:
     from ..interrupt import raise_if_interrupted
     from ..mcstats import summarise, summary_text
     from ..montecarlo import export_scenario, run_study, study_spec
-    from ..outputs import check_out_dir, staged_dir, write_text_atomic
+    from ..outputs import check_out_dir, export_path, staged_dir, write_text_atomic
     from ..studyfigures import outcome_scatter, settle_histogram
     from ..studyio import write_json, write_rows
 
@@ -43,7 +44,8 @@ def run(args) -> int:
     spec = study_spec(scenario, args.n, args.seed)
     if args.export_run is not None:
         run_k = export_scenario(scenario, spec, args.export_run)
-        path = write_text_atomic(Path(args.out) / f"run_{args.export_run}.toml", scenario_to_toml(run_k))
+        path = write_text_atomic(export_path(Path(args.out), f"run_{args.export_run}.toml"),
+                                 scenario_to_toml(run_k), "toml", f"mc --export-run {args.export_run}")
         print(f"wrote {path} (run {args.export_run} of n = {spec.n}, seed {spec.seed})")
         return 0
     check_out_dir(args.out)            # before the study, not after it

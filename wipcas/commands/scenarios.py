@@ -8,7 +8,8 @@ ORDER = 90
 
 def add_arguments(p) -> None:
     p.add_argument("--copy", metavar="NAME", help="shipped scenario to copy (e.g. paper)")
-    p.add_argument("--out", help="file to write the copy to (with --copy)")
+    p.add_argument("--out", help="file to write the copy to (with --copy; new, or a file an "
+                                 "earlier wipcas wrote)")
 
 
 def run(args) -> int:
@@ -28,5 +29,6 @@ def run(args) -> int:
                          f"one of {scenario_files.names()}")
     if args.out is None:
         raise UsageError("--copy needs --out FILE")
-    print(write_text_atomic(args.out, src.read_text(encoding="utf-8")))
+    print(write_text_atomic(args.out, src.read_text(encoding="utf-8"), "toml",
+                            f"scenarios --copy {args.copy}"))
     return 0

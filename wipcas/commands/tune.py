@@ -9,8 +9,6 @@ written only if that verification run settles; otherwise the exit code says why
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 NAME = "tune"
 HELP = "design the controller gains for a scenario's vehicle and verify them by simulation"
 ORDER = 15
@@ -18,7 +16,8 @@ ORDER = 15
 
 def add_arguments(p) -> None:
     p.add_argument("--config", required=True, help="scenario TOML file (any vehicle; gains ignored)")
-    p.add_argument("--out", required=True, help="tuned scenario TOML to write")
+    p.add_argument("--out", required=True,
+                   help="tuned scenario TOML to write (new, or a file an earlier wipcas wrote)")
     p.add_argument("--variant", default=None,
                    help="controller variant to tune: corrected (pole placement) or lqr (Bryson's "
                         "rule); default: the scenario's [controller] variant. printed cannot be tuned")
@@ -56,11 +55,10 @@ def run(args) -> int:
     from ..exitcodes import NOT_SETTLED, for_outcome
     from ..interrupt import raise_if_interrupted
     from ..metrics import compute_metrics
-    from ..outputs import summary_line, write_text_atomic
+    from ..outputs import check_out_file, summary_line, write_text_atomic
     from .. import tune
 
-    if Path(args.out).is_dir():          # before the work, not after it
-        raise UsageError(f"--out = {args.out}: is a directory, expected the TOML file to write")
+    check_out_file(args.out)             # before the work, not after it
     spec = _spec(args)
     scenario = load_scenario(args.config, require_gains=False)
     variant = (scenario.controller.variant if args.variant is None
@@ -98,6 +96,6 @@ def run(args) -> int:
               "curving reference more closely, slower ones need less torque)")
         return code
     text = tune.tuned_toml(tuned, d, m, source=str(args.config))
-    out = write_text_atomic(args.out, text)
+    out = write_text_atomic(args.out, text, "toml", "tune")
     print(f"wrote {out}")
     return 0
