@@ -378,7 +378,8 @@ def check_out_dir(out_dir, what: str = "--out") -> Path:
             _unmake(made)
             raise
     except OSError as err:
-        raise os_fault(err, f"{what} = {out_dir}", err.filename or out.parent) from None
+        hidden = err.filename is None or Path(str(err.filename)).name.startswith(f".{out.name}.")
+        raise os_fault(err, f"{what} = {out_dir}", out if hidden else err.filename) from None
     return out
 
 

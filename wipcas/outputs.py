@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -47,11 +48,22 @@ def csv_columns(columns: dict) -> list[str]:
 def write_csv(columns: dict, path: Path) -> None:
     names = csv_columns(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    with open(path, "w", newline="") as fh:
+    with _naming(path), open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)
         for row in data:
             w.writerow([repr(float(x)) for x in row])
+
+
+@contextmanager
+def _naming(path):
+    """An OSError of a write (which names no file) names ``path``."""
+    try:
+        yield
+    except OSError as err:
+        if err.filename is not None or err.errno is None:
+            raise
+        raise OSError(err.errno, err.strerror, str(path)) from None
 
 
 def read_csv(path: Path) -> dict:
@@ -86,7 +98,7 @@ def read_csv(path: Path) -> dict:
 
 
 def _write_text(path: Path, text: str) -> None:
-    with open(path, "w", encoding="utf-8") as fh:
+    with _naming(path), open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
 
 
