@@ -320,7 +320,7 @@ def test_the_swap_replaces_without_a_moment_without_out(earlier, tmp_path, cfg, 
 
 _KILLER = textwrap.dedent("""
     import os, signal, sys
-    import wipcas.outdir as outdir, wipcas.outputs as outputs
+    import wipcas.outputs as outputs
     where = sys.argv[1]
     if where == "writing":
         real = outputs.write_csv
@@ -329,6 +329,7 @@ _KILLER = textwrap.dedent("""
             os.kill(os.getpid(), signal.SIGKILL)
         outputs.write_csv = write_csv
     else:                                   # between the two renames of the fallback
+        import wipcas.outdir as outdir
         outdir._renameat2 = None
         real = os.rename
         def rename(src, dst):
