@@ -15,23 +15,21 @@ Exports (loaded on first use, so ``import wipcas`` stays light): ``Scenario``,
 from __future__ import annotations
 
 import importlib
-from importlib import metadata as _metadata
-from pathlib import Path as _Path
 
 
 def _version() -> str:
+    from importlib import metadata
     try:
-        return _metadata.version("wipcas")
-    except _metadata.PackageNotFoundError:      # a source tree that is not installed
+        return metadata.version("wipcas")
+    except metadata.PackageNotFoundError:      # a source tree that is not installed
         import tomllib
-        pyproject = _Path(__file__).resolve().parent.parent / "pyproject.toml"
+        from pathlib import Path
+        pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
         try:
             return tomllib.loads(pyproject.read_text(encoding="utf-8"))["project"]["version"]
         except (OSError, KeyError, tomllib.TOMLDecodeError):
             return "unknown"
 
-
-__version__ = _version()
 
 _EXPORTS = {
     "Scenario": ("scenario", "Scenario"),
@@ -52,6 +50,11 @@ __all__ = ["__version__", *_EXPORTS]
 
 
 def __getattr__(name: str):
+    """PEP 562: load an export on first use (``import wipcas`` imports nothing heavy,
+    so that ``wipcas``'s signal handlers are set before numpy, CasADi or matplotlib load)."""
+    if name == "__version__":
+        value = globals()["__version__"] = _version()
+        return value
     try:
         module, attr = _EXPORTS[name]
     except KeyError:

@@ -5,19 +5,19 @@ DIR [DIR ...] --out FILE`` checks Section 6's claims; ``wipcas --help`` lists al
 
 One error boundary (:func:`main`): bad user input (``UsageError``, ``ConfigError``
 and the ``ValueError`` of the validating constructors) becomes one line on stderr
-and exit 2; SIGINT becomes one line and exit 130.  Anything else is a bug and is
-not hidden.  Exit codes: :mod:`wipcas.exitcodes`.
+and exit 2; SIGINT, SIGTERM and SIGHUP become one line and exit 130, 143 and 129
+(also while the program is still loading: the handlers are set before anything heavy
+is imported, so this module imports only what that needs).  Anything else is a bug
+and is not hidden.  Exit codes: :mod:`wipcas.exitcodes`.
 """
 from __future__ import annotations
 
-import argparse
 import os
-import importlib
-import pkgutil
+import signal
 import sys
 
-from . import commands, exitcodes
-from .interrupt import guard
+from . import exitcodes
+from .interrupt import guard, install, restore
 
 DESCRIPTION = """\
 wipcas: closed-loop simulation of the wheeled inverted pendulum of Yue et al. (2015):
@@ -26,12 +26,19 @@ the SymPy-derived model under CasADi integration, the paper's adaptive fuzzy con
 
 
 def _subcommands() -> list:
+    import importlib
+    import pkgutil
+
+    from . import commands
     mods = [importlib.import_module(f"{commands.__name__}.{m.name}")
             for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
     return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
+    """The ``wipcas`` argument parser (an ``argparse.ArgumentParser``), one subparser per command."""
+    import argparse
+
     from . import __version__
     parser = argparse.ArgumentParser(prog="wipcas", description=DESCRIPTION,
                                      epilog=exitcodes.HELP,
@@ -52,18 +59,47 @@ def _one_line(err: BaseException) -> str:
 
 def main(argv=None) -> int:
     """Run ``wipcas`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
-    import matplotlib
-    matplotlib.use("Agg")          # the CLI only writes files; the library never switches backends
+    previous = install()           # first: a signal while loading is one line too
+    code = None
     try:
+        code = _main(argv)
+        return code
+    finally:
+        if argv is None and code is not None:
+            # the command line (sys.argv): the work is done and its results written; a
+            # signal while the interpreter shuts down must not turn that into a kill
+            restore({sig: signal.SIG_IGN for sig in previous})
+        else:
+            restore(previous)
+
+
+_STOPPED = {"SIGINT": "interrupted", "SIGTERM": "terminated", "SIGHUP": "hung up"}
+
+
+def _stopped(err: KeyboardInterrupt) -> int:
+    """One line for a stopping signal (a plain KeyboardInterrupt is a SIGINT); its exit code."""
+    name = getattr(err, "name", "SIGINT")
+    code = getattr(err, "exit_code", exitcodes.INTERRUPTED)
+    try:
+        print(f"wipcas: {_STOPPED.get(name, 'stopped')} ({name}); earlier results are unchanged",
+              file=sys.stderr)
+    except (OSError, ValueError):    # SIGHUP: the terminal may be gone
+        pass
+    return code
+
+
+def _main(argv) -> int:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")      # the CLI only writes files; the library never switches backends
         with guard():
             try:
                 args = build_parser().parse_args(argv)
             except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
                 return stop.code if isinstance(stop.code, int) else exitcodes.USAGE
             return args.func(args)
-    except KeyboardInterrupt:
-        print("wipcas: interrupted (SIGINT); earlier results are unchanged", file=sys.stderr)
-        return exitcodes.INTERRUPTED
+    except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
+        return _stopped(err)
     except ValueError as err:            # UsageError, ConfigError, validating constructors
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE

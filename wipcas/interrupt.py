@@ -1,11 +1,14 @@
-"""SIGINT handling that survives CasADi.
+"""SIGINT, SIGTERM and SIGHUP handling that survives CasADi.
 
-A SIGINT that arrives while CasADi evaluates a right-hand side is turned by
+A signal that arrives while CasADi evaluates a right-hand side is turned by
 CasADi into a failed RHS call (cvodes: ``CV_RHSFUNC_FAIL``), which a caller
 would otherwise record as an integrator failure.  Inside :func:`guard` the
 handler also sets a flag, so code that catches the integrator's RuntimeError
-can call :func:`raise_if_interrupted` and turn it back into KeyboardInterrupt:
-an interrupted integration is never recorded as a result.
+can call :func:`raise_if_interrupted` and turn it back into :class:`Interrupted`
+(a KeyboardInterrupt that carries the signal number): an interrupted integration
+is never recorded as a result.  SIGTERM and SIGHUP are handled exactly like
+SIGINT; :func:`install` (the command line's first act) sets the handlers for the
+whole process, so that a signal while the program is still loading is one line too.
 """
 from __future__ import annotations
 
@@ -13,50 +16,103 @@ import signal
 import threading
 from contextlib import contextmanager
 
+#: The signals that stop wipcas cleanly (those this platform has).
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
 _flag = threading.Event()
 _depth = 0
+_signum = signal.SIGINT
+
+
+class Interrupted(KeyboardInterrupt):
+    """A stopping signal arrived: ``signum`` is which one (SIGINT, SIGTERM or SIGHUP).
+    A KeyboardInterrupt, so that every ``except KeyboardInterrupt`` path treats all three alike."""
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def name(self) -> str:
+        """``"SIGINT"``, ``"SIGTERM"``, ``"SIGHUP"``."""
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number (130, 143, 129): the shell's convention."""
+        return 128 + self.signum
 
 
 def interrupted() -> bool:
-    """True once a SIGINT arrived inside the outermost active :func:`guard`."""
+    """True once a stopping signal arrived inside the outermost active :func:`guard`."""
     return _flag.is_set()
 
 
 def raise_if_interrupted() -> None:
-    """Raise KeyboardInterrupt if a SIGINT arrived (call after a CasADi call returns or fails)."""
+    """Raise :class:`Interrupted` if a stopping signal arrived (call after a CasADi call
+    returns or fails)."""
     if _flag.is_set():
-        raise KeyboardInterrupt
+        raise Interrupted(_signum)
 
 
 def _handler(signum, frame):
+    global _signum
+    _signum = signum
     _flag.set()
-    raise KeyboardInterrupt
+    raise Interrupted(signum)
+
+
+def install() -> dict:
+    """Handle SIGINT, SIGTERM and SIGHUP by raising :class:`Interrupted` (the command line
+    does this first, and undoes it with :func:`restore` when it returns; the library never
+    does).  A SIGTERM or SIGHUP that the process inherited as ignored (``nohup``) stays
+    ignored, as in :func:`guard`.  Returns the previous handlers."""
+    previous = {}
+    if threading.current_thread() is not threading.main_thread():
+        return previous
+    for sig in SIGNALS:
+        if sig == signal.SIGINT or signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, _handler)
+    return previous
+
+
+def restore(previous: dict) -> None:
+    """Put back the handlers that :func:`install` returned."""
+    for sig, old in previous.items():
+        signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
 @contextmanager
 def guard():
-    """Record SIGINTs in a flag (and raise KeyboardInterrupt as usual) while active.
-    Re-entrant; a no-op outside the main thread (signals go to the main thread only)."""
+    """Record SIGINT, SIGTERM and SIGHUP in a flag (and raise :class:`Interrupted`) while
+    active.  Re-entrant; a no-op outside the main thread (signals go to the main thread only).
+    A SIGTERM or SIGHUP that is ignored when the outermost guard starts stays ignored."""
     global _depth
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     if _depth == 0:
         _flag.clear()
-        previous = signal.signal(signal.SIGINT, _handler)
+        previous = {}
+        for sig in SIGNALS:
+            if sig == signal.SIGINT or signal.getsignal(sig) is not signal.SIG_IGN:
+                previous[sig] = signal.signal(sig, _handler)
     _depth += 1
     try:
         yield
     finally:
         _depth -= 1
         if _depth == 0:
-            signal.signal(signal.SIGINT, previous)
+            restore(previous)
 
 
 @contextmanager
 def held_c_stderr():
     """Hold what C code (CasADi, SUNDIALS) writes to file descriptor 2 while active, and
-    pass it on at the end -- unless a SIGINT arrived: then it is only their complaint
+    pass it on at the end -- unless a stopping signal arrived: then it is only their complaint
     about the interrupted right-hand side ("rhs failed: KeyboardInterrupt") and is
     dropped, so that an interrupt prints exactly one line."""
     import os
