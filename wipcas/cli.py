@@ -88,6 +88,13 @@ def _stopped(err: KeyboardInterrupt) -> int:
     return code
 
 
+def _workers_lost():
+    """backends.WorkersLost, imported only when an exception reaches that clause (the
+    study commands write their partial study themselves; this is the boundary's net)."""
+    from .backends import WorkersLost
+    return WorkersLost
+
+
 def _main(argv) -> int:
     try:
         import matplotlib
@@ -103,6 +110,9 @@ def _main(argv) -> int:
     except ValueError as err:            # UsageError, ConfigError, validating constructors
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE
+    except _workers_lost() as err:       # a study's backend lost its workers or scheduler
+        print(f"wipcas: error: the study lost its workers: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.UNAVAILABLE
     except BrokenPipeError:              # `wipcas scenarios | head`: the reader left, not an error
         # Python would report the pipe again when it flushes stdout at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -37,21 +37,35 @@ def _percentiles(x) -> dict:
             "max": float(a.max())}
 
 
-def summarise(rows: list[dict], wall_time_s: float, backend: str) -> dict:
-    """summary.json of ``wipcas mc`` for the rows of runs.csv."""
+def partial_fields(n_done: int, n_planned: int, why: str) -> dict:
+    """What marks a study as *partial* (its backend lost its workers): summary.json's
+    ``partial``, ``n_planned``, ``n_done``, ``n_missing`` and a one-line ``note``."""
+    return {"partial": True, "n_planned": n_planned, "n_done": n_done,
+            "n_missing": n_planned - n_done,
+            "note": f"PARTIAL STUDY: {n_done} of {n_planned} runs finished, "
+                    f"{n_planned - n_done} missing ({why}); the statistics cover only the "
+                    "runs finished and are not those of the whole study"}
+
+
+def summarise(rows: list[dict], wall_time_s: float, backend: str,
+              partial: dict | None = None) -> dict:
+    """summary.json of ``wipcas mc`` for the rows of runs.csv (``partial``: the
+    :func:`partial_fields` of an incomplete study, which may have no rows at all)."""
     n = len(rows)
     counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
-    lo, hi = wilson_interval(counts["settled"], n)
+    lo, hi = wilson_interval(counts["settled"], n) if n else (None, None)
     settle = [r["settle_time_s"] for r in rows if r["outcome"] == "settled"]
+    head = {"partial": False} if partial is None else dict(partial)
     return {
+        **head,
         "n": n,
         "n_settled": counts["settled"],
         "n_completed": counts["completed"],
         "n_fell": counts["fell"],
         "n_diverged": counts["diverged"],
         "success": "outcome == settled",
-        "success_rate": counts["settled"] / n,
-        "success_ci95": [lo, hi],
+        "success_rate": counts["settled"] / n if n else None,
+        "success_ci95": [lo, hi] if n else None,
         "settle_time_s": _percentiles(settle),
         "wall_time_s": wall_time_s,
         "runs_per_s": n / wall_time_s if wall_time_s > 0 else None,
@@ -60,6 +74,7 @@ def summarise(rows: list[dict], wall_time_s: float, backend: str) -> dict:
 
 
 def summary_text(s: dict) -> str:
+    """The one-line summary ``wipcas mc`` prints (complete studies)."""
     st = s["settle_time_s"]
     fmt = (lambda v: "-" if v is None else f"{v:.2f}")
     rps = "-" if s["runs_per_s"] is None else f"{s['runs_per_s']:.1f}"

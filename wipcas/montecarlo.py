@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import replace
 
-from .backends import chunks
+from .backends import WorkersLost, chunks
 from .batch import Batch, run_chunk
 from .mcspec import MonteCarloSpec
 from .sampling import RunPoint, sample_point, sample_points
@@ -79,12 +79,33 @@ class Progress:
             self.bar.close()
 
 
+class PartialStudy(WorkersLost):
+    """The backend lost its workers or scheduler (:class:`wipcas.backends.WorkersLost`):
+    ``rows`` are the runs that finished (in run order), ``n_planned`` the study's size,
+    ``wall_time_s`` the time until it stopped.  The study commands write them as a
+    *partial* study and exit 69."""
+
+    def __init__(self, message: str, rows: list[dict], n_planned: int, wall_time_s: float = 0.0):
+        super().__init__(message, rows)
+        self.rows, self.n_planned, self.wall_time_s = rows, n_planned, wall_time_s
+
+    @property
+    def n_missing(self) -> int:
+        """Runs not finished."""
+        return self.n_planned - len(self.rows)
+
+
 def run_points(batch: Batch, points: list[RunPoint], backend, progress=None) -> list[dict]:
-    """The rows of ``points`` (in their order), computed in chunks on ``backend``."""
-    # a first chunk of one run: the local backend runs it before forking (see LocalBackend.map)
-    parts = [points[:1], *chunks(points[1:], backend.n_workers)] if points else []
-    done = (lambda i, rows: progress(len(rows))) if progress else None
-    results = backend.map(run_chunk, [(batch, part) for part in parts], done)
+    """The rows of ``points`` (in their order), computed in chunks on ``backend``;
+    :class:`PartialStudy` (with the rows finished) when the backend loses its workers."""
+    try:
+        # a first chunk of one run: the local backend runs it before forking (see LocalBackend.map)
+        parts = [points[:1], *chunks(points[1:], backend.n_workers)] if points else []
+        done = (lambda i, rows: progress(len(rows))) if progress else None
+        results = backend.map(run_chunk, [(batch, part) for part in parts], done)
+    except WorkersLost as lost:
+        rows = [r for part in lost.results if part is not None for r in part]
+        raise PartialStudy(str(lost), rows, len(points)) from None
     return [r for part in results for r in part]
 
 
@@ -95,6 +116,9 @@ def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = T
     bar = Progress(len(points), quiet, "wipcas mc")
     try:
         rows = run_points(batch, points, backend, bar)
+    except PartialStudy as partial:
+        partial.wall_time_s = time.perf_counter() - t0
+        raise
     finally:
         bar.close()
     return rows, time.perf_counter() - t0

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from .batch import Batch
-from .montecarlo import Progress, run_points
+from .montecarlo import PartialStudy, Progress, run_points
 from .sampling import RunPoint
 from .scenario import Scenario
 
@@ -49,12 +49,16 @@ def grid_points(theta: np.ndarray, theta_dot: np.ndarray) -> list[RunPoint]:
 
 def run_roa(scenario: Scenario, theta: np.ndarray, theta_dot: np.ndarray, backend,
             quiet: bool = True) -> tuple[list[dict], float]:
-    """(rows, wall_time_s) over the grid, in run order."""
+    """(rows, wall_time_s) over the grid, in run order (PartialStudy if the backend
+    loses its workers)."""
     t0 = time.perf_counter()
     points = grid_points(theta, theta_dot)
     bar = Progress(len(points), quiet, "wipcas roa")
     try:
         rows = run_points(Batch(scenario), points, backend, bar)
+    except PartialStudy as partial:
+        partial.wall_time_s = time.perf_counter() - t0
+        raise
     finally:
         bar.close()
     return rows, time.perf_counter() - t0

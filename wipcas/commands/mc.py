@@ -1,13 +1,16 @@
 """``wipcas mc --config FILE --n N --seed S --out DIR``: a Monte Carlo study of a scenario.
 
 Exit status 0 when the study ran, whatever the runs' outcomes (they are its results,
-counted in summary.json); 2 on a configuration or usage error.
+counted in summary.json); 2 on a configuration or usage error; 69 when the backend lost
+its workers or scheduler: the runs finished are then written as a *partial* study
+(summary.json ``"partial": true``, ``n_done``, ``n_missing``, ``note``).
 """
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+from .. import exitcodes
 from ._study import add_backend_arguments
 
 NAME = "mc"
@@ -33,8 +36,8 @@ def run(args) -> int:
     from ..batch import RESULT_COLUMNS
     from ..config import load_scenario, scenario_to_toml
     from ..interrupt import raise_if_interrupted
-    from ..mcstats import summarise, summary_text
-    from ..montecarlo import export_scenario, run_study, study_spec
+    from ..mcstats import partial_fields, summarise, summary_text
+    from ..montecarlo import PartialStudy, export_scenario, run_study, study_spec
     from ..outputs import check_out_dir, staged_dir, write_text_atomic
     from ..studyfigures import outcome_scatter, settle_histogram
     from ..studyio import write_json, write_rows
@@ -50,20 +53,32 @@ def run(args) -> int:
     if not spec.names and not (spec.sensor_noise or scenario.noise).active:
         print(f"wipcas: note: {args.config} has no [montecarlo] vary/initial and no sensor noise: "
               "every run is the same scenario", file=sys.stderr)
-    backend = make_backend(args.workers, args.scheduler)
+    backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
+    partial = None
     try:
         rows, wall = run_study(scenario, spec, backend, quiet=args.quiet)
+    except PartialStudy as lost:
+        raise_if_interrupted()
+        partial, rows, wall = lost, lost.rows, lost.wall_time_s
     finally:
         backend.close()
     raise_if_interrupted()
-    summary = summarise(rows, wall, backend.name)
+    fields = None if partial is None else partial_fields(len(rows), spec.n, str(partial))
+    summary = summarise(rows, wall, backend.name, fields)
     summary.update(scenario=scenario.name, seed=spec.seed, distribution=spec.distribution.value)
-    title = f"{scenario.name}: {spec.n} runs, seed {spec.seed}, {spec.distribution.value}"
+    title = (f"{scenario.name}: {spec.n} runs, seed {spec.seed}, {spec.distribution.value}"
+             + ("" if partial is None else f" (PARTIAL: {len(rows)} done)"))
     with staged_dir(args.out) as d:
         write_rows(rows, ["run", *spec.names, *RESULT_COLUMNS], d / "runs.csv")
         write_json(summary, d / "summary.json")
-        settle_histogram(rows, title, d / "settle_time_hist.png")
-        outcome_scatter(rows, list(spec.names), title, d / "outcome_vs_parameters.png")
+        if rows:
+            settle_histogram(rows, title, d / "settle_time_hist.png")
+            outcome_scatter(rows, list(spec.names), title, d / "outcome_vs_parameters.png")
+    if partial is not None:
+        print(f"wipcas: error: the study lost its workers: {partial}; wrote the {len(rows)} of "
+              f"{spec.n} runs finished to {args.out} as a partial study (summary.json "
+              f"\"partial\": true, {partial.n_missing} runs missing)", file=sys.stderr)
+        return exitcodes.UNAVAILABLE
     print(summary_text(summary))
     print(f"wrote {args.out}: runs.csv, summary.json, settle_time_hist.png, outcome_vs_parameters.png")
     return 0

@@ -1,13 +1,17 @@
 """``wipcas roa --config FILE --theta LO:HI:N --theta-dot LO:HI:N --out DIR``: the region
 of attraction over a grid of initial (theta, theta_dot).
 
-Exit status 0 when the grid ran (whatever the outcomes); 2 on a configuration or usage error.
+Exit status 0 when the grid ran (whatever the outcomes); 2 on a configuration or usage error;
+69 when the backend lost its workers or scheduler: the points finished are then written as a
+*partial* result (roa.csv of those points and partial.json, no roa.png).
 """
 from __future__ import annotations
 
 import math
 import re
+import sys
 
+from .. import exitcodes
 from ._study import add_backend_arguments
 
 NAME = "roa"
@@ -33,19 +37,32 @@ def run(args) -> int:
     from ..batch import RESULT_COLUMNS
     from ..config import load_scenario
     from ..interrupt import raise_if_interrupted
+    from ..mcstats import partial_fields
     from ..metrics import OUTCOMES
+    from ..montecarlo import PartialStudy
     from ..outputs import check_out_dir, staged_dir
     from ..roa import COLUMNS, parse_grid, run_roa
     from ..studyfigures import roa_heatmap
-    from ..studyio import write_rows
+    from ..studyio import write_json, write_rows
 
     theta = parse_grid("--theta", args.theta, limit=math.pi / 2)
     theta_dot = parse_grid("--theta-dot", args.theta_dot)
     scenario = load_scenario(args.config)
     check_out_dir(args.out)
-    backend = make_backend(args.workers, args.scheduler)
+    backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
     try:
         rows, wall = run_roa(scenario, theta, theta_dot, backend, quiet=args.quiet)
+    except PartialStudy as lost:
+        raise_if_interrupted()
+        n = len(theta) * len(theta_dot)
+        with staged_dir(args.out) as d:
+            write_rows(lost.rows, [*COLUMNS, *RESULT_COLUMNS], d / "roa.csv")
+            write_json({**partial_fields(len(lost.rows), n, str(lost)), "scenario": scenario.name,
+                        "wall_time_s": lost.wall_time_s, "backend": backend.name}, d / "partial.json")
+        print(f"wipcas: error: the study lost its workers: {lost}; wrote the {len(lost.rows)} of "
+              f"{n} grid points finished to {args.out} as a partial result (partial.json, "
+              f"{lost.n_missing} points missing, no roa.png)", file=sys.stderr)
+        return exitcodes.UNAVAILABLE
     finally:
         backend.close()
     raise_if_interrupted()
