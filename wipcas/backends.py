@@ -152,18 +152,18 @@ class LocalBackend:
                                    initializer=_die_with_parent, initargs=(os.getpid(),))
         procs, finished = [], False
         try:
-            futures = {pool.submit(fn, *tasks[i]): i for i in pending}
-            procs = list((getattr(pool, "_processes", None) or {}).values())
+            futures = {}
+            for i in pending:
+                futures[pool.submit(fn, *tasks[i])] = i
+                procs = procs or list((getattr(pool, "_processes", None) or {}).values())
             for fut in as_completed(futures):
                 i = futures[fut]
-                try:
-                    out[i] = fut.result()
-                except BrokenProcessPool:
-                    break
+                out[i] = fut.result()
                 if on_done:
                     on_done(i, out[i])
-            else:
-                finished = True
+            finished = True
+        except BrokenProcessPool:    # a worker died (also while the chunks were submitted)
+            pass
         finally:
             if finished:
                 pool.shutdown(wait=True)

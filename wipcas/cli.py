@@ -17,7 +17,7 @@ import signal
 import sys
 
 from . import exitcodes
-from .interrupt import guard, install, restore
+from .interrupt import guard, install, pending, restore
 
 DESCRIPTION = """\
 wipcas: closed-loop simulation of the wheeled inverted pendulum of Yue et al. (2015):
@@ -62,7 +62,12 @@ def main(argv=None) -> int:
     previous = install()           # first: a signal while loading is one line too
     code = None
     try:
-        code = _main(argv)
+        try:
+            code = _main(argv)
+        except Exception:
+            if pending() is None:
+                raise
+            code = _stopped(pending())   # e.g. numpy's C import turned the signal into ImportError
         return code
     finally:
         if argv is None and code is not None:
@@ -97,9 +102,9 @@ def _workers_lost():
 
 def _main(argv) -> int:
     try:
-        import matplotlib
-        matplotlib.use("Agg")      # the CLI only writes files; the library never switches backends
         with guard():
+            import matplotlib
+            matplotlib.use("Agg")  # the CLI only writes files; the library never switches backends
             try:
                 args = build_parser().parse_args(argv)
             except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
@@ -108,6 +113,8 @@ def _main(argv) -> int:
     except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
         return _stopped(err)
     except ValueError as err:            # UsageError, ConfigError, validating constructors
+        if pending() is not None:        # a signal that C code turned into a ValueError
+            return _stopped(pending())
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE
     except _workers_lost() as err:       # a study's backend lost its workers or scheduler

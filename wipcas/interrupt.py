@@ -51,6 +51,13 @@ def interrupted() -> bool:
     return _flag.is_set()
 
 
+def pending() -> Interrupted | None:
+    """The :class:`Interrupted` of the signal that arrived (None if none did): for an
+    exception that a signal caused but that is not one (an import in C code turns
+    KeyboardInterrupt into ImportError, CasADi into RuntimeError)."""
+    return Interrupted(_signum) if _flag.is_set() else None
+
+
 def raise_if_interrupted() -> None:
     """Raise :class:`Interrupted` if a stopping signal arrived (call after a CasADi call
     returns or fails)."""

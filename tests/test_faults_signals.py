@@ -1,0 +1,259 @@
+"""Issue 14, sections 3: signals and child processes.
+
+SIGINT, SIGTERM and SIGHUP give one line and exit 130 / 143 / 129 (also while wipcas is
+still loading); ``wipcas mc``'s local worker processes never outlive it (also when it is
+killed with SIGKILL); a worker killed with SIGKILL (what the out-of-memory killer does)
+has its chunks resubmitted, with results identical to an unfaulted run, and a second
+death stops with one line, exit 69 and the runs finished kept as a partial study.
+Every subprocess runs under a hard timeout and is checked by PID afterwards.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from wipcas import exitcodes
+from wipcas.backends import LocalBackend, WorkersLost
+
+ROOT = Path(__file__).resolve().parent.parent
+WIPCAS = Path(sys.executable).with_name("wipcas")
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
+                                reason="needs /proc and POSIX signals")
+CODE = {signal.SIGINT: exitcodes.INTERRUPTED, signal.SIGTERM: exitcodes.TERMINATED,
+        signal.SIGHUP: exitcodes.HANGUP}
+WORD = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)",
+        signal.SIGHUP: "hung up (SIGHUP)"}
+
+
+def _cpu_seconds(pid: int) -> float:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _kill_all(pids) -> None:
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+def _digest(d: Path) -> dict:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir())}
+
+
+def _env(tmp_path) -> dict:
+    env = dict(os.environ)
+    env.setdefault("WIPCAS_CACHE_DIR", str(tmp_path.parent / "wipcas-cache"))
+    return env
+
+
+def _study_config(tmp_path, t_end: float) -> Path:
+    cfg = tmp_path / "study.toml"
+    cfg.write_text((ROOT / "scenarios" / "robust.toml").read_text()
+                   .replace("t_end = 20.0", f"t_end = {t_end}"))
+    return cfg
+
+
+# --------------------------------------------------------------------------- while loading
+@pytest.mark.parametrize("cmd", ["module", "script"])
+def test_a_signal_while_loading_is_one_line(cmd, tmp_path):
+    """Signals from just after the interpreter started (it has used 0.1 s of CPU) to the
+    first integration: always the signal's exit code with one line (or 0 had the run
+    finished), never a traceback.  (On main: a KeyboardInterrupt traceback, or a silent
+    SIGTERM.)"""
+    argv = ([sys.executable, "-m", "wipcas"] if cmd == "module" else [str(WIPCAS)])
+    argv += ["sim", "--config", str(ROOT / "scenarios" / "paper.toml"), "--out",
+             str(tmp_path / "run"), "--format", "none"]
+    cases = [(signal.SIGINT, d) for d in (0.0, 0.05, 0.1, 0.2, 0.4)]
+    cases += [(signal.SIGTERM, 0.0), (signal.SIGTERM, 0.2), (signal.SIGHUP, 0.1)]
+    for sig, delay in cases:
+        proc = subprocess.Popen(argv, cwd=ROOT, env=_env(tmp_path), stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            t0 = time.monotonic()   # past the interpreter's own start-up (site, the launcher)
+            while proc.poll() is None and _cpu_seconds(proc.pid) < 0.1 and time.monotonic() - t0 < 10:
+                time.sleep(0.005)
+            time.sleep(delay)
+            proc.send_signal(sig)
+            out, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        where = f"{sig.name} at +{delay} s: rc {proc.returncode}, stderr {err!r}"
+        assert "Traceback" not in err, where
+        if proc.returncode == 0:            # it finished first
+            continue
+        assert proc.returncode == CODE[sig], where
+        assert err.strip().splitlines() == [f"wipcas: {WORD[sig]}; earlier results are unchanged"], where
+        assert not (tmp_path / "run").exists(), where
+
+
+# --------------------------------------------------------------------------- mc workers
+@pytest.fixture(scope="module")
+def earlier_study(tmp_path_factory):
+    """A small complete study written by wipcas (the earlier result that must survive)."""
+    d = tmp_path_factory.mktemp("earlier")
+    cfg = _study_config(d, 2.0)
+    r = subprocess.run([sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", "4",
+                        "--workers", "1", "--out", str(d / "study"), "--quiet"], cwd=ROOT,
+                       env=_env(d), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return d / "study"
+
+
+def _start_mc(tmp_path, out: Path, n: int, t_end: float, workers: int = 2):
+    cfg = _study_config(tmp_path, t_end)
+    return subprocess.Popen([str(WIPCAS), "mc", "--config", str(cfg), "--n", str(n),
+                             "--workers", str(workers), "--out", str(out), "--quiet"],
+                            cwd=ROOT, env=_env(tmp_path), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_workers(proc, k: int = 2, timeout: float = 120.0) -> set[int]:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        assert proc.poll() is None, proc.communicate()
+        kids = {c for c in _children(proc.pid) if _alive(c)}
+        if len(kids) >= k and all(_cpu_seconds(c) > 0.05 for c in kids):
+            return kids
+        time.sleep(0.02)
+    raise AssertionError("the workers did not start")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGKILL])
+def test_signal_to_mc_leaves_no_worker_and_keeps_the_earlier_study(sig, earlier_study, tmp_path):
+    import shutil
+    out = tmp_path / "study"
+    shutil.copytree(earlier_study, out)
+    before = _digest(out)
+    proc = _start_mc(tmp_path, out, n=400, t_end=20.0)
+    kids = set()
+    try:
+        kids = _wait_for_workers(proc)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+        t0 = time.monotonic()
+        while any(_alive(k) for k in kids) and time.monotonic() - t0 < 5:
+            time.sleep(0.05)
+        left = {k for k in kids if _alive(k)}
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        _kill_all(kids)
+    assert not left, f"{sig.name}: worker processes {left} outlived wipcas mc"
+    if sig == signal.SIGKILL:
+        assert proc.returncode == -signal.SIGKILL
+    else:
+        assert proc.returncode == CODE[sig], err
+        assert err.strip().splitlines() == [f"wipcas: {WORD[sig]}; earlier results are unchanged"]
+    assert _digest(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study", "study.toml"]   # no staging left
+
+
+def test_a_killed_worker_is_replaced_with_identical_results(tmp_path):
+    """kill -9 of one worker mid-study: rc 0, runs.csv byte-identical to the unfaulted run."""
+    faulted, clean = tmp_path / "faulted", tmp_path / "clean"
+    proc = _start_mc(tmp_path, faulted, n=24, t_end=10.0)
+    kids = set()
+    try:
+        kids = _wait_for_workers(proc)
+        victim = min(kids)
+        os.kill(victim, signal.SIGKILL)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        _kill_all(kids)
+    assert proc.returncode == 0 and "Traceback" not in err, err
+    proc = _start_mc(tmp_path, clean, n=24, t_end=10.0)
+    out2, err2 = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err2
+    assert (faulted / "runs.csv").read_bytes() == (clean / "runs.csv").read_bytes()
+    summary = json.loads((faulted / "summary.json").read_text())
+    assert summary["partial"] is False and summary["n"] == 24
+
+
+def test_workers_that_keep_dying_give_a_partial_study_exit_69(tmp_path):
+    """Every worker is killed as soon as it starts: one line, exit 69, and the runs finished
+    (the first chunk runs in wipcas itself) written as a study that says it is partial."""
+    out = tmp_path / "study"
+    proc = _start_mc(tmp_path, out, n=24, t_end=10.0)
+    seen = set()
+    try:
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 120:
+            kids = _children(proc.pid) - seen
+            _kill_all(kids)
+            seen |= kids
+            time.sleep(0.01)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        _kill_all(seen)
+    assert proc.returncode == exitcodes.UNAVAILABLE, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert "lost its workers" in lines[0] and "SIGKILL" in lines[0] and "partial" in lines[0], err
+    summary = json.loads((out / "summary.json").read_text())
+    rows = (out / "runs.csv").read_text().strip().splitlines()[1:]
+    assert summary["partial"] is True and summary["n_planned"] == 24
+    assert summary["n_done"] == summary["n"] == len(rows) >= 1
+    assert summary["n_missing"] == 24 - len(rows) > 0
+    assert "PARTIAL STUDY" in summary["note"]
+    assert not any(_alive(k) for k in seen)
+
+
+# --------------------------------------------------------------------------- LocalBackend
+def _square_or_die(i: int, marker: str):
+    if i == 3 and (marker == "always" or not os.path.exists(marker)):
+        if marker != "always":
+            Path(marker).touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return [i * i]
+
+
+def test_local_backend_resubmits_once_then_gives_up(tmp_path):
+    marker = str(tmp_path / "died-once")
+    b = LocalBackend(2)
+    assert b.map(_square_or_die, [(i, marker) for i in range(8)]) == [[i * i] for i in range(8)]
+    assert os.path.exists(marker)
+    with pytest.raises(WorkersLost, match="killed by SIGKILL .*twice") as lost:
+        b.map(_square_or_die, [(i, "always") for i in range(8)])
+    assert lost.value.results[3] is None and lost.value.results[0] == [0]
+    assert all(r in (None, [i * i]) for i, r in enumerate(lost.value.results))
+    assert _children(os.getpid()) == set() or not any(_alive(c) for c in _children(os.getpid()))
