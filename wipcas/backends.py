@@ -176,6 +176,15 @@ class LocalBackend:
         pass
 
 
+def _quiet_logs() -> None:
+    """distributed logs a lost scheduler or a bad peer on stderr, beside wipcas's own one
+    line that says the same: keep only its critical messages."""
+    import logging
+    for name in ["distributed", *[n for n in logging.root.manager.loggerDict
+                                  if n.startswith("distributed.")]]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 class DaskBackend:
     """A running Dask distributed cluster (``dask scheduler`` + ``dask worker``).
 
@@ -199,6 +208,7 @@ class DaskBackend:
         except ImportError:
             raise BackendError("--scheduler needs the Dask extra: pip install 'wipcas[cluster]' "
                                "(dask and distributed)") from None
+        _quiet_logs()
         self.address = address
         self.progress_timeout_s = float(progress_timeout_s)
         self._name = None
@@ -218,7 +228,7 @@ class DaskBackend:
 
         worker = threading.Thread(target=connect, name="wipcas-dask-connect", daemon=True)
         worker.start()
-        worker.join(timeout_s + 2.0)
+        worker.join(timeout_s + 0.5)
         if "client" in box:
             return box["client"]
         err = box.get("error")
@@ -281,9 +291,14 @@ class DaskBackend:
             # CommClosedError (an OSError): the scheduler went away; KilledWorker: the
             # workers running a chunk kept dying; cancelled: the scheduler forgot the futures
             self._cancel(futures)
+            if isinstance(err, KilledWorker):
+                why = "the workers that ran a chunk kept dying (KilledWorker)"
+            elif isinstance(err, CancelledError):
+                why = "the connection to the scheduler was lost"
+            else:
+                why = f"{type(err).__name__}: {' '.join(str(err).split())[:120]}"
             raise WorkersLost(f"lost the Dask scheduler or its workers at {self.address} "
-                              f"({type(err).__name__}: {' '.join(str(err).split())[:160]})",
-                              out) from None
+                              f"({why})", out) from None
         except BaseException:               # a signal, no progress, an error of the task itself
             self._cancel(futures)
             raise
