@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from wipcas import exitcodes
-from wipcas.backends import LocalBackend, WorkersLost
+from wipcas.backends import LocalBackend
 
 ROOT = Path(__file__).resolve().parent.parent
 WIPCAS = Path(sys.executable).with_name("wipcas")
@@ -248,6 +248,7 @@ def _square_or_die(i: int, marker: str):
 
 
 def test_local_backend_resubmits_once_then_gives_up(tmp_path):
+    from wipcas.backends import WorkersLost
     marker = str(tmp_path / "died-once")
     b = LocalBackend(2)
     assert b.map(_square_or_die, [(i, marker) for i in range(8)]) == [[i * i] for i in range(8)]
