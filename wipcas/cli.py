@@ -17,6 +17,7 @@ import signal
 import sys
 
 from . import exitcodes
+from .errors import IOFault
 from .interrupt import guard, install, pending, restore
 
 DESCRIPTION = """\
@@ -112,6 +113,9 @@ def _main(argv) -> int:
             return args.func(args)
     except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
         return _stopped(err)
+    except IOFault as err:               # the system failed writing an output (disk full, EIO, ...)
+        print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.IO_ERROR
     except ValueError as err:            # UsageError, ConfigError, validating constructors
         if pending() is not None:        # a signal that C code turned into a ValueError
             return _stopped(pending())
