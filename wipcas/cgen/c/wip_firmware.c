@@ -100,6 +100,45 @@ static int adaptive_init(wip_ctx *ctx, const wip_config *cfg)
     return WIP_OK;
 }
 
+/* the controller at y = dev in every state, ref = 0, a = ctx->a; results to the scratch
+ * arrays only (ctx->a is not changed).  WIP_OK if tau and a_next are finite. */
+static int trial_step(const wip_ctx *ctx, wip_real dev)
+{
+    int i;
+    wip_real y[WIP_N_STATE], ref[WIP_N_REF], dt = ctx->cfg.dt;
+    for (i = 0; i < WIP_N_STATE; i++)
+        y[i] = dev;
+    for (i = 0; i < WIP_N_REF; i++)
+        ref[i] = WR(0.0);
+    s_arg[0] = y;
+    s_arg[1] = ref;
+    s_arg[2] = ctx->a;
+    s_arg[3] = &dt;
+    s_arg[4] = ctx->cfg.c;
+    s_res[0] = s_tau;
+    s_res[1] = s_a_next;
+    if (CTRL_STEP(s_arg, s_res, s_iw, s_w, 0) != 0)
+        return WIP_ERR_INIT_NUMERIC;
+    if (!isfinite(s_tau[0]) || !isfinite(s_tau[1]))
+        return WIP_ERR_INIT_NUMERIC;
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        if (!isfinite(s_a_next[i]))
+            return WIP_ERR_INIT_NUMERIC;
+    return WIP_OK;
+}
+
+/* a configuration in range can still overflow the controller in float (e.g. large gains
+ * with a tiny wheel inertia): then no wip_step could ever compute a torque */
+static int trial_steps(const wip_ctx *ctx)
+{
+    int st = trial_step(ctx, WR(0.0));
+    if (st == WIP_OK)
+        st = trial_step(ctx, (wip_real)WIP_TRIAL_DEVIATION);
+    if (st == WIP_OK)
+        st = trial_step(ctx, -(wip_real)WIP_TRIAL_DEVIATION);
+    return st;
+}
+
 /* field by field: a struct assignment of this size becomes a memcpy call */
 static void copy_config(wip_config *dst, const wip_config *src)
 {
@@ -127,6 +166,8 @@ int wip_init(wip_ctx *ctx, const wip_config *cfg)
     st = wip_config_check(&ctx->cfg, &ctx->bad_field);   /* the copy: what wip_step will use */
     if (st == WIP_OK)
         st = adaptive_init(ctx, &ctx->cfg);
+    if (st == WIP_OK)
+        st = trial_steps(ctx);
     if (st != WIP_OK)
         return ctx->last_status = st;
     ctx->last_status = WIP_OK;
@@ -245,6 +286,7 @@ const char *wip_status_name(int status)
     case WIP_ERR_NUMERIC: return "WIP_ERR_NUMERIC";
     case WIP_ERR_CONFIG: return "WIP_ERR_CONFIG";
     case WIP_ERR_ADAPTIVE_RESET: return "WIP_ERR_ADAPTIVE_RESET";
+    case WIP_ERR_INIT_NUMERIC: return "WIP_ERR_INIT_NUMERIC";
     default: return "WIP_ERR_UNKNOWN";
     }
 }

@@ -47,8 +47,15 @@ typedef enum {
     WIP_ERR_FALLEN = 6,      /* |theta| = |y[3]| >= cfg.fall_limit: vehicle has fallen */
     WIP_ERR_NUMERIC = 7,     /* controller produced a non-finite torque or adaptive state */
     WIP_ERR_CONFIG = 8,      /* a cfg value is NaN/inf or outside its range; ctx->bad_field names it */
-    WIP_ERR_ADAPTIVE_RESET = 9 /* ctx->a was not finite: reset to wip_controller_init(c), tau = 0 */
+    WIP_ERR_ADAPTIVE_RESET = 9, /* ctx->a was not finite: reset to wip_controller_init(c), tau = 0 */
+    WIP_ERR_INIT_NUMERIC = 10  /* wip_init only: cfg is in range, but a trial step at the operating
+                                * point or WIP_TRIAL_DEVIATION off it is not finite in this
+                                * precision (every wip_step would be WIP_ERR_NUMERIC) */
 } wip_status;
+
+/* wip_init's trial steps: y = 0 (upright, at rest, on a reference at rest, ref = 0), then
+ * y[i] = +WIP_TRIAL_DEVIATION and -WIP_TRIAL_DEVIATION in every state (m, rad, m/s, rad/s). */
+#define WIP_TRIAL_DEVIATION 0.1
 
 /* Run-time configuration.  Every field has an inclusive range
  * (WIP_CONFIG_FIELDS in wip_controller_dims.h), checked by wip_init and again
@@ -79,9 +86,13 @@ typedef struct {
 
 /* Initialise ctx: cfg is validated and copied, the counters are zeroed and the
  * adaptive state is set to wip_controller_init(cfg->c) (f-hat = 0, g-hat =
- * nominal g at rest).  Returns WIP_OK, WIP_ERR_NULL (ctx or cfg NULL),
- * WIP_ERR_CONFIG (ctx->bad_field names the field) or WIP_ERR_NUMERIC; on error
- * ctx is uninitialised, but its counters are zero. */
+ * nominal g at rest).  Then three trial controller steps from that state (the
+ * operating point and +-WIP_TRIAL_DEVIATION off it; outputs to scratch, ctx->a
+ * untouched) must give finite torques and adaptive state.  Returns WIP_OK,
+ * WIP_ERR_NULL (ctx or cfg NULL), WIP_ERR_CONFIG (ctx->bad_field names the
+ * field), WIP_ERR_NUMERIC (wip_controller_init(c) not finite) or
+ * WIP_ERR_INIT_NUMERIC (a trial step not finite; ctx->bad_field = WIP_FIELD_NONE);
+ * on error ctx is uninitialised, but its counters are zero. */
 int wip_init(wip_ctx *ctx, const wip_config *cfg);
 
 /* WIP_OK, or WIP_ERR_CONFIG with *bad_field (if not NULL) set to the first
