@@ -8,6 +8,7 @@ and a user's vehicle (scenarios/vehicles/heavy_short_tuned.toml, gains from `wip
 from __future__ import annotations
 
 import filecmp
+import math
 import re
 import shutil
 import subprocess
@@ -292,3 +293,107 @@ def test_codegen_refuses_a_configuration_out_of_range(tmp_path):
     r = codegen(PAPER, tmp_path / "fw", "--tau-max", "50", "--dt", "1e30")
     assert r.returncode == 2 and "dt = 1e+30" in r.stderr, r.stderr
     assert not (tmp_path / "fw").exists()
+
+
+# ------------------------------------------------------------------ wip_init trial steps (issue 14 §9)
+def _bad_trial_configs():
+    """In range, but the float controller overflows 0.1 off the operating point: large
+    gains (k2, lambda3, gamma2, c_v = 1e6) on the paper vehicle, and the same with a tiny
+    wheel (J_w = 1.6e-9 kg*m^2, r = 1 mm), which overflows already 0.01 off it."""
+    from wipcas.cgen.config import firmware_config
+    base = firmware_config(discrete.paper_scenario(), tau_max=PAPER_TAU_MAX)
+    names = list(base.c_names)
+    gains = {"k2": 1e6, "lambda3": 1e6, "gamma2": 1e6, "c_v": 1e6}
+    wheel = {**gains, "nominal.J_w": 1.6e-9, "nominal.r": 1e-3}
+    out = {}
+    for label, change in (("gains_1e6", gains), ("tiny_wheel", wheel)):
+        c = list(base.c)
+        for k, v in change.items():
+            c[names.index(k)] = v
+        out[label] = (base.values()[:4], c)
+    return out
+
+
+def _shipped_firmware_configs():
+    """Every shipped scenario of the committed controller structure (the paper's)."""
+    from wipcas import scenario_files
+    from wipcas.cgen.config import firmware_config
+    from wipcas.config import load_scenario
+    paper = discrete.firmware_controller(discrete.paper_scenario()).structure
+    out = {}
+    for name in scenario_files.names():
+        try:
+            sc = load_scenario(name)
+            if discrete.firmware_controller(sc).structure != paper:
+                continue
+            cfg = firmware_config(sc, tau_max=None if math.isfinite(sc.controller.torque_limit)
+                                  else PAPER_TAU_MAX)
+        except ValueError:      # lqr/printed, or a vehicle without tuned gains
+            continue
+        out[name.replace("/", "_")] = (cfg.values()[:4], list(cfg.c))
+    assert {"paper", "vehicles_heavy_short_tuned"} <= set(out), out.keys()
+    return out
+
+
+_TRIAL_MAIN = r"""
+#include <stdio.h>
+#include "wip_firmware.h"
+static wip_ctx ctx;
+static void one(const char *name, const double s[4], const double c[WIP_N_C])
+{
+    wip_config cfg;
+    wip_real y[WIP_N_STATE] = {0}, ref[WIP_N_REF] = {0}, tau[2] = {1, 1};
+    int i, st, st2;
+    cfg.dt = (wip_real)s[0]; cfg.tau_max = (wip_real)s[1];
+    cfg.fall_limit = (wip_real)s[2]; cfg.input_limit = (wip_real)s[3];
+    for (i = 0; i < WIP_N_C; i++) cfg.c[i] = (wip_real)c[i];
+    st = wip_init(&ctx, &cfg);
+    y[3] = (wip_real)0.01;
+    st2 = wip_step(&ctx, y, ref, tau);
+    printf("%s %s %s %s %d %g %g\n", name, wip_status_name(st), wip_config_field_name(ctx.bad_field),
+           wip_status_name(st2), ctx.last_status, (double)tau[0], (double)tau[1]);
+}
+int main(void)
+{
+"""
+
+
+@need_gcc
+@pytest.mark.parametrize("single", ["1", "0"])
+def test_wip_init_rejects_a_configuration_no_step_can_use(tmp_path, single):
+    """wip_init's trial steps: the float firmware refuses, with WIP_ERR_INIT_NUMERIC, an
+    in-range configuration whose controller is not finite 0.1 off the operating point (on
+    main it returned WIP_OK and every later step near there WIP_ERR_NUMERIC); every shipped
+    configuration is still accepted and steps.  The double build has the range for both."""
+    bad, good = _bad_trial_configs(), _shipped_firmware_configs()
+    body = []
+    for label, (s, c) in {**bad, **good}.items():
+        body.append(f'    {{ static const double s[4] = {{{", ".join(map(repr, s))}}};\n'
+                    f'      static const double c[WIP_N_C] = {{{", ".join(map(repr, c))}}};\n'
+                    f'      one("{label}", s, c); }}')
+    src = tmp_path / "trial.c"
+    src.write_text(_TRIAL_MAIN + "\n".join(body) + "\n    return 0;\n}\n")
+    fw = ROOT / "wipcas/cgen/c"
+    ctrl = GENC / ("wip_controller_step_f32.c" if single == "1" else "wip_controller_step.c")
+    exe = tmp_path / "trial"
+    cc = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                         "-fno-tree-loop-distribute-patterns", f"-DWIP_SINGLE={single}",
+                         f"-I{GENC}", f"-I{fw}", str(src), str(fw / "wip_firmware.c"), str(ctrl),
+                         "-lm", "-o", str(exe)], capture_output=True, text=True, timeout=300)
+    assert cc.returncode == 0, cc.stderr[-4000:]
+    r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = {ln.split()[0]: ln.split()[1:] for ln in r.stdout.splitlines()}
+    assert set(rows) == set(bad) | set(good), r.stdout
+    for label in good:        # accepted, and the first step computes a torque
+        init, field, step, last, t0, t1 = rows[label]
+        assert (init, field, step) == ("WIP_OK", "none", "WIP_OK"), (label, rows[label])
+        assert float(t0) != 0.0 or float(t1) != 0.0, (label, rows[label])
+    for label in bad:
+        init, field, step, last, t0, t1 = rows[label]
+        if single == "1":     # refused: ctx stays uninitialised, no torque
+            assert (init, field, step) == ("WIP_ERR_INIT_NUMERIC", "none", "WIP_ERR_NOT_INIT"), \
+                (label, rows[label])
+            assert (float(t0), float(t1)) == (0.0, 0.0)
+        else:                 # double: finite, so accepted
+            assert (init, step) == ("WIP_OK", "WIP_OK"), (label, rows[label])
