@@ -39,7 +39,7 @@ from . import model
 from .model import Actuation
 from .fuzzy import FuzzySystem
 from .options import Option
-from .params import PARAM_NAMES, Params
+from .params import PARAM_NAMES, Params, finite_float, show_value
 from . import lqr
 from .lqr import LQR_GAIN_NAMES, LqrGains, check_gain_fields
 from .planner import PlannerGains, PlannerGainsExpr, planner, planner_rates, posture_error
@@ -331,10 +331,15 @@ def _lqr_law(t, y, ref, c):
 
 
 def _torque_limit(value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
-        raise ValueError(f"controller.torque_limit = {value!r}: must be a number > 0 "
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value <= 0:
+        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
                          "(N*m per wheel; math.inf for no limit)")
-    return float(value)
+    x = finite_float(value)
+    if x is None and isinstance(value, int):
+        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
+                         "(N*m per wheel; math.inf for no limit); this integer is beyond the "
+                         "floating-point range")
+    return math.inf if x is None else x
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from . import model
+from .params import finite_float, show_value
 from .planner import PlannerGains, PlannerGainsExpr, planner, planner_rates, posture_error
 
 #: inner-loop state z, as indices into x = [x, y, phi, theta, v, omega, theta_dot]
@@ -48,10 +49,13 @@ def check_gain_fields(gains) -> None:
     for f in fields(gains):
         v = getattr(gains, f.name)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"controller.{f.name} = {v!r}: expected a number")
-        if not math.isfinite(v) or v <= 0:
-            raise ValueError(f"controller.{f.name} = {v!r}: must be finite and > 0")
-        object.__setattr__(gains, f.name, float(v))
+            raise ValueError(f"controller.{f.name} = {show_value(v)}: expected a number")
+        x = finite_float(v)
+        if x is None or x <= 0:
+            raise ValueError(f"controller.{f.name} = {show_value(v)}: must be finite and > 0"
+                             + (" (this integer is beyond the floating-point range)"
+                                if x is None and isinstance(v, int) else ""))
+        object.__setattr__(gains, f.name, x)
 
 
 @dataclass(frozen=True)

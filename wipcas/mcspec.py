@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 from .options import Option
-from .params import PARAM_NAMES
+from .params import PARAM_NAMES, finite_float, show_value
 from .scenario import Initial, Noise
 
 KEYS = ("n", "seed", "distribution", "vary", "initial", "sensor_noise", "torque_limit")
@@ -69,7 +69,7 @@ class MonteCarloSpec:
             if k not in PARAM_NAMES:
                 raise ValueError(f"montecarlo.vary.{k}: unknown parameter; allowed: {list(PARAM_NAMES)}")
             if problem := width_problem(w):
-                raise ValueError(f"montecarlo.vary.{k} = {w!r}: {problem}")
+                raise ValueError(f"montecarlo.vary.{k} = {show_value(w)}: {problem}")
         object.__setattr__(self, "vary", tuple((k, float(vary[k])) for k in PARAM_NAMES if k in vary))
         ini = dict(self.initial)
         for k, rng in ini.items():
@@ -77,13 +77,13 @@ class MonteCarloSpec:
                 raise ValueError(f"montecarlo.initial.{k}: unknown initial-state field; "
                                  f"allowed: {list(INITIAL_NAMES)}")
             if problem := range_problem(k, rng):
-                raise ValueError(f"montecarlo.initial.{k} = {rng!r}: {problem}")
+                raise ValueError(f"montecarlo.initial.{k} = {show_value(rng)}: {problem}")
         object.__setattr__(self, "initial", tuple((k, (float(ini[k][0]), float(ini[k][1])))
                                                   for k in INITIAL_NAMES if k in ini))
         if self.sensor_noise is not None and not isinstance(self.sensor_noise, Noise):
             raise ValueError(f"montecarlo.sensor_noise = {self.sensor_noise!r}: expected a Noise or None")
         if self.torque_limit is not None and (_bad_number(self.torque_limit) or self.torque_limit <= 0):
-            raise ValueError(f"montecarlo.torque_limit = {self.torque_limit!r}: must be a finite "
+            raise ValueError(f"montecarlo.torque_limit = {show_value(self.torque_limit)}: must be a finite "
                              "number > 0 (N*m per wheel)")
         if self.torque_limit is not None:
             object.__setattr__(self, "torque_limit", float(self.torque_limit))
@@ -128,13 +128,13 @@ def range_problem(name: str, rng) -> str | None:
 
 
 def _bad_number(x) -> bool:
-    return isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+    return isinstance(x, bool) or not isinstance(x, (int, float)) or finite_float(x) is None
 
 
 def _int(where, value, lo, hi):
     if isinstance(value, bool) or not isinstance(value, int) or value < lo or (hi is not None and value > hi):
         bound = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
-        shown = repr(value) if len(repr(value)) <= 60 else f"{repr(value)[:60]}... ({len(repr(value))} characters)"
+        shown = show_value(value)
         raise ValueError(f"{where} = {shown}: must be {bound}")
 
 

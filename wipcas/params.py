@@ -19,6 +19,28 @@ PARAM_NAMES: tuple[str, ...] = (
 )
 
 
+def finite_float(value) -> float | None:
+    """float(value) if that is finite, else None (NaN, +-inf, or an int too large for a
+    float, where float() itself would raise OverflowError).  ``value`` must be a real number."""
+    try:
+        x = float(value)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
+def show_value(value, limit: int = 60) -> str:
+    """repr(value) for an error message, at most ``limit`` characters plus a count; an
+    integer too long to print (Python's digit limit) is described by its size."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 4 * limit:
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    try:
+        text = repr(value)
+    except ValueError:           # e.g. a numpy object array of huge ints
+        return f"a {type(value).__name__} that cannot be printed"
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 @dataclass(frozen=True)
 class Params:
     """Physical parameters.  All fields are required and strictly positive."""
@@ -60,14 +82,16 @@ class Params:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
                 raise ValueError(
-                    f"Params.{f.name}: expected a real number, got {value!r} "
+                    f"Params.{f.name}: expected a real number, got {show_value(value)} "
                     f"(type {type(value).__name__})"
                 )
-            value = float(value)
-            if not math.isfinite(value):
+            x = finite_float(value)
+            if x is None:
                 raise ValueError(
-                    f"Params.{f.name} = {value!r}: must be finite (NaN and inf are not allowed)"
+                    f"Params.{f.name} = {show_value(value)}: must be finite (NaN, inf and "
+                    "integers beyond the floating-point range are not allowed)"
                 )
+            value = x
             if value <= 0.0:
                 raise ValueError(
                     f"Params.{f.name} = {value!r}: must be > 0 "

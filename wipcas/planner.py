@@ -31,6 +31,8 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
+from .params import finite_float, show_value
+
 __all__ = [
     "PlannerGains",
     "posture_error",
@@ -61,10 +63,10 @@ class PlannerGains:
                     f"PlannerGains.{f.name} = {value!r} (type {type(value).__name__}); "
                     "allowed: a finite real number > 0 (bool is not accepted)"
                 )
-            v = float(value)
-            if not (math.isfinite(v) and v > 0.0):
+            v = finite_float(value)     # None also for an int beyond the float range
+            if v is None or not v > 0.0:
                 raise ValueError(
-                    f"PlannerGains.{f.name} = {value!r}; allowed: a finite real number > 0"
+                    f"PlannerGains.{f.name} = {show_value(value)}; allowed: a finite real number > 0"
                 )
             object.__setattr__(self, f.name, v)
 
@@ -92,8 +94,8 @@ def _scalar(name: str, value: Any) -> Any:
         return value
     if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
         value = value.reshape(()).item()
-    if not _is_real(value) or not math.isfinite(float(value)):
-        raise ValueError(f"{name} = {value!r} (type {type(value).__name__}); allowed: a "
+    if not _is_real(value) or finite_float(value) is None:
+        raise ValueError(f"{name} = {show_value(value)} (type {type(value).__name__}); allowed: a "
                          "scalar SX/MX/DM or a finite real number (bool is not accepted)")
     return float(value)
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, fields, replace
 from .controllers import Controller, ControllerVariant
 from .model import STATE_NAMES, Actuation, PlantVariant
 from .options import Option
-from .params import Params
+from .params import Params, finite_float, show_value
 from .trajectory import Trajectory, make_trajectory
 
 
@@ -38,8 +38,7 @@ def _real(where, value, allowed):
 
 
 def _short(value, n: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+    return show_value(value, n)
 
 
 def _positive(where, value):
@@ -173,12 +172,14 @@ class Noise:
     def __post_init__(self):
         for name in STATE_NAMES:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"noise.{name} = {v!r}: must be a finite number >= 0 "
+            x = (None if isinstance(v, bool) or not isinstance(v, (int, float))
+                 else finite_float(v))
+            if x is None or x < 0:
+                raise ValueError(f"noise.{name} = {_short(v)}: must be a finite number >= 0 "
                                  "(standard deviation in the state's unit)")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, x)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"noise.seed = {self.seed!r}: must be an integer >= 0")
+            raise ValueError(f"noise.seed = {_short(self.seed)}: must be an integer >= 0")
         object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
 
     @property
