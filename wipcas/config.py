@@ -41,6 +41,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from enum import Enum
 import re
 import tomllib
@@ -78,6 +80,10 @@ USED_GAINS = {
 }
 MAX_FILE_BYTES = 1_000_000
 MAX_NAME = 200
+#: deepest nesting of arrays and inline tables ([ and { outside strings and comments) that
+#: a scenario file may have; a real one has 2.  Checked before parsing: Python's TOML
+#: parser recurses once per level, so 100,000 levels (200 kB) would exhaust the stack.
+MAX_NESTING = 32
 
 
 class ConfigError(ValueError):
@@ -162,16 +168,7 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     if str(path).strip() == "":
         raise ConfigError('--config = "": must name a scenario TOML file')
     path = scenario_files.resolve(path)
-    try:
-        if path.is_dir():
-            raise ConfigError(f"{path}: is a directory, expected a scenario TOML file")
-        with open(path, "rb") as fh:          # bounded: /dev/zero or a huge file cannot hang it
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read the scenario file: {err.strerror or err}; nor is it "
-                          f"the name of a shipped scenario ({', '.join(scenario_files.names())})") from None
-    except ValueError as err:      # e.g. a NUL byte in the path
-        raise ConfigError(f"{path!r}: not a usable path: {err}") from None
+    raw = _read_bounded(path)
     if len(raw) > MAX_FILE_BYTES:
         raise ConfigError(f"{path}: more than {MAX_FILE_BYTES:,} bytes; a scenario file may "
                           f"have at most {MAX_FILE_BYTES:,}")
@@ -183,14 +180,132 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
         line = raw[:err.start].count(b"\n") + 1
         raise ConfigError(f"{path}: not UTF-8 text: byte 0x{raw[err.start]:02x} at line {line} "
                           "(save the file as UTF-8; TOML requires it)") from None
+    depth, line, parts = nesting_depth(text)
+    if depth > MAX_NESTING:
+        raise ConfigError(f"{path}: arrays/inline tables nested {depth:,} deep (deeper than "
+                          f"{MAX_NESTING} from line {line}); a scenario file may nest them at "
+                          f"most {MAX_NESTING} deep")
+    if parts > MAX_NESTING:        # a.b.c... = 1: nesting too (and quadratic in tomllib)
+        raise ConfigError(f"{path}: a key or table header of {parts:,} dotted parts; a "
+                          f"scenario file may have at most {MAX_NESTING} (e.g. [a.b] x = 1 has 2)")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    except RecursionError:         # the nesting check above should make this unreachable
+        raise ConfigError(f"{path}: nested too deeply for the TOML parser; a scenario file may "
+                          f"nest arrays/inline tables at most {MAX_NESTING} deep") from None
     except ValueError as err:      # e.g. an integer literal beyond Python's digit limit
         raise ConfigError(f"{path}: not usable TOML: {err}") from None
     return scenario_from_dict(data, source=str(path), default_name=path.stem,
                               require_gains=require_gains)
+
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+
+
+def _is_stdin_pipe(st: os.stat_result) -> bool:
+    """``st`` is this process's standard input, and that is a pipe (``... | wipcas sim
+    --config /dev/stdin``)."""
+    try:
+        fd0 = os.fstat(0)
+    except OSError:
+        return False
+    return stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) == (fd0.st_dev, fd0.st_ino)
+
+
+def _refuse(path: Path, st: os.stat_result) -> None:
+    """ConfigError unless ``st`` is a regular file, or standard input as a pipe."""
+    if stat.S_ISREG(st.st_mode) or _is_stdin_pipe(st):
+        return
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{path}: is a directory, expected a scenario TOML file")
+    raise ConfigError(f"{path}: is {_kind(st.st_mode)}, not a regular file; a scenario file must "
+                      "be a regular file (or /dev/stdin when it is a pipe)")
+
+
+def _read_bounded(path: Path) -> bytes:
+    """At most MAX_FILE_BYTES + 1 bytes of the scenario file ``path``: a regular file, or
+    standard input as a pipe.  Anything else (a FIFO, whose open or read would block until
+    some writer comes, a device, a socket, a directory) is refused before it is read: it is
+    stat'ed before it is opened, opened non-blocking, and fstat'ed again once open (so a
+    file swapped for a FIFO in between is refused too)."""
+    unreadable = (f"cannot read the scenario file: {{}}; nor is it the name of a shipped "
+                  f"scenario ({', '.join(scenario_files.names())})")
+    try:
+        _refuse(path, os.stat(path))
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except ConfigError:
+        raise
+    except OSError as err:
+        raise ConfigError(f"{path}: " + unreadable.format(err.strerror or err)) from None
+    except ValueError as err:      # e.g. a NUL byte in the path
+        raise ConfigError(f"{path!r}: not a usable path: {err}") from None
+    try:
+        _refuse(path, os.fstat(fd))
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)      # stdin as a pipe: wait for the writer, as before
+        with os.fdopen(fd, "rb") as fh:
+            fd = -1
+            return fh.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ConfigError(f"{path}: " + unreadable.format(err.strerror or err)) from None
+    finally:
+        if fd >= 0:
+            os.close(fd)
+
+
+_NESTING_TOKENS = re.compile("|".join((
+    r'"""(?:\\.|[^\\])*?"""',  # multi-line basic string (escapes inside)
+    r"'''[\s\S]*?'''",              # multi-line literal string
+    r'"(?:\\.|[^"\\\n])*"',            # basic string
+    r"'[^'\n]*'",                     # literal string
+    r"#[^\n]*",                         # comment
+    r"[\[\]{}\n]",                       # what is counted, and line ends
+    r"[\"']",                           # an unterminated quote: skipped, the parser reports it
+)))
+
+
+_KEY_SEGMENT = re.compile(r"(?:^|[{,])([^=\[\]{},\n]*)=", re.M)   # what precedes '=': a key
+_HEADER = re.compile(r"^[ \t]*\[\[?([^\[\]\n]*)\]", re.M)          # [a.b] / [[a.b]]
+
+
+def nesting_depth(text: str) -> tuple[int, int, int]:
+    """(deepest nesting of arrays and inline tables, line where it first exceeds
+    MAX_NESTING or 0, most dotted parts of one key or table header) of TOML ``text``,
+    counting ``[``/``{`` and ``]``/``}`` outside strings and comments (a table header
+    ``[a]``/``[[a]]`` counts 1-2 and closes on its line).  Linear in the text, no
+    recursion; an unbalanced or unterminated text is left to the parser to report."""
+    depth = deepest = 0
+    line, first = 1, 0
+    skeleton = []          # the text with every string as "s" and without comments
+    pos = 0
+    for m in _NESTING_TOKENS.finditer(text):
+        tok = m.group()
+        if tok in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if depth > MAX_NESTING and not first:
+                    first = line
+        elif tok in "]}":
+            depth = max(depth - 1, 0)
+        elif tok == "\n":
+            line += 1
+        elif tok[0] in "\"'#":
+            line += tok.count("\n")
+            skeleton += [text[pos:m.start()], "" if tok[0] == "#" else '"s"']
+            pos = m.end()
+    skeleton = "".join(skeleton) + text[pos:]
+    parts = max((k.group(1).count(".") + 1 for rx in (_KEY_SEGMENT, _HEADER)
+                 for k in rx.finditer(skeleton)), default=0)
+    return deepest, first, parts
 
 
 def scenario_from_dict(data: dict, source: str = "<config>",
