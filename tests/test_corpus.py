@@ -124,6 +124,10 @@ def _cases() -> list[tuple[str, dict]]:
         "name_unicode": base.replace('name = "corpus"', 'name = "Rad ẞ ✓"'),
         "unterminated_string": base.replace('name = "corpus"', 'name = "corpus'),
         "deep_inline_table": base + "\n[noise]\ntheta = " + "{ a = " * 50 + "1" + " }" * 50 + "\n",
+        # issue 14 §9: refused before parsing (Python's TOML parser recurses per level); a
+        # 100,000-part dotted key is in test_faults_inputs.py (in a memory-limited process)
+        "deep_array_100k": base + "\n[noise]\ntheta = " + "[" * 100_000 + "]" * 100_000 + "\n",
+        "deep_inline_table_50k": base + "\n[noise]\ntheta = " + "{ a = " * 50_000 + "1" + " }" * 50_000 + "\n",
         "huge_array": base.replace("radius = 2.0", "radius = [" + ", ".join(["1.0"] * 10000) + "]"),
         "crlf_line_endings": base.replace("\n", "\r\n"),
         "grid_not_multiple": base.replace("t_end = 0.05", "t_end = 0.015"),

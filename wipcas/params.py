@@ -30,10 +30,11 @@ def finite_float(value) -> float | None:
 
 
 def show_value(value, limit: int = 60) -> str:
-    """repr(value) for an error message, at most ``limit`` characters plus a count; an
-    integer too long to print (Python's digit limit) is described by its size."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 4 * limit:
-        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    """repr(value) for an error message: at most ``limit`` characters, then its length; an
+    integer too long to print (Python's 4,300-digit limit) is described by its size."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 14_000:
+        # beyond Python's 4,300-digit limit for int -> str
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1:,} digits"
     try:
         text = repr(value)
     except ValueError:           # e.g. a numpy object array of huge ints
