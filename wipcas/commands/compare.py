@@ -64,7 +64,7 @@ def _montecarlo(scenarios: dict, args) -> dict:
     from ..mcstats import summarise
     from ..montecarlo import run_study, study_spec
 
-    backend = make_backend(args.workers, args.scheduler)
+    backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
     out = {}
     try:
         for v, sc in scenarios.items():
