@@ -45,7 +45,7 @@ test: $(STAMP)
 
 ## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations
 validate: $(STAMP)
-	$(PY) -m wipcas.validate
+	$(PY) -m wipcas.analysis.validate
 
 ## embedded: host C closed loop and Cortex-M4F firmware under QEMU, for the paper vehicle and a
 ## user's (scenarios/vehicles/heavy_short_tuned.toml); installs the toolchain if missing

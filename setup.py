@@ -3,8 +3,8 @@ installed as the packages ``wipcas_generated`` and ``wipcas_scenarios``.
 
 ``make derive`` writes generated/ and nothing else; there is one copy in the
 repository.  An editable install (``make setup``) maps both names onto the
-directories, a wheel carries them as package data (wipcas.model and
-wipcas.config read them with importlib.resources).  Everything else is in
+directories, a wheel carries them as package data (wipcas.model.exported and
+wipcas.io.config read them with importlib.resources).  Everything else is in
 pyproject.toml.
 """
 from setuptools import find_packages, setup

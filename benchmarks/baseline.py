@@ -6,10 +6,10 @@ f_omega, g_omega, f_v, g_v, f_theta, g_theta come from the SymPy derivation
 (circle), the planner (19)-(21), its rates (derived by hand below), the Gaussian
 fuzzy basis (Section 6 sets, inputs theta / theta_dot, 25 rules) and the
 *corrected* controller with its adaptive laws are hand-written here, mirroring
-``wipcas/planner.py`` and ``wipcas/controllers.py`` (corrected variant).
+``wipcas/control/planner.py`` and ``wipcas/control/controllers.py`` (corrected variant).
 
 Nothing of wipcas is used for the dynamics.  The initial state X0 is passed in
-by the caller (the harness takes it from ``wipcas.closedloop.initial_state`` as
+by the caller (the harness takes it from ``wipcas.sim.closedloop.initial_state`` as
 the brief requires), as are the numeric gains / parameters, so that both sides
 run exactly the same scenario.
 """

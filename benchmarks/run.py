@@ -43,8 +43,8 @@ import sympy
 
 from benchmarks import baseline as B
 from benchmarks import compiled as C
-from wipcas.closedloop import closed_loop, initial_state, pack, simulate, structure_of
-from wipcas.scenario import Scenario, SimOptions
+from wipcas.sim.closedloop import closed_loop, initial_state, pack, simulate, structure_of
+from wipcas.sim.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
 # issue 8 targets: (goal, stretch, "higher"/"lower" is better)
@@ -136,8 +136,8 @@ def theta_err(theta, ref):
 COLD_CODE = """
 import sys, time, json
 t0 = time.perf_counter()
-from wipcas.scenario import Scenario, SimOptions
-from wipcas.closedloop import simulate, closed_loop, structure_of
+from wipcas.sim.scenario import Scenario, SimOptions
+from wipcas.sim.closedloop import simulate, closed_loop, structure_of
 sc = Scenario.paper("corrected")
 if len(sys.argv) > 1:
     sc = Scenario.paper("corrected", sim=SimOptions(t_end=float(sys.argv[1])))
@@ -268,8 +268,8 @@ def section_wipcas(sc, args, res):
 
 
 def section_batch(sc, args, res):
-    from wipcas.closedloop import simulate_batch
-    from wipcas.metrics import compute_metrics
+    from wipcas.sim.closedloop import simulate_batch
+    from wipcas.sim.metrics import compute_metrics
     N = args.batch
     rng = np.random.default_rng(20150101)
     names = [k for k in sc.vehicle.as_dict() if k != "g"]       # gravity is not uncertain
@@ -305,7 +305,7 @@ def section_mc(args):
         return {"skipped": "--quick"}
     cfg = ROOT / "scenarios" / "robust.toml"
     try:
-        import wipcas.commands.mc  # noqa: F401  (is the subcommand there?)
+        import wipcas.cli.commands.mc  # noqa: F401  (is the subcommand there?)
     except ImportError as err:
         return {"status": "not available", "reason": f"wipcas mc is not in this checkout ({err})"}
     import tempfile

@@ -14,14 +14,15 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from wipcas import model, tune
-from wipcas.closedloop import simulate
-from wipcas.config import load_scenario
-from wipcas.metrics import compute_metrics
-from wipcas.model import Actuation
-from wipcas.outputs import write_text_atomic
-from wipcas.scenario import Scenario
-from wipcas.trajectory import make_trajectory
+from wipcas.model import exported as model
+from wipcas.design import tune
+from wipcas.sim.closedloop import simulate
+from wipcas.io.config import load_scenario
+from wipcas.sim.metrics import compute_metrics
+from wipcas.model.exported import Actuation
+from wipcas.io.rundir import write_text_atomic
+from wipcas.sim.scenario import Scenario
+from wipcas.control.trajectory import make_trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 VEHICLES = ROOT / "scenarios" / "vehicles"

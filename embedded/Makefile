@@ -7,7 +7,7 @@
 # (valgrind optional) and the venv.
 #
 #   make -C embedded all     host + arm + qemu; ends with "embedded: all checks passed"
-#   make -C embedded host    host closed loops (float, double) vs wipcas.discrete.simulate_discrete,
+#   make -C embedded host    host closed loops (float, double) vs wipcas.sim.discrete.simulate_discrete,
 #                            firmware test under ASan/UBSan and valgrind, nm checks
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
 #   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
@@ -105,7 +105,7 @@ host: $(HOST_BINS) $(BUILD)/host/f32/wip_plant_step_f32.o
 	    $(BUILD)/host/f64/wip_plant_step.o $(BUILD)/host/f64/wip_reference.o
 	$(PY) check_objects.py --nm nm --allow wip_controller_step_f32 wip_controller_init_f32 \
 	    -- $(BUILD)/host/f32/wip_firmware.o
-	@echo "== host closed loops (the scenario's t_end at 1/dt) vs wipcas.discrete.simulate_discrete"
+	@echo "== host closed loops (the scenario's t_end at 1/dt) vs wipcas.sim.discrete.simulate_discrete"
 	cd $(BUILD)/host/f64 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/f32 && ./wip_sim -o wip_sim.csv
 	cd $(BUILD)/host/san_f64 && ./wip_sim -o wip_sim.csv

@@ -1,4 +1,4 @@
-"""Compare the host C closed loops with wipcas.discrete.simulate_discrete.
+"""Compare the host C closed loops with wipcas.sim.discrete.simulate_discrete.
 
   python compare_host.py SCENARIO.toml DOUBLE_CSV FLOAT_CSV [--tau-max N*m]
 
@@ -14,13 +14,13 @@ import sys
 
 import numpy as np
 
-from wipcas import discrete
+from wipcas.sim import discrete
 from wipcas.cgen.config import firmware_config
-from wipcas.config import load_scenario
-from wipcas.metrics import ANG_TOL as SETTLE_ANG
-from wipcas.metrics import POS_TOL as SETTLE_POS
-from wipcas.model import STATE_NAMES
-from wipcas.planner import posture_error
+from wipcas.io.config import load_scenario
+from wipcas.sim.metrics import ANG_TOL as SETTLE_ANG
+from wipcas.sim.metrics import POS_TOL as SETTLE_POS
+from wipcas.model.exported import STATE_NAMES
+from wipcas.control.planner import posture_error
 
 DOUBLE_TOL = 1e-9
 SETTLE_FRACTION = 0.75   # settled over t >= 0.75 t_end
@@ -32,7 +32,7 @@ def load(path):
 
 
 def tracking_errors(t, x, ref_fn):
-    """Posture errors (19) from wipcas.planner, at every sample."""
+    """Posture errors (19) from wipcas.control.planner, at every sample."""
     ref = np.array([np.asarray(ref_fn(tk)).ravel() for tk in t])
     err = np.array([[float(e) for e in posture_error(xk[0], xk[1], xk[2], rk[0], rk[1], rk[2])]
                     for xk, rk in zip(x, ref)])

@@ -7,7 +7,7 @@ wip_scenario.h         the scenario of the host loop: x0 = initial_state(scenari
                        (written by `wipcas codegen` with the same --tau-max)
 wip_scenario_config.c  compiles that wip_config_<name>.c (its name depends on the scenario)
 wip_qemu_ref.h         reference values for the firmware test, from
-                       wipcas.discrete.simulate_discrete (double CasADi, same step functions):
+                       wipcas.sim.discrete.simulate_discrete (double CasADi, same step functions):
                        the closed-loop state every QREF_EVERY steps over QREF_N_STEPS steps,
                        and single controller steps (y, ref, a) -> (tau, a_next).
 """
@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from wipcas import discrete
+from wipcas.sim import discrete
 from wipcas.cgen.config import firmware_config
 from wipcas.cgen.firmware import c_identifier
-from wipcas.closedloop import initial_state
-from wipcas.config import load_scenario
+from wipcas.sim.closedloop import initial_state
+from wipcas.io.config import load_scenario
 
 QEMU_T_END = 2.0
 QEMU_EVERY = 100

@@ -1,12 +1,12 @@
 """actuation = "wheel" | "body": the exported body-mounted-motor model (wip_*_body) and
-how wipcas.model selects it.  The energy balance of both is in test_passivity.py."""
+how wipcas.model.exported selects it.  The energy balance of both is in test_passivity.py."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wipcas import model
-from wipcas.params import Params
+from wipcas.model import exported as model
+from wipcas.model.params import Params
 
 PAPER = Params.paper().as_vector()
 

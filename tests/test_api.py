@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import wipcas
-from wipcas.model import STATE_NAMES
-from wipcas.params import Params
+from wipcas.model.exported import STATE_NAMES
+from wipcas.model.params import Params
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -24,14 +24,14 @@ def test_exports_with_docstrings():
         obj = getattr(wipcas, name)
         assert obj.__doc__ and obj.__doc__.strip(), name
     assert wipcas.__version__ == __import__("importlib.metadata").metadata.version("wipcas")
-    assert wipcas.figures.plot_all is wipcas.plot_all
+    assert wipcas.plots.figures.plot_all is wipcas.plot_all
     with pytest.raises(AttributeError):
         wipcas.no_such_thing
 
 
 def test_import_does_not_switch_the_backend():
-    code = ("import matplotlib; matplotlib.use('svg'); import wipcas, wipcas.figures, "
-            "wipcas.closedloop, wipcas.outputs; from wipcas.scenario import Scenario; "
+    code = ("import matplotlib; matplotlib.use('svg'); import wipcas, wipcas.plots.figures, "
+            "wipcas.sim.closedloop, wipcas.io.rundir; from wipcas.sim.scenario import Scenario; "
             "import dataclasses; sc = Scenario.paper(); "
             "sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=0.05)); "
             "figs = wipcas.simulate(sc).plot(); print(matplotlib.get_backend())")
@@ -90,7 +90,7 @@ def test_trajectory_evaluate_rejects_2d():
 
 
 def test_model_functions_check_shapes():
-    from wipcas import model
+    from wipcas.model import exported as model
     f = model.plant()
     with pytest.raises(ValueError, match=r"argument x has shape \(6, 1\); expected \(7, 1\)"):
         f(np.zeros(6), np.zeros(2), Params.paper().as_vector())
@@ -115,8 +115,8 @@ def test_nominal_follows_the_vehicle():
 def test_another_vehicle_without_gains_is_an_error_not_the_paper_gains():
     """Issue 9 §3 for the Python API, as for scenario files: Section 6's gains are not
     silently used on another vehicle."""
-    from wipcas.controllers import Gains
-    from wipcas.discrete import simulate_discrete
+    from wipcas.control.controllers import Gains
+    from wipcas.sim.discrete import simulate_discrete
     my = Params.paper().replace(m_p=8.0)
     for call in (lambda: wipcas.Scenario.paper(vehicle=my),
                  lambda: simulate_discrete(my, t_end=0.05)):
@@ -131,7 +131,7 @@ def test_another_vehicle_without_gains_is_an_error_not_the_paper_gains():
 
 
 def test_tuned_gains_for_another_vehicle_settle():
-    from wipcas.controllers import Gains
+    from wipcas.control.controllers import Gains
     heavy = wipcas.load_scenario("vehicles/heavy_short_tuned").vehicle
     sc = wipcas.Scenario.paper(vehicle=heavy, gains="tune")
     assert sc.name == "paper_corrected_tuned" and sc.controller.gains != Gains.corrected()
@@ -140,7 +140,7 @@ def test_tuned_gains_for_another_vehicle_settle():
 
 
 def test_simulate_discrete_nominal_follows_the_vehicle():
-    from wipcas.discrete import simulate_discrete
+    from wipcas.sim.discrete import simulate_discrete
     my = Params.paper().replace(m_p=3.3)
     a = simulate_discrete(wipcas.Scenario.paper(vehicle=my, gains="defaults"), t_end=0.05)
     assert a.x.shape[0] == 51
@@ -160,14 +160,14 @@ def test_simulate_discrete_nominal_follows_the_vehicle():
     ({"x0": "zero"}, ValueError, "x0"),
 ])
 def test_simulate_discrete_validates(kw, exc, words):
-    from wipcas.discrete import simulate_discrete
+    from wipcas.sim.discrete import simulate_discrete
     with pytest.raises((exc, TypeError, ValueError), match=words):
         simulate_discrete(None, **kw)
 
 
 def test_simulate_discrete_rejects_non_finite_x0():
-    from wipcas.closedloop import initial_state
-    from wipcas.discrete import simulate_discrete
+    from wipcas.sim.closedloop import initial_state
+    from wipcas.sim.discrete import simulate_discrete
     x0 = initial_state(wipcas.Scenario.paper())
     x0[4] = np.nan
     with pytest.raises(ValueError, match="x0.*finite.*index 4"):
@@ -175,7 +175,7 @@ def test_simulate_discrete_rejects_non_finite_x0():
 
 
 def test_simulate_discrete_detects_a_fall():
-    from wipcas.discrete import FALL_LIMIT, simulate_discrete
+    from wipcas.sim.discrete import FALL_LIMIT, simulate_discrete
     r = simulate_discrete(None, t_end=5.0, tau_max=0.5)      # too weak to hold it up
     assert r.fell and 0 < r.t_fall < 5.0 and not r.diverged
     assert abs(r.x[-1, 3]) >= FALL_LIMIT and np.all(np.abs(r.x[:-1, 3]) < FALL_LIMIT)

@@ -26,7 +26,7 @@ from derive import printed as pr
 from derive import reduction as red
 from derive import subsystems as sub
 from derive import symbols as s
-from wipcas import model
+from wipcas.model import exported as model
 
 ROOT = Path(__file__).resolve().parent.parent
 CDIR = ROOT / "generated" / "c"

@@ -14,19 +14,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas.cgen.c_precision import (
-    CODEGEN_OPTIONS_DOUBLE,
-    CODEGEN_OPTIONS_FLOAT,
-    LIBM_FLOAT_SYMBOLS,
-    SinglePrecisionError,
-    codegen_options,
-    double_math_calls,
-    float_literal,
-    generate_c,
-    iter_double_literals,
-    to_single_precision,
-    undefined_symbols,
-)
+from wipcas.cgen.c_precision import (CODEGEN_OPTIONS_DOUBLE, CODEGEN_OPTIONS_FLOAT,
+                                     LIBM_FLOAT_SYMBOLS, SinglePrecisionError, codegen_options,
+                                     double_math_calls, float_literal, generate_c,
+                                     iter_double_literals, to_single_precision, undefined_symbols)
 
 STRICT = [
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",

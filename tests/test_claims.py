@@ -1,12 +1,12 @@
-"""Section 6 claims (wipcas.claims): the verdicts on the actual paper runs, and each
+"""Section 6 claims (wipcas.analysis.claims): the verdicts on the actual paper runs, and each
 criterion flips where it says it does."""
 import numpy as np
 import pytest
 
-from wipcas import claims
-from wipcas.closedloop import simulate
-from wipcas.metrics import compute_metrics
-from wipcas.scenario import Scenario
+from wipcas.analysis import claims
+from wipcas.sim.closedloop import simulate
+from wipcas.sim.metrics import compute_metrics
+from wipcas.sim.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,7 @@ def test_claim_e_from_a_wrong_initial_ghat_omega():
     """scenarios/paper_ghat0.toml starts ghat_omega at half the nominal g_omega: (e) is then
     evaluated from a wrong estimate, not trivially."""
     from pathlib import Path
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "paper_ghat0.toml")
     assert sc.controller.gains.ghat_omega0_scale == 0.5
     n = sc.controller.fuzzy.n_rules

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.config import load_scenario, scenario_to_toml
-from wipcas.figures import FIGURES
+from wipcas.io.config import load_scenario, scenario_to_toml
+from wipcas.plots.figures import FIGURES
 
 ROOT = Path(__file__).resolve().parent.parent
 REQUIRED_COLUMNS = ["t", "x", "y", "phi", "theta", "v", "omega", "theta_dot",
@@ -127,7 +127,7 @@ def test_fall_exits_3(tmp_path):
 
 
 def test_in_process_main(tmp_path, capsys):
-    from wipcas.cli import main
+    from wipcas.cli.app import main
     cfg = tmp_path / "bad.toml"
     cfg.write_text('[vehicle]\npreset = "paper"\nm_p = true\n[trajectory]\nkind = "line"\n'
                    'speed = 1.0\nheading = 0.0\n')

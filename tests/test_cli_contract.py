@@ -6,8 +6,8 @@ import re
 import pytest
 
 import wipcas
-from wipcas import exitcodes
-from wipcas.cli import DESCRIPTION, build_parser, main
+from wipcas.cli import exitcodes
+from wipcas.cli.app import DESCRIPTION, build_parser, main
 
 
 def test_version(capsys):

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipcas.closedloop import simulate
-from wipcas.scenario import Initial, IntegratorKind, Scenario, SimOptions
+from wipcas.sim.closedloop import simulate
+from wipcas.sim.scenario import Initial, IntegratorKind, Scenario, SimOptions
 
 
 @pytest.fixture(scope="module")
@@ -85,8 +85,8 @@ def test_the_simulated_plant_is_the_true_actuation(actuation):
     """The closed loop integrates the generated plant of [vehicle] actuation (not always the
     wheel one), and its true g_s diagnostic comes from the same model."""
     import casadi as ca
-    from wipcas import model
-    from wipcas.closedloop import closed_loop, initial_state, pack, structure_of
+    from wipcas.model import exported as model
+    from wipcas.sim.closedloop import closed_loop, initial_state, pack, structure_of
     sc = Scenario.paper("corrected", actuation=actuation)
     cl = closed_loop(structure_of(sc))
     X0, P = initial_state(sc), pack(sc)
@@ -106,8 +106,8 @@ def test_paper_vehicle_with_body_motors_settles_with_tuned_gains():
     """Issue 9 §2: the corrected controller settles the paper scenario with actuation = "body".
     scenarios/paper_body.toml carries the gains `wipcas tune` designs for it; the controller
     believes body motors too, and the run integrates the body-mode plant."""
-    from wipcas.config import load_scenario
-    from wipcas.model import Actuation
+    from wipcas.io.config import load_scenario
+    from wipcas.model.exported import Actuation
     sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "paper_body.toml")
     assert sc.actuation is Actuation.BODY and sc.controller.actuation is Actuation.BODY
     res = simulate(sc)

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipcas import compare
-from wipcas.config import load_scenario, scenario_to_toml
-from wipcas.controllers import Gains, LqrGains
+from wipcas.analysis import compare
+from wipcas.io.config import load_scenario, scenario_to_toml
+from wipcas.control.controllers import Gains, LqrGains
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -6,8 +6,8 @@ import sympy as sp
 
 from derive import composite as comp
 from derive import symbols as s
-from wipcas.controllers import Gains
-from wipcas.params import Params
+from wipcas.control.controllers import Gains
+from wipcas.model.params import Params
 
 
 def _numeric(coeffs, gains, params):

@@ -1,4 +1,4 @@
-"""wipcas.config: every validation error, one by one, and the scenario files."""
+"""wipcas.io.config: every validation error, one by one, and the scenario files."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.config import USED_GAINS, ConfigError, load_scenario, scenario_to_toml
-from wipcas.controllers import ControllerVariant, Gains
-from wipcas.params import Params
-from wipcas.scenario import IntegratorKind, Scenario
+from wipcas.io.config import USED_GAINS, ConfigError, load_scenario, scenario_to_toml
+from wipcas.control.controllers import ControllerVariant, Gains
+from wipcas.model.params import Params
+from wipcas.sim.scenario import IntegratorKind, Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"

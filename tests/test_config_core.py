@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from wipcas.config import ConfigError, load_scenario, scenario_to_toml
-from wipcas.model import Actuation
-from wipcas.scenario import Noise, Push
+from wipcas.io.config import ConfigError, load_scenario, scenario_to_toml
+from wipcas.model.exported import Actuation
+from wipcas.sim.scenario import Noise, Push
 
 BASE = """
 [vehicle]

@@ -8,11 +8,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas import model
-from wipcas.controllers import Controller, Gains
-from wipcas.params import Params
-from wipcas.scenario import Scenario
-from wipcas.trajectory import make_trajectory
+from wipcas.model import exported as model
+from wipcas.control.controllers import Controller, Gains
+from wipcas.model.params import Params
+from wipcas.sim.scenario import Scenario
+from wipcas.control.trajectory import make_trajectory
 
 RNG = np.random.default_rng(20150601)
 N_POINTS = 40

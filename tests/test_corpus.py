@@ -2,7 +2,7 @@
 
 Every numeric key of every section x {nan, +inf, -inf, 1e308, a 400-digit integer, 0,
 negative, string, bool, array, table}, plus structural, encoding, grid and output-path
-cases.  For each: no exception escapes ``wipcas.cli.main`` (no traceback), the exit
+cases.  For each: no exception escapes ``wipcas.cli.app.main`` (no traceback), the exit
 code is 0, 2, 3 or 4; an exit 2 names the key (or the file / --out); a run writes a
 complete run directory whose metrics.json is strict JSON (every number finite or null).
 Runs are tiny (t_end = 0.05 s, max_wall_s = 20 s).  Most runs skip the figures
@@ -22,10 +22,10 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.cli import main
-from wipcas.config import GAIN_NAMES, INITIAL_NAMES
-from wipcas.params import PARAM_NAMES
-from wipcas.scenario import Noise, SimOptions
+from wipcas.cli.app import main
+from wipcas.io.config import GAIN_NAMES, INITIAL_NAMES
+from wipcas.model.params import PARAM_NAMES
+from wipcas.sim.scenario import Noise, SimOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -253,7 +253,7 @@ def test_output_locations_checked_before_the_run(tmp_path, out_name, monkeypatch
     (tmp_path / "nonrun_dir").mkdir()
     (tmp_path / "nonrun_dir" / "notes.txt").write_text("mine")
     out = out_name if out_name.startswith("/") or out_name == "" else str(tmp_path / out_name)
-    import wipcas.closedloop as cl
+    import wipcas.sim.closedloop as cl
     monkeypatch.setattr(cl, "simulate", lambda sc: pytest.fail("simulated before checking --out"))
     rc, _, err = run_cli(["sim", "--config", str(cfg), "--out", out, "--format", "none"])
     assert rc == 2 and "--out" in err and "\n" not in err.strip(), err

@@ -7,10 +7,10 @@ import dataclasses
 import distributed
 import pytest
 
-from wipcas.backends import BackendError, DaskBackend, LocalBackend, make_backend
-from wipcas.mcspec import MonteCarloSpec
-from wipcas.montecarlo import plan, run_points
-from wipcas.scenario import Scenario
+from wipcas.studies.backends import BackendError, DaskBackend, LocalBackend, make_backend
+from wipcas.studies.spec import MonteCarloSpec
+from wipcas.studies.montecarlo import plan, run_points
+from wipcas.sim.scenario import Scenario
 
 
 
@@ -59,7 +59,7 @@ def test_wipcas_mc_on_the_cluster_writes_the_local_runs(cluster, tmp_path):
     import sys
     from pathlib import Path
 
-    from wipcas.studyio import read_rows
+    from wipcas.io.tables import read_rows
     cfg = tmp_path / "study.toml"
     cfg.write_text(Path(__file__).resolve().parent.parent.joinpath("scenarios", "robust.toml")
                    .read_text().replace("t_end = 20.0", "t_end = 2.0"))

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas import discrete
+from wipcas.sim import discrete
 
 ROOT = Path(__file__).resolve().parents[1]
 EMB = ROOT / "embedded"
@@ -73,7 +73,7 @@ def codegen(config, out, *extra):
 # ------------------------------------------------------------------ Python side
 @pytest.mark.parametrize("which", ["paper", "user"])
 def test_step_function_is_controller_law(which):
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     sc = discrete.paper_scenario() if which == "paper" else load_scenario(USER)
     ctrl = sc.controller
     F = discrete.controller_step_function(sc)
@@ -92,7 +92,7 @@ def test_step_function_is_controller_law(which):
 
 def test_one_step_function_serves_every_vehicle():
     """The vehicle enters only through c: the paper and the user vehicle share the function."""
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     user = load_scenario(USER)
     paper = discrete.paper_scenario()
     assert user.controller.structure == paper.controller.structure
@@ -107,7 +107,7 @@ def test_one_step_function_serves_every_vehicle():
 
 
 def test_plant_step_is_rk4_of_wip_plant():
-    from wipcas import model
+    from wipcas.model import exported as model
     f = model.plant("derived")
     P = discrete.plant_step_function()
     x = np.array([0.0, 0.0, 0.3, 0.1, 0.5, 0.2, -0.1])
@@ -152,7 +152,7 @@ def test_generated_c_compiles_with_werror(tmp_path):
 
 # ------------------------------------------------------------------ host C
 def _host_loops(build, scenario, tau_max):
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     make(build, "gen", f"{build}/host/f64/wip_sim", f"{build}/host/f32/wip_sim")
     for v in ("f64", "f32"):
         r = subprocess.run(["./wip_sim", "-o", "wip_sim.csv"], cwd=build / "host" / v,
@@ -231,7 +231,7 @@ def test_cortex_m4f_qemu_budgets(user_build):
 # ------------------------------------------------------------------ wipcas codegen
 @need_gcc
 def test_codegen_writes_a_firmware_that_compiles_with_werror(tmp_path):
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     out = tmp_path / "fw"
     r = codegen(USER, out)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -316,9 +316,9 @@ def _bad_trial_configs():
 
 def _shipped_firmware_configs():
     """Every shipped scenario of the committed controller structure (the paper's)."""
-    from wipcas import scenario_files
+    from wipcas.io import shipped as scenario_files
     from wipcas.cgen.config import firmware_config
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     paper = discrete.firmware_controller(discrete.paper_scenario()).structure
     out = {}
     for name in scenario_files.names():

@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wipcas import compiler
-from wipcas.closedloop import (layout, pack, simulate, simulate_batch, structure_of, unpack)
-from wipcas.integration import _first_event
-from wipcas.model import STATE_NAMES
-from wipcas.scenario import Initial, Noise, Push, Scenario, SimOptions
+from wipcas.sim import compiler
+from wipcas.sim.closedloop import layout, pack, simulate, simulate_batch, structure_of, unpack
+from wipcas.sim.integration import _first_event
+from wipcas.model.exported import STATE_NAMES
+from wipcas.sim.scenario import Initial, Noise, Push, Scenario, SimOptions
 
 SHORT = SimOptions(t_end=3.0)
 
@@ -143,7 +143,7 @@ def test_noise_is_held_between_samples():
     nz = Noise(theta=0.05, seed=1, rate_hz=20.0)
     a = simulate(paper(noise=nz, sim=SimOptions(t_end=1.0)))
     assert a.message == "completed"
-    from wipcas.integration import noise_samples
+    from wipcas.sim.integration import noise_samples
     s = noise_samples(paper(noise=nz), 5)
     rng = np.random.default_rng(1)
     np.testing.assert_array_equal(s, rng.standard_normal((5, 7)) * np.array(nz.std))

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas import compiler
+from wipcas.sim import compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = "h14_faults_probe"
@@ -202,7 +202,7 @@ _SIM = textwrap.dedent("""
     import hashlib, sys
     import numpy as np
     from wipcas import Scenario, simulate
-    from wipcas.scenario import SimOptions
+    from wipcas.sim.scenario import SimOptions
     r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=0.5)))
     print(r.message, hashlib.sha256(np.ascontiguousarray(r.states).tobytes()).hexdigest())
 """)

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from wipcas import exitcodes
-from wipcas.cli import main
+from wipcas.cli import exitcodes
+from wipcas.cli.app import main
 
 pytest.importorskip("distributed")
 

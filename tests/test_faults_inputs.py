@@ -25,13 +25,13 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.config import MAX_NESTING, load_scenario, nesting_depth
-from wipcas.controllers import Controller, Gains
-from wipcas.lqr import LqrGains
-from wipcas.mcspec import MonteCarloSpec
-from wipcas.params import Params
-from wipcas.planner import PlannerGains
-from wipcas.scenario import Initial, Noise, Push, SimOptions
+from wipcas.io.config import MAX_NESTING, load_scenario, nesting_depth
+from wipcas.control.controllers import Controller, Gains
+from wipcas.control.lqr import LqrGains
+from wipcas.studies.spec import MonteCarloSpec
+from wipcas.model.params import Params
+from wipcas.control.planner import PlannerGains
+from wipcas.sim.scenario import Initial, Noise, Push, SimOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = (ROOT / "scenarios" / "paper.toml").read_text().replace("t_end = 20.0", "t_end = 0.05")

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from wipcas import exitcodes
-from wipcas.outputs import read_run
+from wipcas.cli import exitcodes
+from wipcas.io.rundir import read_run
 
 from test_corpus import run_cli, scenario_text
 
@@ -65,7 +65,7 @@ def earlier(good_run, tmp_path) -> Path:
 @pytest.fixture
 def no_sim(monkeypatch):
     """Fail the test if a simulation starts (the refusals come before the work)."""
-    import wipcas.closedloop as cl
+    import wipcas.sim.closedloop as cl
     monkeypatch.setattr(cl, "simulate", lambda sc: pytest.fail("simulated before checking --out"))
 
 
@@ -189,7 +189,7 @@ def test_files_not_written_by_wipcas_are_not_overwritten(tmp_path, good_run, kin
 
 @pytest.mark.parametrize("kind", ["claims", "scenarios", "export"])
 def test_files_wipcas_wrote_are_overwritten_and_stay_valid(tmp_path, good_run, kind):
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     target = tmp_path / ("c.md" if kind == "claims" else "s.toml")
     for _ in range(2):                               # the second run overwrites the first
         rc, _, err = run_cli([*_file_argv(kind, good_run), "--out", str(target)])
@@ -223,7 +223,7 @@ def test_a_symlink_is_never_replaced(tmp_path, cfg, good_run, kind, dangling, no
 
 
 def test_export_run_writes_the_named_file(tmp_path):
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     robust = str(SCEN / "robust.toml")
     rc, _, err = run_cli(["mc", "--config", robust, "--export-run", "2", "--out", str(tmp_path / "run.toml")])
     assert rc == 0, err
@@ -262,7 +262,7 @@ def test_a_run_hidden_by_a_killed_swap_is_restored_by_the_next_run(earlier, tmp_
     before = _digest(earlier)
     hidden = tmp_path / ".out.old-k1ll3d"
     os.rename(earlier, hidden)
-    from wipcas.outputs import check_out_dir
+    from wipcas.io.rundir import check_out_dir
     check_out_dir(earlier)                           # the next run's check, before its work
     assert _digest(earlier) == before and not hidden.exists()
 
@@ -279,7 +279,7 @@ def test_a_damaged_hidden_run_is_not_restored(earlier, tmp_path):
 @pytest.mark.parametrize("path", ["exchange", "fallback"])
 def test_a_failing_second_rename_keeps_out(earlier, tmp_path, cfg, monkeypatch, path):
     """EACCES on the rename that puts the new run in place: OUT is still the earlier run."""
-    import wipcas.outdir as outdir
+    import wipcas.io.outdir as outdir
     if path == "fallback":
         monkeypatch.setattr(outdir, "_renameat2", None)
     else:
@@ -302,7 +302,7 @@ def test_a_failing_second_rename_keeps_out(earlier, tmp_path, cfg, monkeypatch, 
 def test_the_swap_replaces_without_a_moment_without_out(earlier, tmp_path, cfg, monkeypatch):
     """With rename-exchange the earlier OUT is never renamed away (os.rename(OUT, ...) is
     not called), and a fallback swap also ends with the new run and nothing hidden."""
-    import wipcas.outdir as outdir
+    import wipcas.io.outdir as outdir
     if outdir._renameat2 is None:
         pytest.skip("no renameat2 on this system")
     real = os.rename
@@ -320,7 +320,7 @@ def test_the_swap_replaces_without_a_moment_without_out(earlier, tmp_path, cfg, 
 
 _KILLER = textwrap.dedent("""
     import os, signal, sys
-    import wipcas.outputs as outputs
+    import wipcas.io.rundir as outputs
     where = sys.argv[1]
     if where == "writing":
         real = outputs.write_csv
@@ -329,7 +329,7 @@ _KILLER = textwrap.dedent("""
             os.kill(os.getpid(), signal.SIGKILL)
         outputs.write_csv = write_csv
     else:                                   # between the two renames of the fallback
-        import wipcas.outdir as outdir
+        import wipcas.io.outdir as outdir
         outdir._renameat2 = None
         real = os.rename
         def rename(src, dst):
@@ -337,7 +337,7 @@ _KILLER = textwrap.dedent("""
             if ".old-" in os.path.basename(dst):
                 os.kill(os.getpid(), signal.SIGKILL)
         os.rename = rename
-    from wipcas.cli import main
+    from wipcas.cli.app import main
     sys.exit(main(sys.argv[2:]))
 """)
 
@@ -403,7 +403,7 @@ def _check_fault(rc, err, earlier, before, tmp_path, words):
 @pytest.mark.parametrize("code, words", [(errno.ENOSPC, "No space left on device"),
                                          (errno.EFBIG, "File too large")])
 def test_a_write_error_is_one_line_and_exit_74(earlier, tmp_path, cfg, monkeypatch, code, words):
-    import wipcas.outputs as outputs
+    import wipcas.io.rundir as outputs
 
     def fail(columns, path):
         Path(path).write_text("t,x\n0,")
@@ -437,13 +437,13 @@ def test_fsync_eio_on_a_file_output_keeps_the_earlier_file(tmp_path, monkeypatch
 
 _FSIZE = textwrap.dedent("""
     import resource, sys
-    import wipcas.outputs as outputs
+    import wipcas.io.rundir as outputs
     real = outputs.write_run
     def write_run(*a, **k):       # the limit from here on: the compile cache is not tested here
         resource.setrlimit(resource.RLIMIT_FSIZE, (2048, 2048))
         return real(*a, **k)
     outputs.write_run = write_run
-    from wipcas.cli import main
+    from wipcas.cli.app import main
     sys.exit(main(sys.argv[1:]))
 """)
 

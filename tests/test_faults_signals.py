@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from wipcas import exitcodes
-from wipcas.backends import LocalBackend
+from wipcas.cli import exitcodes
+from wipcas.studies.backends import LocalBackend
 
 ROOT = Path(__file__).resolve().parent.parent
 WIPCAS = Path(sys.executable).with_name("wipcas")
@@ -248,7 +248,7 @@ def _square_or_die(i: int, marker: str):
 
 
 def test_local_backend_resubmits_once_then_gives_up(tmp_path):
-    from wipcas.backends import WorkersLost
+    from wipcas.studies.backends import WorkersLost
     marker = str(tmp_path / "died-once")
     b = LocalBackend(2)
     assert b.map(_square_or_die, [(i, marker) for i in range(8)]) == [[i * i] for i in range(8)]

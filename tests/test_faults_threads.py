@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from wipcas import compiler
+from wipcas.sim import compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,8 +28,8 @@ _THREADS = textwrap.dedent("""
     from concurrent.futures import ThreadPoolExecutor
     import numpy as np
     from wipcas import load_scenario
-    from wipcas.closedloop import simulate_batch
-    from wipcas.scenario import Noise, Push, SimOptions
+    from wipcas.sim.closedloop import simulate_batch
+    from wipcas.sim.scenario import Noise, Push, SimOptions
 
     # the LQR loop: small, so its cvodes library compiles in seconds
     base = dataclasses.replace(load_scenario("scenarios/paper_lqr.toml"),

@@ -1,4 +1,4 @@
-"""Tests for wipcas.fuzzy (fuzzy logic system, eqs (29)-(31))."""
+"""Tests for wipcas.control.fuzzy (fuzzy logic system, eqs (29)-(31))."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from wipcas.fuzzy import SECTION6_CENTRES, SECTION6_WIDTH, FuzzySystem
+from wipcas.control.fuzzy import SECTION6_CENTRES, SECTION6_WIDTH, FuzzySystem
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipcas import exitcodes, interrupt
-from wipcas.errors import RunDirError
-from wipcas.metrics import settle_time
-from wipcas.outputs import read_csv, read_run
+from wipcas.cli import exitcodes
+from wipcas.base import interrupt
+from wipcas.base.errors import RunDirError
+from wipcas.sim.metrics import settle_time
+from wipcas.io.rundir import read_csv, read_run
 
 from test_corpus import run_cli, scenario_text
 
@@ -112,7 +113,7 @@ def test_read_csv_refuses_damaged_files(tmp_path, content, words):
 
 def test_consistent_manifest_but_damaged_metrics_is_refused(good_run, tmp_path):
     """Even a directory whose manifest was rewritten to match is checked for content."""
-    from wipcas.outputs import write_manifest
+    from wipcas.io.rundir import write_manifest
     d = _copy(good_run, tmp_path)
     (d / "metrics.json").write_text("[1, 2]")
     write_manifest(d)
@@ -126,7 +127,7 @@ def test_failed_write_leaves_the_earlier_result(good_run, tmp_path, monkeypatch)
     before = _digest(d)
     cfg = tmp_path / "ok.toml"
     cfg.write_text(scenario_text(name="second"))
-    import wipcas.figures as figs
+    import wipcas.plots.figures as figs
 
     def boom(*a, **k):
         raise RuntimeError("figure failure")
@@ -142,7 +143,7 @@ def test_interrupt_while_writing_leaves_the_earlier_result(good_run, tmp_path, m
     before = _digest(d)
     cfg = tmp_path / "ok.toml"
     cfg.write_text(scenario_text(name="second"))
-    import wipcas.outputs as outputs
+    import wipcas.io.rundir as outputs
     real = outputs.write_csv
 
     def partial(columns, path):
@@ -158,7 +159,7 @@ def test_interrupt_while_writing_leaves_the_earlier_result(good_run, tmp_path, m
 def test_a_new_run_replaces_the_old_one_completely(good_run, tmp_path):
     d = _copy(good_run, tmp_path)
     (d / "fig5_xy.png").write_bytes(b"stale figure of an earlier run")
-    from wipcas.outputs import write_manifest
+    from wipcas.io.rundir import write_manifest
     write_manifest(d)
     cfg = tmp_path / "ok.toml"
     cfg.write_text(scenario_text(name="second"))
@@ -212,14 +213,14 @@ def test_sigint_during_a_run_exits_130_and_keeps_earlier_results(good_run, tmp_p
 def test_sigint_inside_the_integration_is_not_a_result(tmp_path):
     """The SIGINT arrives while CasADi integrates (it may be caught inside the RHS call and
     turned into an integrator failure): simulate() must raise KeyboardInterrupt, with the
-    flag of wipcas.interrupt set, never return a 'failed' result."""
+    flag of wipcas.base.interrupt set, never return a 'failed' result."""
     cfg = tmp_path / "long.toml"
     cfg.write_text(LONG)
     script = textwrap.dedent(f"""
         import json, os, signal, threading
         from wipcas import interrupt
-        from wipcas.closedloop import simulate
-        from wipcas.config import load_scenario
+        from wipcas.sim.closedloop import simulate
+        from wipcas.io.config import load_scenario
         sc = load_scenario({str(cfg)!r})
         simulate(load_scenario({str(tmp_path / 'short.toml')!r}))   # loads and builds
         threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
@@ -270,9 +271,9 @@ def test_1e308_is_reported_as_diverged_with_its_time(tmp_path, section, key):
 
 
 def test_metrics_of_nan_columns_are_null_and_diverged():
-    from wipcas.closedloop import SimResult
-    from wipcas.metrics import compute_metrics
-    from wipcas.scenario import Scenario
+    from wipcas.sim.closedloop import SimResult
+    from wipcas.sim.metrics import compute_metrics
+    from wipcas.sim.scenario import Scenario
     sc = Scenario.paper()
     t = np.arange(5) * 0.01
     cols = {n: np.zeros(5) for n in ("x_e", "y_e", "phi_e", "theta", "tau_l", "tau_r")}
@@ -328,8 +329,8 @@ def test_fall_exits_3_and_says_when(tmp_path):
 def short_result():
     import dataclasses
 
-    from wipcas.closedloop import simulate
-    from wipcas.scenario import Scenario
+    from wipcas.sim.closedloop import simulate
+    from wipcas.sim.scenario import Scenario
     sc = Scenario.paper()
     return simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=0.5)))
 
@@ -338,7 +339,7 @@ def short_result():
 def test_figures_never_fail_on_non_finite_or_huge_values(short_result, case, tmp_path):
     """Columns poisoned in their second half by nan, +inf, -inf, 1e308, -1e308 (in turn),
     or NaN throughout: every figure is still written."""
-    from wipcas.figures import FIGURE_NAMES, write_figures
+    from wipcas.plots.figures import FIGURE_NAMES, write_figures
     poisons = [np.nan, np.inf, -np.inf, 1e308, -1e308]
     cols = {k: np.array(v, dtype=float) for k, v in short_result.columns.items()}
     for i, k in enumerate(sorted(cols)):
@@ -356,7 +357,7 @@ def test_figures_never_fail_on_non_finite_or_huge_values(short_result, case, tmp
 def test_png_resolution_formats_and_units(short_result, tmp_path):
     from PIL import Image
 
-    from wipcas.figures import DPI, FIGURE_NAMES, plot_all, write_figures
+    from wipcas.plots.figures import DPI, FIGURE_NAMES, plot_all, write_figures
     assert DPI >= 200
     write_figures(short_result.columns, short_result.metrics, tmp_path, formats=("png", "svg", "pdf"))
     for n in FIGURE_NAMES:
@@ -376,7 +377,7 @@ def test_png_resolution_formats_and_units(short_result, tmp_path):
 
 
 def test_torque_figure_shows_the_limit(short_result):
-    from wipcas.figures import plot_all
+    from wipcas.plots.figures import plot_all
     fig = plot_all(short_result.columns, {**short_result.metrics, "torque_limit_Nm": 12.5})["fig_torques"]
     ax = fig.axes[0]
     labels = [l.get_label() for l in ax.get_lines()]

@@ -61,7 +61,7 @@ def test_wheel_carries_the_generated_model_and_the_scenarios(installed):
 
 
 def test_import_and_load_from_the_installed_copy(installed):
-    code = ("import wipcas, wipcas.model as m; print(wipcas.__file__); print(m.GENERATED_DIR); "
+    code = ("import wipcas, wipcas.model.exported as m; print(wipcas.__file__); print(m.GENERATED_DIR); "
             "print(m.plant('derived', 'body').name())")
     proc = _run([sys.executable, "-c", code], cwd=installed["work"], env=installed["env"])
     assert proc.returncode == 0, proc.stderr

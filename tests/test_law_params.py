@@ -6,9 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas.controllers import GAIN_NAMES, Controller, Gains, initial_adaptive, law
-from wipcas.params import PARAM_NAMES, Params
-from wipcas.trajectory import REF_NAMES, make_trajectory, trajectory_function
+from wipcas.control.controllers import GAIN_NAMES, Controller, Gains, initial_adaptive, law
+from wipcas.model.params import PARAM_NAMES, Params
+from wipcas.control.trajectory import REF_NAMES, make_trajectory, trajectory_function
 
 RNG = np.random.default_rng(8)
 

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from wipcas import model
-from wipcas.params import Params
+from wipcas.model import exported as model
+from wipcas.model.params import Params
 
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=True, database=None)
 log_pos = st.floats(-1.5, 1.5).map(lambda e: 10.0**e)

@@ -1,16 +1,17 @@
-"""The LQR baseline (wipcas.lqr, variant "lqr")."""
+"""The LQR baseline (wipcas.control.lqr, variant "lqr")."""
 import dataclasses
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas import lqr, model
-from wipcas.closedloop import simulate
-from wipcas.config import ConfigError, scenario_from_dict
-from wipcas.controllers import Controller, law
-from wipcas.params import Params
-from wipcas.scenario import Scenario
+from wipcas.control import lqr
+from wipcas.model import exported as model
+from wipcas.sim.closedloop import simulate
+from wipcas.io.config import ConfigError, scenario_from_dict
+from wipcas.control.controllers import Controller, law
+from wipcas.model.params import Params
+from wipcas.sim.scenario import Scenario
 
 P = Params.paper()
 G = lqr.LqrGains.defaults()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from wipcas.studyio import read_rows
+from wipcas.io.tables import read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -163,7 +163,7 @@ def test_exported_run_replays_its_row(study, tmp_path, k):
     assert m["max_abs_theta"] == pytest.approx(row["max_abs_theta"], rel=1e-9)
     assert max(m["peak_torque"].values()) == pytest.approx(row["peak_torque"], rel=1e-9)
     assert (m["settle_time_s"] is None) == (row["settle_time_s"] is None)
-    from wipcas.config import load_scenario
+    from wipcas.io.config import load_scenario
     sc = load_scenario(exported)
     for name in ("m_p", "J_c", "l"):
         assert getattr(sc.vehicle, name) == row[name]          # exact: floats are written by repr

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from wipcas.backends import LocalBackend, chunks
-from wipcas.batch import Batch, run_chunk
-from wipcas.mcspec import Distribution, MonteCarloSpec
-from wipcas.mcstats import summarise, wilson_interval
-from wipcas.montecarlo import export_scenario, plan, run_points, study_spec
-from wipcas.sampling import apply_point, intervals, sample_point, sample_points
-from wipcas.scenario import Scenario
+from wipcas.studies.backends import LocalBackend, chunks
+from wipcas.studies.batch import Batch, run_chunk
+from wipcas.studies.spec import Distribution, MonteCarloSpec
+from wipcas.studies.stats import summarise, wilson_interval
+from wipcas.studies.montecarlo import export_scenario, plan, run_points, study_spec
+from wipcas.studies.sampling import apply_point, intervals, sample_point, sample_points
+from wipcas.sim.scenario import Scenario
 
 VARY = (("m_p", 0.2), ("l", 0.2), ("J_c", 0.2))
 
@@ -184,7 +184,7 @@ def test_batch_is_picklable(base):
 def test_montecarlo_section_round_trips_through_toml(tmp_path):
     from pathlib import Path
 
-    from wipcas.config import load_scenario, scenario_to_toml
+    from wipcas.io.config import load_scenario, scenario_to_toml
     sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "robust.toml")
     spec = sc.montecarlo
     assert spec.vary == (("m_p", 0.2), ("J_c", 0.2), ("l", 0.2)) and spec.torque_limit == 30.0
@@ -198,7 +198,7 @@ def test_montecarlo_section_round_trips_through_toml(tmp_path):
 
 
 def test_study_noise_and_torque_limit_reach_every_run(base):
-    from wipcas.scenario import Noise
+    from wipcas.sim.scenario import Noise
     spec = MonteCarloSpec(n=3, seed=1, vary=VARY, torque_limit=25.0,
                           sensor_noise=Noise(theta=0.002, theta_dot=0.01))
     batch, points = plan(base, spec)

@@ -1,4 +1,4 @@
-"""Tests for wipcas.params: the Section 6 parameter set, the vector order shared with
+"""Tests for wipcas.model.params: the Section 6 parameter set, the vector order shared with
 derive/ and the exported functions, validation of every field, and the derived
 quantities m_v, J_theta, J_v, Omega of Section 2.3."""
 from __future__ import annotations
@@ -15,7 +15,7 @@ from hypothesis import given, settings, strategies as st
 
 from derive import printed as pr
 from derive import symbols as dsym
-from wipcas.params import PARAM_NAMES, Params
+from wipcas.model.params import PARAM_NAMES, Params
 
 ROOT = Path(__file__).resolve().parent.parent
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None)

@@ -18,8 +18,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas import model
-from wipcas.params import Params
+from wipcas.model import exported as model
+from wipcas.model.params import Params
 
 T_END = 10.0
 N_GRID = 201

@@ -1,4 +1,4 @@
-"""Tests for wipcas.planner (closed-loop trajectory planner, eqs (19)-(24))."""
+"""Tests for wipcas.control.planner (closed-loop trajectory planner, eqs (19)-(24))."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,15 +10,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from wipcas.planner import (
-    PlannerGains,
-    error_dynamics,
-    lyapunov_V1,
-    planner,
-    planner_rates,
-    posture_error,
-)
-from wipcas.trajectory import initial_posture, make_trajectory
+from wipcas.control.planner import (PlannerGains, error_dynamics, lyapunov_V1, planner,
+                                    planner_rates, posture_error)
+from wipcas.control.trajectory import initial_posture, make_trajectory
 
 SETTINGS = settings(max_examples=30, deadline=None)
 

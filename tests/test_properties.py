@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from wipcas import model
-from wipcas.params import Params
+from wipcas.model import exported as model
+from wipcas.model.params import Params
 
 ROOT = Path(__file__).resolve().parent.parent
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True, database=None)

@@ -1,4 +1,4 @@
-"""Tests for wipcas.trajectory (reference trajectories, Sections 3 and 6)."""
+"""Tests for wipcas.control.trajectory (reference trajectories, Sections 3 and 6)."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,13 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from wipcas.trajectory import (
-    REF_NAMES,
-    Trajectory,
-    TrajectoryKind,
-    initial_posture,
-    make_trajectory,
-)
+from wipcas.control.trajectory import (REF_NAMES, Trajectory, TrajectoryKind, initial_posture,
+                                       make_trajectory)
 
 SETTINGS = settings(max_examples=30, deadline=None)
 

@@ -1,4 +1,4 @@
-"""wipcas.tune and `wipcas tune`: the linearisation is the generated plant's, the predicted
+"""wipcas.design.tune and `wipcas tune`: the linearisation is the generated plant's, the predicted
 poles of the loop as simulated are the requested ones, and a tuned non-paper vehicle settles."""
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipcas import model, tune
-from wipcas.cli import main
-from wipcas.config import load_scenario
-from wipcas.controllers import Controller, Gains
-from wipcas.params import Params
+from wipcas.model import exported as model
+from wipcas.design import tune
+from wipcas.cli.app import main
+from wipcas.io.config import load_scenario
+from wipcas.control.controllers import Controller, Gains
+from wipcas.model.params import Params
 
 ROOT = Path(__file__).resolve().parent.parent
 VEHICLES = ROOT / "scenarios" / "vehicles"
@@ -189,8 +190,8 @@ def test_variant_defaults_to_the_scenarios(tmp_path, capsys):
 
 
 def test_compare_on_another_vehicle_tunes_the_other_variants_and_says_so():
-    from wipcas import compare
-    from wipcas.lqr import LqrGains
+    from wipcas.analysis import compare
+    from wipcas.control.lqr import LqrGains
     base = load_scenario(VEHICLES / "heavy_short.toml", require_gains=False)
     sc = tune.tuned_scenario(base, tune.design_for(base).gains)
     chosen = compare.variant_gains(sc)

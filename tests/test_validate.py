@@ -1,4 +1,4 @@
-"""The MuJoCo cross-check (wipcas.validate): the parameter mapping is exact, a wrong
+"""The MuJoCo cross-check (wipcas.analysis.validate): the parameter mapping is exact, a wrong
 mapping is caught, and the printed model is caught once the vehicle turns.
 (The full table runs as `make validate`, part of `make test`.)"""
 import dataclasses
@@ -8,8 +8,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from wipcas import model  # noqa: E402
-from wipcas import validate as V  # noqa: E402
+from wipcas.model import exported as model  # noqa: E402
+from wipcas.analysis import validate as V  # noqa: E402
 
 VEH = V.RigidVehicle()
 SPIN = next(c for c in V.CASES if c.name == "spinning in place")

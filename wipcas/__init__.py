@@ -16,6 +16,10 @@ from __future__ import annotations
 
 import importlib
 
+from wipcas import _compat
+
+_compat.install()          # the old flat module paths (wipcas.closedloop, ...) as aliases
+
 
 def _version() -> str:
     from importlib import metadata
@@ -32,18 +36,18 @@ def _version() -> str:
 
 
 _EXPORTS = {
-    "Scenario": ("scenario", "Scenario"),
-    "SimOptions": ("scenario", "SimOptions"),
-    "Initial": ("scenario", "Initial"),
-    "Params": ("params", "Params"),
-    "simulate": ("closedloop", "simulate"),
-    "SimResult": ("closedloop", "SimResult"),
-    "load_scenario": ("config", "load_scenario"),
-    "ConfigError": ("config", "ConfigError"),
-    "make_trajectory": ("trajectory", "make_trajectory"),
-    "plot_all": ("figures", "plot_all"),
-    "write_figures": ("figures", "write_figures"),
-    "figures": ("figures", None),
+    "Scenario": ("sim.scenario", "Scenario"),
+    "SimOptions": ("sim.scenario", "SimOptions"),
+    "Initial": ("sim.scenario", "Initial"),
+    "Params": ("model.params", "Params"),
+    "simulate": ("sim.closedloop", "simulate"),
+    "SimResult": ("sim.closedloop", "SimResult"),
+    "load_scenario": ("io.config", "load_scenario"),
+    "ConfigError": ("io.config", "ConfigError"),
+    "make_trajectory": ("control.trajectory", "make_trajectory"),
+    "plot_all": ("plots.figures", "plot_all"),
+    "write_figures": ("plots.figures", "write_figures"),
+    "figures": ("plots.figures", None),
 }
 
 __all__ = ["__version__", *_EXPORTS]
@@ -58,6 +62,8 @@ def __getattr__(name: str):
     try:
         module, attr = _EXPORTS[name]
     except KeyError:
+        if f"{__name__}.{name}" in _compat.ALIASES:      # wipcas.closedloop etc. (old paths)
+            return importlib.import_module(f"{__name__}.{name}")
         raise AttributeError(f"module 'wipcas' has no attribute {name!r}") from None
     mod = importlib.import_module(f"{__name__}.{module}")
     value = mod if attr is None else getattr(mod, attr)

@@ -2,7 +2,7 @@
 import sys
 
 try:
-    from .cli import main
+    from wipcas.cli.app import main
 except KeyboardInterrupt:
     print("wipcas: interrupted (SIGINT)", file=sys.stderr)
     sys.exit(130)

@@ -20,8 +20,8 @@ COMMAND = "make derive  (python -m wipcas.cgen --generated generated)"
 
 
 def generate(generated: Path, cdir: Path | None = None) -> list[Path]:
-    from .firmware import write_firmware
-    from .model_c import write_model_c
+    from wipcas.cgen.firmware import write_firmware
+    from wipcas.cgen.model_c import write_model_c
     generated = Path(generated)
     cdir = Path(cdir) if cdir is not None else generated / "c"
     written = write_model_c(generated, cdir)

@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..closedloop import FALL_ANGLE
-from ..params import PARAM_NAMES
+from wipcas.sim.closedloop import FALL_ANGLE
+from wipcas.model.params import PARAM_NAMES
 
 __all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",
            "DT_DEFAULT", "FALL_LIMIT_DEFAULT", "INPUT_LIMIT_DEFAULT"]
@@ -99,7 +99,7 @@ def firmware_config(scenario, dt: float = DT_DEFAULT, tau_max: float | None = No
     """wip_config values of ``scenario``'s controller: c = ``param_vector()``, tau_max =
     ``tau_max`` or else ``[controller] torque_limit`` (which must then be finite).
     ValueError naming every field out of range."""
-    from ..discrete import firmware_controller
+    from wipcas.sim.discrete import firmware_controller
     ctrl = firmware_controller(scenario)
     if tau_max is None:
         if not math.isfinite(ctrl.torque_limit):

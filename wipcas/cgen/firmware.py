@@ -25,12 +25,12 @@ from pathlib import Path
 
 import casadi as ca
 
-from .. import discrete
-from ..controllers import Controller
-from ..params import PARAM_NAMES
-from ..trajectory import REF_NAMES
-from .config import SCALARS, FirmwareConfig, fields
-from .writer import c_comment, write_c, write_text
+from wipcas.sim import discrete
+from wipcas.control.controllers import Controller
+from wipcas.model.params import PARAM_NAMES
+from wipcas.control.trajectory import REF_NAMES
+from wipcas.cgen.config import SCALARS, FirmwareConfig, fields
+from wipcas.cgen.writer import c_comment, write_c, write_text
 
 __all__ = ["PRECISIONS", "model_versions", "write_firmware", "write_config", "write_kit",
            "c_identifier", "FIRMWARE_API"]
@@ -70,7 +70,7 @@ def _vehicle_line(sc) -> str:
 def model_versions(generated: Path | None = None) -> str:
     """'SymPy X, CasADi Y' of the model derivation (``manifest.json``)."""
     if generated is None:
-        from ..model import GENERATED_DIR as generated
+        from wipcas.model.exported import GENERATED_DIR as generated
         if generated is None:
             raise FileNotFoundError("the generated model (package wipcas_generated) is not "
                                     "installed: reinstall wipcas (`make setup`, or pip install .)")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .writer import write_c
+from wipcas.cgen.writer import write_c
 
 __all__ = ["casadi_header", "model_function_names", "write_model_c"]
 

@@ -14,7 +14,7 @@ import re
 import tempfile
 from pathlib import Path
 
-from . import c_precision
+from wipcas.cgen import c_precision
 
 __all__ = ["c_comment", "void_unused_parameters", "write_c", "write_text"]
 

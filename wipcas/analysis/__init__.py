@@ -1,0 +1,1 @@
+"""Claims of the paper, controller comparison, validation against MuJoCo."""

@@ -1,0 +1,387 @@
+"""Cross-check of the derived plant against an independent rigid-body engine (MuJoCo).
+
+``python -m wipcas.analysis.validate`` (``make validate``, part of ``make test``) builds an MJCF
+model of a *physically consistent* vehicle (:class:`RigidVehicle`), maps it exactly
+onto the lumped parameters of the derivation (:meth:`RigidVehicle.params`), and
+integrates MuJoCo next to ``wip_plant`` (cvodes, tight tolerances) from the same
+initial states under the same wheel torques.  It prints the maximum deviations in
+theta, v, omega, x, y and phi for each case and fails above :data:`THRESHOLDS`.
+
+The MuJoCo model
+    * chassis: one body with a free joint, origin on the axle midpoint, centre of
+      mass on the axle, principal inertia (I_c_yaw, I_c_pitch, I_c_yaw);
+    * bob: a child body fixed at distance l above the axle, mass m_p and an
+      isotropic inertia of its own, I_bob;
+    * wheels: two bodies with hinges about the axle (y), mass m_w, inertia
+      (I_d, J_w, I_d); their collision geometry is a *sphere* of radius r, the
+      point contact of the rolling model (a cylinder touches the plane at its two
+      rim edges, which scrub when the vehicle yaws).  condim 3, mu = 3, elliptic
+      cones, semi-implicit Euler at 1e-4 s.
+    * wheel actuation (the paper's B-bar, actuation "wheel"): a torque about the
+      axle applied to each wheel body through ``xfrc_applied``, with no reaction
+      on the chassis.
+
+Mapping onto ``Params`` (what each lumped inertia includes):
+    J_c   = I_c_pitch + I_bob                       (the bob's own inertia included)
+    J_v   = I_c_yaw + I_bob + 2 I_d                 (chassis and bob yaw inertia and
+                                                     the wheels' diametral inertia)
+    J_phi = J_v + (m_w + J_w / r^2) d^2 / 2
+For the model's T_c = J_c theta'^2/2 + J_v phi'^2/2 to be exact, the chassis' roll
+and yaw inertias must be equal (else the yaw inertia would depend on theta).
+
+The residual is MuJoCo's own time discretisation: every case is also run at half
+the step, and the deviation shrinks (first order), see ``main``.
+
+This module imports ``mujoco`` and is not imported by the rest of wipcas.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import mujoco
+import numpy as np
+
+from wipcas.model import exported as model
+from wipcas.model.params import Params
+
+#: compared quantities, in the order of the table
+QUANTITIES = ("theta", "v", "omega", "x", "y", "phi")
+_IDX = {"x": 0, "y": 1, "phi": 2, "theta": 3, "v": 4, "omega": 5, "theta_dot": 6}
+
+#: Pass thresholds on the max deviation of the derived plant from MuJoCo at
+#: dt = 1e-4 s (rad, m/s, rad/s, m, m, rad).  The measured residuals are at most
+#: 2.2e-3 (omega, spinning in place) and halve when MuJoCo's step is halved, i.e.
+#: they are MuJoCo's first-order time discretisation; the thresholds are ~2.3x the
+#: worst measured value and far below the deviations of a wrong model (the printed
+#: model's factor 2 in g_omega and missing gyroscopic terms move omega by 0.5-8
+#: rad/s; leaving the wheels' diametral inertia out of J_phi moves it by 6.7e-2).
+THRESHOLDS = {"theta": 5e-3, "v": 5e-3, "omega": 5e-3, "x": 5e-3, "y": 5e-3, "phi": 5e-3}
+#: Contact time constant of the wheel-floor contact (solref), in MuJoCo time steps.
+#: MuJoCo's contacts are soft; with its default (0.02 s, impedance 0.9-0.95) the
+#: wheels creep and sink enough to leave a residual of 1e-2 that does not shrink
+#: with the step.  Tied to the step (20 dt = 2 ms at 1e-4 s, solimp 0.99), the
+#: contact stiffens as the step shrinks and the whole residual is discretisation.
+CONTACT_STEPS = 20
+#: Halving the step must reduce the largest relative deviation by at least this factor.
+MIN_SHRINK = 1.5
+
+
+@dataclass(frozen=True)
+class RigidVehicle:
+    """A physically consistent vehicle made of rigid bodies (SI units)."""
+
+    m_p: float = 3.0
+    """Mass of the bob, kg."""
+    I_bob: float = 0.012
+    """The bob's own (isotropic) inertia about its centre, kg*m^2 (solid sphere of 0.1 m)."""
+    m_c: float = 5.0
+    """Mass of the chassis, centre of mass on the axle, kg."""
+    I_c_pitch: float = 0.5
+    """Chassis inertia about the axle, kg*m^2."""
+    I_c_yaw: float = 0.4
+    """Chassis inertia about its vertical (and, equal, its roll) axis, kg*m^2."""
+    m_w: float = 1.0
+    """Mass of each wheel, kg."""
+    J_w: float = 0.125
+    """Wheel inertia about the axle, kg*m^2 (uniform disc, m_w r^2 / 2)."""
+    I_d: float = 0.0625
+    """Wheel inertia about a diameter, kg*m^2 (thin uniform disc, m_w r^2 / 4)."""
+    r: float = 0.5
+    """Wheel radius, m."""
+    l: float = 1.0
+    """Axle to bob centre, m."""
+    d: float = 1.0
+    """Track width (distance between the wheels), m."""
+    g: float = 9.81
+    """Gravity, m/s^2."""
+
+    def __post_init__(self):
+        for name, value in self.__dict__.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"RigidVehicle.{name} = {value!r}: must be a finite number > 0")
+        if self.J_w > 2 * self.I_d or self.J_w > self.m_w * self.r**2:
+            raise ValueError(f"RigidVehicle: wheel inertia (J_w = {self.J_w}, I_d = {self.I_d}) "
+                             "violates J_w <= 2 I_d and J_w <= m_w r^2")
+        if self.I_c_pitch > 2 * self.I_c_yaw:
+            raise ValueError(f"RigidVehicle: chassis inertia violates I_c_pitch <= 2 I_c_yaw")
+
+    @property
+    def J_c(self) -> float:
+        return self.I_c_pitch + self.I_bob
+
+    @property
+    def J_v(self) -> float:
+        return self.I_c_yaw + self.I_bob + 2 * self.I_d
+
+    def params(self) -> Params:
+        """The lumped parameters of the derivation, mapped exactly (module docstring)."""
+        J_phi = self.J_v + (self.m_w + self.J_w / self.r**2) * self.d**2 / 2
+        return Params(m_p=self.m_p, m_c=self.m_c, m_w=self.m_w, J_w=self.J_w, J_phi=J_phi,
+                      J_c=self.J_c, r=self.r, l=self.l, d=self.d, g=self.g)
+
+    def mjcf(self, timestep: float = 1e-4, actuation: str = "wheel") -> str:
+        """MJCF text.  ``actuation`` "wheel": torques through xfrc_applied on the wheels;
+        "body": hinge motors between chassis and wheels (reaction on the chassis)."""
+        if actuation not in ("wheel", "body"):
+            raise ValueError(f"actuation = {actuation!r}: must be 'wheel' or 'body'")
+        h = self.d / 2
+        tc = CONTACT_STEPS * timestep
+        wheel = lambda side, y: f"""
+      <body name="wheel_{side}" pos="0 {y:.17g} 0">
+        <joint name="hinge_{side}" type="hinge" axis="0 1 0" damping="0" armature="0"/>
+        <inertial pos="0 0 0" mass="{self.m_w:.17g}" diaginertia="{self.I_d:.17g} {self.J_w:.17g} {self.I_d:.17g}"/>
+        <geom type="sphere" size="{self.r:.17g}" condim="3" friction="3 0 0" solref="{tc:.17g} 1" solimp="0.99 0.99 0.001"/>
+      </body>"""
+        motors = ("" if actuation == "wheel" else """
+  <actuator>
+    <motor name="tau_l" joint="hinge_l" gear="1"/>
+    <motor name="tau_r" joint="hinge_r" gear="1"/>
+  </actuator>""")
+        return f"""<mujoco model="wip">
+  <compiler angle="radian" inertiafromgeom="false"/>
+  <option timestep="{timestep:.17g}" gravity="0 0 {-self.g:.17g}" integrator="Euler" cone="elliptic"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" condim="3" friction="3 0 0" solref="{tc:.17g} 1" solimp="0.99 0.99 0.001"/>
+    <body name="chassis" pos="0 0 {self.r:.17g}">
+      <freejoint name="root"/>
+      <inertial pos="0 0 0" mass="{self.m_c:.17g}" diaginertia="{self.I_c_yaw:.17g} {self.I_c_pitch:.17g} {self.I_c_yaw:.17g}"/>
+      <geom type="box" size="0.05 {h:.17g} 0.05" contype="0" conaffinity="0"/>
+      <body name="bob" pos="0 0 {self.l:.17g}">
+        <inertial pos="0 0 0" mass="{self.m_p:.17g}" diaginertia="{self.I_bob:.17g} {self.I_bob:.17g} {self.I_bob:.17g}"/>
+        <geom type="sphere" size="0.1" contype="0" conaffinity="0"/>
+      </body>{wheel("l", h)}{wheel("r", -h)}
+    </body>
+  </worldbody>{motors}
+</mujoco>"""
+
+
+@dataclass(frozen=True)
+class Torque:
+    """tau_i(t) = const_i + amp_i sin(2 pi freq_i t), N*m, for i = l, r."""
+
+    const: tuple[float, float] = (0.0, 0.0)
+    amp: tuple[float, float] = (0.0, 0.0)
+    freq: tuple[float, float] = (1.0, 1.0)
+
+    def __call__(self, t, sin=math.sin):
+        return [c + a * sin(2 * math.pi * f * t) for c, a, f in zip(self.const, self.amp, self.freq)]
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    x0: tuple
+    """Initial state [x, y, phi, theta, v, omega, theta_dot]."""
+    t_end: float
+    torque: Torque = field(default_factory=Torque)
+    actuation: str = "wheel"
+
+
+CASES = (
+    Case("falling from a tilt", (0, 0, 0, 0.1, 0, 0, 0), 1.0),
+    Case("moving forward", (0, 0, 0, 0.02, 1.0, 0, 0), 1.0),
+    Case("turning", (0, 0, 0, 0.05, 1.0, 0.8, 0), 1.0, Torque(const=(-0.2, 0.4))),
+    Case("spinning in place", (0, 0, 0.3, 0.1, 0, 3.0, 0), 1.0),
+    Case("swinging below the axle", (0, 0, 0, math.pi - 0.6, 0.5, 1.0, 0), 2.0),
+    Case("constant torques", (0, 0, 0, 0, 0, 0, 0), 1.0, Torque(const=(0.5, 1.0))),
+    Case("sinusoidal torques", (0, 0, 0, math.pi, 0, 0, 0), 2.0,
+         Torque(amp=(2.0, 3.0), freq=(1.0, 1.5))),
+)
+
+
+# --------------------------------------------------------------------------- MuJoCo side
+def _quat(phi, theta):
+    """Quaternion of R = Rz(phi) Ry(theta)."""
+    qz = np.array([math.cos(phi / 2), 0, 0, math.sin(phi / 2)])
+    qy = np.array([math.cos(theta / 2), 0, math.sin(theta / 2), 0])
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, qz, qy)
+    return out
+
+
+def _set_state(m, dat, veh: RigidVehicle, x0):
+    X, Y, phi, th, v, w, thd = (float(c) for c in x0)
+    t_hat = np.array([math.cos(phi), math.sin(phi), 0.0])
+    n_hat = np.array([-math.sin(phi), math.cos(phi), 0.0])
+    q = _quat(phi, th)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    R = R.reshape(3, 3)
+    dat.qpos[:7] = [X, Y, veh.r, *q]
+    dat.qvel[:3] = v * t_hat
+    dat.qvel[3:6] = R.T @ (w * np.array([0, 0, 1.0]) + thd * n_hat)   # local angular velocity
+    # rolling: absolute spin rates (Section 2.3); the hinge rate is relative to the chassis
+    spin_l = v / veh.r - w * veh.d / (2 * veh.r)
+    spin_r = v / veh.r + w * veh.d / (2 * veh.r)
+    dat.qvel[m.joint("hinge_l").dofadr[0]] = spin_l - thd
+    dat.qvel[m.joint("hinge_r").dofadr[0]] = spin_r - thd
+    mujoco.mj_forward(m, dat)
+
+
+def _observe(dat, chassis):
+    R = dat.xmat[chassis].reshape(3, 3)
+    n_hat = R[:, 1]                                     # the axle (no roll)
+    phi = math.atan2(-n_hat[0], n_hat[1])
+    t_hat = np.array([math.cos(phi), math.sin(phi), 0.0])
+    z_b = R[:, 2]
+    theta = math.atan2(z_b @ t_hat, z_b[2])
+    w_world = R @ dat.qvel[3:6]
+    return [dat.qpos[0], dat.qpos[1], phi, theta, dat.qvel[:3] @ t_hat, w_world[2], w_world @ n_hat]
+
+
+def run_mujoco(veh: RigidVehicle, case: Case, dt: float, dt_out: float = 1e-3):
+    """(t, states N x 7) of MuJoCo on the output grid; phi and theta unwrapped."""
+    m = mujoco.MjModel.from_xml_string(veh.mjcf(dt, case.actuation))
+    dat = mujoco.MjData(m)
+    _set_state(m, dat, veh, case.x0)
+    chassis = m.body("chassis").id
+    wheels = (m.body("wheel_l").id, m.body("wheel_r").id)
+    n_out = int(round(case.t_end / dt_out))
+    per = int(round(dt_out / dt))
+    ts, xs = [0.0], [_observe(dat, chassis)]
+    for k in range(n_out):
+        for _ in range(per):
+            mujoco.mj_step1(m, dat)
+            tau = case.torque(dat.time)
+            if case.actuation == "wheel":
+                axle = dat.xmat[chassis].reshape(3, 3)[:, 1]
+                for b, tq in zip(wheels, tau):
+                    dat.xfrc_applied[b, 3:6] = tq * axle
+            else:
+                dat.ctrl[:] = tau
+            mujoco.mj_step2(m, dat)
+        mujoco.mj_kinematics(m, dat)
+        ts.append((k + 1) * dt_out)
+        xs.append(_observe(dat, chassis))
+    xs = np.array(xs)
+    xs[:, 2] = np.unwrap(xs[:, 2])
+    xs[:, 3] = np.unwrap(xs[:, 3])
+    return np.array(ts), xs
+
+
+# --------------------------------------------------------------------------- derived side
+def plant_function(variant: str, actuation: str) -> ca.Function:
+    """wip_plant[_printed] for wheel actuation; wip_plant_body (derived only) for body."""
+    return model.plant(variant) if actuation == "wheel" else model.plant(variant, actuation)
+
+
+def run_model(params: Params, case: Case, t_grid, variant: str = "derived"):
+    """wip_plant (or wip_plant_printed) from case.x0 under case.torque, cvodes with
+    rtol = atol = 1e-11, on ``t_grid``."""
+    f = plant_function(variant, case.actuation)
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 7)
+    u = ca.vertcat(*case.torque(t, sin=ca.sin))
+    dae = {"x": x, "t": t, "ode": f(x, u, ca.DM(params.as_vector()))}
+    F = ca.integrator("F", "cvodes", dae, 0.0, list(t_grid[1:]),
+                      {"abstol": 1e-11, "reltol": 1e-11, "max_num_steps": 10**6})
+    out = np.array(F(x0=np.array(case.x0, dtype=float))["xf"]).T
+    return np.vstack([np.array(case.x0, dtype=float), out])
+
+
+def deviations(a, b) -> dict[str, float]:
+    return {q: float(np.max(np.abs(a[:, _IDX[q]] - b[:, _IDX[q]]))) for q in QUANTITIES}
+
+
+def _relative(dev) -> float:
+    return max(dev[q] / THRESHOLDS[q] for q in QUANTITIES)
+
+
+def available_cases() -> tuple[Case, ...]:
+    """CASES, plus each of them under body-mounted actuation when the model has it."""
+    if not hasattr(model, "Actuation"):
+        return CASES
+    body = tuple(Case(c.name, c.x0, c.t_end, c.torque, "body") for c in CASES
+                 if c.torque != Torque())
+    return CASES + body
+
+
+def validate(veh: RigidVehicle | None = None, dt: float = 1e-4, cases=None):
+    """Rows of the table: one dict per case (deviations of derived and printed, at dt
+    and dt/2 for the derived)."""
+    veh = veh or RigidVehicle()
+    p = veh.params()
+    rows = []
+    for case in cases or available_cases():
+        t, mj = run_mujoco(veh, case, dt)
+        _, mj2 = run_mujoco(veh, case, dt / 2)
+        der = run_model(p, case, t)
+        # the printed matrices exist for the paper's wheel actuation only
+        pri = run_model(p, case, t, "printed") if case.actuation == "wheel" else None
+        rows.append({"case": case.name, "actuation": case.actuation, "t_end": case.t_end,
+                     "derived": deviations(der, mj), "derived_half_dt": deviations(der, mj2),
+                     "printed": None if pri is None else deviations(pri, mj)})
+    return rows
+
+
+def check(rows) -> list[str]:
+    """Failures (empty when the validation passes)."""
+    fails = []
+    for r in rows:
+        label = f"{r['case']} ({r['actuation']})"
+        for q in QUANTITIES:
+            if not r["derived"][q] <= THRESHOLDS[q]:
+                fails.append(f"{label}: max |d{q}| = {r['derived'][q]:.3g} > {THRESHOLDS[q]:g}")
+        shrink = _relative(r["derived"]) / max(_relative(r["derived_half_dt"]), 1e-300)
+        if shrink < MIN_SHRINK:
+            fails.append(f"{label}: halving MuJoCo's step shrank the deviation only "
+                         f"{shrink:.2f}x (< {MIN_SHRINK}): not a discretisation residual")
+    turning = [r for r in rows if r["printed"] is not None
+               and r["case"] in ("turning", "spinning in place")]
+    for r in turning:
+        if not r["printed"]["omega"] > 10 * r["derived"]["omega"] + 0.05:
+            fails.append(f"{r['case']}: the printed model is not visibly wrong "
+                         f"(omega {r['printed']['omega']:.3g} vs derived {r['derived']['omega']:.3g})")
+    return fails
+
+
+def table(rows, dt: float) -> str:
+    head = ("| case | act. | T s | model | " + " | ".join(f"max Δ{q}" for q in QUANTITIES)
+            + " | shrink at dt/2 |")
+    lines = [head, "|---|---|---|---|" + "---|" * len(QUANTITIES) + "---|"]
+    for r in rows:
+        shrink = _relative(r["derived"]) / max(_relative(r["derived_half_dt"]), 1e-300)
+        for mdl, label, extra in (("derived", f"derived, dt={dt:g}", f"{shrink:.2f}x"),
+                                  ("derived_half_dt", f"derived, dt={dt / 2:g}", ""),
+                                  ("printed", f"printed, dt={dt:g}", "")):
+            if r[mdl] is None:
+                continue
+            lines.append(f"| {r['case']} | {r['actuation']} | {r['t_end']:g} | {label} | "
+                         + " | ".join(f"{r[mdl][q]:.1e}" for q in QUANTITIES) + f" | {extra} |")
+    lines.append("")
+    lines.append("thresholds (derived, dt = %g): " % dt
+                 + ", ".join(f"{q} {THRESHOLDS[q]:g}" for q in QUANTITIES)
+                 + f"; halving dt must shrink the worst relative deviation >= {MIN_SHRINK}x")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m wipcas.analysis.validate", description=__doc__.splitlines()[0])
+    ap.add_argument("--dt", type=float, default=1e-4, help="MuJoCo time step, s (default 1e-4)")
+    args = ap.parse_args(argv)
+    if not (math.isfinite(args.dt) and 0 < args.dt <= 1e-3):
+        print(f"wipcas.analysis.validate: --dt = {args.dt}: must be in (0, 1e-3] s", file=sys.stderr)
+        return 2
+    veh = RigidVehicle()
+    t0 = time.perf_counter()
+    rows = validate(veh, args.dt)
+    p = veh.params()
+    print(f"MuJoCo {mujoco.__version__} against wip_plant (cvodes, tol 1e-11); vehicle "
+          + ", ".join(f"{k} = {v:.6g}" for k, v in p.as_dict().items()))
+    print(table(rows, args.dt))
+    fails = check(rows)
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    if fails:
+        print("VALIDATION FAILED:\n  " + "\n  ".join(fails))
+        return 1
+    print("validation passed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

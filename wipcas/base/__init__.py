@@ -1,0 +1,1 @@
+"""Foundations every layer may use: errors, option enums, signal handling, the version."""

@@ -1,0 +1,134 @@
+"""Command line: a dispatcher over the subcommands in :mod:`wipcas.cli.commands`.
+
+``wipcas sim --config FILE --out DIR`` runs one scenario; ``wipcas claims --runs
+DIR [DIR ...] --out FILE`` checks Section 6's claims; ``wipcas --help`` lists all.
+
+One error boundary (:func:`main`): bad user input (``UsageError``, ``ConfigError``
+and the ``ValueError`` of the validating constructors) becomes one line on stderr
+and exit 2; SIGINT, SIGTERM and SIGHUP become one line and exit 130, 143 and 129
+(also while the program is still loading: the handlers are set before anything heavy
+is imported, so this module imports only what that needs).  Anything else is a bug
+and is not hidden.  Exit codes: :mod:`wipcas.cli.exitcodes`.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+from wipcas.cli import exitcodes
+from wipcas.base.errors import IOFault
+from wipcas.base.interrupt import guard, install, pending, restore
+
+DESCRIPTION = """\
+wipcas: closed-loop simulation of the wheeled inverted pendulum of Yue et al. (2015):
+the SymPy-derived model under CasADi integration, the paper's adaptive fuzzy controllers
+(as printed and corrected), Section 6's figures and claims."""
+
+
+def _subcommands() -> list:
+    import importlib
+    import pkgutil
+
+    from wipcas.cli import commands
+    mods = [importlib.import_module(f"{commands.__name__}.{m.name}")
+            for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")]
+    return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+
+
+def build_parser():
+    """The ``wipcas`` argument parser (an ``argparse.ArgumentParser``), one subparser per command."""
+    import argparse
+
+    from wipcas import __version__
+    parser = argparse.ArgumentParser(prog="wipcas", description=DESCRIPTION,
+                                     epilog=exitcodes.HELP,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"wipcas {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for mod in _subcommands():
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP, epilog=exitcodes.HELP,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return parser
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def main(argv=None) -> int:
+    """Run ``wipcas`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    previous = install()           # first: a signal while loading is one line too
+    code = None
+    try:
+        try:
+            code = _main(argv)
+        except Exception:
+            if pending() is None:
+                raise
+            code = _stopped(pending())   # e.g. numpy's C import turned the signal into ImportError
+        return code
+    finally:
+        if argv is None and code is not None:
+            # the command line (sys.argv): the work is done and its results written; a
+            # signal while the interpreter shuts down must not turn that into a kill
+            restore({sig: signal.SIG_IGN for sig in previous})
+        else:
+            restore(previous)
+
+
+_STOPPED = {"SIGINT": "interrupted", "SIGTERM": "terminated", "SIGHUP": "hung up"}
+
+
+def _stopped(err: KeyboardInterrupt) -> int:
+    """One line for a stopping signal (a plain KeyboardInterrupt is a SIGINT); its exit code."""
+    name = getattr(err, "name", "SIGINT")
+    code = getattr(err, "exit_code", exitcodes.INTERRUPTED)
+    try:
+        print(f"wipcas: {_STOPPED.get(name, 'stopped')} ({name}); earlier results are unchanged",
+              file=sys.stderr)
+    except (OSError, ValueError):    # SIGHUP: the terminal may be gone
+        pass
+    return code
+
+
+def _workers_lost():
+    """backends.WorkersLost, imported only when an exception reaches that clause (the
+    study commands write their partial study themselves; this is the boundary's net)."""
+    from wipcas.studies.backends import WorkersLost
+    return WorkersLost
+
+
+def _main(argv) -> int:
+    try:
+        with guard():
+            import matplotlib
+            matplotlib.use("Agg")  # the CLI only writes files; the library never switches backends
+            try:
+                args = build_parser().parse_args(argv)
+            except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
+                return stop.code if isinstance(stop.code, int) else exitcodes.USAGE
+            return args.func(args)
+    except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
+        return _stopped(err)
+    except IOFault as err:               # the system failed writing an output (disk full, EIO, ...)
+        print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.IO_ERROR
+    except ValueError as err:            # UsageError, ConfigError, validating constructors
+        if pending() is not None:        # a signal that C code turned into a ValueError
+            return _stopped(pending())
+        print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.USAGE
+    except _workers_lost() as err:       # a study's backend lost its workers or scheduler
+        print(f"wipcas: error: the study lost its workers: {_one_line(err)}", file=sys.stderr)
+        return exitcodes.UNAVAILABLE
+    except BrokenPipeError:              # `wipcas scenarios | head`: the reader left, not an error
+        # Python would report the pipe again when it flushes stdout at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

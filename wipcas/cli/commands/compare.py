@@ -1,0 +1,77 @@
+"""``wipcas compare --config FILE --out DIR``: printed, corrected and lqr on one scenario.
+
+Writes comparison.md, comparison.json and comparison.png (theta and the tracking errors
+of the three).  With a ``[montecarlo]`` section in the scenario, each variant also runs
+that study and the table gets its success rate.  Exit status 0 when the comparison ran,
+whatever the outcomes (they are its results); 2 on a configuration or usage error.
+"""
+from __future__ import annotations
+
+from wipcas.cli.commands._study import add_backend_arguments
+
+NAME = "compare"
+HELP = "printed, corrected and lqr on one scenario: comparison.md, .json and a figure"
+ORDER = 25
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--config", required=True,
+                   help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
+    p.add_argument("--out", required=True,
+                   help="directory to write (replaced atomically when complete)")
+    add_backend_arguments(p)
+
+
+def run(args) -> int:
+    import json
+
+    from wipcas.analysis import compare
+    from wipcas.sim.closedloop import simulate
+    from wipcas.io.config import load_scenario
+    from wipcas.plots.figures import DPI
+    from wipcas.base.interrupt import raise_if_interrupted
+    from wipcas.io.rundir import _json_safe, check_out_dir, staged_dir
+
+    scenario = load_scenario(args.config)
+    check_out_dir(args.out)            # before the runs, not after them
+    scenarios = compare.variant_scenarios(scenario)
+    results = {}
+    for v, sc in scenarios.items():
+        results[v] = simulate(sc)
+        raise_if_interrupted()
+    rows = {v: compare.row(r) for v, r in results.items()}
+    mc = _montecarlo(scenarios, args) if getattr(scenario, "montecarlo", None) else None
+    if mc:
+        for v, s in mc.items():
+            rows[v]["mc"] = {k: s[k] for k in ("n", "n_settled", "success_rate", "success_ci95")}
+    text = compare.comparison_markdown(scenario, rows, mc)
+    doc = {"scenario": scenario.name, "runs": rows,
+           "gains": {v: sc.controller.gains.as_dict() for v, sc in scenarios.items()}}
+    with staged_dir(args.out) as d:
+        (d / "comparison.md").write_text(text, encoding="utf-8")
+        (d / "comparison.json").write_text(
+            json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        compare.comparison_figure(results, scenario.name).savefig(d / "comparison.png", dpi=DPI)
+    print(text)
+    print(f"wrote {args.out}: comparison.md, comparison.json, comparison.png")
+    return 0
+
+
+def _montecarlo(scenarios: dict, args) -> dict:
+    """summary of the scenario's [montecarlo] study for each variant (same seed)."""
+    from wipcas.studies.backends import make_backend
+    from wipcas.base.interrupt import raise_if_interrupted
+    from wipcas.studies.stats import summarise
+    from wipcas.studies.montecarlo import run_study, study_spec
+
+    backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
+    out = {}
+    try:
+        for v, sc in scenarios.items():
+            spec = study_spec(sc)
+            rows, wall = run_study(sc, spec, backend, quiet=args.quiet)
+            raise_if_interrupted()
+            out[v] = summarise(rows, wall, backend.name)
+    finally:
+        backend.close()
+    return out

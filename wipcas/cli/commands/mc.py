@@ -1,0 +1,86 @@
+"""``wipcas mc --config FILE --n N --seed S --out DIR``: a Monte Carlo study of a scenario.
+
+Exit status 0 when the study ran, whatever the runs' outcomes (they are its results,
+counted in summary.json); 2 on a configuration or usage error; 69 when the backend lost
+its workers or scheduler: the runs finished are then written as a *partial* study
+(summary.json ``"partial": true``, ``n_done``, ``n_missing``, ``note``).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from wipcas.cli import exitcodes
+from wipcas.cli.commands._study import add_backend_arguments
+
+NAME = "mc"
+HELP = "Monte Carlo study of a scenario ([montecarlo]): runs.csv, summary.json, figures"
+ORDER = 20
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--config", required=True, help="scenario TOML file, usually with [montecarlo]")
+    p.add_argument("--n", type=int, default=None, help="number of runs (default: [montecarlo] n, else 100)")
+    p.add_argument("--seed", type=int, default=None, help="master seed (default: [montecarlo] seed, else 0)")
+    p.add_argument("--out", required=True,
+                   help="study directory to write (replaced atomically when complete); with "
+                        "--export-run: the file to write if it ends in .toml and is not an "
+                        "existing directory, else the directory that receives run_K.toml")
+    p.add_argument("--export-run", type=int, default=None, metavar="K",
+                   help="do not run the study: write run K as a plain scenario file "
+                        "(OUT, or OUT/run_K.toml) that `wipcas sim` reproduces")
+    add_backend_arguments(p)
+
+
+def run(args) -> int:
+    from wipcas.studies.backends import make_backend
+    from wipcas.studies.batch import RESULT_COLUMNS
+    from wipcas.io.config import load_scenario, scenario_to_toml
+    from wipcas.base.interrupt import raise_if_interrupted
+    from wipcas.studies.stats import partial_fields, summarise, summary_text
+    from wipcas.studies.montecarlo import PartialStudy, export_scenario, run_study, study_spec
+    from wipcas.io.rundir import check_out_dir, export_path, staged_dir, write_text_atomic
+    from wipcas.studies.figures import outcome_scatter, settle_histogram
+    from wipcas.io.tables import write_json, write_rows
+
+    scenario = load_scenario(args.config)
+    spec = study_spec(scenario, args.n, args.seed)
+    if args.export_run is not None:
+        run_k = export_scenario(scenario, spec, args.export_run)
+        path = write_text_atomic(export_path(Path(args.out), f"run_{args.export_run}.toml"),
+                                 scenario_to_toml(run_k), "toml", f"mc --export-run {args.export_run}")
+        print(f"wrote {path} (run {args.export_run} of n = {spec.n}, seed {spec.seed})")
+        return 0
+    check_out_dir(args.out)            # before the study, not after it
+    if not spec.names and not (spec.sensor_noise or scenario.noise).active:
+        print(f"wipcas: note: {args.config} has no [montecarlo] vary/initial and no sensor noise: "
+              "every run is the same scenario", file=sys.stderr)
+    backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
+    partial = None
+    try:
+        rows, wall = run_study(scenario, spec, backend, quiet=args.quiet)
+    except PartialStudy as lost:
+        raise_if_interrupted()
+        partial, rows, wall = lost, lost.rows, lost.wall_time_s
+    finally:
+        backend.close()
+    raise_if_interrupted()
+    fields = None if partial is None else partial_fields(len(rows), spec.n, str(partial))
+    summary = summarise(rows, wall, backend.name, fields)
+    summary.update(scenario=scenario.name, seed=spec.seed, distribution=spec.distribution.value)
+    title = (f"{scenario.name}: {spec.n} runs, seed {spec.seed}, {spec.distribution.value}"
+             + ("" if partial is None else f" (PARTIAL: {len(rows)} done)"))
+    with staged_dir(args.out) as d:
+        write_rows(rows, ["run", *spec.names, *RESULT_COLUMNS], d / "runs.csv")
+        write_json(summary, d / "summary.json")
+        if rows:
+            settle_histogram(rows, title, d / "settle_time_hist.png")
+            outcome_scatter(rows, list(spec.names), title, d / "outcome_vs_parameters.png")
+    if partial is not None:
+        print(f"wipcas: error: the study lost its workers: {partial}; wrote the {len(rows)} of "
+              f"{spec.n} runs finished to {args.out} as a partial study (summary.json "
+              f"\"partial\": true, {partial.n_missing} runs missing)", file=sys.stderr)
+        return exitcodes.UNAVAILABLE
+    print(summary_text(summary))
+    print(f"wrote {args.out}: runs.csv, summary.json, settle_time_hist.png, outcome_vs_parameters.png")
+    return 0

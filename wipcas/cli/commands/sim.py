@@ -1,0 +1,48 @@
+"""``wipcas sim --config FILE --out DIR``: run one scenario, write its run directory."""
+from __future__ import annotations
+
+NAME = "sim"
+HELP = "run one scenario and write its run directory"
+ORDER = 10
+
+
+def add_arguments(p) -> None:
+    from wipcas.plots.figures import FORMATS
+    p.add_argument("--config", required=True,
+                   help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
+    p.add_argument("--out", required=True,
+                   help="run directory to write (replaced atomically when the run is complete)")
+    p.add_argument("--format", default="png", metavar="|".join(FORMATS + ("none",)),
+                   help="figure format(s), comma-separated (default png, at 200 dpi); "
+                        "none: no figures")
+
+
+def parse_formats(text: str) -> tuple[str, ...]:
+    from wipcas.base.errors import UsageError
+    from wipcas.plots.figures import FORMATS
+    fmts = tuple(f.strip().lower() for f in str(text).split(","))
+    if fmts == ("none",):
+        return ()
+    bad = [f for f in fmts if f not in FORMATS]
+    if bad or not fmts:
+        raise UsageError(f"--format = {text!r}: each must be one of {list(FORMATS)}, "
+                         "or none")
+    return tuple(dict.fromkeys(fmts))
+
+
+def run(args) -> int:
+    from wipcas.sim.closedloop import simulate
+    from wipcas.io.config import load_scenario
+    from wipcas.cli.exitcodes import for_outcome
+    from wipcas.base.interrupt import held_c_stderr, raise_if_interrupted
+    from wipcas.io.rundir import check_out_dir, summary_line, write_run
+
+    formats = parse_formats(args.format)
+    scenario = load_scenario(args.config)
+    check_out_dir(args.out)            # before the run, not after it
+    with held_c_stderr():
+        result = simulate(scenario)
+    raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
+    metrics = write_run(result, args.out, formats=formats)
+    print(summary_line(metrics))
+    return for_outcome(metrics["outcome"])

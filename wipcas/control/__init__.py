@@ -1,0 +1,1 @@
+"""Reference trajectories, the planner, the fuzzy systems and the controllers."""

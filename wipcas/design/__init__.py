@@ -1,0 +1,1 @@
+"""Controller design from the model: pole placement and LQR gains (wipcas tune)."""

@@ -1,0 +1,1 @@
+"""Scenario files (TOML load and dump), shipped scenarios, run directories and tables."""

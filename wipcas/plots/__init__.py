@@ -1,0 +1,1 @@
+"""Matplotlib figures of a run's columns (no other wipcas import)."""

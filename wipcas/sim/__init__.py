@@ -1,0 +1,1 @@
+"""Scenarios, the closed-loop graph, its compiler, the integrators, results and metrics."""

@@ -1,0 +1,308 @@
+"""A closed-loop scenario: the true vehicle, the controller and what it believes,
+the reference, the initial condition and the simulation options.  Frozen; built
+from a TOML file by ``wipcas.io.config`` or directly in Python."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+from wipcas.control.controllers import Controller, ControllerVariant
+from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
+from wipcas.base.options import Option
+from wipcas.model.params import Params, finite_float, show_value
+from wipcas.control.trajectory import Trajectory, make_trajectory
+
+
+class IntegratorKind(Option):
+    RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled: the default
+    CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
+
+
+class CvodesMethod(Option):
+    ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
+    BDF = "bdf"         # BDF with Newton iteration: for stiff variants
+
+
+def _real(where, value, allowed):
+    """float(value) for a real number (not bool); ValueError naming ``where`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where} = {_short(value)}: {allowed} (got {type(value).__name__})")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ValueError(f"{where} = {_short(value)}: {allowed} (this integer is beyond the "
+                         "floating-point range)") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where} = {value!r}: {allowed} (nan and inf are not allowed)")
+    return x
+
+
+def _short(value, n: int = 60) -> str:
+    return show_value(value, n)
+
+
+def _positive(where, value):
+    x = _real(where, value, "must be a finite number > 0")
+    if x <= 0:
+        raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
+    return x
+
+
+def _nonnegative(where, value):
+    x = _real(where, value, "must be a finite number >= 0")
+    if x < 0:
+        raise ValueError(f"{where} = {value!r}: must be a finite number >= 0")
+    return x
+
+
+def _finite(where, value):
+    return _real(where, value, "must be a finite number")
+
+
+#: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
+MAX_OUTPUT_POINTS = 1_000_000
+#: cvodes tolerances outside these ranges are either below double precision or too loose to
+#: trust a fall/divergence verdict.
+RTOL_RANGE = (1e-13, 1e-3)
+ATOL_RANGE = (1e-14, 1e-3)
+MAX_STEPS_LIMIT = 10**9
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    t_end: float = 20.0
+    """Simulated time, s."""
+    dt_out: float = 0.01
+    """Output grid step, s."""
+    integrator: IntegratorKind = IntegratorKind.RK
+    """``rk`` (default; fixed step rk_step, compiled whole run) or ``cvodes``."""
+    method: CvodesMethod = CvodesMethod.ADAMS
+    """cvodes linear multistep method."""
+    rtol: float = 1e-6
+    """cvodes relative tolerance."""
+    atol: float = 1e-8
+    """cvodes absolute tolerance."""
+    rk_step: float = 0.01
+    """Fixed step of the rk integrator, s (must divide dt_out).  10 ms keeps the error on
+    theta below 1e-9 rad on the paper scenario (README, "Integrators")."""
+    max_steps: int = 100000
+    """cvodes step budget per output interval (a failing integrator stops, never hangs)."""
+    max_wall_s: float = 300.0
+    """Wall-clock budget for the whole run, s."""
+    settle_dwell_s: float = 2.0
+    """A run is settled only if it stays in the settling band for at least this long
+    to the end of the run, s (>= 0; see wipcas.sim.metrics)."""
+
+    def __post_init__(self):
+        for name in ("t_end", "dt_out", "rtol", "atol", "rk_step", "max_wall_s"):
+            object.__setattr__(self, name, _positive(f"sim.{name}", getattr(self, name)))
+        object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
+        object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
+        object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
+        if (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
+                or not 1 <= self.max_steps <= MAX_STEPS_LIMIT):
+            raise ValueError(f"sim.max_steps = {_short(self.max_steps)}: must be an integer "
+                             f"from 1 to {MAX_STEPS_LIMIT:.0e}")
+        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ValueError(f"sim.{name} = {v!r}: must be from {lo:g} to {hi:g} "
+                                 "(cvodes tolerance)")
+        if self.dt_out > self.t_end:
+            raise ValueError(f"sim.dt_out = {self.dt_out}: must not exceed sim.t_end = {self.t_end}")
+        n_out = self.t_end / self.dt_out
+        if not n_out <= MAX_OUTPUT_POINTS:
+            raise ValueError(f"sim.t_end = {self.t_end:g} with sim.dt_out = {self.dt_out:g} asks for "
+                             f"{n_out:.3g} output points; at most {MAX_OUTPUT_POINTS:,} are allowed "
+                             "(the output grid is kept in memory): raise dt_out or shorten t_end")
+        if abs(n_out - round(n_out)) > 1e-9 * max(1.0, n_out):
+            lo, hi = math.floor(n_out) * self.dt_out, math.ceil(n_out) * self.dt_out
+            raise ValueError(f"sim.t_end = {self.t_end:g}: must be a whole multiple of sim.dt_out = "
+                             f"{self.dt_out:g} (the output grid would end at "
+                             f"{round(n_out) * self.dt_out:g} s); e.g. t_end = {lo:g} or {hi:g}")
+        n = self.dt_out / self.rk_step
+        if self.integrator is IntegratorKind.RK and abs(n - round(n)) > 1e-9 * n:
+            raise ValueError(f"sim.rk_step = {self.rk_step}: must divide sim.dt_out = {self.dt_out}")
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial condition: posture error (19) with respect to the reference at t = 0,
+    tilt and velocities.  Defaults: Section 6, q_e(0) = [-0.05, 0, pi/24], theta(0) = 0.15,
+    v = omega = theta' = 0.  (Section 6 also lists phi(0) = 0.01, which contradicts
+    phi_e(0) = pi/24; the posture error is used.)"""
+
+    x_e: float = -0.05
+    y_e: float = 0.0
+    phi_e: float = math.pi / 24
+    theta: float = 0.15
+    v: float = 0.0
+    omega: float = 0.0
+    theta_dot: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _finite(f"initial.{f.name}", getattr(self, f.name)))
+        if abs(self.theta) >= math.pi / 2:
+            raise ValueError(f"initial.theta = {self.theta}: must satisfy |theta| < pi/2 (upright)")
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Sensor noise on the controller's measurement y (the plant is not disturbed).
+
+    Each state's noise is Gaussian with standard deviation ``<state>`` (units of the state:
+    m, m, rad, rad, m/s, rad/s, rad/s; 0 = none), drawn at ``rate_hz`` from a
+    ``numpy.random.default_rng(seed)`` stream and held constant between samples (zero-order
+    hold, like a sampled sensor).  All zeros (the default) is no noise."""
+
+    x: float = 0.0
+    y: float = 0.0
+    phi: float = 0.0
+    theta: float = 0.0
+    v: float = 0.0
+    omega: float = 0.0
+    theta_dot: float = 0.0
+    seed: int = 0
+    """Seed of the noise stream (a seeded run is reproducible bit for bit)."""
+    rate_hz: float = 100.0
+    """Sample rate of the noise, Hz; 1/rate_hz must be a multiple of the fixed integrator
+    step (rk) and of nothing in particular for cvodes."""
+
+    def __post_init__(self):
+        for name in STATE_NAMES:
+            v = getattr(self, name)
+            x = (None if isinstance(v, bool) or not isinstance(v, (int, float))
+                 else finite_float(v))
+            if x is None or x < 0:
+                raise ValueError(f"noise.{name} = {_short(v)}: must be a finite number >= 0 "
+                                 "(standard deviation in the state's unit)")
+            object.__setattr__(self, name, x)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"noise.seed = {_short(self.seed)}: must be an integer >= 0")
+        object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
+
+    @property
+    def std(self) -> tuple[float, ...]:
+        """Standard deviations in STATE_NAMES order."""
+        return tuple(getattr(self, name) for name in STATE_NAMES)
+
+    @property
+    def active(self) -> bool:
+        return any(v > 0 for v in self.std)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A disturbance: at time ``t`` (s, on the output grid) the tilt rate theta_dot jumps by
+    ``theta_dot`` (rad/s), as after a short push on the body."""
+
+    t: float
+    theta_dot: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _positive("push.t", self.t))
+        object.__setattr__(self, "theta_dot", _finite("push.theta_dot", self.theta_dot))
+
+
+def _on_grid(t, dt):
+    n = t / dt
+    return abs(n - round(n)) <= 1e-9 * max(1.0, n)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    vehicle: Params
+    vehicle_model: PlantVariant
+    controller: Controller
+    trajectory: Trajectory
+    initial: Initial = field(default_factory=Initial)
+    sim: SimOptions = field(default_factory=SimOptions)
+    name: str = "scenario"
+    actuation: Actuation = Actuation.WHEEL
+    """The true vehicle's actuation (the controller's belief is controller.actuation)."""
+    noise: Noise = field(default_factory=Noise)
+    push: Push | None = None
+    montecarlo: object | None = None
+    """The [montecarlo] specification (only read by ``wipcas mc``)."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "vehicle_model", PlantVariant.parse(self.vehicle_model, "vehicle.model"))
+        object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "vehicle.actuation"))
+        for name, cls in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
+                          ("initial", Initial), ("sim", SimOptions), ("noise", Noise)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"scenario.{name} = {getattr(self, name)!r}: expected a {cls.__name__}")
+        if self.push is not None and not isinstance(self.push, Push):
+            raise ValueError(f"scenario.push = {self.push!r}: expected a Push or None")
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"scenario.name = {self.name!r}: expected a non-empty str")
+        sim = self.sim
+        if self.push is not None:
+            if self.push.t >= sim.t_end or not _on_grid(self.push.t, sim.dt_out):
+                raise ValueError(f"push.t = {self.push.t}: must lie on the output grid "
+                                 f"(a multiple of sim.dt_out = {sim.dt_out}) and before "
+                                 f"sim.t_end = {sim.t_end}")
+        if self.noise.active and sim.t_end * self.noise.rate_hz > 10 * MAX_OUTPUT_POINTS:
+            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz:g}: {sim.t_end:g} s of noise "
+                             f"would need more than {10 * MAX_OUTPUT_POINTS:,} samples")
+        if self.noise.active and sim.integrator is IntegratorKind.RK:
+            period = 1.0 / self.noise.rate_hz
+            if period < sim.rk_step * (1 - 1e-9) or not _on_grid(period, sim.rk_step):
+                raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: its period 1/rate_hz "
+                                 f"must be a multiple of sim.rk_step = {sim.rk_step} s (the noise "
+                                 "is held over whole integrator steps)")
+        if self.noise.active and sim.integrator is IntegratorKind.CVODES:
+            period = 1.0 / self.noise.rate_hz
+            if not (_on_grid(period, sim.dt_out) or _on_grid(sim.dt_out, period)):
+                raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
+                                 f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
+                                 f"of sim.dt_out = {sim.dt_out} s")
+
+    @classmethod
+    def paper(cls, variant="corrected", gains=None, **changes) -> "Scenario":
+        """Section 6: paper vehicle, circle R = 2 m.  omega_d is not given in the paper;
+        0.5 rad/s is used.  The printed variant also uses the printed reference, and cvodes.
+
+        ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
+        controller's nominal parameters follow ``my`` (a mismatch must be asked for by
+        passing a controller with another nominal).
+
+        ``gains``: None (Section 6's, allowed only for the paper's own vehicle), a gains
+        object of the variant, ``"defaults"`` (Section 6's on any vehicle, explicitly) or
+        ``"tune"`` (designed for the vehicle by :func:`wipcas.design.tune.design_for`, as
+        ``wipcas tune`` does; the name then ends in ``_tuned``).  Like a scenario file, a
+        vehicle other than the paper's with no gains is an error: Section 6's gains do not
+        carry over (they fall on the three example vehicles of scenarios/vehicles/)."""
+        variant = ControllerVariant.parse(variant, "controller.variant")
+        p = changes.get("vehicle", Params.paper())
+        if not isinstance(p, Params):
+            raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
+                            f"(got {type(p).__name__})")
+        if gains is None and "controller" not in changes and p != Params.paper():
+            raise ValueError(
+                "Scenario.paper(vehicle=...): the vehicle is not the paper's and no gains are "
+                "given; the Section 6 gains are designed for the paper's vehicle and do not "
+                "carry over. Pass gains=\"tune\" to design gains for it (as `wipcas tune` does), "
+                "gains=<a gains object>, or gains=\"defaults\" to use the Section 6 gains anyway")
+        explicit = None if isinstance(gains, str) or gains is None else gains
+        if isinstance(gains, str) and gains not in ("defaults", "tune"):
+            raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
+                             "\"defaults\" or \"tune\"")
+        traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
+                if variant is ControllerVariant.PRINTED
+                else make_trajectory("circle", radius=2.0, omega=0.5))
+        base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
+                    controller=Controller.build(variant, p, explicit),
+                    trajectory=traj, name=f"paper_{variant.value}")
+        if variant is ControllerVariant.PRINTED:
+            # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
+            # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
+            base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
+        base.update(changes)
+        sc = cls(**base)
+        if gains == "tune":
+            from wipcas.design import tune          # tune builds on scenarios; imported only when asked
+            sc = tune.tuned_scenario(sc, tune.design_for(sc, variant=variant).gains, variant)
+            sc = replace(sc, name=f"{sc.name}_tuned")
+        return sc

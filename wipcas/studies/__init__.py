@@ -1,0 +1,1 @@
+"""Monte Carlo and region-of-attraction studies: spec, sampling, batches, backends, statistics."""
