@@ -8,7 +8,7 @@ The batch functions that used to live here (``batch_step`` / ``batch_run_functio
 the bug of issue 8: ``fold``/``mapaccum`` fed the run's parameter input one column per
 time step, so ``map(N)`` with a 10 x N parameter matrix ran one vehicle whose parameters
 cycled through all N sets.  They are gone: the batch benchmark uses
-``wipcas.sim.closedloop.simulate_batch``, which carries P through the accumulator, and checks
+``wipcas.sim.run.simulate_batch``, which carries P through the accumulator, and checks
 sampled batch runs against their single runs.
 """
 from __future__ import annotations

@@ -43,7 +43,8 @@ import sympy
 
 from benchmarks import baseline as B
 from benchmarks import compiled as C
-from wipcas.sim.closedloop import closed_loop, initial_state, pack, simulate, structure_of
+from wipcas.sim.closedloop import closed_loop, initial_state, pack, structure_of
+from wipcas.sim.run import simulate
 from wipcas.sim.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
@@ -268,7 +269,7 @@ def section_wipcas(sc, args, res):
 
 
 def section_batch(sc, args, res):
-    from wipcas.sim.closedloop import simulate_batch
+    from wipcas.sim.run import simulate_batch
     from wipcas.sim.metrics import compute_metrics
     N = args.batch
     rng = np.random.default_rng(20150101)

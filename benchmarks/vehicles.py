@@ -16,7 +16,8 @@ from pathlib import Path
 
 from wipcas.model import exported as model
 from wipcas.design import tune
-from wipcas.sim.closedloop import simulate
+from wipcas.io.tuned import tuned_toml
+from wipcas.sim.run import simulate
 from wipcas.io.config import load_scenario
 from wipcas.sim.metrics import compute_metrics
 from wipcas.model.exported import Actuation
@@ -91,7 +92,7 @@ def run(out_dir: Path, variants=("corrected", "lqr"), mismatch: bool = False) ->
                 tuned = tune.tuned_scenario(sc, d.gains, variant)
                 m = compute_metrics(simulate(tuned))
                 write_text_atomic(out_dir / f"{sc.name}.toml",
-                                  tune.tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"))
+                                  tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"))
                 rows.append({"vehicle": name, "actuation": act_name, "trajectory": tname,
                              "variant": variant,
                              "omega0": d.linearisation.omega0, "outcome": m["outcome"],

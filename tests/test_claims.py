@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from wipcas.analysis import claims
-from wipcas.sim.closedloop import simulate
+from wipcas.sim.run import simulate
 from wipcas.sim.metrics import compute_metrics
 from wipcas.sim.scenario import Scenario
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipcas.sim.closedloop import simulate
+from wipcas.sim.run import simulate
 from wipcas.sim.scenario import Initial, IntegratorKind, Scenario, SimOptions
 
 

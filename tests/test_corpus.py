@@ -253,7 +253,7 @@ def test_output_locations_checked_before_the_run(tmp_path, out_name, monkeypatch
     (tmp_path / "nonrun_dir").mkdir()
     (tmp_path / "nonrun_dir" / "notes.txt").write_text("mine")
     out = out_name if out_name.startswith("/") or out_name == "" else str(tmp_path / out_name)
-    import wipcas.sim.closedloop as cl
+    import wipcas.sim.run as cl
     monkeypatch.setattr(cl, "simulate", lambda sc: pytest.fail("simulated before checking --out"))
     rc, _, err = run_cli(["sim", "--config", str(cfg), "--out", out, "--format", "none"])
     assert rc == 2 and "--out" in err and "\n" not in err.strip(), err

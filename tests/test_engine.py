@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from wipcas.sim import compiler
-from wipcas.sim.closedloop import layout, pack, simulate, simulate_batch, structure_of, unpack
+from wipcas.sim.closedloop import layout, pack, structure_of, unpack
+from wipcas.sim.run import simulate, simulate_batch
 from wipcas.sim.integration import _first_event
 from wipcas.model.exported import STATE_NAMES
 from wipcas.sim.scenario import Initial, Noise, Push, Scenario, SimOptions

@@ -65,7 +65,7 @@ def earlier(good_run, tmp_path) -> Path:
 @pytest.fixture
 def no_sim(monkeypatch):
     """Fail the test if a simulation starts (the refusals come before the work)."""
-    import wipcas.sim.closedloop as cl
+    import wipcas.sim.run as cl
     monkeypatch.setattr(cl, "simulate", lambda sc: pytest.fail("simulated before checking --out"))
 
 

@@ -271,7 +271,7 @@ def test_1e308_is_reported_as_diverged_with_its_time(tmp_path, section, key):
 
 
 def test_metrics_of_nan_columns_are_null_and_diverged():
-    from wipcas.sim.closedloop import SimResult
+    from wipcas.sim.result import SimResult
     from wipcas.sim.metrics import compute_metrics
     from wipcas.sim.scenario import Scenario
     sc = Scenario.paper()
@@ -329,7 +329,7 @@ def test_fall_exits_3_and_says_when(tmp_path):
 def short_result():
     import dataclasses
 
-    from wipcas.sim.closedloop import simulate
+    from wipcas.sim.run import simulate
     from wipcas.sim.scenario import Scenario
     sc = Scenario.paper()
     return simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=0.5)))

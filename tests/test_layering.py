@@ -176,11 +176,11 @@ def test_wipcas_layers_are_one_way_and_acyclic():
     # an upward import, function-local, that also closes a cycle
     ("model/params.py", "def _late():\n    from wipcas.sim.closedloop import ClosedLoop\n"),
     # a cycle inside one subpackage
-    ("sim/metrics.py", "from wipcas.sim import closedloop\n"),
+    ("sim/scenario.py", "from wipcas.sim import closedloop\n"),
     # a sideways import between siblings of one rank
     ("analysis/claims.py", "import wipcas.studies.stats\n"),
     # an old flat path (an alias of _compat, not a module of the tree)
-    ("sim/scenario.py", "from wipcas.closedloop import ClosedLoop\n"),
+    ("sim/metrics.py", "from wipcas.closedloop import ClosedLoop\n"),
 ])
 def test_layering_check_catches_a_new_violation(tmp_path, module, added):
     import shutil

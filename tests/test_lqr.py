@@ -7,7 +7,7 @@ import pytest
 
 from wipcas.control import lqr
 from wipcas.model import exported as model
-from wipcas.sim.closedloop import simulate
+from wipcas.sim.run import simulate
 from wipcas.io.config import ConfigError, scenario_from_dict
 from wipcas.control.controllers import Controller, law
 from wipcas.model.params import Params

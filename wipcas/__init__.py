@@ -22,17 +22,8 @@ _compat.install()          # the old flat module paths (wipcas.closedloop, ...) 
 
 
 def _version() -> str:
-    from importlib import metadata
-    try:
-        return metadata.version("wipcas")
-    except metadata.PackageNotFoundError:      # a source tree that is not installed
-        import tomllib
-        from pathlib import Path
-        pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
-        try:
-            return tomllib.loads(pyproject.read_text(encoding="utf-8"))["project"]["version"]
-        except (OSError, KeyError, tomllib.TOMLDecodeError):
-            return "unknown"
+    from wipcas.base.version import version
+    return version()
 
 
 _EXPORTS = {
@@ -40,8 +31,9 @@ _EXPORTS = {
     "SimOptions": ("sim.scenario", "SimOptions"),
     "Initial": ("sim.scenario", "Initial"),
     "Params": ("model.params", "Params"),
-    "simulate": ("sim.closedloop", "simulate"),
-    "SimResult": ("sim.closedloop", "SimResult"),
+    "simulate": ("sim.run", "simulate"),
+    "simulate_batch": ("sim.run", "simulate_batch"),
+    "SimResult": ("sim.result", "SimResult"),
     "load_scenario": ("io.config", "load_scenario"),
     "ConfigError": ("io.config", "ConfigError"),
     "make_trajectory": ("control.trajectory", "make_trajectory"),

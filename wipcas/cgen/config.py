@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from wipcas.sim.closedloop import FALL_ANGLE
+from wipcas.model.limits import FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
 
 __all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",

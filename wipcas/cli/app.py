@@ -40,7 +40,8 @@ def build_parser():
     """The ``wipcas`` argument parser (an ``argparse.ArgumentParser``), one subparser per command."""
     import argparse
 
-    from wipcas import __version__
+    from wipcas.base.version import version
+    __version__ = version()
     parser = argparse.ArgumentParser(prog="wipcas", description=DESCRIPTION,
                                      epilog=exitcodes.HELP,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

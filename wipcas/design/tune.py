@@ -58,7 +58,7 @@ from wipcas.control.trajectory import make_trajectory
 
 __all__ = ["UprightLinearisation", "PoleSpec", "Design", "TuneError", "linearise",
            "plant_jacobians", "place", "design", "design_lqr", "design_for", "closed_loop_poles",
-           "reference_speed", "tuned_scenario", "tuned_toml"]
+           "reference_speed", "tuned_scenario"]
 
 #: Section 6 split of the surface gain k = k1 + k2 (k1 = 4, k2 = 2).
 K1_SHARE = 2.0 / 3.0
@@ -376,7 +376,7 @@ def design_for(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.
     return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, ctrl.actuation)
 
 
-def _fmt_poles(poles) -> str:
+def format_poles(poles) -> str:
     out = []
     for z in np.asarray(poles, dtype=complex):
         if abs(z.imag) < 1e-4 * max(1.0, abs(z)):        # split of a double pole by round-off
@@ -384,19 +384,3 @@ def _fmt_poles(poles) -> str:
         else:
             out.append(f"{z.real:.4g}{z.imag:+.4g}j")
     return "[" + ", ".join(out) + "]"
-
-
-def tuned_toml(tuned, d: Design, metrics: dict, source: str) -> str:
-    """TOML of the tuned scenario, headed by how its gains were made and verified."""
-    from wipcas.io.config import scenario_to_toml
-    lin = d.linearisation
-    head = [
-        f"# [controller] gains designed by `wipcas tune --config {source}` for this vehicle:",
-        f"# {d.method} on the nominal model linearised upright (omega0 = {lin.omega0:.6g} 1/s,",
-        f"# v_ref = {d.v_ref:.6g} m/s); requested poles (1/s):",
-        *(f"#   {k}: {_fmt_poles(v)}" for k, v in d.requested.items()),
-        (f"# Verified by simulation: settled at t = {metrics['settle_time_s']:.4g} s, "
-         f"max|theta| = {metrics['max_abs_theta']:.4g} rad." if metrics["outcome"] == "settled" else
-         f"# NOT verified: the simulation {metrics['outcome']} ({metrics['message']})."),
-    ]
-    return "\n".join(head) + "\n" + scenario_to_toml(tuned)

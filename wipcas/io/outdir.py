@@ -114,7 +114,8 @@ def _fsync(path: Path, directory: bool = False) -> None:
 
 def write_manifest(d: Path) -> dict:
     """manifest.json of every file in ``d`` (written last; every file fsynced)."""
-    from wipcas import __version__
+    from wipcas.base.version import version
+    __version__ = version()
     entries = sorted(p for p in d.iterdir() if p.is_file() and p.name not in (MANIFEST, OWNER))
     files = {}
     for p in entries:

@@ -37,45 +37,16 @@ import numpy as np
 from wipcas.model import exported as model
 from wipcas.control.controllers import GAIN_NAMES, ControllerStructure, ControllerVariant, law
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
+from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
 from wipcas.sim.scenario import Scenario
 from wipcas.control.trajectory import (REF_NAMES, TrajectoryKind, initial_posture, key_names,
                                        trajectory_function)
 
-FALL_ANGLE = math.pi / 2
-DIVERGENCE_LIMIT = 1e6
 FREEZE_MARGIN = 0.2
 CHUNK_BIG = 1000
 CHUNK_SMALL = 50
 TRUTH_NAMES = ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")
-
-
-@dataclass
-class SimResult:
-    t: np.ndarray
-    columns: dict            # name -> array over t
-    fell: bool
-    t_fall: float | None
-    diverged: bool
-    message: str
-    wall_time_s: float
-    scenario: Scenario = field(repr=False)
-
-    @property
-    def states(self) -> np.ndarray:
-        """(N, 7) plant states on ``t``, columns in the order of ``STATE_NAMES``."""
-        return np.column_stack([np.asarray(self.columns[n], dtype=float) for n in STATE_NAMES])
-
-    @property
-    def metrics(self) -> dict:
-        """The scalar metrics of the run, as written to metrics.json (``outcome`` etc.)."""
-        from wipcas.sim.metrics import compute_metrics
-        return compute_metrics(self)
-
-    def plot(self) -> dict:
-        """The run's figures, {name: matplotlib Figure} (see ``wipcas.plots.figures.plot_all``)."""
-        from wipcas.plots.figures import plot_all
-        return plot_all(self.columns, self.metrics)
 
 
 # --------------------------------------------------------------------------- structure and P
@@ -261,23 +232,3 @@ def closed_loop(structure: Structure) -> ClosedLoop:
 
 
 # --------------------------------------------------------------------------- entry points
-def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
-    """Run the scenario; never raises for a fall, a divergence or an integrator failure.
-    A SIGINT raises KeyboardInterrupt (never a result).
-
-    ``vm=True`` runs CasADi's virtual machine instead of the compiled code (to check it)."""
-    if not isinstance(scenario, Scenario):
-        hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
-                if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
-        raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
-                        f"got {type(scenario).__name__}{hint}")
-    from wipcas.sim.integration import run
-    return run([scenario], vm=vm, workers=1)[0]
-
-
-def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[SimResult]:
-    """Run scenarios of one structure and the same time grid together (CasADi thread map
-    over ``workers`` threads for the fixed-step integrator).  Each result equals the
-    scenario's single run."""
-    from wipcas.sim.integration import run
-    return run(list(scenarios), vm=vm, workers=workers)

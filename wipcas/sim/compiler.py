@@ -112,8 +112,8 @@ def compiler() -> str | None:
 
 
 def _version() -> str:
-    from wipcas import __version__
-    return __version__
+    from wipcas.base.version import version
+    return version()
 
 
 def _note(msg: str) -> None:

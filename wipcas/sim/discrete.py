@@ -34,7 +34,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from wipcas.sim.closedloop import FALL_ANGLE
+from wipcas.model.limits import FALL_ANGLE
 from wipcas.control.controllers import (Controller, ControllerStructure, ControllerVariant,
                                         initial_adaptive, law)
 from wipcas.model.exported import STATE_NAMES, Actuation

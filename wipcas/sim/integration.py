@@ -42,9 +42,10 @@ from contextlib import contextmanager
 import casadi as ca
 import numpy as np
 
-from wipcas.sim.closedloop import (CHUNK_BIG, CHUNK_SMALL, DIVERGENCE_LIMIT, FALL_ANGLE,
-                                   FREEZE_MARGIN, ClosedLoop, SimResult, closed_loop, initial_state,
-                                   pack, structure_of)
+from wipcas.sim.closedloop import (CHUNK_BIG, CHUNK_SMALL, FREEZE_MARGIN, ClosedLoop, closed_loop,
+                                   initial_state, pack, structure_of)
+from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
+from wipcas.sim.result import SimResult
 from wipcas.base.interrupt import guard, raise_if_interrupted
 from wipcas.model.exported import STATE_NAMES
 from wipcas.sim.scenario import CvodesMethod, IntegratorKind, Scenario

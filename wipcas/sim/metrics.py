@@ -81,7 +81,7 @@ def outcome_of(result, settle: float | None, t_bad: float | None) -> tuple[str, 
 
 
 def compute_metrics(result) -> dict:
-    """metrics.json content for a :class:`~wipcas.sim.closedloop.SimResult`."""
+    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`."""
     c, t = result.columns, np.asarray(result.t, dtype=float)
     sc = result.scenario
     dwell = sc.sim.settle_dwell_s

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from wipcas.sim.closedloop import simulate_batch
+from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
 from wipcas.sim.scenario import Scenario
 

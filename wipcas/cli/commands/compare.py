@@ -26,7 +26,7 @@ def run(args) -> int:
     import json
 
     from wipcas.analysis import compare
-    from wipcas.sim.closedloop import simulate
+    from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.plots.figures import DPI
     from wipcas.base.interrupt import raise_if_interrupted

@@ -31,7 +31,7 @@ def parse_formats(text: str) -> tuple[str, ...]:
 
 
 def run(args) -> int:
-    from wipcas.sim.closedloop import simulate
+    from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.cli.exitcodes import for_outcome
     from wipcas.base.interrupt import held_c_stderr, raise_if_interrupted

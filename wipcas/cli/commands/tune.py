@@ -48,7 +48,7 @@ def _spec(args):
 
 
 def run(args) -> int:
-    from wipcas.sim.closedloop import simulate
+    from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.control.controllers import ControllerVariant
     from wipcas.base.errors import UsageError
@@ -57,6 +57,7 @@ def run(args) -> int:
     from wipcas.sim.metrics import compute_metrics
     from wipcas.io.rundir import check_out_file, summary_line, write_text_atomic
     from wipcas.design import tune
+    from wipcas.io.tuned import tuned_toml
 
     check_out_file(args.out)             # before the work, not after it
     spec = _spec(args)
@@ -80,9 +81,9 @@ def run(args) -> int:
     print(f"  reference speed v_ref = {d.v_ref:.4g} m/s (RMS of v_d over the run)"
           + ("" if variant is ControllerVariant.LQR else f", |xi(0)|^2 = {d.xi0_sq:.4g}"))
     for name, poles in d.requested.items():
-        print(f"  requested poles, {name} (1/s): {tune._fmt_poles(poles)}")
+        print(f"  requested poles, {name} (1/s): {tune.format_poles(poles)}")
     print(f"  predicted poles of the closed loop as simulated, linearised on the line at v_ref "
-          f"(1/s): {tune._fmt_poles(predicted)}")
+          f"(1/s): {tune.format_poles(predicted)}")
     print("  gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in d.gains.as_dict().items()))
 
     result = simulate(tuned)
@@ -95,7 +96,7 @@ def run(args) -> int:
               f"this scenario; {args.out} not written (try other --poles: faster ones follow a "
               "curving reference more closely, slower ones need less torque)")
         return code
-    text = tune.tuned_toml(tuned, d, m, source=str(args.config))
+    text = tuned_toml(tuned, d, m, source=str(args.config))
     out = write_text_atomic(args.out, text, "toml", "tune")
     print(f"wrote {out}")
     return 0

@@ -1,0 +1,28 @@
+"""Entry points of the continuous closed loop: :func:`simulate` (one scenario) and
+:func:`simulate_batch` (scenarios of one structure and one time grid).  The graph is
+:mod:`wipcas.sim.closedloop`, the drivers :mod:`wipcas.sim.integration`."""
+from __future__ import annotations
+
+from wipcas.sim.integration import run
+from wipcas.sim.result import SimResult
+from wipcas.sim.scenario import Scenario
+
+
+def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
+    """Run the scenario; never raises for a fall, a divergence or an integrator failure.
+    A SIGINT raises KeyboardInterrupt (never a result).
+
+    ``vm=True`` runs CasADi's virtual machine instead of the compiled code (to check it)."""
+    if not isinstance(scenario, Scenario):
+        hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
+                if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
+        raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
+                        f"got {type(scenario).__name__}{hint}")
+    return run([scenario], vm=vm, workers=1)[0]
+
+
+def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[SimResult]:
+    """Run scenarios of one structure and the same time grid together (CasADi thread map
+    over ``workers`` threads for the fixed-step integrator).  Each result equals the
+    scenario's single run."""
+    return run(list(scenarios), vm=vm, workers=workers)
