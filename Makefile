@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all setup derive check-generated sim test validate embedded bench tune-vehicles clean
+.PHONY: all setup derive check-generated sim test test-fast validate docs embedded bench tune-vehicles clean
 
 all: derive
 
@@ -17,6 +17,12 @@ $(STAMP): pyproject.toml setup.py constraints.txt
 	touch $(STAMP)
 
 setup: $(STAMP)
+
+# the docs extra (Sphinx, MyST, sphinx-gallery, furo), installed into .venv only for `make docs`
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP) pyproject.toml constraints.txt
+	$(PY) -m pip install -q -c constraints.txt -e '.[test,bench,cluster,docs]'
+	touch $(DOCS_STAMP)
 
 ## derive: SymPy derivation, checks against the paper, report, CasADi export into generated/
 ## (derive/), then the C of the model and of the firmware into generated/c (wipcas/cgen/)
@@ -43,9 +49,22 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 	$(MAKE) validate
 
+## test-fast: the suite without the tests marked slow (pytest -m "not slow"; docs/dev/testing.md)
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
 ## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations
 validate: $(STAMP)
 	$(PY) -m wipcas.analysis.validate
+
+## docs: the documentation site into build/docs/html (Sphinx, warnings are errors; the
+## tutorials in docs/tutorials_src/ are executed during the build; offline)
+docs: $(DOCS_STAMP)
+	rm -rf build/docs docs/tutorials docs/api/generated
+	SOURCE_DATE_EPOCH=$$(git log -1 --format=%ct 2>/dev/null || echo 0) \
+	  WIPCAS_CACHE_DIR=$${WIPCAS_CACHE_DIR:-$(abspath build/docs-cache)} \
+	  $(PY) -m sphinx -W --keep-going -q -b html docs build/docs/html
+	@echo "docs: build/docs/html/index.html"
 
 ## embedded: host C closed loop and Cortex-M4F firmware under QEMU, for the paper vehicle and a
 ## user's (scenarios/vehicles/heavy_short_tuned.toml); installs the toolchain if missing

@@ -15,7 +15,7 @@ setup(
     packages=find_packages(include=["wipcas", "wipcas.*", "derive", "derive.*"]) + list(MAPPED),
     package_dir=MAPPED,
     package_data={
-        "wipcas.cgen": ["c/*.c", "c/*.h"],
+        "wipcas.cgen": ["c/*.c", "c/*.h", "FIRMWARE.md"],   # FIRMWARE.md: the firmware guide
         "wipcas_generated": ["*.casadi", "*.json", "*.md", "c/*.c", "c/*.h"],
         "wipcas_scenarios": ["*.toml", "*/*.toml"],
     },

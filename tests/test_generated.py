@@ -360,11 +360,12 @@ def test_report_findings_of_issue_11():
     assert "2*epsilon_f" in d["(41)-(42)"]
 
 
-def test_readme_states_the_report_count():
-    """The README's summary of findings quotes the regenerated report's count."""
+def test_docs_state_the_report_count():
+    """The theory page's summary of findings (docs/theory/derivation.md, once the README's)
+    quotes the regenerated report's count."""
     recs = _records()
     n = {v: sum(r["verdict"] == v for r in recs) for v in VERDICTS}
-    readme = " ".join((ROOT / "README.md").read_text().split())
+    readme = " ".join((ROOT / "docs" / "theory" / "derivation.md").read_text().split())
     want = (f"{len(recs)} records: {len(recs) - n['design']} on the paper's equations "
             f"({n['agrees']} agree, {n['differs']} differ, {n['not checkable']} not checkable) "
             f"and {n['design']} design records")

@@ -21,11 +21,13 @@ The MuJoCo model
       axle applied to each wheel body through ``xfrc_applied``, with no reaction
       on the chassis.
 
-Mapping onto ``Params`` (what each lumped inertia includes):
+Mapping onto ``Params`` (what each lumped inertia includes)::
+
     J_c   = I_c_pitch + I_bob                       (the bob's own inertia included)
     J_v   = I_c_yaw + I_bob + 2 I_d                 (chassis and bob yaw inertia and
                                                      the wheels' diametral inertia)
     J_phi = J_v + (m_w + J_w / r^2) d^2 / 2
+
 For the model's T_c = J_c theta'^2/2 + J_v phi'^2/2 to be exact, the chassis' roll
 and yaw inertias must be equal (else the yaw inertia would depend on theta).
 

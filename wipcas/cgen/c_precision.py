@@ -22,14 +22,14 @@ single-precision math.  The relevant options are:
     Text used for ``casadi_inf`` ('INFINITY'), ``casadi_nan`` ('NAN') and
     ``casadi_real_min``.  ``INFINITY``/``NAN`` are ``float`` constants in C99,
     so they are fine; ``real_min`` is set to a float literal below.
-``with_mem``, ``with_export`` (default True), ``with_import``, ``main``,
-``mex``, ``cpp``, ``codegen_scalars``, ``avoid_stack``, ``indent``,
-``prefix``, ``static_aux``, ``inline_aux``, ``unroll_args``,
-``force_canonical``, ``max_declarations_per_line``,
-``max_initializer_elements_per_line``, ``thread_safe``, ``l1_blas``,
-``with_sfunction``, ``verbose``, ``verbose_runtime``, ``include_math``,
-``dump_dir_prefix``/``dump_dir_suffix``
-    None of them changes the arithmetic precision.  (``main=True`` and
+the others
+    ``with_mem``, ``with_export`` (default True), ``with_import``, ``main``,
+    ``mex``, ``cpp``, ``codegen_scalars``, ``avoid_stack``, ``indent``,
+    ``prefix``, ``static_aux``, ``inline_aux``, ``unroll_args``,
+    ``force_canonical``, ``max_declarations_per_line``,
+    ``max_initializer_elements_per_line``, ``thread_safe``, ``l1_blas``,
+    ``with_sfunction``, ``verbose``, ``verbose_runtime``, ``include_math``,
+    ``dump_dir_prefix``/``dump_dir_suffix``: none of them changes the arithmetic precision.  (``main=True`` and
     ``verbose_runtime`` pull in stdio/``printf`` and must stay off for the MCU.)
 
 Neither ``gcc -fsingle-precision-constant`` (literals only, GCC-specific,

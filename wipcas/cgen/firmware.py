@@ -1,12 +1,12 @@
 """C of the firmware steps (:mod:`wipcas.discrete`), double and genuine float.
 
-:func:`write_firmware` writes into one directory, for a scenario:
+:func:`write_firmware` writes into one directory, for a scenario::
 
-``wip_controller_step[_f32].c/.h``  controller step and init (CasADi); vehicle-independent:
-                                    the nominal parameters and gains are the input c
-``wip_plant_step[_f32].c/.h``       one RK4 step of the derived plant (HIL/tests)
-``wip_reference[_f32].c/.h``        the scenario's reference ``(t) -> ref[7]``
-``wip_controller_dims.h``           sizes, defaults and the wip_config fields with their ranges
+    ``wip_controller_step[_f32].c/.h``  controller step and init (CasADi); vehicle-independent:
+                                        the nominal parameters and gains are the input c
+    ``wip_plant_step[_f32].c/.h``       one RK4 step of the derived plant (HIL/tests)
+    ``wip_reference[_f32].c/.h``        the scenario's reference ``(t) -> ref[7]``
+    ``wip_controller_dims.h``           sizes, defaults and the wip_config fields with their ranges
 
 :func:`write_kit` (``wipcas codegen``) adds ``wip_config_<name>.c/.h`` (the
 scenario's validated configuration) and the hand-written firmware API

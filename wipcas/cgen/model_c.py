@@ -20,7 +20,8 @@ __all__ = ["casadi_header", "model_function_names", "write_model_c"]
 
 
 def casadi_header(path: Path) -> list[str]:
-    """The trailing ``# `` block of a ``.casadi`` file written by derive/, without ``# ``."""
+    """The trailing block of ``#`` comment lines of a ``.casadi`` file written by derive/,
+    without the leading ``#`` and space."""
     lines = Path(path).read_text(encoding="ascii").rstrip("\n").split("\n")
     k = len(lines)
     while k > 0 and lines[k - 1].startswith("#"):

@@ -1,4 +1,5 @@
-"""Exit codes of the ``wipcas`` command line (documented in ``wipcas --help`` and the README).
+"""Exit codes of the ``wipcas`` command line (documented in ``wipcas --help`` and the docs,
+*Command line, exit codes and run directories*)::
 
     0    the run completed (settled or not)
     2    usage or configuration error (one-line message, no traceback)

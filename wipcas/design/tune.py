@@ -13,9 +13,11 @@ Method for ``corrected`` (README, "Gains for your vehicle: wipcas tune"):
    estimates at Theta-hat(0) (f-hat = 0, g-hat = the nominal g), so the f-hat
    adaptation (44) is an integrator F' = gamma1 |xi(0)|^2 s of the surface (38) and
    gravity is *not* cancelled at the start.  On a line the loop splits into
-   longitudinal (theta, theta', v, x_e, F_s): a quintic whose coefficients are
+   longitudinal (theta, theta', v, x_e, F_s): a quintic whose coefficients are::
+
        [1, k + T, Gamma - a_theta + k T, (k + lambda3) W + Gamma T,
         (Gamma + k lambda3) W, Gamma lambda3 W]
+
    with k = k1 + k2, Gamma = gamma1 |xi(0)|^2, g_s = g_theta + c_v g_v,
    W = c_v (a_v g_theta - a_theta g_v) / g_s, T = (c g_theta + c_v g_v lambda3) / g_s,
    and lateral (e_omega, F_omega) x (y_e, phi_e): s^2 + k4 s + gamma5 |xi(0)|^2 and

@@ -8,7 +8,9 @@ parameters, gains, sample time and limits, validated against the ranges the
 firmware checks at run time.  The controller C is the same for every vehicle of
 one controller structure; only ``wip_config_<name>.c`` changes.
 
-``gcc -std=c99 -O2 -Wall -Wextra -Werror -c DIR/*.c`` compiles it.
+``gcc -std=c99 -O2 -Wall -Wextra -Werror -c DIR/*.c`` compiles it.  The firmware
+guide (``wipcas/cgen/FIRMWARE.md``, installed with the package) is named on the last
+line of the output.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ def command_line(args) -> str:
 
 def run(args) -> int:
     from wipcas.cgen.config import DT_DEFAULT, firmware_config
+    from wipcas.cgen import firmware_guide
     from wipcas.cgen.firmware import write_kit
     from wipcas.io.config import load_scenario
     from wipcas.base.errors import UsageError
@@ -60,4 +63,5 @@ def run(args) -> int:
     print(f"wipcas codegen: {scenario.name}: {len(written)} files in {args.out} "
           f"({ctrl.variant.value} controller, believed actuation {ctrl.actuation.value}, "
           f"dt = {cfg.dt:g} s, tau_max = {cfg.tau_max:g} N*m, c[{len(cfg.c)}])")
+    print(f"wipcas codegen: the firmware guide (API, status codes, flags): {firmware_guide()}")
     return 0
