@@ -58,15 +58,21 @@ REFUTED_BY_FALL = ("a", "c", "d", "d_s", "fig5", "fig7")
 
 
 def fails_fell(t_fall) -> str:
+    """Verdict of a convergence claim on a run that fell at ``t_fall`` (s): a fall refutes it."""
     return f"does not hold (fell at {t_fall:.2f} s)"
 
 
 def na_fell(t_fall) -> str:
+    """Verdict of a claim that cannot be evaluated on a run that fell at ``t_fall`` (s)."""
     return f"not applicable (fell at {t_fall:.2f} s)"
 
 
 @dataclass(frozen=True)
 class Claim:
+    """One Section 6 claim evaluated on one run: its ``key`` (``a``, ``d_s``, ``fig7``, ...),
+    the paper's ``statement``, the numeric ``criterion`` wipcas applies, what was ``measured``
+    and the ``verdict`` (``holds``, ``does not hold ...`` or ``not applicable ...``)."""
+
     key: str
     statement: str
     criterion: str

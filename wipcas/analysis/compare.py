@@ -49,6 +49,9 @@ def variant_gains(scenario: Scenario) -> dict[str, tuple[object, str]]:
 
 
 def variant_scenarios(scenario: Scenario) -> dict[str, Scenario]:
+    """The scenario once per compared variant (printed, corrected, lqr), name
+    ``<scenario>_<variant>``: the same vehicle, reference, nominal parameters, believed
+    actuation and torque limit; the gains of :func:`variant_gains`."""
     out = {}
     ctrl = scenario.controller
     chosen = variant_gains(scenario)
@@ -91,6 +94,9 @@ def _fmt(x, f):
 
 
 def comparison_markdown(scenario: Scenario, rows: dict, mc: dict | None = None) -> str:
+    """``comparison.md`` of ``wipcas compare``: the scenario, the gains each variant used and
+    where they came from, and one table row per variant of ``rows`` (variant -> metrics);
+    ``mc`` (variant -> study summary) adds each variant's Monte Carlo success rate."""
     lines = [f"# Controller comparison on `{scenario.name}`", "",
              f"Vehicle: {scenario.vehicle_model.value} model, actuation "
              f"`{scenario.actuation.value}`; controller nominal parameters "

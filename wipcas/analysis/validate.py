@@ -114,10 +114,14 @@ class RigidVehicle:
 
     @property
     def J_c(self) -> float:
+        """Pitch inertia about the axle of everything but the bob's point mass, kg*m^2:
+        the chassis' pitch inertia plus the bob's own inertia (Params.J_c)."""
         return self.I_c_pitch + self.I_bob
 
     @property
     def J_v(self) -> float:
+        """Yaw inertia J_v of (8), kg*m^2: the chassis' and the bob's own yaw inertia plus the
+        two wheels' diametral inertia 2 I_d."""
         return self.I_c_yaw + self.I_bob + 2 * self.I_d
 
     def params(self) -> Params:
@@ -176,6 +180,9 @@ class Torque:
 
 @dataclass(frozen=True)
 class Case:
+    """One cross-check case: an initial state ``x0``, a run of ``t_end`` seconds under the
+    torques ``torque``, with wheel- or body-mounted motors (``actuation``)."""
+
     name: str
     x0: tuple
     """Initial state [x, y, phi, theta, v, omega, theta_dot]."""
@@ -287,6 +294,8 @@ def run_model(params: Params, case: Case, t_grid, variant: str = "derived"):
 
 
 def deviations(a, b) -> dict[str, float]:
+    """Largest absolute difference per quantity of :data:`QUANTITIES` between two state
+    histories ``a`` and ``b`` (rows: samples, columns: the state order)."""
     return {q: float(np.max(np.abs(a[:, _IDX[q]] - b[:, _IDX[q]]))) for q in QUANTITIES}
 
 
@@ -343,6 +352,8 @@ def check(rows) -> list[str]:
 
 
 def table(rows, dt: float) -> str:
+    """The Markdown table of deviations of :func:`validate`'s ``rows`` at MuJoCo step ``dt``
+    (derived plant at dt and dt/2, with the shrink factor, and the printed model)."""
     head = ("| case | act. | T s | model | " + " | ".join(f"max Δ{q}" for q in QUANTITIES)
             + " | shrink at dt/2 |")
     lines = [head, "|---|---|---|---|" + "---|" * len(QUANTITIES) + "---|"]
@@ -363,6 +374,8 @@ def table(rows, dt: float) -> str:
 
 
 def main(argv=None) -> int:
+    """``python -m wipcas.analysis.validate [--dt S]`` (``make validate``): run every case,
+    print the table of deviations; returns 0, or 1 when a check fails (2: bad ``--dt``)."""
     ap = argparse.ArgumentParser(prog="python -m wipcas.analysis.validate", description=__doc__.splitlines()[0])
     ap.add_argument("--dt", type=float, default=1e-4, help="MuJoCo time step, s (default 1e-4)")
     args = ap.parse_args(argv)

@@ -9,6 +9,8 @@ class Option(str, Enum):
 
     @classmethod
     def parse(cls, value, where: str):
+        """``value`` as a member of this enum: a member itself, or its string value; else
+        ValueError naming ``where`` and the allowed values."""
         if isinstance(value, cls):
             return value
         try:

@@ -31,6 +31,9 @@ INPUT_LIMIT_DEFAULT = 1e6
 
 @dataclass(frozen=True)
 class Field:
+    """One field of the firmware's ``wip_config`` with its inclusive range [``lo``, ``hi``]
+    and ``unit``: the ranges ``wip_init`` checks at run time and ``wipcas codegen`` before writing."""
+
     name: str
     lo: float
     hi: float
@@ -90,6 +93,7 @@ class FirmwareConfig:
     c_names: tuple[str, ...]
 
     def values(self) -> list[float]:
+        """The values in ``wip_config`` field order: dt, tau_max, fall_limit, input_limit, then c."""
         return [self.dt, self.tau_max, self.fall_limit, self.input_limit, *self.c]
 
 

@@ -47,6 +47,8 @@ from wipcas.control.planner import (PlannerGains, PlannerGainsExpr, planner, pla
 
 
 class ControllerVariant(Option):
+    """The controller variants: ``printed`` (Section 5's laws as printed), ``corrected``
+    (the corrected single-surface law, docs: theory) and ``lqr`` (the LQR baseline)."""
     PRINTED = "printed"
     CORRECTED = "corrected"
     LQR = "lqr"
@@ -112,15 +114,19 @@ class Gains:
 
     @classmethod
     def defaults(cls, variant) -> "Gains":
+        """The default gains of ``printed`` (:meth:`paper`) or ``corrected`` (:meth:`corrected`);
+        ValueError for lqr, whose gains are :class:`wipcas.control.lqr.LqrGains`."""
         variant = ControllerVariant.parse(variant, "controller.variant")
         if variant is ControllerVariant.LQR:
             raise ValueError("Gains.defaults: the lqr variant has LqrGains (gains_class(variant))")
         return cls.paper() if variant is ControllerVariant.PRINTED else cls.corrected()
 
     def as_dict(self):
+        """The gains as {field name: value}, in field order."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def planner_gains(self) -> PlannerGains:
+        """The planner gains (lambda1, lambda2, lambda3) of (21)."""
         return PlannerGains(self.lambda1, self.lambda2, self.lambda3)
 
     def as_vector(self) -> np.ndarray:
@@ -168,10 +174,12 @@ class ControllerStructure:
 
     @property
     def blocks(self) -> tuple[str, ...]:
+        """The adaptive blocks of the variant, in the order of the adaptive state a."""
         return ADAPTIVE_BLOCKS[self.variant]
 
     @property
     def n_adaptive(self) -> int:
+        """Length of the adaptive state a: blocks x fuzzy rules."""
         return len(self.blocks) * self.fuzzy.n_rules
 
     @property
@@ -372,6 +380,9 @@ class Controller:
     def build(cls, variant, nominal: Params, gains: Gains | None = None,
               fuzzy: FuzzySystem | None = None, actuation=Actuation.WHEEL,
               torque_limit: float = math.inf) -> "Controller":
+        """A controller of ``variant`` believing ``nominal``: ``gains`` default to the variant's
+        defaults, ``fuzzy`` to Section 6's system on (theta, theta'); ``torque_limit`` in N*m
+        per wheel (math.inf: none)."""
         variant = ControllerVariant.parse(variant, "controller.variant")
         return cls(variant, gains or default_gains(variant), nominal,
                    fuzzy or FuzzySystem.section6(2), actuation, torque_limit)
@@ -379,6 +390,7 @@ class Controller:
     # ------------------------------------------------------------------ structure and c
     @property
     def structure(self) -> ControllerStructure:
+        """What fixes the graph of the law (variant, believed actuation, fuzzy system)."""
         return ControllerStructure(self.variant, self.actuation, self.fuzzy)
 
     def param_vector(self) -> np.ndarray:
@@ -391,18 +403,22 @@ class Controller:
         return np.concatenate(parts)
 
     def param_names(self) -> list[str]:
+        """Names of the parameter vector c, in order (see :meth:`ControllerStructure.param_names`)."""
         return self.structure.param_names()
 
     # ------------------------------------------------------------------ sizes
     @property
     def blocks(self) -> tuple[str, ...]:
+        """The adaptive blocks of the variant (e.g. ``Theta_f_s``), in the order of a."""
         return self.structure.blocks
 
     @property
     def n_adaptive(self) -> int:
+        """Length of the adaptive state a (blocks x fuzzy rules; 0 for lqr)."""
         return self.structure.n_adaptive
 
     def adaptive_names(self) -> list[str]:
+        """Names of the adaptive state a, ``<block>[<rule>]`` in the order of the vector."""
         return [f"{b}[{i}]" for b in self.blocks for i in range(self.fuzzy.n_rules)]
 
     # ------------------------------------------------------------------ numeric conveniences

@@ -91,12 +91,15 @@ class LqrGains:
                    lambda1=2.0, lambda2=1.0, lambda3=2.0)
 
     def as_dict(self):
+        """The weights and planner gains as {field name: value}, in field order."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def as_vector(self) -> np.ndarray:
+        """The values in LQR_GAIN_NAMES order (their part of the parameter vector c)."""
         return np.array([getattr(self, k) for k in LQR_GAIN_NAMES], dtype=float)
 
     def planner_gains(self) -> PlannerGains:
+        """The planner gains (lambda1, lambda2, lambda3) of (21)."""
         return PlannerGains(self.lambda1, self.lambda2, self.lambda3)
 
 

@@ -166,6 +166,8 @@ class PoleSpec:
             object.__setattr__(self, name, float(v))
 
     def poles(self, omega0: float) -> dict[str, np.ndarray]:
+        """The requested poles in 1/s for the unstable pole ``omega0`` (1/s):
+        {"longitudinal": 5, "yaw": 2, "planner": 2 poles}."""
         return {"longitudinal": -omega0 * np.array(self.longitudinal),
                 "yaw": -omega0 * np.array([self.yaw, self.yaw]),
                 "planner": -omega0 * np.array([self.planner, self.planner])}
@@ -173,6 +175,9 @@ class PoleSpec:
 
 @dataclass(frozen=True)
 class Design:
+    """A gain design: the ``gains``, the linearisation they were designed on, the reference
+    speed, the fuzzy basis norm and the poles that were requested."""
+
     gains: Gains
     linearisation: UprightLinearisation
     v_ref: float
@@ -185,6 +190,7 @@ class Design:
     """How the gains were made (for the output)."""
 
     def requested_all(self) -> np.ndarray:
+        """Every requested pole (1/s), sorted as :func:`closed_loop_poles` sorts its result."""
         return _sorted(np.concatenate(list(self.requested.values())))
 
 

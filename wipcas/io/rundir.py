@@ -46,6 +46,8 @@ def csv_columns(columns: dict) -> list[str]:
 
 
 def write_csv(columns: dict, path: Path) -> None:
+    """Write ``columns`` as CSV to ``path``: ``t``, the states, then the other columns in
+    :func:`csv_columns` order, every float written exactly (``repr``)."""
     names = csv_columns(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     with _naming(path), open(path, "w", newline="") as fh:

@@ -42,4 +42,5 @@ def read_rows(path) -> list[dict]:
 
 
 def write_json(obj, path: Path) -> None:
+    """Write ``obj`` as indented JSON to ``path`` (UTF-8; NaN and infinity are refused)."""
     path.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n", encoding="utf-8")

@@ -150,16 +150,22 @@ def plant(variant="derived", actuation="wheel") -> ca.Function:
 
 
 def matrices(variant="derived", actuation="wheel") -> ca.Function:
+    """``wip_matrices[_printed|_body]``: (x[7], p[10]) -> (M[3x3], Vm[3x3], G[3], B[3x2])
+    of (14)-(15), for the derived or printed model and the wheel or body actuation."""
     return load(function_name("wip_matrices", variant, actuation))
 
 
 def subsystems(variant="derived", actuation="wheel") -> ca.Function:
+    """``wip_subsystems[_printed|_body]``: (x[7], p[10]) -> (f_omega, g_omega, f_v, g_v,
+    f_theta, g_theta) of (16)-(18)."""
     return load(function_name("wip_subsystems", variant, actuation))
 
 
 def energy() -> ca.Function:
+    """``wip_energy``: (x[7], p[10]) -> (T, U), kinetic and potential energy, J."""
     return load("wip_energy")
 
 
 def wheel_rates() -> ca.Function:
+    """``wip_wheel_rates``: (x[7], p[10]) -> [theta_l', theta_r'], the wheel rates, rad/s."""
     return load("wip_wheel_rates")

@@ -144,6 +144,7 @@ class Params:
         return np.array([getattr(self, k) for k in PARAM_NAMES], dtype=float)
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters as {name: value}, in PARAM_NAMES order."""
         return {k: getattr(self, k) for k in PARAM_NAMES}
 
     def replace(self, **changes: float) -> "Params":

@@ -61,6 +61,7 @@ class Structure:
 
 
 def structure_of(scenario: Scenario) -> Structure:
+    """The :class:`Structure` of a scenario: what its closed-loop graph depends on."""
     return Structure(scenario.controller.structure, scenario.vehicle_model, scenario.actuation,
                      scenario.trajectory.kind)
 
@@ -74,6 +75,7 @@ class Layout:
 
     @property
     def size(self) -> int:
+        """Number of entries of P."""
         return len(self.names)
 
 
@@ -221,6 +223,8 @@ class ClosedLoop:
                                          "diag": lib[self.diag.name()]}
 
     def chunks(self, vm: bool = False) -> dict[int, ca.Function]:
+        """The whole-run RK functions by chunk size: compiled, or on CasADi's virtual
+        machine when ``vm`` or when no C compiler is available."""
         lib = None if vm else self.compiled
         return self.chunks_vm if lib is None else lib
 

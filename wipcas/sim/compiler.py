@@ -140,6 +140,8 @@ def generate(functions: list[ca.Function], name: str) -> str:
 
 
 def library_key(source: str, cc: str) -> str:
+    """Cache key of a compiled library: a hash of the C ``source``, the wipcas and CasADi
+    versions, the compiler ``cc`` and the flags."""
     h = hashlib.sha256()
     for part in (source, _version(), ca.__version__, cc, " ".join(FLAGS)):
         h.update(part.encode())

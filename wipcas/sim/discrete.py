@@ -146,6 +146,9 @@ def functions(generated: Path | None = None, scenario=None, suffix: str = ""):
 # --------------------------------------------------------------------------- discrete loop
 @dataclass
 class DiscreteResult:
+    """The sampled-data run of :func:`simulate_discrete`: sample times, plant states, held
+    torques, adaptive states and references per sample, and how it ended (fell, diverged)."""
+
     t: np.ndarray          # (n+1,)  sample times k*dt
     x: np.ndarray          # (n+1, 7) plant state at t[k]
     tau: np.ndarray        # (n, 2)  torque applied over [t[k], t[k+1])

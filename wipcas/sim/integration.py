@@ -174,6 +174,9 @@ def _result(sc, t, X, D, diag_names, end, t_start) -> SimResult:
 
 # --------------------------------------------------------------------------- entry
 def run(scenarios: list[Scenario], vm: bool = False, workers: int = 1) -> list[SimResult]:
+    """Simulate ``scenarios`` of one structure and one time grid on their closed loop
+    (``workers`` threads for a batch; ``vm``: CasADi's virtual machine instead of the
+    compiled library); one SimResult per scenario, in order."""
     if not scenarios:
         return []
     for i, sc in enumerate(scenarios):

@@ -12,6 +12,10 @@ from wipcas.sim.scenario import Scenario
 
 @dataclass
 class SimResult:
+    """One simulated run: the output grid ``t`` (s), ``columns`` (name -> array over t: the
+    states, the reference, the errors, the torques and the controller's diagnostics), how
+    it ended (``fell``/``t_fall``, ``diverged``, ``message``), its wall time and its scenario."""
+
     t: np.ndarray
     columns: dict            # name -> array over t
     fell: bool

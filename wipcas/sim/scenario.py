@@ -14,11 +14,14 @@ from wipcas.control.trajectory import Trajectory, make_trajectory
 
 
 class IntegratorKind(Option):
+    """The integrators of ``[sim] integrator``: ``rk`` (fixed-step RK4, compiled; default)
+    or ``cvodes`` (variable step, SUNDIALS)."""
     RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled: the default
     CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
 
 
 class CvodesMethod(Option):
+    """cvodes's linear multistep method: ``adams`` (default) or ``bdf`` (stiff variants)."""
     ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
     BDF = "bdf"         # BDF with Newton iteration: for stiff variants
 
@@ -70,6 +73,9 @@ MAX_STEPS_LIMIT = 10**9
 
 @dataclass(frozen=True)
 class SimOptions:
+    """How a run is integrated and reported (``[sim]``): duration, output grid, integrator
+    and its settings, budgets and the settle dwell.  Validated at construction."""
+
     t_end: float = 20.0
     """Simulated time, s."""
     dt_out: float = 0.01
@@ -189,6 +195,7 @@ class Noise:
 
     @property
     def active(self) -> bool:
+        """True if any standard deviation is positive."""
         return any(v > 0 for v in self.std)
 
 
@@ -212,6 +219,12 @@ def _on_grid(t, dt):
 
 @dataclass(frozen=True)
 class Scenario:
+    """A closed-loop scenario: the true ``vehicle`` (Params) and its model and actuation,
+    the ``controller`` (with what it believes), the ``trajectory``, the ``initial``
+    condition, the ``sim`` options, sensor ``noise``, an optional ``push`` and an optional
+    ``montecarlo`` study.  Frozen and validated at construction; :meth:`paper` builds
+    Section 6's, :func:`wipcas.io.config.load_scenario` reads one from TOML."""
+
     vehicle: Params
     vehicle_model: PlantVariant
     controller: Controller

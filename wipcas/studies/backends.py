@@ -114,13 +114,18 @@ class LocalBackend:
 
     @property
     def name(self) -> str:
+        """The backend as summary.json reports it, e.g. ``local (2 processes)``."""
         return f"local ({self.workers} process{'es' if self.workers > 1 else ''})"
 
     @property
     def n_workers(self) -> int:
+        """Number of worker processes."""
         return self.workers
 
     def map(self, fn, tasks, on_done=None) -> list:
+        """``[fn(*task) for task in tasks]`` in ``workers`` processes, in order
+        (``on_done(i, result)`` as each finishes); a task whose worker died is run again in a
+        fresh pool once, WorkersLost if it dies again."""
         out = [None] * len(tasks)
         if self.workers == 1 or len(tasks) <= 1:
             for i, task in enumerate(tasks):
@@ -173,6 +178,7 @@ class LocalBackend:
         return None if finished else _death(procs)
 
     def close(self) -> None:
+        """Nothing to release: each map's pool is shut down when it ends."""
         pass
 
 
@@ -243,6 +249,7 @@ class DaskBackend:
 
     @property
     def n_workers(self) -> int:
+        """Worker threads of the cluster now (WorkersLost if the scheduler is gone)."""
         try:
             info = self.client.scheduler_info()
         except Exception as err:              # the scheduler went away after connecting
@@ -264,6 +271,9 @@ class DaskBackend:
         return self._name
 
     def map(self, fn, tasks, on_done=None) -> list:
+        """``[fn(*task) for task in tasks]`` on the cluster, in order (``on_done(i, result)``
+        as each finishes); WorkersLost with the results so far when no task finishes within
+        the progress timeout or the scheduler is lost."""
         from concurrent.futures import CancelledError
 
         from distributed import KilledWorker, wait
@@ -311,6 +321,7 @@ class DaskBackend:
             pass
 
     def close(self) -> None:
+        """Close the client (best effort: the scheduler may be gone)."""
         try:
             self.client.close(timeout=5)
         except Exception:                  # a lost scheduler: closing is best effort

@@ -17,6 +17,8 @@ COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red",
 
 
 def settle_histogram(rows: list[dict], title: str, path: Path) -> None:
+    """``settle_time_hist.png``: histogram of the settle times of the settled runs, with
+    the count of each outcome in the title; written to ``path``."""
     st = [r["settle_time_s"] for r in rows if r["outcome"] == "settled"]
     fig, ax = plt.subplots(figsize=(6.5, 4))
     if st:

@@ -36,6 +36,7 @@ def study_spec(scenario: Scenario, n: int | None = None, seed: int | None = None
 
 
 def make_batch(scenario: Scenario, spec: MonteCarloSpec) -> Batch:
+    """The batch of a study: the scenario with the study's torque limit and sensor noise."""
     return Batch(scenario, torque_limit=spec.torque_limit, noise=spec.sensor_noise)
 
 
@@ -75,6 +76,7 @@ class Progress:
             self.bar.update(n_done)
 
     def close(self) -> None:
+        """Close the bar (if any)."""
         if self.bar is not None:
             self.bar.close()
 

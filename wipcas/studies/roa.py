@@ -43,6 +43,8 @@ def parse_grid(flag: str, text: str, limit: float | None = None) -> np.ndarray:
 
 
 def grid_points(theta: np.ndarray, theta_dot: np.ndarray) -> list[RunPoint]:
+    """The run points of the grid: point (i, j) = (theta[i], theta_dot[j]) is run
+    i * len(theta_dot) + j."""
     return [RunPoint(i * len(theta_dot) + j, (("theta", float(th)), ("theta_dot", float(td))))
             for i, th in enumerate(theta) for j, td in enumerate(theta_dot)]
 

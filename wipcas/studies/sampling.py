@@ -32,6 +32,7 @@ class RunPoint:
     noise_seed: int | None = None
 
     def as_dict(self) -> dict:
+        """The varied values as {name: value}."""
         return dict(self.values)
 
 
@@ -72,6 +73,8 @@ def sample_point(spec: MonteCarloSpec, base: Scenario, index: int) -> RunPoint:
 
 
 def sample_points(spec: MonteCarloSpec, base: Scenario, indices=None) -> list[RunPoint]:
+    """The run points of ``indices`` (default: all ``spec.n``), each drawn by
+    :func:`sample_point` from its own generator."""
     return [sample_point(spec, base, i) for i in (range(spec.n) if indices is None else indices)]
 
 

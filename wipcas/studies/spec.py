@@ -36,6 +36,8 @@ MAX_RUNS = 1_000_000
 
 
 class Distribution(Option):
+    """How ``wipcas mc`` draws a varied quantity on its interval: ``uniform`` or ``normal``
+    (truncated to the interval, sigma = half-width / 2)."""
     UNIFORM = "uniform"   # uniform on the interval
     NORMAL = "normal"     # N(centre, (half-width/2)^2), truncated to the interval
 

@@ -9,6 +9,7 @@ ORDER = 20
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas claims``: ``--runs DIR [DIR ...]`` and ``--out FILE``."""
     p.add_argument("--runs", nargs="+", required=True, help="run directories of `wipcas sim`")
     p.add_argument("--out", required=True,
                    help="markdown file to write (new, or a file an earlier wipcas wrote)")
@@ -24,6 +25,8 @@ def _deviations(run_dir: Path) -> list[str]:
 
 
 def run(args) -> int:
+    """Evaluate the claims on each run directory (each checked against its manifest) and
+    write the Markdown table to ``--out``; prints one line of verdicts per run. Returns 0."""
     from wipcas.analysis import claims
     from wipcas.io.rundir import check_out_file, read_run, write_text_atomic
 

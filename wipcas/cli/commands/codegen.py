@@ -22,6 +22,7 @@ ORDER = 40
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas codegen``: ``--config``, ``--out``, ``--tau-max``, ``--dt``."""
     p.add_argument("--config", required=True, help="scenario TOML file (its vehicle, nominal model and gains)")
     p.add_argument("--out", required=True,
                    help="directory to write: new, empty, or an earlier codegen output that nobody changed "
@@ -33,6 +34,7 @@ def add_arguments(p) -> None:
 
 
 def command_line(args) -> str:
+    """The command line recorded in the generated files' headers (shell-quoted)."""
     parts = ["wipcas", "codegen", "--config", str(args.config), "--out", str(args.out)]
     if args.tau_max is not None:
         parts += ["--tau-max", repr(args.tau_max)]
@@ -42,6 +44,8 @@ def command_line(args) -> str:
 
 
 def run(args) -> int:
+    """Validate the scenario's firmware configuration, write the firmware C into ``--out``
+    (atomically) and name the firmware guide. Returns 0; bad input raises UsageError."""
     from wipcas.cgen.config import DT_DEFAULT, firmware_config
     from wipcas.cgen import firmware_guide
     from wipcas.cgen.firmware import write_kit

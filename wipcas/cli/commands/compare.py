@@ -15,6 +15,7 @@ ORDER = 25
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas compare``: ``--config``, ``--out`` and the study backend options."""
     p.add_argument("--config", required=True,
                    help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
     p.add_argument("--out", required=True,
@@ -23,6 +24,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    """Run printed, corrected and lqr on the scenario (and its ``[montecarlo]`` study, if
+    any) and write comparison.md/.json/.png into ``--out``. Returns 0."""
     import json
 
     from wipcas.analysis import compare

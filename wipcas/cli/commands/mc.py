@@ -19,6 +19,8 @@ ORDER = 20
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas mc``: ``--config``, ``--n``, ``--seed``, ``--out``,
+    ``--export-run`` and the backend options (``--workers``, ``--scheduler``, ...)."""
     p.add_argument("--config", required=True, help="scenario TOML file, usually with [montecarlo]")
     p.add_argument("--n", type=int, default=None, help="number of runs (default: [montecarlo] n, else 100)")
     p.add_argument("--seed", type=int, default=None, help="master seed (default: [montecarlo] seed, else 0)")
@@ -33,6 +35,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    """Run the Monte Carlo study (or write one run as a scenario file with
+    ``--export-run``) and write runs.csv, summary.json and the figures. Returns 0; exit 69
+    (with a partial study written) when the backend loses its workers."""
     from wipcas.studies.backends import make_backend
     from wipcas.studies.batch import RESULT_COLUMNS
     from wipcas.io.config import load_scenario, scenario_to_toml

@@ -24,6 +24,8 @@ _NEGATIVE_GRID = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(:.*)?$")
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas roa``: ``--config``, the grids ``--theta`` and ``--theta-dot``
+    (``LO:HI:N``), ``--out`` and the backend options."""
     p._negative_number_matcher = _NEGATIVE_GRID   # so that `--theta -0.3:0.3:21` parses
     p.add_argument("--config", required=True, help="scenario TOML file")
     p.add_argument("--theta", required=True, metavar="LO:HI:N", help="grid of theta(0), rad")
@@ -33,6 +35,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    """Run the grid of initial (theta, theta_dot) and write roa.csv and roa.png. Returns 0;
+    exit 69 (with partial.json) when the backend loses its workers."""
     from wipcas.studies.backends import make_backend
     from wipcas.studies.batch import RESULT_COLUMNS
     from wipcas.io.config import load_scenario

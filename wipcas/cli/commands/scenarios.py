@@ -7,12 +7,14 @@ ORDER = 90
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas scenarios``: ``--copy NAME`` and ``--out FILE``."""
     p.add_argument("--copy", metavar="NAME", help="shipped scenario to copy (e.g. paper)")
     p.add_argument("--out", help="file to write the copy to (with --copy; new, or a file an "
                                  "earlier wipcas wrote)")
 
 
 def run(args) -> int:
+    """List the shipped scenarios, or copy one (``--copy NAME --out FILE``). Returns 0."""
     from wipcas.io import shipped as scenario_files
     from wipcas.base.errors import UsageError
     from wipcas.io.rundir import write_text_atomic

@@ -7,6 +7,7 @@ ORDER = 10
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas sim``: ``--config``, ``--out`` and ``--format``."""
     from wipcas.plots.figures import FORMATS
     p.add_argument("--config", required=True,
                    help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
@@ -18,6 +19,8 @@ def add_arguments(p) -> None:
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
+    """The figure formats of ``--format`` (comma-separated, case-insensitive, duplicates
+    dropped; ``none``: no figures); UsageError naming any unknown format."""
     from wipcas.base.errors import UsageError
     from wipcas.plots.figures import FORMATS
     fmts = tuple(f.strip().lower() for f in str(text).split(","))
@@ -31,6 +34,8 @@ def parse_formats(text: str) -> tuple[str, ...]:
 
 
 def run(args) -> int:
+    """Simulate the scenario, write its run directory and print its summary line; returns
+    the exit code of the run's outcome (0 settled or completed, 3 fell, 4 diverged)."""
     from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.cli.exitcodes import for_outcome

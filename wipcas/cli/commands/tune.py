@@ -15,6 +15,8 @@ ORDER = 15
 
 
 def add_arguments(p) -> None:
+    """The options of ``wipcas tune``: ``--config``, ``--out``, ``--variant``, ``--poles``,
+    ``--yaw`` and ``--planner``."""
     p.add_argument("--config", required=True, help="scenario TOML file (any vehicle; gains ignored)")
     p.add_argument("--out", required=True,
                    help="tuned scenario TOML to write (new, or a file an earlier wipcas wrote)")
@@ -48,6 +50,9 @@ def _spec(args):
 
 
 def run(args) -> int:
+    """Design gains for the scenario's vehicle, print the predicted poles, verify them by
+    simulation and write the tuned scenario; exit 3/4/5 (nothing written) when the
+    verification run falls, diverges or does not settle."""
     from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.control.controllers import ControllerVariant
