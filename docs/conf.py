@@ -34,7 +34,8 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "reference/exit-codes.md", "reference/layers.md", "reference/exports.md", "tutorials_src/*.md", "**/README.md",
+exclude_patterns = ["_build", "reference/exit-codes.md", "reference/layers.md", "reference/exports.md",
+                    "reference/modules.md", "tutorials_src/*.md", "**/README.md",
                     "tutorials/*.ipynb",
                     "tutorials/*.py", "tutorials/*.zip", "tutorials/*.json", "tutorials/*.codeobj.json"]
 templates_path = []

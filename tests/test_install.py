@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow          # builds and installs a wheel (~30-60 s)
+
 ROOT = Path(__file__).resolve().parent.parent
 IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "out", "*.egg-info", "__pycache__",
                                 ".hypothesis", ".pytest_cache", "jit_tmp*")
@@ -56,6 +58,7 @@ def test_wheel_carries_the_generated_model_and_the_scenarios(installed):
     shipped = {p.relative_to(ROOT / "scenarios").as_posix() for p in (ROOT / "scenarios").rglob("*.toml")}
     assert {f"wipcas_scenarios/{n}" for n in shipped} <= names
     assert "wipcas/cgen/c/wip_firmware.c" in names     # the firmware API that codegen copies
+    assert "wipcas/cgen/FIRMWARE.md" in names          # the firmware guide ships with it
     # one copy in the repository: nothing of generated/ lives inside the wipcas package
     assert not any(n.startswith("wipcas/generated/") for n in names)
 
@@ -105,6 +108,10 @@ def test_wipcas_codegen_runs_outside_the_repository(installed):
     fw = work / "fw"
     assert (fw / "wip_firmware.c").read_text() == (ROOT / "wipcas/cgen/c/wip_firmware.c").read_text()
     assert (fw / "wip_config_heavy_short.c").is_file()
+    # codegen names the installed firmware guide, and it is there
+    guide = Path(proc.stdout.strip().splitlines()[-1].rsplit(": ", 1)[1])
+    assert guide.name == "FIRMWARE.md" and str(guide).startswith(str(installed["site"])), proc.stdout
+    assert "wip_firmware.h" in guide.read_text()
     cc = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-c",
                          *sorted(str(p) for p in fw.glob("*.c"))], cwd=work, capture_output=True,
                         text=True, timeout=300)

@@ -492,6 +492,15 @@ def exports_table() -> str:
     return "\n".join(_table(rows, ["name", "defined in"]))
 
 
+def modules_table() -> str:
+    """Every public module with the first sentence of its docstring (Markdown)."""
+    rows = []
+    for m in public_modules():
+        doc = " ".join((importlib.import_module(m).__doc__ or "").strip().split("\n\n")[0].split())
+        rows.append((f"{{mod}}`{m}`", doc))
+    return "\n".join(_table(rows, ["module", "what it is"]))
+
+
 def write_pages(out: Path = OUT) -> list[Path]:
     """Write the generated pages (``docs/reference/``, ``docs/api/generated/``); returns
     their paths."""
@@ -500,6 +509,7 @@ def write_pages(out: Path = OUT) -> list[Path]:
         d.mkdir(parents=True, exist_ok=True)
     pages = {out / "scenario-file.md": scenario_reference(), out / "cli.md": cli_reference(),
              out / "layers.md": layers_page(), out / "exports.md": exports_table(),
+             out / "modules.md": modules_table(),
              out / "exit-codes.md": "\n".join(_table([(f"`{c}`", m) for c, m in exit_code_rows()],
                                                    ["code", "meaning"]))}
     pages.update({api / f"{k}.md": v for k, v in _api_pages().items()})
@@ -509,11 +519,11 @@ def write_pages(out: Path = OUT) -> list[Path]:
     return list(pages)
 
 
-def feature_guides_page() -> str:
+def feature_guides_page(docs: Path = DOCS) -> str:
     """A toctree of the pages other parts of the project add as ``docs/<topic>.md`` or
     ``docs/guides/<topic>.md`` (a glob that is never empty: with no such page yet the
     page says so instead of failing the build)."""
-    found = sorted(p for p in [*DOCS.glob("*.md"), *(DOCS / "guides").glob("*.md")]
+    found = sorted(p for p in [*docs.glob("*.md"), *(docs / "guides").glob("*.md")]
                    if p.name not in ("index.md", "README.md"))
     L = ["# Feature guides", "",
          "One page per feature, each added as `docs/<topic>.md` (or `docs/guides/<topic>.md`); "
@@ -521,7 +531,7 @@ def feature_guides_page() -> str:
     if not found:
         return "\n".join(L + ["(No feature guide yet.)", ""])
     L += ["```{toctree}", ":maxdepth: 1", ""]
-    L += ["/" + p.relative_to(DOCS).with_suffix("").as_posix() for p in found]
+    L += ["/" + p.relative_to(docs).with_suffix("").as_posix() for p in found]
     return "\n".join(L + ["```", ""])
 
 
