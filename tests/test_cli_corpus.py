@@ -7,7 +7,7 @@ code is 0, 2, 3 or 4; an exit 2 names the key (or the file / --out); a run write
 complete run directory whose metrics.json is strict JSON (every number finite or null).
 Runs are tiny (t_end = 0.05 s, max_wall_s = 20 s).  Most runs skip the figures
 (``--format none``, figures cost seconds each); the 1e308 cases of FIGURE_KEYS write
-them, so that non-finite values also go through the figures (test_hardening.py tests
+them, so that non-finite values also go through the figures (test_rundir.py tests
 the figures on NaN, inf and huge columns directly).
 """
 from __future__ import annotations
@@ -125,7 +125,7 @@ def _cases() -> list[tuple[str, dict]]:
         "unterminated_string": base.replace('name = "corpus"', 'name = "corpus'),
         "deep_inline_table": base + "\n[noise]\ntheta = " + "{ a = " * 50 + "1" + " }" * 50 + "\n",
         # issue 14 §9: refused before parsing (Python's TOML parser recurses per level); a
-        # 100,000-part dotted key is in test_faults_inputs.py (in a memory-limited process)
+        # 100,000-part dotted key is in test_config_hostile.py (in a memory-limited process)
         "deep_array_100k": base + "\n[noise]\ntheta = " + "[" * 100_000 + "]" * 100_000 + "\n",
         "deep_inline_table_50k": base + "\n[noise]\ntheta = " + "{ a = " * 50_000 + "1" + " }" * 50_000 + "\n",
         "huge_array": base.replace("radius = 2.0", "radius = [" + ", ".join(["1.0"] * 10000) + "]"),

@@ -1,5 +1,5 @@
 """Issue 10, case by case: damaged run directories, atomic outputs, SIGINT, non-finite runs,
-the settle dwell, figures, and the exit codes (the generated corpus is test_corpus.py)."""
+the settle dwell, figures, and the exit codes (the generated corpus is test_cli_corpus.py)."""
 from __future__ import annotations
 
 import hashlib
@@ -22,7 +22,7 @@ from wipcas.base.errors import RunDirError
 from wipcas.sim.metrics import settle_time
 from wipcas.io.rundir import read_csv, read_run
 
-from test_corpus import run_cli, scenario_text
+from test_cli_corpus import run_cli, scenario_text
 
 ROOT = Path(__file__).resolve().parent.parent
 

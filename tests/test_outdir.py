@@ -4,7 +4,7 @@
 lists exactly its files; a file headed by wipcas's first line; never a symlink); the
 swap leaves OUT in place or recoverable; stale staging directories of dead processes
 are removed (and only those); operating-system errors are one line and exit 74 with
-the earlier result intact.  Runs are tiny (test_corpus.scenario_text: t_end = 0.05 s).
+the earlier result intact.  Runs are tiny (test_cli_corpus.scenario_text: t_end = 0.05 s).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ import pytest
 from wipcas.cli import exitcodes
 from wipcas.io.rundir import read_run
 
-from test_corpus import run_cli, scenario_text
+from test_cli_corpus import run_cli, scenario_text
 
 ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "scenarios"
