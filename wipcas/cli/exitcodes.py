@@ -19,6 +19,8 @@ sysexits.h's EX_UNAVAILABLE, EX_SOFTWARE and EX_IOERR.
 """
 from __future__ import annotations
 
+from wipcas.sim.outcome import Outcome
+
 OK = 0
 USAGE = 2
 FELL = 3
@@ -31,8 +33,9 @@ HANGUP = 129
 INTERRUPTED = 130
 TERMINATED = 143
 
-#: metrics["outcome"] -> exit code (docs/core.md).
-OUTCOME_EXIT = {"settled": OK, "completed": OK, "fell": FELL, "diverged": DIVERGED}
+#: Outcome -> exit code (docs/core.md); Outcome is a str enum, so the metrics' strings look up too
+OUTCOME_EXIT = {Outcome.SETTLED: OK, Outcome.COMPLETED: OK, Outcome.FELL: FELL,
+                Outcome.DIVERGED: DIVERGED}
 
 HELP = """exit status:
   0    the run completed (settled or not)
@@ -51,6 +54,7 @@ HELP = """exit status:
 def for_outcome(outcome: str) -> int:
     """Exit code of a run's ``metrics["outcome"]``."""
     try:
-        return OUTCOME_EXIT[outcome]
-    except KeyError:
-        raise ValueError(f"outcome = {outcome!r}: must be one of {list(OUTCOME_EXIT)}") from None
+        return OUTCOME_EXIT[Outcome(outcome)]
+    except ValueError:
+        raise ValueError(f"outcome = {outcome!r}: must be one of "
+                         f"{[o.value for o in OUTCOME_EXIT]}") from None

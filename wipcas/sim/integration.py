@@ -45,6 +45,7 @@ import numpy as np
 from wipcas.sim.closedloop import (CHUNK_BIG, CHUNK_SMALL, FREEZE_MARGIN, ClosedLoop, closed_loop,
                                    initial_state, pack, structure_of)
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
+from wipcas.sim.outcome import Ending, Stop
 from wipcas.sim.result import SimResult
 from wipcas.base.interrupt import guard, raise_if_interrupted
 from wipcas.model.exported import STATE_NAMES
@@ -121,41 +122,41 @@ class _Inputs:
 
 # --------------------------------------------------------------------------- events
 def _first_event(t, X):
-    """(kind, k) of the first fall or bad state on the grid rows, or None."""
+    """(Stop, k) of the first fall or bad state on the grid rows, or None."""
     absX = np.abs(X)
     bad = ~(absX.max(axis=1) <= DIVERGENCE_LIMIT)          # also NaN
     fall = absX[:, 3] >= FALL_ANGLE
     kb = int(np.argmax(bad)) if bad.any() else None
     kf = int(np.argmax(fall)) if fall.any() else None
     if kf is not None and (kb is None or kf <= kb):
-        return "fell", kf
+        return Stop.FELL, kf
     if kb is not None:
-        return "diverged", kb
+        return Stop.DIVERGED, kb
     return None
 
 
-def _result(sc, t, X, D, diag_names, end, t_start) -> SimResult:
-    """SimResult from the grid rows 0..end[1] (end = (kind, k) or ("completed", n))."""
-    kind, k = end[0], end[1]
+def _result(sc, t, X, D, diag_names, end: Ending, t_start) -> SimResult:
+    """SimResult from the grid rows 0..end.k."""
+    kind, k = end.stop, end.k
     fell = diverged = False
     t_fall = None
-    if kind == "fell":
+    if kind is Stop.FELL:
         keep = k + 1
         th_prev, th = abs(X[k - 1, 3]), abs(X[k, 3])
         frac = (FALL_ANGLE - th_prev) / max(th - th_prev, 1e-300)
         t_fall = float(t[k - 1] + min(max(frac, 0.0), 1.0) * (t[k] - t[k - 1]))
         fell = True
         message = f"fell at t = {t_fall:.3f} s (|theta| reached pi/2)"
-    elif kind == "diverged":
+    elif kind is Stop.DIVERGED:
         keep = k
         diverged = True
         message = (f"diverged at t = {t[k]:.3f} s "
                    f"(state not finite or above {DIVERGENCE_LIMIT:g})")
-    elif kind == "failed":
+    elif kind is Stop.FAILED:
         keep = k + 1
         diverged = True
-        message = end[2]
-    elif kind == "budget":
+        message = end.message
+    elif kind is Stop.BUDGET:
         keep = k + 1
         diverged = True
         message = (f"stopped at t = {t[k]:.3f} s: wall-clock budget sim.max_wall_s = "
@@ -169,7 +170,7 @@ def _result(sc, t, X, D, diag_names, end, t_start) -> SimResult:
     for i, name in enumerate(diag_names):
         cols[name] = D[:keep, i].copy()
     return SimResult(cols["t"], cols, fell, t_fall, diverged, message,
-                     time.perf_counter() - t_start, sc)
+                     time.perf_counter() - t_start, sc, stop=kind)
 
 
 # --------------------------------------------------------------------------- entry
@@ -299,16 +300,17 @@ def _run_block(cl: ClosedLoop, scs: list[Scenario], vm: bool) -> list[SimResult]
             if ends[r] is None and k_hi >= k_lo:
                 ev = _first_event(t[k_lo:k_hi + 1], X[r, k_lo:k_hi + 1])
                 if ev is not None:
-                    ends[r] = (ev[0], k_lo + ev[1])
+                    ends[r] = Ending(ev[0], k_lo + ev[1])
                     need[r] = (k_lo + ev[1]) * m + 1
         if budget.exceeded() and j < min(total, max(need)):
             k_last = min((j - 1) // m, n_out)
             for r in range(N):
                 if ends[r] is None or need[r] > j:
-                    ends[r] = ("budget", k_last) if ends[r] is None or ends[r][1] > k_last else ends[r]
+                    ends[r] = (Ending(Stop.BUDGET, k_last) if ends[r] is None or ends[r].k > k_last
+                               else ends[r])
                     need[r] = 0
             break
-    return [_result(sc, t, X[r], D[r], cl.diag_names, ends[r] or ("completed", n_out), t_start)
+    return [_result(sc, t, X[r], D[r], cl.diag_names, ends[r] or Ending(Stop.COMPLETED, n_out), t_start)
             for r, sc in enumerate(scs)]
 
 
@@ -414,9 +416,9 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
             except RuntimeError as err:
                 raise_if_interrupted()   # a SIGINT inside the RHS is not an integrator failure
                 k_last = i // r
-                end = ("failed", k_last,
-                       f"integrator cvodes failed between t = {t0:.3f} s and "
-                       f"t = {t0 + q * delta:.3f} s: {str(err).splitlines()[-1][:200]}")
+                end = Ending(Stop.FAILED, k_last,
+                             f"integrator cvodes failed between t = {t0:.3f} s and "
+                             f"t = {t0 + q * delta:.3f} s: {str(err).splitlines()[-1][:200]}")
                 break
             work = int(F.stats().get("nsteps", 0))
             sub = np.arange(i + 1, i + q + 1)
@@ -435,19 +437,19 @@ def _run_cvodes(cl: ClosedLoop, sc: Scenario, vm: bool) -> SimResult:
                 k_lo = ks[0]
                 ev = _first_event(t[k_lo:ks[-1] + 1], X[k_lo:ks[-1] + 1])
                 if ev is not None:
-                    end = (ev[0], k_lo + ev[1])
+                    end = Ending(ev[0], k_lo + ev[1])
                     break
             # chunk by work (deterministic: by cvodes's step count, not by the clock)
             q_pref = int(min(4096, max(1, q * 2 if work < WORK_STEPS // 2 else
                                         (q // 2 if work > 2 * WORK_STEPS else q))))
             if budget.exceeded() and i < n_out * r:
-                end = ("budget", i // r)
+                end = Ending(Stop.BUDGET, i // r)
                 break
         if end is not None:
             break
     if end is None:
-        end = ("completed", n_out)
-    kmax = end[1] if end[0] != "diverged" else end[1] - 1
+        end = Ending(Stop.COMPLETED, n_out)
+    kmax = end.k if end.stop is not Stop.DIVERGED else end.k - 1
     kmax = max(kmax, 0)
     Xs = np.array(states_full[:kmax + 1])
     tk = t[:kmax + 1]

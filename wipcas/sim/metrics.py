@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 
+from wipcas.sim.outcome import OUTCOMES, Outcome, verdict
+
 #: Settling band of ``settle_time_s``: |x_e|, |y_e| < POS_TOL m and |phi_e|, |theta| < ANG_TOL rad.
 POS_TOL = 0.02
 ANG_TOL = 0.02
 
-OUTCOMES = ("settled", "completed", "fell", "diverged")
 
 
 def settle_criterion(dwell: float) -> str:
@@ -67,17 +68,15 @@ def first_nonfinite(t: np.ndarray, columns: dict) -> float | None:
     return None if first is None else _f(t[first])
 
 
-def outcome_of(result, settle: float | None, t_bad: float | None) -> tuple[str, str]:
-    """(outcome, message) of a run."""
-    msg = result.message
-    if result.fell and (t_bad is None or result.t_fall is None or result.t_fall <= t_bad):
-        return "fell", msg
-    if result.diverged:
-        return "diverged", msg
-    if t_bad is not None:
-        return "diverged", (f"diverged at t = {t_bad:.3f} s (recorded values not finite: "
-                            "NaN or inf in the states, torques or diagnostics)")
-    return ("settled" if settle is not None else "completed"), msg
+def outcome_of(result, settle: float | None, t_bad: float | None) -> tuple[Outcome, str]:
+    """(Outcome, message) of a run (:func:`wipcas.sim.outcome.verdict`)."""
+    nonfinite_first = t_bad is not None and not (
+        result.fell and result.t_fall is not None and result.t_fall <= t_bad)
+    out = verdict(result.stop, settle is not None, nonfinite_first)
+    if out is Outcome.DIVERGED and nonfinite_first and not result.diverged:
+        return out, (f"diverged at t = {t_bad:.3f} s (recorded values not finite: "
+                     "NaN or inf in the states, torques or diagnostics)")
+    return out, result.message
 
 
 def compute_metrics(result) -> dict:
@@ -91,8 +90,9 @@ def compute_metrics(result) -> dict:
     t_bad = first_nonfinite(t, c)
     settle = (None if (result.fell or result.diverged or t_bad is not None)
               else settle_time(t, ok, dwell))
-    outcome, message = outcome_of(result, settle, t_bad)
-    t_fall = _f(result.t_fall) if outcome == "fell" else None
+    verdict_, message = outcome_of(result, settle, t_bad)
+    outcome = verdict_.value
+    t_fall = _f(result.t_fall) if verdict_ is Outcome.FELL else None
     return {
         "scenario": sc.name,
         "variant": sc.controller.variant.value,

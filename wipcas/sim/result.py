@@ -7,11 +7,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wipcas.model.exported import STATE_NAMES
+from wipcas.sim.outcome import Stop
 from wipcas.sim.scenario import Scenario
 
 
 @dataclass
 class SimResult:
+    """One run: the output grid ``t``, every recorded column by name (states, references,
+    controller signals, torques, true f and g), how it stopped (``stop``, with ``fell``,
+    ``t_fall``, ``diverged`` and ``message`` spelled out), the wall time of the integration,
+    and the scenario.  ``metrics["outcome"]`` is the verdict (:class:`~wipcas.sim.outcome.Outcome`)."""
+
     t: np.ndarray
     columns: dict            # name -> array over t
     fell: bool
@@ -20,6 +26,7 @@ class SimResult:
     message: str
     wall_time_s: float
     scenario: Scenario = field(repr=False)
+    stop: Stop = Stop.COMPLETED
 
     @property
     def states(self) -> np.ndarray:

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from wipcas.sim.metrics import OUTCOMES  # noqa: E402
+from wipcas.sim.outcome import OUTCOMES  # noqa: E402
 
 COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black"}
 

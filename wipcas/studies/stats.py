@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from wipcas.sim.metrics import OUTCOMES
+from wipcas.sim.outcome import OUTCOMES
 
 #: Two-sided 95 % standard-normal quantile.
 Z95 = 1.959963984540054

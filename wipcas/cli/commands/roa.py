@@ -38,7 +38,7 @@ def run(args) -> int:
     from wipcas.io.config import load_scenario
     from wipcas.base.interrupt import raise_if_interrupted
     from wipcas.studies.stats import partial_fields
-    from wipcas.sim.metrics import OUTCOMES
+    from wipcas.sim.outcome import OUTCOMES
     from wipcas.studies.montecarlo import PartialStudy
     from wipcas.io.rundir import check_out_dir, staged_dir
     from wipcas.studies.roa import COLUMNS, parse_grid, run_roa
