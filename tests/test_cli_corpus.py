@@ -230,6 +230,7 @@ def test_corpus_size():
     assert len(numeric) == len(numeric_keys()) * len(BAD_VALUES) and len(CASES) >= 200
 
 
+@pytest.mark.slow
 def test_corpus(tmp_path, capsys):
     hist, failures = collections.Counter(), []
     for i, (name, case) in enumerate(CASES):

@@ -90,6 +90,7 @@ def _foreign_library(tmp_path: Path) -> bytes:
 DAMAGE = ["truncated", "zero_bytes", "random", "foreign", "no_sidecar", "sidecar_mismatch"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(compiler.compiler() is None, reason="needs a C compiler")
 @pytest.mark.parametrize("damage", DAMAGE)
 def test_a_damaged_entry_is_removed_and_rebuilt_with_one_line(fresh, tmp_path, capsys, damage):
@@ -249,6 +250,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(compiler.compiler() is None, reason="needs a C compiler")
 @pytest.mark.parametrize("case", list(CASES))
 def test_an_os_error_on_the_cache_dir_is_one_line_and_the_run_continues(tmp_path, vm_digest, case):
@@ -275,6 +277,7 @@ def test_an_os_error_on_the_cache_dir_is_one_line_and_the_run_continues(tmp_path
 
 
 # --------------------------------------------------------------------------- the CLI, end to end
+@pytest.mark.slow
 @pytest.mark.skipif(compiler.compiler() is None, reason="needs a C compiler")
 def test_sim_on_a_truncated_cache_rebuilds_and_gives_the_same_run(tmp_path):
     """Issue 14 section 4 as reported: ``truncate -s 4096 C/*.so`` made the next ``wipcas sim``

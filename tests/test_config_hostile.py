@@ -84,6 +84,7 @@ DEEP = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(DEEP))
 def test_deep_nesting_is_refused_before_parsing(tmp_path, case):
     body, words = DEEP[case]
@@ -113,6 +114,7 @@ def test_nesting_scanner_ignores_strings_and_comments(tmp_path):
 
 
 # --------------------------------------------------------------------------- non-regular files
+@pytest.mark.slow
 def test_fifo_is_refused_not_waited_on(tmp_path):
     fifo = tmp_path / "f.toml"
     os.mkfifo(fifo)
@@ -124,6 +126,7 @@ def test_fifo_is_refused_not_waited_on(tmp_path):
     _assert_refused(rc, out, err, str(link), "named pipe", out_dir=tmp_path / "run")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["dev_zero", "dev_null", "directory", "socket"])
 def test_devices_sockets_and_directories_are_refused(tmp_path, kind):
     sock = None
@@ -143,6 +146,7 @@ def test_devices_sockets_and_directories_are_refused(tmp_path, kind):
     _assert_refused(rc, out, err, str(path), word, out_dir=tmp_path / "run")
 
 
+@pytest.mark.slow
 def test_stdin_pipe_still_works_and_gives_the_files_result(tmp_path):
     cfg = tmp_path / "small.toml"
     cfg.write_text(SMALL)

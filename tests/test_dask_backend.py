@@ -7,6 +7,8 @@ import dataclasses
 import distributed
 import pytest
 
+pytestmark = pytest.mark.slow          # whole CLI studies in subprocesses (docs/dev/testing.md)
+
 from wipcas.studies.backends import BackendError, DaskBackend, LocalBackend, make_backend
 from wipcas.studies.spec import MonteCarloSpec
 from wipcas.studies.montecarlo import plan, run_points

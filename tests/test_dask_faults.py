@@ -98,6 +98,7 @@ class _Listener:
         self.sock.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["silent", "http", "random"])
 def test_a_non_dask_listener_is_one_line_exit_2_within_the_connect_timeout(mode, tmp_path):
     srv = _Listener(mode)
@@ -157,6 +158,7 @@ def _assert_partial(tmp_path, r, words):
     assert len(rows) - 1 == summary["n_done"] == summary["n"]
 
 
+@pytest.mark.slow
 def test_no_workers_stops_after_dask_timeout_with_a_partial_study(scheduler, tmp_path):
     _, address, _ = scheduler
     r, elapsed = _mc(tmp_path, address, "--dask-timeout", "2")
@@ -164,6 +166,7 @@ def test_no_workers_stops_after_dask_timeout_with_a_partial_study(scheduler, tmp
     assert elapsed < 30
 
 
+@pytest.mark.slow
 def test_scheduler_killed_mid_study_is_one_line_exit_69(scheduler, tmp_path):
     proc, address, log = scheduler
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow          # whole CLI studies in subprocesses (docs/dev/testing.md)
+
 from wipcas.io.tables import read_rows
 
 ROOT = Path(__file__).resolve().parent.parent

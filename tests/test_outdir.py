@@ -32,7 +32,9 @@ SCEN = ROOT / "scenarios"
 
 
 def _digest(d: Path) -> dict:
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir())}
+    """{path relative to d: sha256} of every file under d (a docs tree has subdirectories)."""
+    return {p.relative_to(d).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*")) if p.is_file()}
 
 
 def _one_line(err: str) -> None:
@@ -110,7 +112,7 @@ def test_directories_of_run_like_files_are_not_replaced(tmp_path, cfg, tree, no_
         shutil.copytree(ROOT / tree, d, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
         argv = DIR_COMMANDS["sim"](cfg)
     before = _digest(d)
-    first = sorted(before)[0]
+    first = sorted(p.name for p in d.iterdir())[0]       # the first entry wipcas meets
     rc, _, err = run_cli([*argv, "--out", str(d)])
     assert rc == exitcodes.USAGE and repr(first) in err, err
     _one_line(err)
@@ -342,6 +344,7 @@ _KILLER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["writing", "between_renames"])
 def test_sigkill_leftovers_are_cleaned_or_restored(earlier, tmp_path, cfg, where):
     before = _digest(earlier)
@@ -448,6 +451,7 @@ _FSIZE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_file_size_limit_efbig_in_a_subprocess(earlier, tmp_path, cfg):
     """`ulimit -f 2` (RLIMIT_FSIZE, 2 KiB) while the run directory is written: Python
     ignores SIGXFSZ, the write gets EFBIG."""

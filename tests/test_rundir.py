@@ -183,6 +183,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_sigint_during_a_run_exits_130_and_keeps_earlier_results(good_run, tmp_path):
     d = _copy(good_run, tmp_path)
@@ -210,6 +211,7 @@ def test_sigint_during_a_run_exits_130_and_keeps_earlier_results(good_run, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "long.toml"]
 
 
+@pytest.mark.slow
 def test_sigint_inside_the_integration_is_not_a_result(tmp_path):
     """The SIGINT arrives while CasADi integrates (it may be caught inside the RHS call and
     turned into an integrator failure): simulate() must raise KeyboardInterrupt, with the
@@ -219,7 +221,7 @@ def test_sigint_inside_the_integration_is_not_a_result(tmp_path):
     script = textwrap.dedent(f"""
         import json, os, signal, threading
         from wipcas import interrupt
-        from wipcas.sim.closedloop import simulate
+        from wipcas.sim.run import simulate
         from wipcas.io.config import load_scenario
         sc = load_scenario({str(cfg)!r})
         simulate(load_scenario({str(tmp_path / 'short.toml')!r}))   # loads and builds
@@ -250,6 +252,7 @@ def test_interrupt_flag():
 
 
 # --------------------------------------------------------------------------- non-finite runs
+@pytest.mark.slow
 @pytest.mark.parametrize("section, key", [
     ("vehicle", "m_p"), ("vehicle", "J_w"), ("vehicle", "r"), ("controller", "k1"),
     ("controller.nominal", "l"), ("initial", "x_e"), ("trajectory", "omega"),
@@ -335,6 +338,7 @@ def short_result():
     return simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=0.5)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["mixed", "all_nan"])
 def test_figures_never_fail_on_non_finite_or_huge_values(short_result, case, tmp_path):
     """Columns poisoned in their second half by nan, +inf, -inf, 1e308, -1e308 (in turn),
@@ -354,6 +358,7 @@ def test_figures_never_fail_on_non_finite_or_huge_values(short_result, case, tmp
     assert all(p.stat().st_size > 0 for p in paths)
 
 
+@pytest.mark.slow
 def test_png_resolution_formats_and_units(short_result, tmp_path):
     from PIL import Image
 
@@ -376,6 +381,7 @@ def test_png_resolution_formats_and_units(short_result, tmp_path):
     assert [ax.get_ylabel() for ax in err_axes] == ["x_e, y_e [m]", "phi_e [rad]"]   # m and rad apart
 
 
+@pytest.mark.slow
 def test_torque_figure_shows_the_limit(short_result):
     from wipcas.plots.figures import plot_all
     fig = plot_all(short_result.columns, {**short_result.metrics, "torque_limit_Nm": 12.5})["fig_torques"]
@@ -387,6 +393,7 @@ def test_torque_figure_shows_the_limit(short_result):
     assert levels == [-12.5, 12.5]
 
 
+@pytest.mark.slow
 def test_sim_writes_the_requested_formats(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(scenario_text())
@@ -399,6 +406,7 @@ def test_sim_writes_the_requested_formats(tmp_path):
     assert set(manifest["files"]) == names - {"manifest.json"}
 
 
+@pytest.mark.slow
 def test_tiny_rk_step_stops_at_the_wall_clock_budget(tmp_path):
     """Issue 10: integrator = "rk", rk_step = 1e-9, max_wall_s = 5 ran for minutes (the budget
     was checked only between 1 s segments).  Now the budget holds inside the integration:

@@ -85,6 +85,7 @@ def _study_config(tmp_path, t_end: float) -> Path:
 
 
 # --------------------------------------------------------------------------- while loading
+@pytest.mark.slow
 @pytest.mark.parametrize("cmd", ["module", "script"])
 def test_a_signal_while_loading_is_one_line(cmd, tmp_path):
     """Signals from just after the interpreter started (it has used 0.1 s of CPU) to the
@@ -151,6 +152,7 @@ def _wait_for_workers(proc, k: int = 2, timeout: float = 120.0) -> set[int]:
     raise AssertionError("the workers did not start")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGKILL])
 def test_signal_to_mc_leaves_no_worker_and_keeps_the_earlier_study(sig, earlier_study, tmp_path):
     import shutil
@@ -182,6 +184,7 @@ def test_signal_to_mc_leaves_no_worker_and_keeps_the_earlier_study(sig, earlier_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study", "study.toml"]   # no staging left
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_replaced_with_identical_results(tmp_path):
     """kill -9 of one worker mid-study: rc 0, runs.csv byte-identical to the unfaulted run."""
     faulted, clean = tmp_path / "faulted", tmp_path / "clean"
@@ -206,6 +209,7 @@ def test_a_killed_worker_is_replaced_with_identical_results(tmp_path):
     assert summary["partial"] is False and summary["n"] == 24
 
 
+@pytest.mark.slow
 def test_workers_that_keep_dying_give_a_partial_study_exit_69(tmp_path):
     """Every worker is killed as soon as it starts: one line, exit 69, and the runs finished
     (the first chunk runs in wipcas itself) written as a study that says it is partial."""

@@ -28,7 +28,7 @@ _THREADS = textwrap.dedent("""
     from concurrent.futures import ThreadPoolExecutor
     import numpy as np
     from wipcas import load_scenario
-    from wipcas.sim.closedloop import simulate_batch
+    from wipcas.sim.run import simulate_batch
     from wipcas.sim.scenario import Noise, Push, SimOptions
 
     # the LQR loop: small, so its cvodes library compiles in seconds
@@ -54,6 +54,7 @@ _THREADS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_a_cvodes_batch_on_4_threads_with_noise_equals_the_sequential_runs(tmp_path):
     """Issue 14 section 5: on 4+ threads cvodes runs flipped to 'diverged' (shared integrator
     memory and statistics), with noise they segfaulted."""
@@ -68,6 +69,7 @@ def test_a_cvodes_batch_on_4_threads_with_noise_equals_the_sequential_runs(tmp_p
 
 
 # --------------------------------------------------------------------------- budget
+@pytest.mark.slow
 @pytest.mark.skipif(compiler.compiler() is None, reason="needs a C compiler")
 @pytest.mark.parametrize("integrator", ["rk", "cvodes"])
 def test_max_wall_s_gives_the_same_outcome_on_a_cold_and_a_warm_cache(tmp_path, integrator):
