@@ -29,6 +29,7 @@ def test_exports_with_docstrings():
         wipcas.no_such_thing
 
 
+@pytest.mark.slow
 def test_import_does_not_switch_the_backend():
     code = ("import matplotlib; matplotlib.use('svg'); import wipcas, wipcas.plots.figures, "
             "wipcas.sim.closedloop, wipcas.io.rundir; from wipcas.sim.scenario import Scenario; "

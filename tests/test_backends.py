@@ -148,6 +148,7 @@ def _rel(a, b):
 
 
 # ------------------------------------------------------------------ SymPy vs CasADi
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_casadi_matches_sympy(name):
     worst = 0.0
@@ -223,6 +224,7 @@ def c_build(tmp_path_factory):
     return {"strict": strict, "libs": libs, "dir": out}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAVE_GCC, reason="gcc not available")
 @pytest.mark.parametrize("name", NAMES)
 def test_c_compiles_with_strict_flags(c_build, name):
@@ -302,7 +304,8 @@ class _CFunction:
 
 
 @pytest.mark.skipif(not HAVE_GCC, reason="gcc not available")
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)   # ~10-25 s each
+                                  if n in ("wip_plant", "wip_plant_body") else n for n in NAMES])
 def test_c_matches_casadi_and_sympy(c_build, name):
     lib = c_build["libs"][name]
     assert lib is not None, f"{name}.c does not compile even with -Wno-unused-parameter"

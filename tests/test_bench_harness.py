@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 pytest.importorskip("scipy")
 
 
+@pytest.mark.slow
 def test_bench_harness_quick(tmp_path):
     out = tmp_path / "results.json"
     p = subprocess.run([sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],

@@ -20,6 +20,7 @@ def paper_runs():
     return out
 
 
+@pytest.mark.slow
 def test_printed_fall_refutes_the_convergence_claims(paper_runs):
     _, res, m, cl = paper_runs["printed"]
     assert m["fell"] and 1.1 < m["t_fall"] < 1.2
@@ -31,6 +32,7 @@ def test_printed_fall_refutes_the_convergence_claims(paper_runs):
     assert cl["d_s"].verdict.startswith("not applicable (not estimated")
 
 
+@pytest.mark.slow
 def test_corrected_paper_run_verdicts(paper_runs):
     _, res, m, cl = paper_runs["corrected"]
     assert cl["a"].verdict == claims.HOLDS
@@ -52,6 +54,7 @@ def test_corrected_paper_run_verdicts(paper_runs):
     assert mv < 2 * claims.F7_V and mw < claims.F7_W
 
 
+@pytest.mark.slow
 def test_corrected_claims_list_every_deviation(paper_runs):
     sc = paper_runs["corrected"][0]
     text = "\n".join(claims.deviations(sc))

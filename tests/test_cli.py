@@ -112,6 +112,7 @@ def test_config_error_exits_2(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_fall_exits_3(tmp_path):
     sc = load_scenario(ROOT / "scenarios" / "paper_printed.toml")
     sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=3.0))

@@ -102,6 +102,7 @@ def test_the_simulated_plant_is_the_true_actuation(actuation):
     assert d["g_theta"] == pytest.approx(float(sub["g_theta"]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_paper_vehicle_with_body_motors_settles_with_tuned_gains():
     """Issue 9 §2: the corrected controller settles the paper scenario with actuation = "body".
     scenarios/paper_body.toml carries the gains `wipcas tune` designs for it; the controller

@@ -31,6 +31,7 @@ def compared(tmp_path_factory):
     return out, r, sc
 
 
+@pytest.mark.slow
 def test_compare_writes_table_json_and_figure(compared):
     out, r, _ = compared
     for f in ("comparison.md", "comparison.json", "comparison.png", "manifest.json"):
@@ -50,6 +51,7 @@ def test_compare_writes_table_json_and_figure(compared):
     assert r.stdout.count("| corrected |") == 1
 
 
+@pytest.mark.slow
 def test_each_variant_gets_its_own_gains_and_the_scenario_rest(compared):
     _, _, sc = compared
     scs = compare.variant_scenarios(sc)
@@ -67,6 +69,7 @@ def test_effort_is_the_integral_of_the_squared_torques():
     assert compare.effort(t, np.ones_like(t), t) == pytest.approx(2 + 8 / 3, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_compare_with_montecarlo_reports_each_variants_success_rate(tmp_path):
     sc = load_scenario(ROOT / "scenarios" / "compare_mc.toml")
     assert sc.montecarlo is not None and sc.montecarlo.n == 40

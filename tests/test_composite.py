@@ -2,6 +2,7 @@
 the composite law (60) is unstable for every positive gain, the single surface is stable
 for the corrected gains on the paper vehicle."""
 import numpy as np
+import pytest
 import sympy as sp
 
 from derive import composite as comp
@@ -18,6 +19,7 @@ def _numeric(coeffs, gains, params):
     return np.array([float(sp.sympify(cf).subs(lin).subs(vals)) for cf in coeffs])
 
 
+@pytest.mark.slow
 def test_composite_law_has_a_right_half_plane_root_for_any_positive_gains():
     rng = np.random.default_rng(7)
     coeffs = comp.composite_printed()
@@ -28,6 +30,7 @@ def test_composite_law_has_a_right_half_plane_root_for_any_positive_gains():
         assert np.max(np.roots(num).real) > 0
 
 
+@pytest.mark.slow
 def test_single_surface_is_hurwitz_for_the_corrected_gains():
     num = _numeric(comp.single_surface(), Gains.corrected(), Params.paper())
     assert np.all(num > 0)

@@ -56,6 +56,7 @@ def _check_header_text(text, name, where):
 
 
 # ------------------------------------------------------------------ reproducibility
+@pytest.mark.slow
 def test_generated_is_byte_identical_to_a_fresh_regeneration(derive_check):
     """`make check-generated`'s two checks (started early by conftest.py) exit 0."""
     returncode, output = derive_check

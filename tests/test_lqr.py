@@ -34,6 +34,7 @@ def test_linearisation_matches_finite_differences_of_the_plant():
         assert np.allclose(col.ravel()[idx], B[:, j], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_design_is_stabilising_and_feedforward_is_a_steady_acceleration():
     A, B = lqr.linearisation(P.as_vector(), "wheel")
     K, N = lqr.design(P.as_vector(), "wheel", G)

@@ -106,6 +106,7 @@ def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():
     assert poles.shape == (9,) and np.max(poles.real) < 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("actuation", ["wheel", "body"])
 def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys, actuation):
     cfg = tmp_path / "heavy.toml"
