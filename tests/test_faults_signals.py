@@ -250,6 +250,7 @@ def _square_or_die(i: int, marker: str):
 def test_local_backend_resubmits_once_then_gives_up(tmp_path):
     from wipcas.studies.backends import WorkersLost
     marker = str(tmp_path / "died-once")
+    before = _children(os.getpid())      # other tests' long-lived helpers (resource tracker, ...)
     b = LocalBackend(2)
     assert b.map(_square_or_die, [(i, marker) for i in range(8)]) == [[i * i] for i in range(8)]
     assert os.path.exists(marker)
@@ -257,4 +258,4 @@ def test_local_backend_resubmits_once_then_gives_up(tmp_path):
         b.map(_square_or_die, [(i, "always") for i in range(8)])
     assert lost.value.results[3] is None and lost.value.results[0] == [0]
     assert all(r in (None, [i * i]) for i, r in enumerate(lost.value.results))
-    assert _children(os.getpid()) == set() or not any(_alive(c) for c in _children(os.getpid()))
+    assert not any(_alive(c) for c in _children(os.getpid()) - before)

@@ -28,7 +28,7 @@ _THREADS = textwrap.dedent("""
     from concurrent.futures import ThreadPoolExecutor
     import numpy as np
     from wipcas import load_scenario
-    from wipcas.sim.closedloop import simulate_batch
+    from wipcas.sim.run import simulate_batch
     from wipcas.sim.scenario import Noise, Push, SimOptions
 
     # the LQR loop: small, so its cvodes library compiles in seconds

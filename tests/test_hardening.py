@@ -219,7 +219,7 @@ def test_sigint_inside_the_integration_is_not_a_result(tmp_path):
     script = textwrap.dedent(f"""
         import json, os, signal, threading
         from wipcas import interrupt
-        from wipcas.sim.closedloop import simulate
+        from wipcas.sim.run import simulate
         from wipcas.io.config import load_scenario
         sc = load_scenario({str(cfg)!r})
         simulate(load_scenario({str(tmp_path / 'short.toml')!r}))   # loads and builds

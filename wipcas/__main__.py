@@ -1,10 +1,10 @@
-"""``python -m wipcas``: the command line (a SIGINT while it loads is also one line, exit 130)."""
+"""``python -m wipcas``: the command line (a signal while it loads is also one line)."""
 import sys
 
 try:
-    from wipcas.cli.app import main
-except KeyboardInterrupt:
-    print("wipcas: interrupted (SIGINT)", file=sys.stderr)
+    from wipcas.cli import main
+except KeyboardInterrupt:           # before main() installed its handlers: only SIGINT can be it
+    print("wipcas: interrupted (SIGINT); earlier results are unchanged", file=sys.stderr)
     sys.exit(130)
 
 sys.exit(main())

@@ -73,6 +73,8 @@ class _AliasLoader(importlib.abc.Loader):
 
 class _AliasFinder(importlib.abc.MetaPathFinder):
     def find_spec(self, fullname, path=None, target=None):
+        if not fullname.startswith("wipcas."):
+            return None
         new = _target(fullname)
         if new is None:
             return None
@@ -80,6 +82,9 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
 
 
 def install() -> None:
-    """Put the alias finder on ``sys.meta_path`` (once)."""
+    """Put the alias finder first on ``sys.meta_path`` (once).  First, because the path
+    finder would otherwise load ``wipcas.commands.sim`` a second time from the aliased
+    package's directory, as another module object; its first test is a prefix check, so
+    it costs nothing on other imports."""
     if not any(isinstance(f, _AliasFinder) for f in sys.meta_path):
         sys.meta_path.insert(0, _AliasFinder())

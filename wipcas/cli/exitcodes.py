@@ -19,8 +19,6 @@ sysexits.h's EX_UNAVAILABLE, EX_SOFTWARE and EX_IOERR.
 """
 from __future__ import annotations
 
-from wipcas.sim.outcome import Outcome
-
 OK = 0
 USAGE = 2
 FELL = 3
@@ -33,9 +31,9 @@ HANGUP = 129
 INTERRUPTED = 130
 TERMINATED = 143
 
-#: Outcome -> exit code (docs/core.md); Outcome is a str enum, so the metrics' strings look up too
-OUTCOME_EXIT = {Outcome.SETTLED: OK, Outcome.COMPLETED: OK, Outcome.FELL: FELL,
-                Outcome.DIVERGED: DIVERGED}
+#: Outcome (wipcas.sim.outcome, a str enum) -> exit code (docs/core.md).  Keyed by the values,
+#: so that this module imports nothing: the CLI sets its signal handlers after importing it.
+OUTCOME_EXIT = {"settled": OK, "completed": OK, "fell": FELL, "diverged": DIVERGED}
 
 HELP = """exit status:
   0    the run completed (settled or not)
@@ -54,7 +52,6 @@ HELP = """exit status:
 def for_outcome(outcome: str) -> int:
     """Exit code of a run's ``metrics["outcome"]``."""
     try:
-        return OUTCOME_EXIT[Outcome(outcome)]
-    except ValueError:
-        raise ValueError(f"outcome = {outcome!r}: must be one of "
-                         f"{[o.value for o in OUTCOME_EXIT]}") from None
+        return OUTCOME_EXIT[str(getattr(outcome, "value", outcome))]
+    except KeyError:
+        raise ValueError(f"outcome = {outcome!r}: must be one of {list(OUTCOME_EXIT)}") from None
