@@ -21,13 +21,15 @@ runs as the input ``P``:
   (``mapaccum``; Z and P are carried through the accumulator, U has one column per step).
 
 These functions are code-generated and compiled once (``wipcas.sim.compiler``).  The drivers
-that run them (fixed step and cvodes) are in ``wipcas.sim.integration``; :func:`simulate` and
-:func:`simulate_batch` are the entry points.
+that run them are the registry ``wipcas.sim.integrators`` (rk, cvodes, dopri5); the loop
+object owns its compiled functions, engines and per-thread buffers (:meth:`ClosedLoop.clear`).
+:func:`wipcas.sim.run.simulate` and :func:`~wipcas.sim.run.simulate_batch` are the entry points.
 """
 from __future__ import annotations
 
 import hashlib
 import math
+import threading
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -39,7 +41,6 @@ from wipcas.control.controllers import GAIN_NAMES, ControllerStructure, Controll
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
-from wipcas.sim.scenario import Scenario
 from wipcas.control.trajectory import (REF_NAMES, TrajectoryKind, initial_posture, key_names,
                                        trajectory_function)
 
@@ -60,7 +61,7 @@ class Structure:
     trajectory: TrajectoryKind
 
 
-def structure_of(scenario: Scenario) -> Structure:
+def structure_of(scenario) -> Structure:
     return Structure(scenario.controller.structure, scenario.vehicle_model, scenario.actuation,
                      scenario.trajectory.kind)
 
@@ -92,7 +93,7 @@ def layout(structure: Structure) -> Layout:
     return Layout(tuple(names), slices)
 
 
-def pack(scenario: Scenario) -> np.ndarray:
+def pack(scenario) -> np.ndarray:
     """P of a scenario (see :func:`layout` for the names)."""
     ctrl = scenario.controller
     return np.concatenate([scenario.vehicle.as_vector(), ctrl.param_vector(),
@@ -109,7 +110,7 @@ def unpack(structure: Structure, P) -> dict[str, np.ndarray]:
     return {part: P[s] for part, s in lay.slices.items()}
 
 
-def initial_state(scenario: Scenario) -> np.ndarray:
+def initial_state(scenario) -> np.ndarray:
     """X(0) = [x(0), a(0)]: posture from the posture error (19) at t = 0, tilt and rates from
     ``scenario.initial``, adaptive parameters from ``Controller.initial_adaptive``."""
     ini = scenario.initial
@@ -164,6 +165,32 @@ class ClosedLoop:
                                ["t", "X", "P"], ["Xdot"])
         self.diag = ca.Function(f"{self.tag}_diag", [t, X, P, n], [D], ["t", "X", "P", "n"], ["D"])
         self.n_diag = len(self.diag_names)
+        self._local = threading.local()      # per-thread buffers and integrators (drivers')
+        self._engines = {}                   # driver-owned engines built once per loop
+
+    # ---------------------------------------------------------------- caches
+    def thread_cache(self, name: str) -> dict:
+        """This thread's cache ``name`` of this closed loop (a dict the drivers fill with
+        their FunctionBuffers and integrators; freed with the thread or by :meth:`clear`)."""
+        caches = getattr(self._local, "caches", None)
+        if caches is None:
+            caches = self._local.caches = {}
+        return caches.setdefault(name, {})
+
+    def engine(self, name: str, build):
+        """The engine ``name`` of this loop (``build(self)`` once; e.g. the dopri5 library)."""
+        eng = self._engines.get(name)
+        if eng is None:
+            eng = self._engines[name] = build(self)
+        return eng
+
+    def clear(self) -> None:
+        """Forget the compiled functions, engines and the calling thread's buffers (tests;
+        the next run rebuilds them through the compile cache)."""
+        for name in ("compiled", "compiled_cvodes", "step", "chunks_vm"):
+            self.__dict__.pop(name, None)
+        self._engines.clear()
+        self._local = threading.local()
 
     # ---------------------------------------------------------------- fixed step
     @cached_property
@@ -227,7 +254,8 @@ class ClosedLoop:
 
 @lru_cache(maxsize=16)
 def closed_loop(structure: Structure) -> ClosedLoop:
-    """The closed loop of a structure, built once per process."""
+    """The closed loop of a structure, built once per process (``closed_loop.cache_clear()``
+    and :meth:`ClosedLoop.clear` reset it for tests)."""
     return ClosedLoop(structure)
 
 

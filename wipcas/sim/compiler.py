@@ -85,7 +85,7 @@ class BuildError(RuntimeError):
 
 _warned = False
 _timeout_warned = False
-_loaded: dict[str, _Loaded] = {}
+_loaded: dict[tuple, _Loaded] = {}   # (key, loader) -> what was loaded
 _opened: set[str] = set()       # cache paths this process has dlopened at least once
 _aliases = itertools.count()
 _lock = threading.RLock()       # one compiled() at a time in a process
@@ -182,22 +182,35 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
 
     A damaged cache entry is removed and rebuilt (one line); a failed, garbled or timed-out
     compilation and any operating-system error on the cache give None (one line, once)."""
+    return _compiled(functions, name, "", [f.name() for f in functions], _load)
+
+
+def compiled_native(functions: list[ca.Function], name: str, extra_source: str,
+                    symbols: list[str]):
+    """A ``ctypes.CDLL`` of ``functions`` (CasADi C) followed by ``extra_source`` (hand
+    written C calling them, e.g. the dopri5 driver), exporting ``symbols``; or None.
+
+    The same cache, key, checksum sidecar, child load test, timeout and fallback rules
+    as :func:`compiled` apply (the key hashes the whole C text)."""
+    return _compiled(functions, name, extra_source, list(symbols), _load_native)
+
+
+def _compiled(functions, name, extra_source, names, load):
     cc = compiler()
     if cc is None:
         _note("no C compiler found")
         return None
-    names = [f.name() for f in functions]
     lib = None
     with _lock:
         try:
-            source = generate(functions, name)
+            source = generate(functions, name) + extra_source
             key = library_key(source, cc)
             try:
                 lib = cache_dir() / f"{name}_{key}.so"
             except RuntimeError as err:             # Path.home() without a home directory
                 _note(f"no compile cache directory ({err}); set {ENV_CACHE}")
                 return None
-            return _cached(source, name, key, names, cc, lib)
+            return _cached(source, name, key, names, cc, lib, load)
         except BuildError as err:
             _note(str(err))
         except OSError as err:
@@ -220,12 +233,12 @@ def _identity(path: Path) -> tuple | None:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
-def _cached(source, name, key, names, cc, lib: Path) -> dict[str, ca.Function] | None:
-    hit = _loaded.get(key)
+def _cached(source, name, key, names, cc, lib: Path, load):
+    hit = _loaded.get((key, load))
     if hit is not None:
         if hit.ident is not None and _identity(lib) == hit.ident:
             return hit.functions
-        del _loaded[key]        # the file changed (removed, rebuilt, damaged): check it again
+        del _loaded[(key, load)]        # the file changed (removed, rebuilt, damaged): check it again
     with _entry_lock(lib):
         problem = check_entry(lib, key)
         if problem is not None:
@@ -235,11 +248,11 @@ def _cached(source, name, key, names, cc, lib: Path) -> dict[str, ca.Function] |
             _build(source, name, cc, lib, names, key)
         ident = _identity(lib)
         try:
-            out = _load(lib, names)
-        except RuntimeError as err:
+            out = load(lib, names)
+        except (RuntimeError, OSError) as err:
             _remove_entry(lib)
             raise BuildError(f"loading {lib} failed ({_first_line(err)}); removed it") from None
-    _loaded[key] = _Loaded(out, ident)
+    _loaded[(key, load)] = _Loaded(out, ident)
     return out
 
 
@@ -428,3 +441,24 @@ def _load(lib: Path, names: list[str]) -> dict[str, ca.Function]:
         return {n: ca.external(n, str(alias)) for n in names}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _load_native(lib: Path, names: list[str]):
+    """``ctypes.CDLL`` of ``lib`` (through a fresh copy if this process opened the path
+    before: ``dlopen`` of the same name would return the old mapping)."""
+    import ctypes
+    if str(lib) not in _opened:
+        out = ctypes.CDLL(str(lib))
+        _opened.add(str(lib))
+    else:
+        tmp = tempfile.mkdtemp(prefix="wipcas-load-")
+        try:
+            alias = Path(tmp) / f"{next(_aliases)}_{lib.name}"
+            shutil.copyfile(lib, alias)
+            out = ctypes.CDLL(str(alias))
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    missing = [n for n in names if not hasattr(out, n)]
+    if missing:
+        raise RuntimeError(f"missing symbols {' '.join(missing)}")
+    return out

@@ -8,19 +8,12 @@ from dataclasses import dataclass, field, fields, replace
 
 from wipcas.control.controllers import Controller, ControllerVariant
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
-from wipcas.base.options import Option
 from wipcas.model.params import Params, finite_float, show_value
 from wipcas.control.trajectory import Trajectory, make_trajectory
-
-
-class IntegratorKind(Option):
-    RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled: the default
-    CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
-
-
-class CvodesMethod(Option):
-    ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
-    BDF = "bdf"         # BDF with Newton iteration: for stiff variants
+from wipcas.sim import integrators
+from wipcas.sim.integrators import IntegratorKind
+from wipcas.sim.integrators.cvodes import (ATOL_RANGE, MAX_STEPS_LIMIT, RTOL_RANGE,  # noqa: F401 (re-exported)
+                                          CvodesMethod, check_max_steps, check_tolerances)
 
 
 def _real(where, value, allowed):
@@ -61,13 +54,6 @@ def _finite(where, value):
 
 #: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
 MAX_OUTPUT_POINTS = 1_000_000
-#: cvodes tolerances outside these ranges are either below double precision or too loose to
-#: trust a fall/divergence verdict.
-RTOL_RANGE = (1e-13, 1e-3)
-ATOL_RANGE = (1e-14, 1e-3)
-MAX_STEPS_LIMIT = 10**9
-
-
 @dataclass(frozen=True)
 class SimOptions:
     t_end: float = 20.0
@@ -75,18 +61,19 @@ class SimOptions:
     dt_out: float = 0.01
     """Output grid step, s."""
     integrator: IntegratorKind = IntegratorKind.RK
-    """``rk`` (default; fixed step rk_step, compiled whole run) or ``cvodes``."""
+    """A name of the registry ``wipcas.sim.integrators``: ``rk`` (default; fixed step
+    rk_step, compiled whole run), ``cvodes`` or ``dopri5`` (docs/integrators.md)."""
     method: CvodesMethod = CvodesMethod.ADAMS
     """cvodes linear multistep method."""
     rtol: float = 1e-6
-    """cvodes relative tolerance."""
+    """Relative tolerance of cvodes and dopri5."""
     atol: float = 1e-8
-    """cvodes absolute tolerance."""
+    """Absolute tolerance of cvodes and dopri5."""
     rk_step: float = 0.01
     """Fixed step of the rk integrator, s (must divide dt_out).  10 ms keeps the error on
     theta below 1e-9 rad on the paper scenario (README, "Integrators")."""
     max_steps: int = 100000
-    """cvodes step budget per output interval (a failing integrator stops, never hangs)."""
+    """cvodes / dopri5 step budget per output interval (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
     settle_dwell_s: float = 2.0
@@ -99,15 +86,8 @@ class SimOptions:
         object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
         object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
-        if (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
-                or not 1 <= self.max_steps <= MAX_STEPS_LIMIT):
-            raise ValueError(f"sim.max_steps = {_short(self.max_steps)}: must be an integer "
-                             f"from 1 to {MAX_STEPS_LIMIT:.0e}")
-        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(f"sim.{name} = {v!r}: must be from {lo:g} to {hi:g} "
-                                 "(cvodes tolerance)")
+        check_max_steps(self.max_steps)
+        check_tolerances(self.rtol, self.atol)
         if self.dt_out > self.t_end:
             raise ValueError(f"sim.dt_out = {self.dt_out}: must not exceed sim.t_end = {self.t_end}")
         n_out = self.t_end / self.dt_out
@@ -120,9 +100,12 @@ class SimOptions:
             raise ValueError(f"sim.t_end = {self.t_end:g}: must be a whole multiple of sim.dt_out = "
                              f"{self.dt_out:g} (the output grid would end at "
                              f"{round(n_out) * self.dt_out:g} s); e.g. t_end = {lo:g} or {hi:g}")
-        n = self.dt_out / self.rk_step
-        if self.integrator is IntegratorKind.RK and abs(n - round(n)) > 1e-9 * n:
-            raise ValueError(f"sim.rk_step = {self.rk_step}: must divide sim.dt_out = {self.dt_out}")
+        integrators.options(self)          # the integrator's own options, validated
+
+    @property
+    def integrator_options(self):
+        """The frozen options of ``integrator`` (its registry module's ``Options``)."""
+        return integrators.options(self)
 
 
 @dataclass(frozen=True)

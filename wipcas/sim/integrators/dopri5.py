@@ -1,0 +1,429 @@
+"""``dopri5``: adaptive Dormand-Prince 5(4) in C, one call per run (issue 18).
+
+The driver (:mod:`wipcas.sim.integrators.dopri5_c`) is compiled once per closed-loop
+structure into one library with the CasADi-generated right-hand side ``rhs(t, X, P, n)``
+and diagnostics ``diag(t, X, P, n)`` (called through CasADi's standard C API with the
+work sizes of ``name_work``).  Per run it takes P, X(0), the output grid and the
+*segments* of the run -- the intervals between breakpoints where the right-hand side
+jumps (a new held noise sample, the push) -- and returns the states and diagnostics on
+the output grid:
+
+* step control as SciPy's ``RK45``: RMS error norm with scale atol + max(|y|, |y_new|)
+  rtol over all states (plant and adaptive), SAFETY 0.9, factors clipped to [0.2, 10],
+  no growth right after a rejection, SciPy's initial step over [0, t_end];
+* every step lands on each breakpoint (the step is clipped as SciPy clips to t_bound),
+  where the kick is applied, the held noise changes and the first stage is re-evaluated
+  (no FSAL across a jump); the step size carries on;
+* the output grid is filled from the 4th-order dense output (Shampine's c6-optimal
+  interpolant, SciPy's ``RK45.P``); a grid point on a breakpoint takes the state after
+  the kick and the diagnostics with the new noise sample (as rk and cvodes);
+* ``diag`` runs only on output points;
+* a fall (|theta| >= pi/2) is located on the dense output (bisection of the quartic) and
+  the run stops at the first grid row with |theta| >= pi/2 (the rows a result keeps are
+  those of rk and cvodes); a state above the divergence limit or not finite stops it as
+  diverged; a step below 10 ulp of t or more than ``sim.max_steps`` steps in one output
+  interval as failed; the wall-clock budget is checked every 32 steps (clock_gettime).
+
+A batch (:func:`run`, ``workers`` > 1) hands whole runs to ``workers`` pthreads inside the
+library (one ctypes call, the GIL released); each run is the same code on the same
+inputs, so it equals its single run bit for bit.
+
+Without a C compiler the same algorithm runs in Python over the CasADi functions on the
+virtual machine (:func:`run_vm`; slower, said once by the compiler module).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
+from wipcas.sim.closedloop import ClosedLoop, initial_state, pack
+from wipcas.sim.integrators import dopri5_c
+from wipcas.sim.integrators.common import RawRun, noise_samples
+from wipcas.sim.integrators.cvodes import check_max_steps, check_tolerances
+from wipcas.sim.outcome import Ending, Stop
+
+NAME = "dopri5"
+#: settle band (the metrics' POS_TOL, ANG_TOL) for the metrics the C pass keeps
+POS_TOL = 0.02
+ANG_TOL = 0.02
+METRIC_COLUMNS = ("x_e", "y_e", "phi_e", "tau_l", "tau_r")
+#: info[] layout of the C driver
+(I_STOP, I_K, I_TFALL, I_NSTEP, I_NRHS, I_NREJ, I_FAIL, I_TFAIL, I_MAXTH, I_PEAKL, I_PEAKR,
+ I_NONFIN, I_LASTBAD, I_LASTOK, I_N) = range(15)
+_STOPS = (Stop.COMPLETED, Stop.FELL, Stop.DIVERGED, Stop.FAILED, Stop.BUDGET)
+
+
+@dataclass(frozen=True)
+class Options:
+    """Options of ``dopri5`` (validated at construction)."""
+
+    rtol: float = 1e-6
+    """Relative tolerance (SciPy's RK45 meaning)."""
+    atol: float = 1e-8
+    """Absolute tolerance, in the states' units."""
+    max_steps: int = 100000
+    """Most steps in one output interval (a failing run stops, never hangs)."""
+
+    def __post_init__(self):
+        check_max_steps(self.max_steps)
+        check_tolerances(self.rtol, self.atol, "dopri5 tolerance")
+
+    @classmethod
+    def from_sim(cls, sim) -> "Options":
+        return cls(sim.rtol, sim.atol, sim.max_steps)
+
+
+# --------------------------------------------------------------------------- inputs
+@dataclass
+class Segments:
+    """Breakpoints of one run: segment j ends at ``end[j]`` (``kick[j]`` added to theta_dot
+    there) and holds ``noise[j]``; ``noise[n_seg]`` is the sample at t_end."""
+
+    end: np.ndarray
+    kick: np.ndarray
+    noise: np.ndarray
+
+
+def segments(sc, tgrid: np.ndarray) -> Segments:
+    o = sc.sim
+    n_out = len(tgrid) - 1
+    dt = o.dt_out
+    t_end = float(tgrid[-1])
+
+    def snap(tb: float) -> float:
+        k = int(round(tb / dt))
+        return float(tgrid[k]) if 0 <= k <= n_out and abs(tb - k * dt) <= 1e-9 * max(1.0, k) * dt else tb
+
+    ends = {t_end: 0.0}
+    samples = None
+    if sc.noise.active:
+        rate = sc.noise.rate_hz
+        samples = noise_samples(sc, int(math.floor(o.t_end * rate + 1e-9)) + 2)
+        i = 1
+        while True:
+            tb = snap(i / rate)
+            if tb >= t_end:
+                break
+            ends.setdefault(tb, 0.0)
+            i += 1
+    if sc.push is not None:
+        tp = float(tgrid[int(round(sc.push.t / dt))])
+        ends[tp] = ends.get(tp, 0.0) + sc.push.theta_dot
+    end = np.array(sorted(ends))
+    kick = np.array([ends[t] for t in end])
+    starts = np.concatenate([[0.0], end])
+    if samples is None:
+        noise = np.zeros((len(end) + 1, 7))
+    else:
+        idx = np.minimum(np.floor(starts * sc.noise.rate_hz + 1e-9).astype(np.int64),
+                         len(samples) - 1)
+        noise = np.ascontiguousarray(samples[idx])
+    return Segments(end, kick, noise)
+
+
+# --------------------------------------------------------------------------- the library
+_dp = ctypes.POINTER(ctypes.c_double)
+
+
+class _Run(ctypes.Structure):
+    _fields_ = [("P", _dp), ("X0", _dp), ("n_out", ctypes.c_int), ("tgrid", _dp),
+                ("n_seg", ctypes.c_int), ("seg_end", _dp), ("seg_noise", _dp),
+                ("seg_kick", _dp), ("rtol", ctypes.c_double), ("atol", ctypes.c_double),
+                ("max_wall_s", ctypes.c_double), ("fall_angle", ctypes.c_double),
+                ("div_limit", ctypes.c_double), ("max_steps", ctypes.c_longlong),
+                ("Xout", _dp), ("Dout", _dp), ("mcol", ctypes.POINTER(ctypes.c_int)),
+                ("pos_tol", ctypes.c_double), ("ang_tol", ctypes.c_double), ("info", _dp)]
+
+
+SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
+
+
+class Engine:
+    """The compiled dopri5 library of one closed loop (owned by it: ``ClosedLoop.engine``)."""
+
+    def __init__(self, cl: ClosedLoop, lib):
+        self.cl = cl
+        self.lib = lib
+        self.lib.wip_dp5_run.argtypes = [ctypes.POINTER(_Run)]
+        self.lib.wip_dp5_run.restype = ctypes.c_int
+        self.lib.wip_dp5_batch.argtypes = [ctypes.POINTER(_Run), ctypes.c_int, ctypes.c_int]
+        self.lib.wip_dp5_batch.restype = ctypes.c_int
+        sizes = (ctypes.c_int * 4)()
+        self.lib.wip_dp5_sizes(sizes)
+        if (sizes[0], sizes[1], sizes[2], sizes[3]) != (cl.nx, cl.n_diag, I_N, ctypes.sizeof(_Run)):
+            raise RuntimeError(f"dopri5 library sizes {list(sizes)} do not match the closed loop")
+        self.mcol = (ctypes.c_int * 5)(*[cl.diag_names.index(c) for c in METRIC_COLUMNS])
+
+
+def build_engine(cl: ClosedLoop) -> Engine | None:
+    """Generate, compile (through the compile cache) and load the library; None without
+    a compiler (the caller runs :func:`run_vm`)."""
+    from wipcas.sim.compiler import compiled_native
+    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag)
+    lib = compiled_native([cl.rhs_noisy, cl.diag], cl.tag + "_dp5", extra, SYMBOLS)
+    return None if lib is None else Engine(cl, lib)
+
+
+def engine(cl: ClosedLoop) -> Engine | None:
+    return cl.engine("dopri5", build_engine)
+
+
+def prepare(cl: ClosedLoop, vm: bool) -> None:
+    if not vm:
+        engine(cl)
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class _Job:
+    """One run's inputs and output buffers, kept alive while C reads and writes them."""
+
+    def __init__(self, cl: ClosedLoop, sc, eng: Engine):
+        o = sc.sim
+        opt = Options.from_sim(o)
+        n_out = int(round(o.t_end / o.dt_out))
+        self.sc = sc
+        self.t = np.arange(n_out + 1) * o.dt_out
+        self.P = np.ascontiguousarray(pack(sc), dtype=float)
+        self.X0 = np.ascontiguousarray(initial_state(sc), dtype=float)
+        self.seg = segments(sc, self.t)
+        self.X = np.empty((n_out + 1, 7))
+        self.D = np.empty((n_out + 1, cl.n_diag))
+        self.info = np.zeros(I_N)
+        self.s = _Run(_ptr(self.P), _ptr(self.X0), n_out, _ptr(self.t), len(self.seg.end),
+                      _ptr(self.seg.end), _ptr(self.seg.noise), _ptr(self.seg.kick),
+                      opt.rtol, opt.atol, o.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT,
+                      opt.max_steps, _ptr(self.X), _ptr(self.D), eng.mcol, POS_TOL, ANG_TOL,
+                      _ptr(self.info))
+
+    def raw(self, cl: ClosedLoop, t_start: float) -> RawRun:
+        return raw_run(cl, self.sc, self.t, self.X, self.D, self.info, t_start)
+
+
+def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
+    stop = _STOPS[int(info[I_STOP])]
+    k = int(info[I_K])
+    message = None
+    if stop is Stop.FAILED:
+        why = ("the step size fell below 10 ulp of t" if int(info[I_FAIL]) == 1 else
+               f"more than sim.max_steps = {sc.sim.max_steps} steps in one output interval")
+        message = f"integrator dopri5 failed at t = {info[I_TFAIL]:.3f} s: {why}"
+    t_fall = float(info[I_TFALL]) if stop is Stop.FELL and math.isfinite(info[I_TFALL]) else None
+    stats = {"n_steps": int(info[I_NSTEP]), "n_rhs": int(info[I_NRHS]),
+             "n_rejected": int(info[I_NREJ]), "max_abs_theta": float(info[I_MAXTH]),
+             "peak_tau_l": float(info[I_PEAKL]), "peak_tau_r": float(info[I_PEAKR]),
+             "first_nonfinite_row": int(info[I_NONFIN]), "last_unsettled_row": int(info[I_LASTBAD])}
+    return RawRun(t, X, D, cl.diag_names, Ending(stop, k, message), t_start, t_fall, stats)
+
+
+def run(cl: ClosedLoop, scs: list, vm: bool, workers: int) -> list[RawRun]:
+    """Runs of one structure; ``workers`` threads inside the library for a batch."""
+    eng = None if vm else engine(cl)
+    if eng is None:
+        return [run_vm(cl, sc) for sc in scs]
+    t_start = time.perf_counter()
+    jobs = [_Job(cl, sc, eng) for sc in scs]
+    if len(jobs) == 1:
+        eng.lib.wip_dp5_run(ctypes.byref(jobs[0].s))
+    else:
+        arr = (_Run * len(jobs))(*[j.s for j in jobs])
+        # the copies in arr point at the jobs' buffers: the outputs land there
+        eng.lib.wip_dp5_batch(arr, len(jobs), max(1, min(workers, len(jobs))))
+    return [j.raw(cl, t_start) for j in jobs]
+
+
+# --------------------------------------------------------------------------- VM twin
+_A = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
+      (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+      (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656))
+_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
+_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+_PD = np.array([
+    [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0, 0, 0, 0],
+    [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+    [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+    [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
+
+
+def _rms(v, scale):
+    return math.sqrt(float(np.sum((v / scale) ** 2)) / v.size)
+
+
+def run_vm(cl: ClosedLoop, sc) -> RawRun:
+    """The same algorithm as the C driver, in Python over ``cl.rhs_noisy`` and ``cl.diag``
+    on CasADi's virtual machine (the fallback without a compiler, and the twin the compiled
+    driver is tested against).  Equal to the compiled run up to rounding."""
+    t_start = time.perf_counter()
+    o = sc.sim
+    opt = Options.from_sim(o)
+    n_out = int(round(o.t_end / o.dt_out))
+    tg = np.arange(n_out + 1) * o.dt_out
+    P = pack(sc)
+    seg = segments(sc, tg)
+    Xo = np.empty((n_out + 1, 7))
+    Do = np.empty((n_out + 1, cl.n_diag))
+    info = np.zeros(I_N)
+    info[I_NONFIN] = info[I_LASTBAD] = -1
+    info[I_TFALL] = math.nan
+    mcol = [cl.diag_names.index(c) for c in METRIC_COLUMNS]
+    nrhs = 0
+
+    def rhs(t, y, n):
+        nonlocal nrhs
+        nrhs += 1
+        return np.asarray(cl.rhs_noisy(t, y, P, n)).ravel()
+
+    def emit(k, y, n):
+        Xo[k] = y[:7]
+        Dk = np.asarray(cl.diag(tg[k], y, P, n)).ravel()
+        Do[k] = Dk
+        if not (np.all(np.isfinite(y[:7])) and np.all(np.isfinite(Dk))) and info[I_NONFIN] < 0:
+            info[I_NONFIN] = k
+        if math.isfinite(y[3]):
+            info[I_MAXTH] = max(info[I_MAXTH], abs(y[3]))
+        for slot, c in ((I_PEAKL, mcol[3]), (I_PEAKR, mcol[4])):
+            if math.isfinite(Dk[c]):
+                info[slot] = max(info[slot], abs(Dk[c]))
+        ok = (abs(Dk[mcol[0]]) < POS_TOL and abs(Dk[mcol[1]]) < POS_TOL
+              and abs(Dk[mcol[2]]) < ANG_TOL and abs(y[3]) < ANG_TOL)
+        if not ok:
+            info[I_LASTBAD] = k
+
+    rtol, atol = opt.rtol, opt.atol
+    t_end = tg[-1]
+    t = 0.0
+    y = initial_state(sc).astype(float)
+    j = 0
+    n = seg.noise[0]
+    emit(0, y, n)
+    f = rhs(t, y, n)
+    scale = atol + np.abs(y) * rtol
+    d0, d1 = _rms(y, scale), _rms(f, scale)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, t_end)
+    f1 = rhs(t + h0, y + h0 * f, n)
+    d2 = _rms(f1 - f, scale) / h0
+    h1 = max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15 else (0.01 / max(d1, d2)) ** 0.2
+    h_abs = min(100 * h0, h1, t_end)
+    stop, k_next, fell_pending = Stop.COMPLETED, 1, False
+    nstep = nrej = steps_here = 0
+    deadline = time.perf_counter() + o.max_wall_s
+    K = np.empty((7, y.size))
+    while j < len(seg.end):
+        t_bound = seg.end[j]
+        if t >= t_bound:
+            y = y.copy()
+            y[6] += seg.kick[j]
+            j += 1
+            n = seg.noise[j]
+            while k_next <= n_out and tg[k_next] <= t:
+                emit(k_next, y, n)
+                steps_here = 0
+                if abs(y[3]) >= FALL_ANGLE:
+                    stop = Stop.FELL
+                    break
+                k_next += 1
+            if stop is not Stop.COMPLETED:
+                break
+            if j < len(seg.end):
+                f = rhs(t, y, n)
+            continue
+        if nstep % 32 == 0 and time.perf_counter() > deadline:
+            stop = Stop.BUDGET
+            break
+        if steps_here >= opt.max_steps:
+            stop, info[I_FAIL] = Stop.FAILED, 2
+            break
+        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+        h_abs = max(h_abs, min_step)
+        rejected = accepted = False
+        while not accepted:
+            if h_abs < min_step:
+                stop, info[I_FAIL] = Stop.FAILED, 1
+                break
+            t_new = min(t + h_abs, t_bound)
+            h = t_new - t
+            h_abs = abs(h)
+            K[0] = f
+            for s in range(1, 6):
+                dy = sum(a * K[q] for q, a in enumerate(_A[s]))
+                K[s] = rhs(t + _C[s] * h, y + h * dy, n)
+            y_new = y + h * (_B @ K[:6])
+            K[6] = rhs(t + h, y_new, n)
+            if not (np.all(np.abs(y_new[:7]) <= DIVERGENCE_LIMIT) and np.all(np.isfinite(y_new[7:]))):
+                stop = Stop.DIVERGED
+                break
+            scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+            err = _rms(h * (_E @ K), scale)
+            if err < 1:
+                factor = 10.0 if err == 0 else min(10.0, 0.9 * err ** -0.2)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                h_abs *= max(0.2, 0.9 * err ** -0.2)
+                rejected = True
+                nrej += 1
+        if not accepted:
+            info[I_TFAIL] = t
+            break
+        nstep += 1
+        steps_here += 1
+        Q = K.T @ _PD
+        if not fell_pending and abs(y[3]) < FALL_ANGLE <= abs(y_new[3]):
+            lo, hi = 0.0, 1.0
+            for _ in range(60):
+                x = 0.5 * (lo + hi)
+                th = y[3] + h * (Q[3, 0] * x + Q[3, 1] * x * x + Q[3, 2] * x ** 3 + Q[3, 3] * x ** 4)
+                lo, hi = (lo, x) if abs(th) >= FALL_ANGLE else (x, hi)
+            info[I_TFALL] = t + hi * h
+            fell_pending = True
+        elif fell_pending and abs(y_new[3]) < FALL_ANGLE:
+            fell_pending = False
+        while k_next <= n_out and tg[k_next] < t_new:
+            x = (tg[k_next] - t) / h
+            yk = y + h * (Q @ np.array([x, x * x, x ** 3, x ** 4]))
+            emit(k_next, yk, n)
+            steps_here = 0
+            if abs(yk[3]) >= FALL_ANGLE:
+                stop = Stop.FELL
+                break
+            k_next += 1
+        if stop is not Stop.COMPLETED:
+            break
+        y, f, t = y_new, K[6].copy(), t_new
+        if t < t_bound:
+            while k_next <= n_out and tg[k_next] <= t:
+                emit(k_next, y, n)
+                steps_here = 0
+                if abs(y[3]) >= FALL_ANGLE:
+                    stop = Stop.FELL
+                    break
+                k_next += 1
+            if stop is not Stop.COMPLETED:
+                break
+    if stop is Stop.FELL:
+        info[I_K] = k_next
+        if not fell_pending:
+            info[I_TFALL] = math.nan
+    elif stop is Stop.DIVERGED:
+        info[I_K], info[I_TFAIL] = k_next, t
+    elif stop is Stop.COMPLETED:
+        info[I_K] = n_out
+    else:
+        info[I_K] = k_next - 1
+    info[I_STOP] = _STOPS.index(stop)
+    info[I_NSTEP], info[I_NRHS], info[I_NREJ] = nstep, nrhs, nrej
+    return raw_run(cl, sc, tg, Xo, Do, info, t_start)

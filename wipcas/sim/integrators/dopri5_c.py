@@ -1,0 +1,351 @@
+"""The C of the dopri5 driver (appended to the CasADi-generated rhs and diag; see
+:mod:`wipcas.sim.integrators.dopri5`).
+
+The text is a template: ``@RHS@`` and ``@DIAG@`` are the generated functions' names and
+``@NX@``, ``@ND@`` the closed loop's state and diagnostic sizes; everything else (P, the
+segments, the grid, the tolerances) is an argument, so one library serves every scenario
+of a structure.  The tableau, the error norm, the step-size controller and the initial
+step follow SciPy's ``RK45`` (``scipy/integrate/_ivp/rk.py`` and ``common.py``:
+SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10, exponent -1/5, RMS norm with scale
+atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine).
+"""
+
+#: bump when the C changes (it is part of the library's content hash anyway)
+SOURCE = r"""
+/* ---- wipcas dopri5 driver (wipcas.sim.integrators.dopri5_c) ---- */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <pthread.h>
+
+#define WIP_NX @NX@
+#define WIP_ND @ND@
+#define WIP_EXPORT __attribute__((visibility("default")))
+
+enum { ST_COMPLETED = 0, ST_FELL = 1, ST_DIVERGED = 2, ST_FAILED = 3, ST_BUDGET = 4 };
+enum { FAIL_NONE = 0, FAIL_MIN_STEP = 1, FAIL_MAX_STEPS = 2 };
+/* info[] entries */
+enum { I_STOP, I_K, I_TFALL, I_NSTEP, I_NRHS, I_NREJ, I_FAIL, I_TFAIL, I_MAXTH, I_PEAKL,
+       I_PEAKR, I_NONFIN, I_LASTBAD, I_LASTOK, I_N };
+
+static const double C2 = 1.0/5, C3 = 3.0/10, C4 = 4.0/5, C5 = 8.0/9;
+static const double A21 = 1.0/5;
+static const double A31 = 3.0/40, A32 = 9.0/40;
+static const double A41 = 44.0/45, A42 = -56.0/15, A43 = 32.0/9;
+static const double A51 = 19372.0/6561, A52 = -25360.0/2187, A53 = 64448.0/6561, A54 = -212.0/729;
+static const double A61 = 9017.0/3168, A62 = -355.0/33, A63 = 46732.0/5247, A64 = 49.0/176,
+                    A65 = -5103.0/18656;
+static const double B1 = 35.0/384, B3 = 500.0/1113, B4 = 125.0/192, B5 = -2187.0/6784, B6 = 11.0/84;
+static const double E1 = -71.0/57600, E3 = 71.0/16695, E4 = -71.0/1920, E5 = 17253.0/339200,
+                    E6 = -22.0/525, E7 = 1.0/40;
+/* dense output: y(t_old + x h) = y_old + h sum_j Q[:, j] x^(j+1), Q = K^T P (P: 7 x 4) */
+static const double PD[7][4] = {
+  {1.0, -8048581381.0/2820520608, 8663915743.0/2820520608, -12715105075.0/11282082432},
+  {0, 0, 0, 0},
+  {0, 131558114200.0/32700410799, -68118460800.0/10900136933, 87487479700.0/32700410799},
+  {0, -1754552775.0/470086768, 14199869525.0/1410260304, -10690763975.0/1880347072},
+  {0, 127303824393.0/49829197408, -318862633887.0/49829197408, 701980252875.0/199316789632},
+  {0, -282668133.0/205662961, 2019193451.0/616988883, -1453857185.0/822651844},
+  {0, 40617522.0/29380423, -110615467.0/29380423, 69997945.0/29380423}};
+
+typedef struct {
+  const double *P;
+  const double *X0;          /* WIP_NX */
+  int n_out;                 /* grid rows 0..n_out */
+  const double *tgrid;       /* n_out + 1 */
+  int n_seg;
+  const double *seg_end;     /* n_seg: segment j is [seg_end[j-1], seg_end[j]] (seg_end[-1] = 0) */
+  const double *seg_noise;   /* (n_seg + 1) x 7: the held noise of segment j; row n_seg: at t_end */
+  const double *seg_kick;    /* n_seg: theta_dot jump at the end of segment j */
+  double rtol, atol, max_wall_s, fall_angle, div_limit;
+  long long max_steps;       /* per output interval */
+  double *Xout;              /* (n_out + 1) x 7, or NULL */
+  double *Dout;              /* (n_out + 1) x WIP_ND, or NULL */
+  const int *mcol;           /* D columns x_e, y_e, phi_e, tau_l, tau_r (for the metrics) */
+  double pos_tol, ang_tol;
+  double *info;              /* I_N */
+} wip_run_t;
+
+typedef struct {
+  casadi_int *iw; casadi_real *w; const casadi_real **arg; casadi_real **res;
+  const double *P; long long nrhs;
+} wip_work_t;
+
+static double wip_now(void) {
+  struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double) ts.tv_sec + 1e-9 * (double) ts.tv_nsec;
+}
+
+static void wip_rhs(wip_work_t *wk, double t, const double *X, const double *n, double *Xdot) {
+  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = wk->P; wk->arg[3] = n;
+  wk->res[0] = Xdot;
+  @RHS@(wk->arg, wk->res, wk->iw, wk->w, 0);
+  wk->nrhs++;
+}
+
+static void wip_diag(wip_work_t *wk, double t, const double *X, const double *n, double *D) {
+  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = wk->P; wk->arg[3] = n;
+  wk->res[0] = D;
+  @DIAG@(wk->arg, wk->res, wk->iw, wk->w, 0);
+}
+
+static double wip_rms(const double *v, const double *scale) {
+  double s = 0.0;
+  for (int i = 0; i < WIP_NX; i++) { double q = v[i] / scale[i]; s += q * q; }
+  return sqrt(s / WIP_NX);
+}
+
+static void wip_dense(double x, double h, const double *y_old, const double Q[][4], double *y) {
+  double x2 = x * x, x3 = x2 * x, x4 = x3 * x;
+  for (int i = 0; i < WIP_NX; i++)
+    y[i] = y_old[i] + h * (Q[i][0] * x + Q[i][1] * x2 + Q[i][2] * x3 + Q[i][3] * x4);
+}
+
+/* one grid row: states, diagnostics, and the running metrics */
+static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const double *n,
+                     double *D) {
+  double t = r->tgrid[k];
+  int finite = 1;
+  if (r->Xout) memcpy(r->Xout + (size_t) k * 7, X, 7 * sizeof(double));
+  for (int i = 0; i < 7; i++) if (!isfinite(X[i])) finite = 0;
+  wip_diag(wk, t, X, n, D);
+  if (r->Dout) memcpy(r->Dout + (size_t) k * WIP_ND, D, WIP_ND * sizeof(double));
+  for (int i = 0; i < WIP_ND; i++) if (!isfinite(D[i])) finite = 0;
+  double *info = r->info;
+  if (!finite && info[I_NONFIN] < 0) info[I_NONFIN] = k;
+  if (isfinite(X[3]) && fabs(X[3]) > info[I_MAXTH]) info[I_MAXTH] = fabs(X[3]);
+  double tl = D[r->mcol[3]], tr = D[r->mcol[4]];
+  if (isfinite(tl) && fabs(tl) > info[I_PEAKL]) info[I_PEAKL] = fabs(tl);
+  if (isfinite(tr) && fabs(tr) > info[I_PEAKR]) info[I_PEAKR] = fabs(tr);
+  int ok = fabs(D[r->mcol[0]]) < r->pos_tol && fabs(D[r->mcol[1]]) < r->pos_tol
+        && fabs(D[r->mcol[2]]) < r->ang_tol && fabs(X[3]) < r->ang_tol;
+  if (!ok) info[I_LASTBAD] = k;
+  info[I_LASTOK] = ok;
+}
+
+/* the x in (0, 1] where |theta| first reaches the fall angle on the dense output
+   (|theta(0)| < fall <= |theta(1)|): bisection on the quartic */
+static double wip_fall_x(double h, const double *y_old, const double Q[][4], double fall) {
+  double lo = 0.0, hi = 1.0;
+  for (int it = 0; it < 60; it++) {
+    double x = 0.5 * (lo + hi), x2 = x * x;
+    double th = y_old[3] + h * (Q[3][0] * x + Q[3][1] * x2 + Q[3][2] * x2 * x + Q[3][3] * x2 * x2);
+    if (fabs(th) >= fall) hi = x; else lo = x;
+  }
+  return hi;
+}
+
+WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
+  @RHS@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  @DIAG@_work(&a2, &r2, &i2, &w2);
+  if (a2 > sz_arg) sz_arg = a2;
+  if (r2 > sz_res) sz_res = r2;
+  if (i2 > sz_iw) sz_iw = i2;
+  if (w2 > sz_w) sz_w = w2;
+  wip_work_t wk;
+  wk.arg = malloc((size_t) (sz_arg + 1) * sizeof(*wk.arg));
+  wk.res = malloc((size_t) (sz_res + 1) * sizeof(*wk.res));
+  wk.iw = malloc((size_t) (sz_iw + 1) * sizeof(*wk.iw));
+  wk.w = malloc((size_t) (sz_w + 1) * sizeof(*wk.w));
+  wk.P = r->P; wk.nrhs = 0;
+  double *info = r->info;
+  for (int i = 0; i < I_N; i++) info[i] = 0.0;
+  info[I_NONFIN] = -1; info[I_LASTBAD] = -1; info[I_TFALL] = NAN;
+  if (!wk.arg || !wk.res || !wk.iw || !wk.w) {
+    free(wk.arg); free(wk.res); free(wk.iw); free(wk.w);
+    return -1;
+  }
+  const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
+  const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
+  double y[WIP_NX], y_new[WIP_NX], ytmp[WIP_NX], f[WIP_NX], scale[WIP_NX], err[WIP_NX];
+  double K[7][WIP_NX], Q[WIP_NX][4], D[WIP_ND > 0 ? WIP_ND : 1];
+  const double t_end = r->tgrid[r->n_out];
+  double t = 0.0, t_deadline = wip_now() + r->max_wall_s;
+  int stop = ST_COMPLETED, k_next = 1, seg = 0, fell_pending = 0;
+  long long nstep = 0, nrej = 0, steps_here = 0;
+  memcpy(y, r->X0, sizeof y);
+  const double *n = r->seg_noise;
+  wip_emit(r, &wk, 0, y, n, D);
+  wip_rhs(&wk, t, y, n, f);
+  /* initial step (SciPy select_initial_step, order 4, over [0, t_end]) */
+  double h_abs;
+  {
+    for (int i = 0; i < WIP_NX; i++) scale[i] = atol + fabs(y[i]) * rtol;
+    double d0 = wip_rms(y, scale), d1 = wip_rms(f, scale), h0;
+    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    if (h0 > t_end) h0 = t_end;
+    for (int i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h0 * f[i];
+    wip_rhs(&wk, t + h0, ytmp, n, K[1]);
+    for (int i = 0; i < WIP_NX; i++) err[i] = K[1][i] - f[i];
+    double d2 = wip_rms(err, scale) / h0, h1;
+    double dm = d1 > d2 ? d1 : d2;
+    h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 5.0);
+    h_abs = fmin(fmin(100 * h0, h1), t_end);
+  }
+  while (seg < r->n_seg) {
+    const double t_bound = r->seg_end[seg];
+    if (t >= t_bound) {                        /* landed on the segment's end */
+      y[6] += r->seg_kick[seg];
+      seg++;
+      n = r->seg_noise + 7 * (size_t) seg;
+      while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
+        wip_emit(r, &wk, k_next, y, n, D);
+        steps_here = 0;
+        if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
+        k_next++;
+      }
+      if (stop != ST_COMPLETED) break;
+      if (seg < r->n_seg) wip_rhs(&wk, t, y, n, f);   /* the rhs jumps here: no FSAL */
+      continue;
+    }
+    if ((nstep & 31) == 0 && wip_now() > t_deadline) { stop = ST_BUDGET; break; }
+    if (steps_here >= r->max_steps) { stop = ST_FAILED; info[I_FAIL] = FAIL_MAX_STEPS; break; }
+    double min_step = 10.0 * fabs(nextafter(t, INFINITY) - t);
+    if (h_abs < min_step) h_abs = min_step;
+    int rejected = 0, accepted = 0;
+    double h = 0, t_new = 0, err_norm = 0;
+    while (!accepted) {
+      if (h_abs < min_step) { stop = ST_FAILED; info[I_FAIL] = FAIL_MIN_STEP; break; }
+      h = h_abs; t_new = t + h;
+      if (t_new > t_bound) { t_new = t_bound; }
+      h = t_new - t; h_abs = fabs(h);
+      int i;
+      for (i = 0; i < WIP_NX; i++) K[0][i] = f[i];
+      for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h * (A21 * K[0][i]);
+      wip_rhs(&wk, t + C2 * h, ytmp, n, K[1]);
+      for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h * (A31 * K[0][i] + A32 * K[1][i]);
+      wip_rhs(&wk, t + C3 * h, ytmp, n, K[2]);
+      for (i = 0; i < WIP_NX; i++)
+        ytmp[i] = y[i] + h * (A41 * K[0][i] + A42 * K[1][i] + A43 * K[2][i]);
+      wip_rhs(&wk, t + C4 * h, ytmp, n, K[3]);
+      for (i = 0; i < WIP_NX; i++)
+        ytmp[i] = y[i] + h * (A51 * K[0][i] + A52 * K[1][i] + A53 * K[2][i] + A54 * K[3][i]);
+      wip_rhs(&wk, t + C5 * h, ytmp, n, K[4]);
+      for (i = 0; i < WIP_NX; i++)
+        ytmp[i] = y[i] + h * (A61 * K[0][i] + A62 * K[1][i] + A63 * K[2][i] + A64 * K[3][i]
+                              + A65 * K[4][i]);
+      wip_rhs(&wk, t + h, ytmp, n, K[5]);
+      for (i = 0; i < WIP_NX; i++)
+        y_new[i] = y[i] + h * (B1 * K[0][i] + B3 * K[2][i] + B4 * K[3][i] + B5 * K[4][i]
+                               + B6 * K[5][i]);
+      wip_rhs(&wk, t + h, y_new, n, K[6]);
+      int bad = 0;
+      for (i = 0; i < 7; i++) if (!(fabs(y_new[i]) <= r->div_limit)) bad = 1;
+      for (i = 7; i < WIP_NX; i++) if (!isfinite(y_new[i])) bad = 1;
+      if (bad) { stop = ST_DIVERGED; break; }
+      for (i = 0; i < WIP_NX; i++) {
+        scale[i] = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
+        err[i] = h * (E1 * K[0][i] + E3 * K[2][i] + E4 * K[3][i] + E5 * K[4][i]
+                      + E6 * K[5][i] + E7 * K[6][i]);
+      }
+      err_norm = wip_rms(err, scale);
+      if (err_norm < 1.0) {
+        double factor = err_norm == 0.0 ? MAX_FACTOR
+                        : fmin(MAX_FACTOR, SAFETY * pow(err_norm, EXPO));
+        if (rejected && factor > 1.0) factor = 1.0;
+        h_abs *= factor;
+        accepted = 1;
+      } else {
+        h_abs *= fmax(MIN_FACTOR, SAFETY * pow(err_norm, EXPO));
+        rejected = 1;
+        nrej++;
+      }
+    }
+    if (!accepted) { info[I_TFAIL] = t; break; }
+    nstep++; steps_here++;
+    /* dense output of this step */
+    for (int i = 0; i < WIP_NX; i++)
+      for (int j = 0; j < 4; j++) {
+        double s = 0.0;
+        for (int q = 0; q < 7; q++) s += K[q][i] * PD[q][j];
+        Q[i][j] = s;
+      }
+    if (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall) {
+      info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[4]) Q, fall) * h;
+      fell_pending = 1;
+    } else if (fell_pending && fabs(y_new[3]) < fall) {
+      fell_pending = 0;                /* back inside before any grid row saw it */
+    }
+    /* grid rows strictly inside (t, t_new): dense output; a row at t_new waits for the
+       segment end's kick and noise switch, if t_new is one */
+    while (k_next <= r->n_out && r->tgrid[k_next] < t_new) {
+      double x = (r->tgrid[k_next] - t) / h;
+      wip_dense(x, h, y, (const double (*)[4]) Q, ytmp);
+      wip_emit(r, &wk, k_next, ytmp, n, D);
+      steps_here = 0;
+      if (fabs(ytmp[3]) >= fall) { stop = ST_FELL; break; }
+      k_next++;
+    }
+    if (stop != ST_COMPLETED) break;
+    memcpy(y, y_new, sizeof y);
+    memcpy(f, K[6], sizeof f);
+    t = t_new;
+    if (t < t_bound) {
+      while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
+        wip_emit(r, &wk, k_next, y, n, D);
+        steps_here = 0;
+        if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
+        k_next++;
+      }
+      if (stop != ST_COMPLETED) break;
+    }
+  }
+  if (stop == ST_FELL) {
+    info[I_K] = k_next;
+    if (!fell_pending || !isfinite(info[I_TFALL])) {   /* a grid row saw it first: interpolate */
+      info[I_TFALL] = NAN;
+    }
+  } else if (stop == ST_DIVERGED) {
+    info[I_K] = k_next;                 /* rows 0..k_next-1 are kept */
+    info[I_TFAIL] = t;
+  } else if (stop == ST_COMPLETED) {
+    info[I_K] = r->n_out;
+  } else {
+    info[I_K] = k_next - 1;             /* the last row written */
+  }
+  info[I_STOP] = stop; info[I_NSTEP] = (double) nstep; info[I_NRHS] = (double) wk.nrhs;
+  info[I_NREJ] = (double) nrej;
+  free(wk.arg); free(wk.res); free(wk.iw); free(wk.w);
+  return stop;
+}
+
+/* a batch: runs[0..n_runs) on n_threads threads, each thread taking whole runs */
+typedef struct { wip_run_t *runs; int n_runs; int next; } wip_pool_t;
+
+static void *wip_worker(void *arg) {
+  wip_pool_t *pool = arg;
+  for (;;) {
+    int i = __atomic_fetch_add(&pool->next, 1, __ATOMIC_SEQ_CST);
+    if (i >= pool->n_runs) break;
+    wip_dp5_run(&pool->runs[i]);
+  }
+  return NULL;
+}
+
+WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
+  wip_pool_t pool = {runs, n_runs, 0};
+  if (n_threads < 1) n_threads = 1;
+  if (n_threads > n_runs) n_threads = n_runs;
+  if (n_threads <= 1) { wip_worker(&pool); return 0; }
+  pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
+  if (!th) { wip_worker(&pool); return 0; }
+  int started = 0;
+  for (int i = 0; i < n_threads; i++)
+    if (pthread_create(&th[i], NULL, wip_worker, &pool) == 0) started++; else break;
+  if (started == 0) wip_worker(&pool);
+  for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
+  free(th);
+  return 0;
+}
+
+WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2] = I_N;
+  out[3] = (int) sizeof(wip_run_t); return 0; }
+"""
+
+
+def source(rhs: str, diag: str, nx: int, nd: int) -> str:
+    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``)."""
+    return (SOURCE.replace("@RHS@", rhs).replace("@DIAG@", diag)
+            .replace("@NX@", str(nx)).replace("@ND@", str(nd)))
