@@ -176,7 +176,7 @@ def test_wipcas_layers_are_one_way_and_acyclic():
     # an upward import, function-local, that also closes a cycle
     ("model/params.py", "def _late():\n    from wipcas.sim.closedloop import ClosedLoop\n"),
     # a cycle inside one subpackage
-    ("sim/scenario.py", "from wipcas.sim import closedloop\n"),
+    ("sim/integrators/common.py", "from wipcas.sim import scenario\n"),   # scenario -> integrators -> common
     # a sideways import between siblings of one rank
     ("analysis/claims.py", "import wipcas.studies.stats\n"),
     # an old flat path (an alias of _compat, not a module of the tree)

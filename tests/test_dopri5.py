@@ -1,0 +1,169 @@
+"""dopri5 (issue 18): the compiled adaptive Dormand-Prince 5(4) against tight cvodes, its
+batch against its single runs, its VM twin against it, its library through the compile
+cache's integrity path."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wipcas.model.exported import STATE_NAMES, Actuation
+from wipcas.sim import compiler
+from wipcas.sim.closedloop import closed_loop, structure_of
+from wipcas.sim.integrators import IntegratorKind, dopri5, options
+from wipcas.sim.run import simulate, simulate_batch
+from wipcas.sim.scenario import Initial, Noise, Push, Scenario, SimOptions
+
+DP5 = SimOptions(t_end=4.0, integrator="dopri5")
+REF = SimOptions(t_end=4.0, integrator="cvodes", rtol=1e-10, atol=1e-12)
+
+
+def paper(sim=DP5, **changes):
+    return Scenario.paper("corrected", sim=sim, **changes)
+
+
+def theta_err(a, b):
+    n = min(len(a.t), len(b.t))
+    return float(np.max(np.abs(a.columns["theta"][:n] - b.columns["theta"][:n])))
+
+
+def assert_same(a, b):
+    assert a.message == b.message and a.fell == b.fell and a.t_fall == b.t_fall
+    assert set(a.columns) == set(b.columns)
+    for k in a.columns:
+        np.testing.assert_array_equal(a.columns[k], b.columns[k], err_msg=k)
+
+
+def _mismatch():
+    base = paper()
+    return dataclasses.replace(base, vehicle=base.vehicle.replace(m_p=3.6, J_c=base.vehicle.J_c * 1.2))
+
+
+CASES = {
+    "paper": lambda: paper(),
+    "mismatch": _mismatch,
+    "noise": lambda: paper(noise=Noise(theta=0.002, theta_dot=0.01, seed=4, rate_hz=50.0)),
+    "push": lambda: paper(push=Push(t=1.5, theta_dot=0.4)),
+    "body": lambda: paper(actuation=Actuation.BODY),
+}
+
+
+def _ref(sc):
+    return simulate(dataclasses.replace(sc, sim=dataclasses.replace(REF, t_end=sc.sim.t_end)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_dopri5_agrees_with_tight_cvodes(case):
+    sc = CASES[case]()
+    ref, r = _ref(sc), simulate(sc)
+    assert r.message == ref.message == "completed"
+    # rtol 1e-6, atol 1e-8: the global theta error stays within ~100 atol ...
+    assert theta_err(r, ref) < 1e-6
+    # ... and shrinks with the tolerance (a wrong tableau or dense output would not)
+    tight = simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, rtol=1e-10, atol=1e-12)))
+    assert theta_err(tight, ref) < 1e-8 < theta_err(r, ref) * 10
+    if case == "push":        # the grid row at the push is the state after the kick
+        k = int(round(1.5 / sc.sim.dt_out))
+        assert abs(r.columns["theta_dot"][k] - ref.columns["theta_dot"][k]) < 1e-6
+
+
+def test_fall_time_to_a_millisecond():
+    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), initial=Initial(theta=1.3, theta_dot=2.5))
+    r = simulate(sc)
+    # the reference on a 1 ms grid: its interpolated fall time is accurate to well below 1 ms
+    ref = simulate(dataclasses.replace(sc, sim=SimOptions(t_end=2.0, dt_out=0.001, integrator="cvodes",
+                                                          rtol=1e-10, atol=1e-12)))
+    assert r.fell and ref.fell
+    assert abs(r.t_fall - ref.t_fall) < 1e-3
+    # the run stops at the first grid row past pi/2, as rk and cvodes
+    assert abs(r.columns["theta"][-1]) >= np.pi / 2 > abs(r.columns["theta"][-2])
+
+
+@pytest.mark.parametrize("threads", [1, 2, 4])
+def test_batch_equals_single_runs_bit_for_bit(threads):
+    rng = np.random.default_rng(7)
+    base = paper(sim=dataclasses.replace(DP5, t_end=3.0))
+    scs = []
+    for i in range(5):
+        v = base.vehicle.replace(m_p=3.0 * (1 + 0.2 * rng.uniform(-1, 1)))
+        scs.append(dataclasses.replace(base, vehicle=v, noise=Noise(theta=0.002, seed=i),
+                                       push=Push(t=1.0 + 0.1 * i, theta_dot=0.3),
+                                       initial=Initial(theta=float(rng.uniform(-0.3, 0.3)))))
+    scs.append(dataclasses.replace(base, initial=Initial(theta=1.4, theta_dot=3.0)))   # falls
+    batch = simulate_batch(scs, workers=threads)
+    assert batch[-1].fell
+    for b, sc in zip(batch, scs):
+        assert_same(b, simulate(sc))
+    assert len({b.columns["theta"][100] for b in batch[:5]}) == 5
+
+
+def test_vm_twin_equals_compiled():
+    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), noise=Noise(theta=0.002, seed=1),
+               push=Push(t=1.0, theta_dot=0.3))
+    cl = closed_loop(structure_of(sc))
+    a = dopri5.run(cl, [sc], False, 1)[0]
+    b = dopri5.run_vm(cl, sc)
+    assert a.ending == b.ending and a.stats["n_steps"] == b.stats["n_steps"]
+    n = a.ending.k + 1
+    np.testing.assert_allclose(a.X[:n], b.X[:n], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a.D[:n], b.D[:n], rtol=1e-9, atol=1e-9)
+
+
+def test_outputs_only_on_the_grid_and_metrics_pass():
+    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0))
+    r = simulate(sc)
+    assert np.array_equal(r.t, np.arange(201) * 0.01)
+    cl = closed_loop(structure_of(sc))
+    raw = dopri5.run(cl, [sc], False, 1)[0]
+    # the running metrics of the C pass are those of the recorded columns
+    assert raw.stats["max_abs_theta"] == np.max(np.abs(r.columns["theta"]))
+    assert raw.stats["peak_tau_l"] == np.max(np.abs(r.columns["tau_l"]))
+    assert 0 < raw.stats["n_steps"] < 200          # adaptive: fewer steps than grid points
+
+
+def test_options_validated_through_the_registry():
+    assert options(DP5) == dopri5.Options(1e-6, 1e-8, 100000)
+    assert DP5.integrator is IntegratorKind.DOPRI5
+    with pytest.raises(ValueError, match=r"sim.integrator = 'rk45': must be one of \['rk', 'cvodes', 'dopri5'\]"):
+        SimOptions(integrator="rk45")
+    with pytest.raises(ValueError, match=r"sim.rtol = 1e-15: must be from 1e-13 to 0.001"):
+        dopri5.Options(rtol=1e-15)
+    with pytest.raises(ValueError, match=r"sim.max_steps = 0"):
+        dopri5.Options(max_steps=0)
+
+
+def test_max_steps_and_budget_end_the_run():
+    sc = paper(sim=SimOptions(t_end=2.0, integrator="dopri5", max_steps=1, rtol=1e-12, atol=1e-14))
+    r = simulate(sc)
+    assert r.diverged and "dopri5 failed" in r.message and "max_steps" in r.message
+    assert r.metrics["outcome"] == "diverged"
+
+
+def test_corrupted_dopri5_library_is_rebuilt(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv(compiler.ENV_CACHE, str(tmp_path))
+    monkeypatch.delenv(compiler.ENV_CC, raising=False)
+    monkeypatch.setattr(compiler, "_loaded", {})
+    sc = paper(sim=dataclasses.replace(DP5, t_end=1.0))
+    cl = closed_loop(structure_of(sc))
+    want = dopri5.run(cl, [sc], False, 1)[0]     # the loop's engine, from the default cache
+    fresh = dopri5.build_engine(cl)
+    libs = list(tmp_path.glob("*_dp5_*.so"))
+    assert fresh is not None and len(libs) == 1
+    libs[0].write_bytes(b"\0" * 100)             # a damaged entry
+    monkeypatch.setattr(compiler, "_loaded", {})
+    again = dopri5.build_engine(cl)
+    assert "removed, rebuilding it" in capsys.readouterr().err
+    assert again is not None and libs[0].stat().st_size > 100
+    cl._engines["dopri5"] = again
+    try:
+        got = dopri5.run(cl, [sc], False, 1)[0]
+    finally:
+        cl.clear()
+    np.testing.assert_array_equal(got.X, want.X)
+
+
+def test_states_recorded_in_state_order():
+    r = simulate(paper(sim=dataclasses.replace(DP5, t_end=1.0)))
+    assert r.states.shape == (101, len(STATE_NAMES))
