@@ -462,3 +462,13 @@ def _load_native(lib: Path, names: list[str]):
     if missing:
         raise RuntimeError(f"missing symbols {' '.join(missing)}")
     return out
+
+
+def reset() -> None:
+    """Forget this process's compiler state (the once-only notes and the loaded libraries;
+    the paths already dlopened stay known, so a reload goes through a fresh copy).  For
+    tests, instead of patching the module's globals."""
+    global _warned, _timeout_warned
+    with _lock:
+        _warned = _timeout_warned = False
+        _loaded.clear()
