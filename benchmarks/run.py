@@ -48,15 +48,22 @@ from wipcas.sim.run import simulate
 from wipcas.sim.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
-# issue 8 targets: (goal, stretch, "higher"/"lower" is better)
+# issue 18 targets: (goal, stretch, "higher"/"lower" is better); ratios are measured in this run
 TARGETS = {
-    "single_run_speedup": (40.0, 60.0, "higher"),      # x the baseline, warm, full output
-    "cold_start_s": (15.0, None, "lower"),             # first run, compilation included
-    "batch_runs_per_s": (1000.0, 2000.0, "higher"),    # 2 cores
-    "mc_1000_wall_s": (5.0, None, "lower"),            # wipcas mc --n 1000, whole process
-    "c_loop_ms": (20.0, None, "lower"),                # 20 s at 1 kHz, embedded C
-    "controller_step_ns": (500.0, None, "lower"),
+    "single_run_speedup": (60.0, None, "higher"),      # dopri5 full output + metrics, x the baseline
+    "single_vs_numba_peer": (1.0, None, "higher"),     # numba peer median / wipcas median, same outputs
+    "cold_start_s": (10.0, None, "lower"),             # dopri5: new process, empty cache
+    "batch_runs_per_s": (1500.0, None, "higher"),      # dopri5, 2 threads, with metrics
+    "batch_vs_numba_peer": (1.0, None, "higher"),      # wipcas runs/s / numba prange runs/s
+    "mc_1000_wall_s": (2.0, None, "lower"),            # wipcas mc --n 1000, robust.toml on dopri5
+    "printed_fall_time_err_ms": (1.0, None, "lower"),  # dopri5 vs cvodes rtol 1e-10
+    "c_loop_ms": (20.0, None, "lower"),                # 20 s at 1 kHz, embedded C (issue 8)
+    "controller_step_ns": (500.0, None, "lower"),      # (issue 8)
 }
+#: |theta_compiled - theta_vm| allowed between dopri5 and its VM twin (same steps)
+VM_TWIN_TOL = 1e-10
+#: |theta_peer - theta_wipcas| allowed (both dopri5 at rtol 1e-6 with SciPy's control)
+PEER_TOL = 1e-6
 REF_TOL = {"rtol": 1e-10, "atol": 1e-12}
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -126,8 +133,11 @@ def target(key, value, reason=None):
     return out
 
 
+_T0 = time.perf_counter()
+
+
 def log(msg):
-    print(msg, flush=True)
+    print(f"{time.perf_counter() - _T0:7.1f}s {msg}", flush=True)
 
 
 def theta_err(theta, ref):
@@ -137,41 +147,53 @@ def theta_err(theta, ref):
 COLD_CODE = """
 import sys, time, json
 t0 = time.perf_counter()
+import dataclasses
 from wipcas.sim.scenario import Scenario, SimOptions
-from wipcas.sim.closedloop import simulate, closed_loop, structure_of
+from wipcas.sim.closedloop import closed_loop, structure_of
+from wipcas.sim import integrators
+from wipcas.sim.run import simulate
+from wipcas.sim.metrics import compute_metrics
+integrator, t_end = sys.argv[1], float(sys.argv[2])
 sc = Scenario.paper("corrected")
-if len(sys.argv) > 1:
-    sc = Scenario.paper("corrected", sim=SimOptions(t_end=float(sys.argv[1])))
+sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=t_end, integrator=integrator))
 t1 = time.perf_counter()
-cl = closed_loop(structure_of(sc)); cl.step
+cl = closed_loop(structure_of(sc)); cl.rhs_noisy; cl.diag
 t2 = time.perf_counter()
-lib = cl.compiled
+integrators.driver(integrator).prepare(cl, False)   # generate C + compile (or load) + load
 t3 = time.perf_counter()
 r = simulate(sc)
+m = compute_metrics(r)
 t4 = time.perf_counter()
 print(json.dumps({"total_s": t4 - t0, "import_s": t1 - t0, "build_graph_s": t2 - t1,
-                  "compile_or_load_s": t3 - t2, "first_run_s": t4 - t3, "compiled": lib is not None,
-                  "message": r.message, "theta_end": float(r.columns["theta"][-1])}))
+                  "compile_or_load_s": t3 - t2, "first_run_s": t4 - t3,
+                  "message": r.message, "outcome": m["outcome"],
+                  "theta": [float(v) for v in r.columns["theta"]]}))
 """
 
 
-def cold_runs(args, cache_dir):
+def cold_runs(args, cache_dir, integrator, th_ref):
     """Cold (empty cache) and cached (library on disk) first runs in new processes."""
     out = {}
     env = dict(os.environ, WIPCAS_CACHE_DIR=str(cache_dir))
     shutil.rmtree(cache_dir, ignore_errors=True)
-    extra = ["0.5"] if args.quick else []
+    extra = [integrator, "0.5" if args.quick else "20.0"]
     for label in ("cold", "cached"):
         p = subprocess.run([sys.executable, "-c", COLD_CODE, *extra], cwd=ROOT, env=env,
-                           capture_output=True, text=True, timeout=600)
+                           capture_output=True, text=True, timeout=900)
         if p.returncode != 0:
             out[label] = {"status": "failed", "error": p.stderr[-800:]}
             continue
         out[label] = json.loads(p.stdout.strip().splitlines()[-1])
-    out["label_cold"] = ("new process, empty cache: import + build the CasADi graph + generate C "
-                         "+ cc -O3 + load + first simulate()")
-    out["label_cached"] = ("new process, compiled library on disk: import + build the graph "
-                           "+ load + first simulate()")
+        th = out[label].pop("theta")
+        out[label]["theta_err"] = theta_err(th, th_ref) if len(th) == len(th_ref) else None
+    shutil.rmtree(cache_dir, ignore_errors=True)
+    what = ("the rk chunk library" if integrator == "rk" else "the dopri5 library (rhs, diag "
+            "and the C driver)")
+    out["label_cold"] = (f"{integrator}: new process, empty cache: import + build the CasADi "
+                         f"graph + generate C of {what} + cc -O3 + load + first simulate() "
+                         "+ compute_metrics")
+    out["label_cached"] = (f"{integrator}: new process, compiled library on disk: import + "
+                           "build the graph + load + first simulate() + compute_metrics")
     return out
 
 
@@ -264,24 +286,101 @@ def section_wipcas(sc, args, res):
         res["cold"] = {"skipped": "--quick"}
     else:
         log("[3d] cold and cached first runs (new processes) ...")
-        res["cold"] = cold_runs(args, Path(__file__).resolve().parent / "build" / "cold_cache")
+        cache = Path(__file__).resolve().parent / "build" / "cold_cache"
+        res["cold"] = cold_runs(args, cache, "rk", th_ref)
+        res["cold_dopri5"] = cold_runs(args, cache, "dopri5", th_ref)
+    section_dopri5(sc, args, res, th_ref)
     return X0
 
 
-def section_batch(sc, args, res):
-    from wipcas.sim.run import simulate_batch
+def section_dopri5(sc, args, res, th_ref):
+    """dopri5 warm (full output + metrics), its VM twin, and the printed scenario's fall."""
     from wipcas.sim.metrics import compute_metrics
-    N = args.batch
+    items = res["items"]
+    opts = sc.sim
+    sc_dp = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="dopri5"))
+    log("[3e] wipcas simulate(), dopri5 (compiled) + compute_metrics ...")
+    simulate(sc_dp)                                   # compile / load outside the timing
+
+    def full():
+        r = simulate(sc_dp)
+        return r, compute_metrics(r)
+    st, (r, m) = timed(full, max(args.repeats, 10) if not args.quick else 1)
+    st_sim, _ = timed(lambda: simulate(sc_dp), max(args.repeats, 10) if not args.quick else 1)
+    st_m, _ = timed(lambda: compute_metrics(r), max(args.repeats, 10) if not args.quick else 1)
+    if m["outcome"] not in ("settled", "completed"):
+        raise RuntimeError(f"dopri5 paper run: {m['message']}")
+    items["wipcas_dopri5"] = {
+        "label": (f"wipcas simulate() dopri5 (rtol {opts.rtol:g}, atol {opts.atol:g}) compiled, "
+                  "warm, full output: 7 states + 33 diagnostic columns on the 10 ms grid + "
+                  "compute_metrics"),
+        "time": st, "theta_err": theta_err(r.columns["theta"], th_ref),
+        "simulate_only": st_sim, "compute_metrics_only": st_m,
+        "note": "the compiled dopri5 library is loaded (warm-up run outside the timing)"}
+    res["_dopri5_single"], res["_th_ref"] = r, th_ref
+    if not args.quick:
+        log("[3f] dopri5 on the VM twin (no C compiler) ...")
+        st_vm, rv = timed(lambda: simulate(sc_dp, vm=True), 1)
+        diff = float(np.max(np.abs(rv.states - r.states)))
+        items["wipcas_dopri5_vm"] = {
+            "label": "wipcas simulate(vm=True): the same dopri5 algorithm in Python over CasADi's "
+                     "VM (no C compiler), warm, states + diagnostics",
+            "time": st_vm, "theta_err": theta_err(rv.columns["theta"], th_ref),
+            "max_abs_state_diff_vs_compiled": diff, "tol": VM_TWIN_TOL}
+        if not diff <= VM_TWIN_TOL:
+            raise AssertionError(f"dopri5 compiled vs VM twin: max |dX| = {diff:.3g} > {VM_TWIN_TOL:g}")
+        res["printed_fall"] = printed_fall()
+    else:
+        res["printed_fall"] = {"skipped": "--quick"}
+
+
+def printed_fall():
+    """Fall time of scenarios/paper_printed.toml: dopri5 (rtol 1e-6) vs cvodes rtol 1e-10."""
+    from wipcas.io.config import load_scenario
+    log("[3g] printed scenario: fall time dopri5 vs cvodes rtol 1e-10 ...")
+    sc = load_scenario(ROOT / "scenarios" / "paper_printed.toml")
+    out = {"label": "scenarios/paper_printed.toml fall time: dopri5 (rtol 1e-6, atol 1e-8, fall "
+                    "located on the dense output) vs cvodes rtol 1e-10 atol 1e-12 (interpolated "
+                    "on the 10 ms grid)"}
+    try:
+        ref = simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, integrator="cvodes",
+                                                                       **REF_TOL)))
+        dp = simulate(dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, integrator="dopri5",
+                                                                      rtol=1e-6, atol=1e-8)))
+    except Exception as err:      # reported, never hidden
+        out["status"] = f"not available: {type(err).__name__}: {err}"
+        return out
+    out.update(t_fall_ref=ref.t_fall, t_fall_dopri5=dp.t_fall, message_dopri5=dp.message)
+    if ref.t_fall is not None and dp.t_fall is not None:
+        out["err_ms"] = abs(dp.t_fall - ref.t_fall) * 1e3
+    return out
+
+
+def batch_scenarios(sc, N, integrator):
+    """The N batch scenarios: true vehicle +-20 % uniform on the 9 physical parameters."""
     rng = np.random.default_rng(20150101)
     names = [k for k in sc.vehicle.as_dict() if k != "g"]       # gravity is not uncertain
+    sim = dataclasses.replace(sc.sim, integrator=integrator)
     scs = []
     for i in range(N):
         v = sc.vehicle.replace(**{k: sc.vehicle.as_dict()[k] * rng.uniform(0.8, 1.2) for k in names})
-        scs.append(dataclasses.replace(sc, vehicle=v, name=f"batch_{i}"))
-    simulate_batch(scs[:4], workers=2)                            # warm-up (thread map built)
+        scs.append(dataclasses.replace(sc, vehicle=v, name=f"batch_{i}", sim=sim))
+    return scs
+
+
+def section_batch(sc, args, res, integrator="rk"):
+    from wipcas.sim.run import simulate_batch
+    from wipcas.sim.metrics import compute_metrics
+    N = args.batch
+    scs = batch_scenarios(sc, N, integrator)
+    simulate_batch(scs[:4], workers=2)                            # warm-up (library loaded)
+    what = ("rk 10 ms compiled (CasADi thread map over 2 threads, lock-step blocks)"
+            if integrator == "rk" else
+            f"dopri5 compiled (rtol {sc.sim.rtol:g}; whole runs on 2 pthreads in the library)")
     out = {"label": f"batch: {N} paper runs, true vehicle +-20 % uniform on the 9 physical "
-                    "parameters (seed 20150101, controller keeps the nominal), rk compiled, "
-                    "states + diagnostics + metrics, simulate_batch(workers=2)", "N": N}
+                    f"parameters (seed 20150101, controller keeps the nominal), {what}, "
+                    "states + diagnostics + compute_metrics per run, simulate_batch(workers=2)",
+           "N": N, "integrator": integrator}
     samples = []
     for _ in range(max(1, min(3, args.repeats))):
         t0 = time.perf_counter()
@@ -291,17 +390,90 @@ def section_batch(sc, args, res):
     out["runs_per_s"] = stats(samples, "runs/s")
     out["outcomes"] = {k: sum(m["outcome"] == k for m in ms) for k in ("settled", "completed", "fell", "diverged")}
     # the broken benchmark's lesson: check batch runs against single runs
+    rng = np.random.default_rng(7)
     idx = sorted(set(int(i) for i in rng.integers(0, N, 5)))
     same = all(np.array_equal(rs[i].columns[k], simulate(scs[i]).columns[k], equal_nan=True)
-               for i in idx for k in ("theta", "tau_l", "x_e"))
-    out["batch_equals_single"] = {"checked_runs": idx, "bit_identical": bool(same)}
+               for i in idx for k in rs[i].columns)
+    out["batch_equals_single"] = {"checked_runs": idx, "columns": "all", "bit_identical": bool(same)}
     if not same:
-        raise AssertionError("a batch run differs from its single run")
+        raise AssertionError(f"a {integrator} batch run differs from its single run")
     out["distinct_theta_at_2s"] = len({float(x.columns["theta"][min(200, len(x.t) - 1)]) for x in rs[:8]})
+    # accuracy of one batch run (the first sampled) against its own tight reference
+    s0 = scs[idx[0]]
+    ref = simulate(dataclasses.replace(s0, sim=dataclasses.replace(s0.sim, integrator="cvodes", **REF_TOL)))
+    out["theta_err_run"] = idx[0]
+    out["theta_err"] = theta_err(rs[idx[0]].columns["theta"], ref.columns["theta"])
+    out["_ref_theta"] = ref.columns["theta"]
+    out["_results"] = rs            # for the peer's check (dropped before writing)
     return out
 
 
-def section_mc(args):
+def section_peer(sc, args, res):
+    """The numba peer (benchmarks/peers/numba_dp5.py): single run and prange batch."""
+    try:
+        import numba
+        from benchmarks.peers.numba_dp5 import Peer
+    except ImportError as err:
+        return {"status": f"not available: {err} (numba is in the bench extra)"}
+    from wipcas.sim.metrics import compute_metrics  # noqa: F401
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    cl = closed_loop(structure_of(sc))
+    t0 = time.perf_counter()
+    peer = Peer(cl)
+    gen_s = time.perf_counter() - t0
+    o = sc.sim
+    tg = np.arange(int(round(o.t_end / o.dt_out)) + 1) * o.dt_out
+    P = np.ascontiguousarray(pack(sc), dtype=float)
+    X0 = np.ascontiguousarray(initial_state(sc), dtype=float)
+    log("[7] numba peer: compile (or load numba's cache) ...")
+    peer.run(P, X0, tg, o.rtol, o.atol)
+    reps = max(args.repeats, 10) if not args.quick else 1
+    st, (X, D, info) = timed(lambda: peer.run(P, X0, tg, o.rtol, o.atol), reps)
+    r = res["_dopri5_single"]
+    th_ref = res["_th_ref"]
+    dth = float(np.max(np.abs(X[:, 3] - r.columns["theta"])))
+    out = {"label": (f"numba peer: @njit DP5 (SciPy RK45 control, rtol {o.rtol:g}, atol {o.atol:g}), "
+                     "dense output on the 10 ms grid, rhs + diag generated from wipcas's CasADi SX "
+                     "closed loop, warm, full output: 7 states + 33 diagnostic columns + metric "
+                     "summaries (max |theta|, peak torques, last unsettled row) in the loop"),
+           "time": st, "theta_err": theta_err(X[:, 3], th_ref),
+           "max_abs_dtheta_vs_wipcas_dopri5": dth, "tol": PEER_TOL,
+           "n_steps": int(info[1]), "n_rhs": int(info[2]), "n_rejected": int(info[3]),
+           "first_call_s": peer.compile_s, "generate_and_import_s": gen_s,
+           "numba": numba.__version__, "threads": numba.get_num_threads(),
+           "module": str(peer.path.relative_to(ROOT))}
+    if not dth <= PEER_TOL:
+        raise AssertionError(f"numba peer vs wipcas dopri5: max |dtheta| = {dth:.3g} > {PEER_TOL:g}")
+    # prange batch over the dopri5 batch's parameter vectors
+    b = res["batch_dopri5"]
+    scs = batch_scenarios(sc, args.batch, "dopri5")
+    Ps = np.ascontiguousarray(np.stack([pack(x) for x in scs]), dtype=float)
+    peer.batch(Ps[:2], X0, tg, o.rtol, o.atol)                       # compile / warm-up
+    samples = []
+    for _ in range(max(1, min(3, args.repeats))):
+        t0 = time.perf_counter()
+        XB, DB, IB = peer.batch(Ps, X0, tg, o.rtol, o.atol)
+        samples.append(len(scs) / (time.perf_counter() - t0))
+    rs = b["_results"]
+    k = b["theta_err_run"]
+    same = all(np.array_equal(XB[i], peer.run(Ps[i], X0, tg, o.rtol, o.atol)[0]) for i in b["batch_equals_single"]["checked_runs"])
+    dthb = max(float(np.max(np.abs(XB[i, :len(x.t), 3] - x.columns["theta"]))) for i, x in enumerate(rs))
+    out["batch"] = {"label": (f"numba peer prange batch: the same {len(scs)} parameter sets, "
+                              f"{numba.get_num_threads()} threads, states + diagnostics + metric summaries"),
+                    "runs_per_s": stats(samples, "runs/s"), "batch_equals_single": bool(same),
+                    "max_abs_dtheta_vs_wipcas_batch": dthb, "theta_err_run": k,
+                    "theta_err": theta_err(XB[k, :, 3], b["_ref_theta"])}
+    if not same:
+        raise AssertionError("a numba peer batch run differs from its single run")
+    if not dthb <= PEER_TOL:
+        raise AssertionError(f"numba peer batch vs wipcas batch: max |dtheta| = {dthb:.3g}")
+    return out
+
+
+ROBUST_RK_LINE = 'integrator = "rk"'
+
+
+def section_mc(args, integrator="rk"):
     if args.quick:
         return {"skipped": "--quick"}
     cfg = ROOT / "scenarios" / "robust.toml"
@@ -311,16 +483,32 @@ def section_mc(args):
         return {"status": "not available", "reason": f"wipcas mc is not in this checkout ({err})"}
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", "1000",
-               "--seed", "0", "--out", str(Path(tmp) / "mc"), "--quiet"]
+        if integrator != "rk":
+            text = cfg.read_text()
+            if text.count(ROBUST_RK_LINE) != 1:
+                return {"status": "not available",
+                        "reason": f"scenarios/robust.toml has no single line {ROBUST_RK_LINE!r} to switch"}
+            cfg = Path(tmp) / f"robust_{integrator}.toml"
+            cfg.write_text(text.replace(ROBUST_RK_LINE, f'integrator = "{integrator}"'))
+
+        def cmd(n, out):
+            return [sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", str(n),
+                    "--seed", "0", "--out", str(Path(tmp) / out), "--quiet"]
+        # warm the compile cache for this structure (not timed)
+        subprocess.run(cmd(4, "warm"), cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        c = cmd(1000, "mc")
         t0 = time.perf_counter()
-        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        p = subprocess.run(c, cwd=ROOT, capture_output=True, text=True, timeout=1800)
         wall = time.perf_counter() - t0
         summ = Path(tmp) / "mc" / "summary.json"
         summary = json.loads(summ.read_text()) if summ.is_file() else None
-    out = {"label": "wipcas mc --config scenarios/robust.toml --n 1000 --seed 0 --quiet, whole "
-                    "process (start-up, compile cache warm)", "cmd": " ".join(cmd[1:]),
-           "exit_status": p.returncode, "wall_s": wall if p.returncode == 0 else None}
+    src = "scenarios/robust.toml" + ("" if integrator == "rk" else f" switched to {integrator}")
+    out = {"label": f"wipcas mc --config {src} --n 1000 --seed 0 --quiet, whole process (start-up "
+                    "+ 1000 runs + metrics + outputs; compile cache warm)",
+           "cmd": " ".join(["wipcas", *c[3:]]), "integrator": integrator,
+           "exit_status": p.returncode, "wall_s": wall if p.returncode == 0 else None,
+           "theta_err_note": "not measured in the process (noise on; same integrator and "
+                             "tolerances as the single-run row)"}
     if summary:
         out["summary"] = {k: summary.get(k) for k in ("n", "n_settled", "n_fell", "n_diverged",
                                                      "success_rate", "success_ci95", "runs_per_s",
@@ -490,42 +678,70 @@ def ratio(base, item):
 def summarise(res):
     it = res["items"]
     base = it["baseline"]
+    base_s = base["time"]["median"]
     for v in it.values():
         if v.get("time"):
             v["speedup_vs_baseline"] = ratio(base, v)
+    batches = [res[k] for k in ("batch", "batch_dopri5", "batch_numba_peer") if res.get(k, {}).get("runs_per_s")]
+    for v in batches:                  # runs/s x the baseline's seconds per run
+        v["x_baseline"] = v["runs_per_s"]["median"] * base_s
     c = res["c"]
     el = c["embedded_loop"]
     emb = el.get("time")
     if emb and abs(el["steps"] * el["dt"] - 20.0) > 1e-9:
         emb = None  # the target is for the 20 s loop
     ctrl = c["controller_step"].get("time")
-    cold = res.get("cold", {}).get("cold", {})
-    mc = res.get("mc", {})
+    cold = res.get("cold_dopri5", {}).get("cold", {})
+    mc = res.get("mc_dopri5", {})
     mc_reason = mc.get("reason") or mc.get("skipped") or (mc.get("stderr") and "wipcas mc failed")
-    rk = it["wipcas_rk"]
-    fair = rk["theta_err"] <= base["theta_err"]
+    rk, dp = it["wipcas_rk"], it["wipcas_dopri5"]
+    peer = it.get("numba_peer", {})
+    pb = res.get("batch_numba_peer", {})
+    fair = dp["theta_err"] <= base["theta_err"]
+    bd = res["batch_dopri5"]["runs_per_s"]["median"]
+    pf = res.get("printed_fall", {})
     res["summary"] = {
-        "single_run_speedup": rk["speedup_vs_baseline"] if fair else None,
-        "single_run_ms": rk["time"]["median"] * 1e3,
-        "baseline_ms": base["time"]["median"] * 1e3,
+        "single_run_speedup": dp["speedup_vs_baseline"] if fair else None,
+        "single_run_ms": dp["time"]["median"] * 1e3,
+        "single_run_what": "dopri5 compiled, warm, 7 states + 33 diagnostics + compute_metrics",
+        "rk_single_run_speedup": rk["speedup_vs_baseline"],
+        "rk_single_run_ms": rk["time"]["median"] * 1e3,
+        "baseline_ms": base_s * 1e3,
+        "numba_peer_single_ms": peer["time"]["median"] * 1e3 if peer.get("time") else None,
+        "single_vs_numba_peer": (peer["time"]["median"] / dp["time"]["median"]) if peer.get("time") else None,
         "cold_start_s": cold.get("total_s"),
         "cold_compile_s": cold.get("compile_or_load_s"),
-        "batch_runs_per_s": res["batch"]["runs_per_s"]["median"],
+        "rk_cold_start_s": res.get("cold", {}).get("cold", {}).get("total_s"),
+        "batch_runs_per_s": bd,
+        "batch_x_baseline": res["batch_dopri5"]["x_baseline"],
+        "rk_batch_runs_per_s": res["batch"]["runs_per_s"]["median"],
+        "numba_peer_batch_runs_per_s": pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
+        "batch_vs_numba_peer": bd / pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
         "mc_1000_wall_s": mc.get("wall_s"),
+        "rk_mc_1000_wall_s": res.get("mc", {}).get("wall_s"),
+        "printed_fall_time_err_ms": pf.get("err_ms"),
         "baseline_theta_err": base["theta_err"],
-        "wipcas_theta_err": rk["theta_err"],
+        "wipcas_theta_err": dp["theta_err"],
+        "rk_theta_err": rk["theta_err"],
+        "numba_peer_theta_err": peer.get("theta_err"),
         "note": ("speed-ups count only when the wipcas error (max |theta - theta_ref|, reference "
-                 "cvodes rtol 1e-10) is no larger than the baseline's; shared 2-core machine"),
+                 "cvodes rtol 1e-10) is no larger than the baseline's; the headline figures are "
+                 "dopri5's (rk: rk_*); shared 2-core machine"),
     }
     if mc.get("wall_s") is None:
         res["summary"]["mc_1000_wall_s_reason"] = mc_reason or "not measured"
     s = res["summary"]
+    peer_reason = peer.get("status") or res.get("batch_numba_peer", {}).get("status") or "not measured"
     res["targets"] = {
         "single_run_speedup": target("single_run_speedup", s["single_run_speedup"],
                                      None if fair else "wipcas less accurate than the baseline"),
+        "single_vs_numba_peer": target("single_vs_numba_peer", s["single_vs_numba_peer"], peer_reason),
         "cold_start_s": target("cold_start_s", s["cold_start_s"], "not measured (--quick)"),
         "batch_runs_per_s": target("batch_runs_per_s", s["batch_runs_per_s"]),
+        "batch_vs_numba_peer": target("batch_vs_numba_peer", s["batch_vs_numba_peer"], peer_reason),
         "mc_1000_wall_s": target("mc_1000_wall_s", s["mc_1000_wall_s"], s.get("mc_1000_wall_s_reason")),
+        "printed_fall_time_err_ms": target("printed_fall_time_err_ms", s["printed_fall_time_err_ms"],
+                                           pf.get("status") or pf.get("skipped") or "no fall time"),
         "c_loop_ms": target("c_loop_ms", emb["median"] if emb else None),
         "controller_step_ns": target("controller_step_ns", ctrl["median"] if ctrl else None),
     }
@@ -544,31 +760,64 @@ def table_rows(res):
     """(item, median, x baseline, theta error, note) rows: the stdout table and the README."""
     rows = []
     it = res["items"]
-    for k in ("baseline", "wipcas_rk", "wipcas_cvodes", "wipcas_rk_vm"):
+    for k in ("baseline", "wipcas_rk", "wipcas_dopri5", "numba_peer", "wipcas_cvodes",
+              "wipcas_rk_vm", "wipcas_dopri5_vm"):
         v = it.get(k)
         if not v or not v.get("time"):
             continue
         r = v.get("speedup_vs_baseline")
+        note = ""
+        if k == "wipcas_dopri5":
+            note = (f"simulate() alone {v['simulate_only']['median'] * 1e3:.2f} ms, "
+                    f"compute_metrics alone {v['compute_metrics_only']['median'] * 1e3:.2f} ms")
+        elif k == "numba_peer":
+            note = (f"|θ − θ_wipcas dopri5| {v['max_abs_dtheta_vs_wipcas_dopri5']:.1e}; "
+                    f"{v['n_steps']} steps, {v['n_rhs']} rhs; first call (numba compile or cache "
+                    f"load) {v['first_call_s']:.1f} s")
+        elif k == "wipcas_dopri5_vm":
+            note = f"max |X − X_compiled| {v['max_abs_state_diff_vs_compiled']:.1e} (tol {v['tol']:g})"
+        elif k == "wipcas_rk_vm":
+            note = f"max |θ − θ_compiled| {v['max_abs_diff_vs_compiled']:.1e}"
         rows.append((v["label"], f"{v['time']['median'] * 1e3:.2f} ms", f"{r:.1f}" if r else "",
-                     f"{v['theta_err']:.1e}", ""))
-    cold = res.get("cold", {})
-    for key in ("cold", "cached"):
-        v = cold.get(key)
-        if isinstance(v, dict) and "total_s" in v:
-            rows.append((cold[f"label_{key}"], f"{v['total_s']:.2f} s", "", "",
-                         f"compile/load {v['compile_or_load_s']:.2f} s, graph {v['build_graph_s']:.2f} s, "
-                         f"import {v['import_s']:.2f} s"))
-    b = res["batch"]
-    rows.append((b["label"], f"{b['runs_per_s']['median']:.0f} runs/s", "", "",
-                 f"batch == single: {b['batch_equals_single']['bit_identical']}"))
-    mc = res.get("mc", {})
-    if mc.get("wall_s") is not None:
-        sm = mc.get("summary") or {}
-        rows.append((mc["label"], f"{mc['wall_s']:.2f} s", "", "",
-                     f"success rate {sm.get('success_rate')}, CI95 {sm.get('success_ci95')}"))
-    else:
-        rows.append(("wipcas mc --n 1000", "not measured", "", "",
-                     res["summary"].get("mc_1000_wall_s_reason", "")))
+                     f"{v['theta_err']:.1e}", note))
+    for ck in ("cold", "cold_dopri5"):
+        cold = res.get(ck, {})
+        for key in ("cold", "cached"):
+            v = cold.get(key)
+            if isinstance(v, dict) and "total_s" in v:
+                te = v.get("theta_err")
+                rows.append((cold[f"label_{key}"], f"{v['total_s']:.2f} s", "",
+                             f"{te:.1e}" if te is not None else "",
+                             f"compile/load {v['compile_or_load_s']:.2f} s, graph {v['build_graph_s']:.2f} s, "
+                             f"import {v['import_s']:.2f} s, first run {v['first_run_s']:.2f} s"))
+    for bk in ("batch", "batch_dopri5", "batch_numba_peer"):
+        b = res.get(bk)
+        if not b or not b.get("runs_per_s"):
+            continue
+        eq = b["batch_equals_single"]
+        eq = eq["bit_identical"] if isinstance(eq, dict) else eq
+        note = f"batch == single bit for bit: {eq}"
+        if bk == "batch_numba_peer":
+            note += f"; max |θ − θ_wipcas batch| {b['max_abs_dtheta_vs_wipcas_batch']:.1e}"
+        te = b.get("theta_err")
+        rows.append((b["label"], f"{b['runs_per_s']['median']:.0f} runs/s",
+                     f"{b['x_baseline']:.1f}" if b.get("x_baseline") else "",
+                     f"{te:.1e}" if te is not None else "", note + (
+                         f" (θ err of run {b['theta_err_run']})" if te is not None else "")))
+    for mk in ("mc", "mc_dopri5"):
+        mc = res.get(mk, {})
+        if mc.get("wall_s") is not None:
+            sm = mc.get("summary") or {}
+            rows.append((mc["label"], f"{mc['wall_s']:.2f} s", "", "",
+                         f"success rate {sm.get('success_rate')}, CI95 {sm.get('success_ci95')}"))
+        else:
+            rows.append((f"wipcas mc --n 1000 ({mc.get('integrator', 'rk' if mk == 'mc' else 'dopri5')})",
+                         "not measured", "", "",
+                         mc.get("reason") or mc.get("skipped") or mc.get("stderr", "")[-200:]))
+    pf = res.get("printed_fall", {})
+    if pf.get("err_ms") is not None:
+        rows.append((pf["label"], f"{pf['err_ms']:.3f} ms", "", "",
+                     f"t_fall dopri5 {pf['t_fall_dopri5']:.5f} s, cvodes 1e-10 {pf['t_fall_ref']:.5f} s"))
     for k, v in res["c"].items():
         if v.get("time"):
             st = v["time"]
@@ -633,6 +882,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true",
                     help="tiny sizes (t_end 0.5 s, N 4, 1 repeat, no cold/mc runs)")
     ap.add_argument("--out", default="benchmarks/results.json")
+    ap.add_argument("--no-peer", action="store_true",
+                    help="skip the numba peer (benchmarks/peers/numba_dp5.py)")
+    ap.add_argument("--peer", action="store_true", help="run the numba peer with --quick too")
     ap.add_argument("--readme", default=None,
                     help="README to update between the bench-table markers (default: "
                          "benchmarks/README.md unless --quick)")
@@ -656,10 +908,26 @@ def main(argv=None):
     X0 = section_wipcas(sc, args, res)
     log("[4] C ...")
     res["c"] = section_c(sc, None, X0, args, res, build)
-    log("[5] batch ...")
-    res["batch"] = section_batch(sc, args, res)
-    log("[6] wipcas mc --n 1000 ...")
-    res["mc"] = section_mc(args)
+    log("[5] batch (rk) ...")
+    res["batch"] = section_batch(sc, args, res, "rk")
+    log("[5b] batch (dopri5) ...")
+    res["batch_dopri5"] = section_batch(sc, args, res, "dopri5")
+    if args.no_peer or (args.quick and not args.peer):
+        res["items"]["numba_peer"] = {"status": "skipped (" + ("--no-peer" if args.no_peer else
+                                      "--quick without --peer: numba's first compile takes ~40 s") + ")"}
+    else:
+        peer = section_peer(sc, args, res)
+        if "batch" in peer:
+            res["batch_numba_peer"] = peer.pop("batch")
+        res["items"]["numba_peer"] = peer
+    log("[6] wipcas mc --n 1000 (rk, dopri5) ...")
+    res["mc"] = section_mc(args, "rk")
+    res["mc_dopri5"] = section_mc(args, "dopri5")
+    for key in [k for k in res if k.startswith("_")]:
+        del res[key]
+    for key in ("batch", "batch_dopri5"):
+        for k in [k for k in res[key] if k.startswith("_")]:
+            del res[key][k]
     summarise(res)
     print_table(res)
     write_atomic(Path(args.out), json.dumps(res, indent=2, default=float))

@@ -14,6 +14,54 @@ ROOT = Path(__file__).resolve().parent.parent
 pytest.importorskip("scipy")
 
 
+def s_ok(item):
+    return "time" in item or item.get("status", "").startswith("skipped")
+
+
+def test_peer_rhs_is_the_casadi_closed_loop():
+    """The numba peer's right-hand side and diagnostics are generated from the CasADi SX
+    closed loop: as plain Python they give CasADi's numbers bit for bit."""
+    import math
+    import numpy as np
+    from benchmarks.peers.sx_python import python_source
+    from wipcas.sim.closedloop import closed_loop, initial_state, pack, structure_of
+    from wipcas.sim.scenario import Scenario
+    sc = Scenario.paper("corrected")
+    cl = closed_loop(structure_of(sc))
+    ns = {"math": math}
+    exec(python_source(cl.rhs_noisy, "rhs"), ns)
+    exec(python_source(cl.diag, "diag"), ns)
+    P, X0 = pack(sc), initial_state(sc)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        X = X0 + 0.2 * rng.standard_normal(X0.size)
+        n = 0.01 * rng.standard_normal(7)
+        t = float(rng.uniform(0, 20))
+        out, d = np.empty(cl.nx), np.empty(cl.n_diag)
+        ns["rhs"](t, X, P, n, out)
+        ns["diag"](t, X, P, n, d)
+        assert np.array_equal(out, np.array(cl.rhs_noisy(t, X, P, n)).ravel())
+        assert np.array_equal(d, np.array(cl.diag(t, X, P, n)).ravel())
+
+
+@pytest.mark.slow
+def test_bench_harness_quick_with_numba_peer(tmp_path):
+    """--quick --peer: the numba peer runs (its first compile takes ~40 s), follows wipcas's
+    dopri5 to 1e-6 rad, and its prange batch equals its single runs."""
+    pytest.importorskip("numba")
+    out = tmp_path / "results.json"
+    p = subprocess.run([sys.executable, "-m", "benchmarks.run", "--quick", "--peer", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    res = json.loads(out.read_text())
+    peer = res["items"]["numba_peer"]
+    assert peer["max_abs_dtheta_vs_wipcas_dopri5"] <= peer["tol"] == 1e-6
+    assert peer["n_steps"] > 0 and 0 <= peer["theta_err"] < 1e-5
+    pb = res["batch_numba_peer"]
+    assert pb["batch_equals_single"] is True and pb["max_abs_dtheta_vs_wipcas_batch"] <= 1e-6
+    assert res["summary"]["single_vs_numba_peer"] > 0 and res["summary"]["batch_vs_numba_peer"] > 0
+
+
 def test_bench_harness_quick(tmp_path):
     out = tmp_path / "results.json"
     p = subprocess.run([sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],
@@ -62,10 +110,19 @@ def test_bench_harness_quick(tmp_path):
         assert emb["status"].startswith("not available")
     assert res["targets"]["c_loop_ms"]["status"] == "n/a (--quick sizes)"
 
-    b = res["batch"]
-    assert b["N"] >= 1 and b["runs_per_s"]["median"] > 0
-    assert b["batch_equals_single"]["bit_identical"] is True
-    assert b["distinct_theta_at_2s"] == min(8, b["N"])           # the runs are different vehicles
+    for key in ("batch", "batch_dopri5"):
+        b = res[key]
+        assert b["N"] >= 1 and b["runs_per_s"]["median"] > 0
+        assert b["batch_equals_single"]["bit_identical"] is True
+        assert b["distinct_theta_at_2s"] == min(8, b["N"])       # the runs are different vehicles
+        assert 0 <= b["theta_err"] < 1e-5 and b["x_baseline"] > 0
+    assert res["batch"]["integrator"] == "rk" and res["batch_dopri5"]["integrator"] == "dopri5"
+
+    # dopri5, full output + metrics: timed, accurate, with the parts it includes
+    dp = items["wipcas_dopri5"]
+    assert "compute_metrics" in dp["label"] and "33 diagnostic columns" in dp["label"]
+    assert dp["compute_metrics_only"]["median"] > 0 and dp["simulate_only"]["median"] > 0
+    assert s_ok(items["numba_peer"])                            # skipped in --quick, with why
 
     s = res["summary"]
     for k in ("single_run_speedup", "batch_runs_per_s", "mc_1000_wall_s", "baseline_theta_err",
@@ -73,7 +130,9 @@ def test_bench_harness_quick(tmp_path):
         assert k in s, k
     assert s["baseline_theta_err"] == items["baseline"]["theta_err"]
     assert s["mc_1000_wall_s"] is not None or s["mc_1000_wall_s_reason"]
-    for k in ("single_run_speedup", "cold_start_s", "batch_runs_per_s", "mc_1000_wall_s",
-              "c_loop_ms", "controller_step_ns"):
+    for k in ("single_run_speedup", "single_vs_numba_peer", "cold_start_s", "batch_runs_per_s",
+              "batch_vs_numba_peer", "mc_1000_wall_s", "printed_fall_time_err_ms", "c_loop_ms",
+              "controller_step_ns"):
         assert "status" in res["targets"][k]
+    assert s["wipcas_theta_err"] == dp["theta_err"] and s["rk_theta_err"] == items["wipcas_rk"]["theta_err"]
     assert "baseline" in p.stdout and "targets:" in p.stdout
