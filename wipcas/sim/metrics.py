@@ -55,8 +55,16 @@ def _maxabs(a) -> float | None:
 
 
 def first_nonfinite(t: np.ndarray, columns: dict) -> float | None:
-    """Time of the first sample at which any column is NaN or infinite (None if none)."""
+    """Time of the first sample at which any column is NaN or infinite (None if none).
+
+    Fast path: a column whose sum is finite holds no NaN or inf (either makes the sum NaN or
+    inf); only when some sum is not finite (a bad value, or finite values overflowing the
+    sum) are the columns scanned sample by sample, so the answer is the scan's."""
     t = np.asarray(t, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if all(math.isfinite(float(np.add.reduce(np.asarray(v, dtype=float), axis=None)))
+               for v in columns.values()):
+            return None
     first = None
     for name, v in columns.items():
         v = np.asarray(v, dtype=float)
