@@ -5,6 +5,8 @@
     3    the vehicle fell
     4    it diverged, the integrator failed, or a budget was exceeded
     5    wipcas tune: the verification run completed but did not settle (nothing written)
+    6    the firmware in the loop stopped the controller (``implementation = "firmware"``:
+         wip_init refused the configuration, or wip_step returned a stopping status)
     69   a study lost its workers or its scheduler (no progress within --dask-timeout, or a
          local worker killed twice): the runs finished so far are kept as a *partial* study
     70   internal error (a bug in wipcas): one line and a hint to report it
@@ -26,6 +28,7 @@ USAGE = 2
 FELL = 3
 DIVERGED = 4
 NOT_SETTLED = 5
+FIRMWARE_FAULT = 6
 UNAVAILABLE = 69
 INTERNAL = 70
 IO_ERROR = 74
@@ -35,7 +38,7 @@ TERMINATED = 143
 
 #: Outcome -> exit code (docs/core.md); Outcome is a str enum, so the metrics' strings look up too
 OUTCOME_EXIT = {Outcome.SETTLED: OK, Outcome.COMPLETED: OK, Outcome.FELL: FELL,
-                Outcome.DIVERGED: DIVERGED}
+                Outcome.DIVERGED: DIVERGED, Outcome.FIRMWARE_FAULT: FIRMWARE_FAULT}
 
 HELP = """exit status:
   0    the run completed (settled or not)
@@ -43,6 +46,7 @@ HELP = """exit status:
   3    the vehicle fell
   4    it diverged, the integrator failed, or a budget was exceeded
   5    wipcas tune: the verification run did not settle (nothing written)
+  6    the firmware in the loop stopped the controller (implementation = "firmware")
   69   a study lost its workers or scheduler (partial results kept, marked partial)
   70   internal error (a bug in wipcas; please report it)
   74   operating-system error writing an output or the cache (disk full, I/O error, ...)

@@ -16,6 +16,8 @@ Layout (every section optional except where stated)::
                                       # defaults: Gains (printed, corrected) or LqrGains (lqr)
     torque_limit = 30.0               # N*m per wheel (default: none)
     actuation = "wheel"               # what the controller believes (default: [vehicle] actuation)
+    implementation = "model"          # "model" (default) | "firmware": the generated C in the
+    precision = "single"              # sampled loop, "single" (default) | "double" (docs/firmware-in-the-loop.md)
 
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
@@ -56,8 +58,8 @@ from wipcas.control.controllers import Controller, ControllerVariant, Gains, gai
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
-from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise,
-                                 Push, Scenario, SimOptions)
+from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Implementation, Initial,
+                                 IntegratorKind, Noise, Precision, Push, Scenario, SimOptions)
 from wipcas.control.trajectory import TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
@@ -341,8 +343,9 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     push = _push(cx, cx.table("[push]", data["push"])) if "push" in data else None
     montecarlo = (parse_montecarlo(cx, data["montecarlo"], lambda sec, t: _noise(cx, t, sec))
                   if "montecarlo" in data else None)
+    code = {k: extra.pop(k) for k in ("implementation", "precision") if k in extra}
     try:
-        scenario = Scenario(vehicle=vehicle, vehicle_model=model,
+        scenario = Scenario(vehicle=vehicle, vehicle_model=model, **code,
                             controller=Controller.build(variant, nominal, gains, **extra),
                             trajectory=trajectory, initial=initial, sim=sim, name=name,
                             actuation=actuation, noise=noise, push=push, montecarlo=montecarlo)
@@ -383,7 +386,8 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
     # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
     cls = gains_class(variant)
     names = tuple(f.name for f in fields(cls))
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + names)
+    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains",
+                                 "implementation", "precision") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
     # lqr designs K from the nominal model of whatever vehicle: its weights carry over
     missing = ([] if variant is ControllerVariant.LQR
@@ -407,6 +411,9 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
                                                tuple(v.value for v in Actuation)))}
     if "torque_limit" in t:
         extra["torque_limit"] = cx.number("[controller].torque_limit", t["torque_limit"])
+    for key, cls in (("implementation", Implementation), ("precision", Precision)):  # issue 17
+        if key in t:
+            extra[key] = cls(cx.choice(f"[controller].{key}", t[key], tuple(v.value for v in cls)))
     return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
 
 
@@ -489,6 +496,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
     The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
     ctrl = sc.controller
     limit = {} if math.isinf(ctrl.torque_limit) else {"torque_limit": ctrl.torque_limit}
+    if sc.implementation is not Implementation.MODEL:   # the default is not written (issue 17)
+        limit.update(implementation=sc.implementation.value, precision=sc.precision.value)
     extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
     if sc.push is not None:
         extra["push"] = {"t": sc.push.t, "theta_dot": sc.push.theta_dot}

@@ -428,3 +428,70 @@ def _load(lib: Path, names: list[str]) -> dict[str, ca.Function]:
         return {n: ca.external(n, str(alias)) for n in names}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------- C sources
+def compiled_library(sources, name: str, flags: tuple[str, ...], symbols) -> Path:
+    """Compile the C files ``sources`` (``(file name, text)`` pairs; the headers among them
+    are found with ``-I``) with ``flags`` into one shared library in the cache and return
+    its path (for ``ctypes``); issue 17's firmware library.
+
+    The same machinery as :func:`compiled`: the key hashes every file, the flags, the
+    compiler and the versions; the entry has a checksum sidecar checked before use (a
+    damaged entry is removed and rebuilt, one line); a fresh build runs under the compiler
+    timeout in its own process group and is load-tested (every name of ``symbols``) in a
+    child process before it enters the cache; writes are atomic under the entry lock.
+    Unlike :func:`compiled` there is no virtual machine to fall back on: every failure is a
+    :class:`BuildError` with one line (no compiler, compiler error or timeout, a library
+    that does not load, an operating-system error on the cache)."""
+    cc = compiler()
+    if cc is None:
+        raise BuildError("no C compiler found (install gcc, or name one in $WIPCAS_CC)")
+    sources = tuple(sorted((str(n), str(t)) for n, t in sources))
+    flags = tuple(flags)
+    blob = "\0".join(f"{n}\0{t}" for n, t in sources)
+    key = library_key(blob, cc + "\0" + " ".join(flags))
+    lib = None
+    with _lock:
+        try:
+            lib = cache_dir() / f"{name}_{key}.so"
+            with _entry_lock(lib):
+                problem = check_entry(lib, key)
+                if problem is not None:
+                    if problem != "missing":
+                        _say(f"compile cache entry {lib}: {problem}; removed, rebuilding it")
+                    _remove_entry(lib)
+                    _build_sources(sources, name, cc, flags, lib, list(symbols), key)
+        except RuntimeError as err:            # Path.home() without a home directory
+            if isinstance(err, BuildError):
+                raise
+            raise BuildError(f"no compile cache directory ({err}); set {ENV_CACHE}") from None
+        except OSError as err:
+            where = err.filename or (lib.parent if lib is not None else tempfile.gettempdir())
+            raise BuildError(f"compile cache {where}: {_os_error(err)}") from None
+    return lib
+
+
+def _build_sources(sources, name, cc, flags, lib: Path, symbols: list[str], key: str) -> None:
+    """:func:`_build` for several files: compile and link them in a temporary directory
+    beside ``lib``, load-test, rename into place, write the sidecar."""
+    with tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-") as tmp:
+        srcs = []
+        for fname, text in sources:
+            path = Path(tmp) / fname
+            path.write_text(text)
+            if fname.endswith(".c"):
+                srcs.append(str(path))
+        so = Path(tmp) / lib.name
+        _run_compiler([cc, *flags, "-fPIC", "-shared", "-I", tmp, *srcs, "-o", str(so), "-lm"],
+                      cc, lib)
+        _load_test(so, symbols, cc)
+        meta = {"sha256": _sha256(so), "size": so.stat().st_size, "key": key}
+        car = Path(tmp) / sidecar(lib).name
+        car.write_text(json.dumps(meta) + "\n")
+        os.replace(so, lib)
+        try:
+            os.replace(car, sidecar(lib))
+        except OSError:
+            _remove_entry(lib)
+            raise

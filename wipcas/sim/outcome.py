@@ -5,10 +5,13 @@ Two enums, one meaning each:
 * :class:`Stop` -- why the integration stopped (what a driver reports):
   ``completed`` (reached t_end), ``fell`` (|theta| reached pi/2), ``diverged`` (a state
   not finite or above the divergence limit), ``failed`` (the integrator gave up),
-  ``budget`` (``[sim] max_wall_s`` exceeded).
+  ``budget`` (``[sim] max_wall_s`` exceeded), ``firmware_fault`` (the firmware in the loop
+  returned a status that stops the controller, or ``wip_init`` refused; issue 17).
 * :class:`Outcome` -- the verdict of the run (``metrics["outcome"]``, runs.csv, exit codes):
-  ``settled``, ``completed``, ``fell``, ``diverged``.  An integrator failure and an exceeded
-  budget are ``diverged`` (their message says which).
+  ``settled``, ``completed``, ``fell``, ``diverged``, ``firmware_fault``.  An integrator
+  failure and an exceeded budget are ``diverged`` (their message says which).  A firmware
+  status that only rejects one sample (zero torque for it) is recorded, not an outcome: the
+  physics then decides (``WIP_ERR_FALLEN`` is a fall, not a fault).
 
 A driver returns an :class:`Ending` (stop, grid index, message); :func:`verdict` is the one
 place that turns an ending (plus the settle test and the first non-finite recorded value)
@@ -29,6 +32,7 @@ class Stop(Option):
     DIVERGED = "diverged"
     FAILED = "failed"
     BUDGET = "budget"
+    FIRMWARE_FAULT = "firmware_fault"
 
 
 class Outcome(Option):
@@ -38,6 +42,7 @@ class Outcome(Option):
     COMPLETED = "completed"
     FELL = "fell"
     DIVERGED = "diverged"
+    FIRMWARE_FAULT = "firmware_fault"
 
 
 #: the verdict names in a fixed order (tables, figures, counts)
@@ -61,4 +66,6 @@ def verdict(stop: Stop, settled: bool, nonfinite_first: bool) -> Outcome:
         return Outcome.FELL
     if stop in (Stop.DIVERGED, Stop.FAILED, Stop.BUDGET) or nonfinite_first:
         return Outcome.DIVERGED
+    if stop is Stop.FIRMWARE_FAULT:
+        return Outcome.FIRMWARE_FAULT
     return Outcome.SETTLED if settled else Outcome.COMPLETED

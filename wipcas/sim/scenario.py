@@ -18,6 +18,24 @@ class IntegratorKind(Option):
     CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
 
 
+class Implementation(Option):
+    """``[controller] implementation``: what computes the torques (issue 17)."""
+
+    MODEL = "model"         # the CasADi law inside the continuous loop (the default)
+    FIRMWARE = "firmware"   # the generated C of `wipcas codegen`, sampled at FIRMWARE_DT (SIL)
+
+
+class Precision(Option):
+    """``[controller] precision`` of the firmware build (``-DWIP_SINGLE=1`` or ``0``)."""
+
+    SINGLE = "single"       # float, as on the Cortex-M4F (default)
+    DOUBLE = "double"
+
+
+#: sample time of the firmware loop, s (= wipcas.sim.discrete.DT, the generated default)
+FIRMWARE_DT = 1e-3
+
+
 class CvodesMethod(Option):
     ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
     BDF = "bdf"         # BDF with Newton iteration: for stiff variants
@@ -225,10 +243,18 @@ class Scenario:
     push: Push | None = None
     montecarlo: object | None = None
     """The [montecarlo] specification (only read by ``wipcas mc``)."""
+    implementation: Implementation = Implementation.MODEL
+    """``[controller] implementation``: ``model`` (the continuous loop) or ``firmware``
+    (the generated C in the sampled-data loop, :mod:`wipcas.sim.sampled`)."""
+    precision: Precision = Precision.SINGLE
+    """``[controller] precision`` of the firmware (only with ``implementation = "firmware"``)."""
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle_model", PlantVariant.parse(self.vehicle_model, "vehicle.model"))
         object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "vehicle.actuation"))
+        object.__setattr__(self, "implementation",
+                           Implementation.parse(self.implementation, "controller.implementation"))
+        object.__setattr__(self, "precision", Precision.parse(self.precision, "controller.precision"))
         for name, cls in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
                           ("initial", Initial), ("sim", SimOptions), ("noise", Noise)):
             if not isinstance(getattr(self, name), cls):
@@ -258,6 +284,26 @@ class Scenario:
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
                                  f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
                                  f"of sim.dt_out = {sim.dt_out} s")
+        if self.implementation is Implementation.FIRMWARE:
+            self._check_firmware()
+
+    def _check_firmware(self):
+        """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
+        if self.controller.variant is not ControllerVariant.CORRECTED:
+            raise ValueError(f"controller.implementation = 'firmware': controller.variant = "
+                             f"{self.controller.variant.value!r}; only the corrected controller "
+                             "is generated as firmware")
+        if self.vehicle_model is not PlantVariant.DERIVED:
+            raise ValueError("controller.implementation = 'firmware': vehicle.model = "
+                             f"{self.vehicle_model.value!r}; the firmware loop's plant step is "
+                             "generated from the derived model only")
+        dt = FIRMWARE_DT
+        if not _on_grid(self.sim.dt_out, dt):
+            raise ValueError(f"sim.dt_out = {self.sim.dt_out}: with controller.implementation = "
+                             f"'firmware' it must be a multiple of the sample time {dt:g} s")
+        if self.noise.active and not _on_grid(1.0 / self.noise.rate_hz, dt):
+            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with controller.implementation"
+                             f" = 'firmware' its period must be a multiple of {dt:g} s")
 
     @classmethod
     def paper(cls, variant="corrected", gains=None, **changes) -> "Scenario":

@@ -13,7 +13,8 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 
 from wipcas.sim.outcome import OUTCOMES  # noqa: E402
 
-COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black"}
+COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black",
+           "firmware_fault": "tab:purple"}
 
 
 def settle_histogram(rows: list[dict], title: str, path: Path) -> None:

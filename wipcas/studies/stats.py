@@ -63,6 +63,7 @@ def summarise(rows: list[dict], wall_time_s: float, backend: str,
         "n_completed": counts["completed"],
         "n_fell": counts["fell"],
         "n_diverged": counts["diverged"],
+        "n_firmware_fault": counts["firmware_fault"],
         "success": "outcome == settled",
         "success_rate": counts["settled"] / n if n else None,
         "success_ci95": [lo, hi] if n else None,
@@ -79,7 +80,9 @@ def summary_text(s: dict) -> str:
     fmt = (lambda v: "-" if v is None else f"{v:.2f}")
     rps = "-" if s["runs_per_s"] is None else f"{s['runs_per_s']:.1f}"
     return (f"{s['n']} runs: {s['n_settled']} settled, {s['n_completed']} completed without "
-            f"settling, {s['n_fell']} fell, {s['n_diverged']} diverged; success rate "
+            f"settling, {s['n_fell']} fell, {s['n_diverged']} diverged"
+            + (f", {s['n_firmware_fault']} firmware faults" if s.get("n_firmware_fault") else "")
+            + "; success rate "
             f"{100 * s['success_rate']:.1f} % (95 % Wilson interval {100 * s['success_ci95'][0]:.1f}"
             f"-{100 * s['success_ci95'][1]:.1f} %); settle time p50 {fmt(st['p50'])} s, "
             f"p90 {fmt(st['p90'])} s, max {fmt(st['max'])} s; wall {s['wall_time_s']:.2f} s "

@@ -1,0 +1,493 @@
+"""The sampled-data closed loop, with the controller as the model or as the firmware
+(docs/core.md, "Two closed loops, one plant"; issue 17; docs/firmware-in-the-loop.md).
+
+At the samples t_k = k * dt (dt = ``FIRMWARE_DT`` = 1 ms), k = 0..n (n = t_end / dt)::
+
+    if t_k == push.t:  x[theta_dot] += push.theta_dot
+    ref_k          = reference(t_k)
+    y_k            = x(t_k) + noise(t_k)                 # held noise, the continuous loop's stream
+    tau_k, status  = implementation.step(t_k, y_k, ref_k) # tau = 0 unless status is WIP_OK
+    x(t_k+1)       = plant_step(x(t_k), tau_k, p, dt)     # one classical RK4 step, tau held (ZOH)
+
+The plant step is :func:`wipcas.sim.discrete.plant_step_function` (RK4 of the derived
+``wip_plant`` over one sample; its generated C ``wip_plant_step`` in the C loop), the
+same step ``simulate_discrete`` and ``embedded/host/wip_sim.c`` use -- not the core's
+integrator (issue 18 may replace it; then the C loop stays the checked fast twin).
+
+Implementations (``reset()``, ``reference(t)``, ``step(t, y, ref) -> (tau, status)``):
+
+* :class:`ModelImplementation`: ``wip_controller_step`` (CasADi) and the reference
+  ``Trajectory.function()``, torques clipped to the torque limit -- ``simulate_discrete``.
+* :class:`FirmwareImplementation`: the C of ``wipcas codegen`` (a :class:`FirmwareKit`)
+  compiled ``gcc -std=c99 -O2 -DWIP_SINGLE=1`` (float; ``precision = "double"``: ``=0``)
+  into a cached shared library (:func:`wipcas.sim.compiler.compiled_library`) with the host
+  driver ``wip_sil.c``; ``wip_init`` once per run (through ``reset``) with the scenario's
+  configuration (not validated in Python: the firmware's checks are under test),
+  ``wip_step`` each sample, the reference from the generated ``wip_reference[_f32]``.
+  :meth:`FirmwareImplementation.run` runs the whole loop in C, one ctypes call (GIL
+  released) per run; :func:`run_python` is its slow twin (same numbers, checked in
+  tests/test_sil.py).
+
+Statuses: every non-OK status is recorded with its time; its sample gets the torque the
+firmware wrote (zero).  ``WIP_ERR_NULL``, ``WIP_ERR_NOT_INIT``, ``WIP_ERR_CONFIG`` (and any
+status of ``wip_init`` other than WIP_OK) stop the controller: the run ends there as
+``Outcome.FIRMWARE_FAULT``.  Every other status rejects one sample only; the run goes on
+and the physics ends it (``fell``, ``diverged``, ``completed``/``settled``).
+``WIP_ERR_FALLEN`` cannot occur before the loop's own fall test (the same pi/2).
+
+The result is a :class:`SampledResult` (a :class:`~wipcas.sim.result.SimResult`): columns on
+the output grid (samples k = j * dt_out / dt): the states, the references, the posture
+errors, the torques ``tau_l``, ``tau_r`` computed at that sample and the ``status``; a run
+that stops between grid points gets one more row at its last sample.  ``metrics`` adds
+``implementation``, ``precision``, ``n_saturated``, ``n_status`` and the first statuses.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import shutil
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from wipcas.base.errors import UsageError
+from wipcas.control.planner import posture_error
+from wipcas.control.trajectory import REF_NAMES
+from wipcas.model.exported import STATE_NAMES
+from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
+from wipcas.sim import compiler, discrete
+from wipcas.sim.outcome import Stop
+from wipcas.sim.result import SimResult
+from wipcas.sim.scenario import FIRMWARE_DT, Implementation, Precision, Scenario
+
+__all__ = ["FirmwareKit", "ModelImplementation", "FirmwareImplementation", "SampledResult",
+           "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
+           "STOPPING", "INPUT_LIMIT", "FLAGS"]
+
+assert FIRMWARE_DT == discrete.DT
+#: wip_config.input_limit of the loop (= wipcas.cgen.config.INPUT_LIMIT_DEFAULT)
+INPUT_LIMIT = 1e6
+#: how a user compiles the firmware (issue 17); -DWIP_SINGLE=1|0 is added by precision
+FLAGS = ("-std=c99", "-O2")
+#: statuses after which wip_step computes nothing any more (wip_sil_stopping in wip_sil.c)
+STOPPING = (1, 2, 8)       # WIP_ERR_NULL, WIP_ERR_NOT_INIT, WIP_ERR_CONFIG
+#: the stop codes of wip_sil_run
+SIL_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 3: Stop.FIRMWARE_FAULT}
+#: statuses kept per run in the result (all are counted)
+MAX_EVENTS = 1000
+_SYMBOLS = ("wip_sil_init", "wip_sil_step", "wip_sil_run", "wip_sil_reference",
+            "wip_sil_counters", "wip_sil_precision_bytes", "wip_status_name",
+            "wip_config_field_name", "wip_sil_plant")
+
+
+# --------------------------------------------------------------------------- the kit
+@dataclass(frozen=True)
+class FirmwareKit:
+    """The C files of the firmware loop: ``(file name, text)`` pairs, as
+    ``wipcas.cgen.sil.firmware_kit`` writes them (picklable: studies send it to workers)."""
+
+    files: tuple
+
+    def __post_init__(self):
+        names = [n for n, _ in self.files]
+        for need in ("wip_firmware.c", "wip_sil.c", "wip_plant_step.c"):
+            if need not in names:
+                raise ValueError(f"FirmwareKit: {need} is missing (files: {names})")
+
+
+_kit_writer = None
+
+
+def set_kit_writer(fn) -> None:
+    """Register the function scenario -> FirmwareKit (``wipcas.cgen.sil`` does, on import:
+    the C writers live above this layer)."""
+    global _kit_writer
+    _kit_writer = fn
+
+
+def kit_for(scenario: Scenario) -> FirmwareKit:
+    """The registered writer's kit for ``scenario``."""
+    if _kit_writer is None:
+        raise UsageError("controller.implementation = 'firmware': no firmware writer is "
+                         "registered; import wipcas.cgen.sil (the command line and "
+                         "wipcas.simulate do) or pass kit=")
+    return _kit_writer(scenario)
+
+
+def config_values(scenario: Scenario) -> list[float]:
+    """The wip_config of a run, in field order: dt, tau_max (``[controller] torque_limit``),
+    fall_limit (pi/2), input_limit, c = ``Controller.param_vector()``.  Not range-checked:
+    ``wip_init`` does (a refused value ends the run as ``firmware_fault``)."""
+    ctrl = scenario.controller
+    if not math.isfinite(ctrl.torque_limit):
+        raise UsageError(f"scenario {scenario.name!r}: controller.implementation = 'firmware' "
+                         "needs a finite [controller] torque_limit (N*m per wheel; the "
+                         "firmware saturates to it)")
+    return [FIRMWARE_DT, float(ctrl.torque_limit), FALL_ANGLE, INPUT_LIMIT,
+            *(float(v) for v in ctrl.param_vector())]
+
+
+# --------------------------------------------------------------------------- library
+_lib_paths: dict = {}
+_local = threading.local()
+
+
+def _library(kit: FirmwareKit, precision: Precision) -> ctypes.CDLL:
+    """This thread's instance of the compiled kit (one copy per thread: the firmware's work
+    arrays and the driver's context are file-scope statics)."""
+    key = (hash(kit.files), precision)
+    path = _lib_paths.get(key)
+    if path is None:
+        single = 1 if precision is Precision.SINGLE else 0
+        try:
+            path = compiler.compiled_library(kit.files, f"wip_sil_{precision.value}",
+                                             (*FLAGS, f"-DWIP_SINGLE={single}"), _SYMBOLS)
+        except compiler.BuildError as err:
+            raise UsageError(f"controller.implementation = 'firmware': {err}") from None
+        _lib_paths[key] = path
+    libs = getattr(_local, "libs", None)
+    if libs is None:
+        libs = _local.libs = {}
+    lib = libs.get(str(path))
+    if lib is None:
+        tmp = tempfile.mkdtemp(prefix="wipcas-sil-")
+        try:                     # a private copy: dlopen of the same path shares the statics
+            alias = os.path.join(tmp, path.name)
+            shutil.copyfile(path, alias)
+            lib = _declare(ctypes.CDLL(alias))
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        libs[str(path)] = lib
+    return lib
+
+
+def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    D, I, L = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int), \
+        ctypes.POINTER(ctypes.c_long)
+    lib.wip_sil_init.argtypes = [D, ctypes.c_int, I]
+    lib.wip_sil_step.argtypes = [D, D, D]
+    lib.wip_sil_reference.argtypes = [ctypes.c_double, D]
+    lib.wip_sil_reference.restype = None
+    lib.wip_sil_counters.argtypes = [ctypes.POINTER(ctypes.c_ulong)]
+    lib.wip_sil_counters.restype = None
+    lib.wip_status_name.restype = ctypes.c_char_p
+    lib.wip_config_field_name.restype = ctypes.c_char_p
+    lib.wip_sil_run.argtypes = [ctypes.c_long, ctypes.c_double, ctypes.c_long, D, D,
+                                D, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_double,
+                                ctypes.c_double, ctypes.c_double,
+                                D, D, D, I, D, D, D, I, L, I, ctypes.c_long, L, L]
+    return lib
+
+
+def _ptr(a: np.ndarray, ctype=ctypes.c_double):
+    return a.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+# --------------------------------------------------------------------------- implementations
+class ModelImplementation:
+    """The CasADi step functions of :mod:`wipcas.sim.discrete` (what the C is generated from)."""
+
+    name = "model"
+
+    def __init__(self, scenario: Scenario):
+        ctrl = discrete.firmware_controller(scenario)
+        self.F_c, _ = discrete._step_functions(ctrl.structure, scenario.actuation)
+        self.F_r = scenario.trajectory.function()
+        self.c = ctrl.param_vector()
+        self.tau_max = ctrl.torque_limit
+        from wipcas.sim.closedloop import initial_state
+        self.a0 = np.asarray(initial_state(scenario), dtype=float)[7:]
+        self.reset()
+
+    def reset(self) -> int:
+        self.a = self.a0.copy()
+        self.n_saturated = 0
+        return 0
+
+    def reference(self, t: float) -> np.ndarray:
+        return np.asarray(self.F_r(t)).ravel()
+
+    def step(self, t: float, y: np.ndarray, ref: np.ndarray):
+        tau, a_next = self.F_c(y, ref, self.a, FIRMWARE_DT, self.c)
+        tau = np.asarray(tau).ravel()
+        clipped = np.clip(tau, -self.tau_max, self.tau_max)
+        self.n_saturated += bool(np.any(clipped != tau))
+        self.a = np.asarray(a_next).ravel()
+        return clipped, 0
+
+    def counters(self) -> dict:
+        return {"n_saturated": self.n_saturated}
+
+
+class FirmwareImplementation:
+    """The generated firmware through ctypes (see the module docstring)."""
+
+    name = "firmware"
+
+    def __init__(self, scenario: Scenario, kit: FirmwareKit | None = None,
+                 precision: Precision | str | None = None):
+        self.precision = Precision.parse(scenario.precision if precision is None else precision,
+                                         "controller.precision")
+        self.kit = kit_for(scenario) if kit is None else kit
+        self.values = np.ascontiguousarray(config_values(scenario), dtype=float)
+        self.lib = _library(self.kit, self.precision)
+        want = 4 if self.precision is Precision.SINGLE else 8
+        if self.lib.wip_sil_precision_bytes() != want:
+            raise RuntimeError(f"the firmware library has {self.lib.wip_sil_precision_bytes()}-"
+                               f"byte reals; precision {self.precision.value} needs {want}")
+        self._tau = np.zeros(2)
+        self._ref = np.zeros(7)
+
+    def reset(self) -> int:
+        """wip_init with the run's configuration; its status (``self.bad_field`` names the
+        field of a WIP_ERR_CONFIG)."""
+        bad = ctypes.c_int(-1)
+        st = self.lib.wip_sil_init(_ptr(self.values), len(self.values), ctypes.byref(bad))
+        self.bad_field = self.lib.wip_config_field_name(bad.value).decode()
+        return int(st)
+
+    def reference(self, t: float) -> np.ndarray:
+        self.lib.wip_sil_reference(float(t), _ptr(self._ref))
+        return self._ref.copy()
+
+    def step(self, t: float, y: np.ndarray, ref: np.ndarray):
+        y = np.ascontiguousarray(y, dtype=float)
+        ref = np.ascontiguousarray(ref, dtype=float)
+        st = self.lib.wip_sil_step(_ptr(y), _ptr(ref), _ptr(self._tau))
+        return self._tau.copy(), int(st)
+
+    def counters(self) -> dict:
+        out = (ctypes.c_ulong * 4)()
+        self.lib.wip_sil_counters(out)
+        return dict(zip(("n_steps", "n_saturated", "n_rejected", "n_adaptive_resets"),
+                        (int(v) for v in out)))
+
+    def status_name(self, st: int) -> str:
+        return self.lib.wip_status_name(int(st)).decode()
+
+    def run(self, loop: "_Loop") -> "_Raw":
+        """The whole loop in C (one call, GIL released); ``reset`` must have returned 0."""
+        n_rows = loop.n // loop.m + 1
+        X, TAU = np.zeros((n_rows, 7)), np.zeros((n_rows, 2))
+        REF, ST = np.zeros((n_rows, 7)), np.zeros(n_rows, dtype=np.intc)
+        x_end, tau_end, ref_end = np.zeros(7), np.zeros(2), np.zeros(7)
+        st_end = ctypes.c_int(0)
+        ev_k = np.zeros(MAX_EVENTS, dtype=np.int_)
+        ev_st = np.zeros(MAX_EVENTS, dtype=np.intc)
+        n_ev, k_end = ctypes.c_long(0), ctypes.c_long(0)
+        noise = loop.noise
+        x0 = np.ascontiguousarray(loop.x0, dtype=float)
+        p = np.ascontiguousarray(loop.p, dtype=float)
+        stop = self.lib.wip_sil_run(
+            loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p),
+            None if noise is None else _ptr(noise), 0 if noise is None else len(noise),
+            loop.noise_per, loop.kick_k, loop.kick, FALL_ANGLE, DIVERGENCE_LIMIT,
+            _ptr(X), _ptr(TAU), _ptr(REF), _ptr(ST, ctypes.c_int),
+            _ptr(x_end), _ptr(tau_end), _ptr(ref_end), ctypes.byref(st_end),
+            _ptr(ev_k, ctypes.c_long), _ptr(ev_st, ctypes.c_int), MAX_EVENTS,
+            ctypes.byref(n_ev), ctypes.byref(k_end))
+        k = int(k_end.value)
+        # samples up to k are recorded, but not the one a fall or a divergence stopped at
+        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT)
+                else (k - 1) // loop.m + 1)
+        kept = min(int(n_ev.value), MAX_EVENTS)
+        return _Raw(SIL_STOPS[stop], k, X[:rows], TAU[:rows], REF[:rows], ST[:rows].astype(int),
+                    (x_end, tau_end, ref_end, int(st_end.value)),
+                    list(zip(ev_k[:kept].tolist(), ev_st[:kept].tolist())), int(n_ev.value))
+
+
+# --------------------------------------------------------------------------- the loop
+@dataclass
+class _Loop:
+    """A run's inputs: n samples, m samples per output interval, x0, p, noise, push."""
+
+    n: int
+    m: int
+    x0: np.ndarray
+    p: np.ndarray
+    noise: np.ndarray | None
+    noise_per: int
+    kick_k: int
+    kick: float
+
+
+@dataclass
+class _Raw:
+    stop: Stop
+    k_end: int
+    X: np.ndarray
+    TAU: np.ndarray
+    REF: np.ndarray
+    ST: np.ndarray
+    end: tuple                 # (x, tau, ref, status) at k_end
+    events: list               # [(k, status)], the first MAX_EVENTS
+    n_events: int
+
+
+def _loop(scenario: Scenario) -> _Loop:
+    from wipcas.sim.closedloop import initial_state
+    from wipcas.sim.integration import noise_samples
+    o = scenario.sim
+    n = int(round(o.t_end / FIRMWARE_DT))
+    m = int(round(o.dt_out / FIRMWARE_DT))
+    nz = scenario.noise
+    noise, per = None, 1
+    if nz.active:
+        per = int(round(1.0 / (nz.rate_hz * FIRMWARE_DT)))
+        noise = np.ascontiguousarray(noise_samples(scenario, n // per + 1), dtype=float)
+    push = scenario.push
+    kick_k = -1 if push is None else int(round(push.t / FIRMWARE_DT))
+    kick = 0.0 if push is None else float(push.theta_dot)
+    x0 = np.asarray(initial_state(scenario), dtype=float)[:7]
+    return _Loop(n, m, x0, scenario.vehicle.as_vector(), noise, per, kick_k, kick)
+
+
+def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
+    """The loop in Python (any implementation; the twin of ``wip_sil_run``).  ``impl.reset()``
+    must have returned 0."""
+    lp = _loop(scenario) if loop is None else loop
+    _, F_p = discrete._step_functions(discrete.firmware_controller(scenario).structure,
+                                      scenario.actuation)
+    x = lp.x0.copy()
+    Xs, TAUs, REFs, STs, events = [], [], [], [], []
+    n_ev, stop, k = 0, Stop.COMPLETED, 0
+    tau, ref, st = np.zeros(2), np.zeros(7), 0
+    while True:
+        if k == lp.kick_k:
+            x[6] += lp.kick
+        ref = impl.reference(k * FIRMWARE_DT)
+        y = x if lp.noise is None else x + lp.noise[min(k // lp.noise_per, len(lp.noise) - 1)]
+        tau, st = impl.step(k * FIRMWARE_DT, y, ref)
+        if k % lp.m == 0:
+            Xs.append(x.copy()), TAUs.append(tau), REFs.append(ref), STs.append(st)
+        if st != 0:
+            if n_ev < MAX_EVENTS:
+                events.append((k, st))
+            n_ev += 1
+            if st in STOPPING:
+                stop = Stop.FIRMWARE_FAULT
+                break
+        if k == lp.n:
+            break
+        x = np.asarray(F_p(x, tau, lp.p, FIRMWARE_DT)).ravel()
+        k += 1
+        if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
+            stop = Stop.DIVERGED
+            break
+        if abs(x[3]) >= FALL_ANGLE:
+            stop = Stop.FELL
+            break
+    return _Raw(stop, k, np.array(Xs).reshape(-1, 7), np.array(TAUs).reshape(-1, 2),
+                np.array(REFs).reshape(-1, 7), np.array(STs, dtype=int), (x, tau, ref, st),
+                events, n_ev)
+
+
+# --------------------------------------------------------------------------- result
+@dataclass
+class SampledResult(SimResult):
+    """A :class:`SimResult` of the sampled-data loop with the firmware's record."""
+
+    firmware: dict = field(default_factory=dict)
+
+    @property
+    def metrics(self) -> dict:
+        m = super().metrics
+        m.update(self.firmware)
+        m["integrator"] = f"sampled ({FIRMWARE_DT * 1e3:g} ms, RK4 plant step)"
+        return m
+
+
+@lru_cache(maxsize=4)
+def _posture_map(n: int) -> ca.Function:
+    s = ca.SX.sym("s", 6)
+    f = ca.Function("wip_posture", [s], [ca.vertcat(*posture_error(*(s[i] for i in range(6))))])
+    return f.map(n)
+
+
+def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float) -> SampledResult:
+    dt = FIRMWARE_DT
+    t = np.arange(len(raw.X)) * sc.sim.dt_out
+    X, TAU, REF, ST = raw.X, raw.TAU, raw.REF, raw.ST
+    m = int(round(sc.sim.dt_out / dt))
+    if raw.stop is Stop.FELL or (raw.stop is Stop.FIRMWARE_FAULT and raw.k_end % m != 0):
+        x, tau, ref, st = raw.end          # the last sample (for a fall: the fallen state,
+        t = np.append(t, raw.k_end * dt)   # the torque held over the last step)
+        X, TAU = np.vstack([X, x]), np.vstack([TAU, tau])
+        REF, ST = np.vstack([REF, ref]), np.append(ST, st)
+    cols = {"t": t}
+    for i, name in enumerate(STATE_NAMES):
+        cols[name] = X[:, i].copy()
+    for i, name in enumerate(REF_NAMES):
+        cols[name] = REF[:, i].copy()
+    if len(t):
+        e = np.array(_posture_map(len(t))(np.vstack([X[:, :3].T, REF[:, :3].T])))
+        cols["x_e"], cols["y_e"], cols["phi_e"] = e[0], e[1], e[2]
+    cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()
+    cols["status"] = ST.astype(float)
+    name = getattr(impl, "status_name", lambda s: f"status {s}")
+    k_end_t = raw.k_end * dt
+    fell = raw.stop is Stop.FELL
+    t_fall = k_end_t if fell else None
+    diverged = raw.stop is Stop.DIVERGED
+    if fell:
+        message = f"fell at t = {k_end_t:.3f} s (|theta| reached pi/2)"
+    elif diverged:
+        message = (f"diverged at t = {k_end_t:.3f} s (state not finite or above "
+                   f"{DIVERGENCE_LIMIT:g})")
+    elif raw.stop is Stop.FIRMWARE_FAULT:
+        if init_status != 0:
+            message = (f"firmware fault at t = 0.000 s: wip_init returned {name(init_status)}"
+                       + (f" (field {impl.bad_field})" if getattr(impl, "bad_field", "none")
+                          != "none" else ""))
+        else:
+            message = (f"firmware fault at t = {k_end_t:.3f} s: wip_step returned "
+                       f"{name(raw.end[3])}; the controller stopped")
+    else:
+        message = "completed"
+    counters = impl.counters() if init_status == 0 else {"n_saturated": 0}
+    fw = {"implementation": sc.implementation.value if impl.name == "firmware" else "model",
+          "precision": (impl.precision.value if impl.name == "firmware" else "double"),
+          "sample_time_s": dt,
+          "n_saturated": counters.get("n_saturated", 0),
+          "n_status": raw.n_events + (1 if init_status != 0 else 0),
+          "firmware_init": name(init_status) if impl.name == "firmware" else None,
+          "status_events": [{"t": k * dt, "status": name(s)} for k, s in raw.events[:20]]}
+    return SampledResult(t, cols, fell, t_fall, diverged, message, wall, sc, stop=raw.stop,
+                         firmware=fw)
+
+
+def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKit | None = None,
+                     python_loop: bool = False) -> SampledResult:
+    """Run ``scenario`` in the sampled-data loop.
+
+    ``implementation``: None (from ``scenario.implementation``: ``firmware`` ->
+    :class:`FirmwareImplementation`, else :class:`ModelImplementation`), or an
+    implementation object.  ``kit``: the firmware's C (default: :func:`kit_for`).
+    ``python_loop``: run the firmware through the Python loop (one ctypes call per sample;
+    the slow twin) instead of ``wip_sil_run``.  Never raises for a fall, a divergence or a
+    firmware fault (they are the outcome)."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"simulate_sampled(scenario={scenario!r}): expected a Scenario")
+    t0 = time.perf_counter()
+    if implementation is None:
+        implementation = (FirmwareImplementation(scenario, kit)
+                          if scenario.implementation is Implementation.FIRMWARE
+                          else ModelImplementation(scenario))
+    impl = implementation
+    loop = _loop(scenario)
+    init = impl.reset()
+    if init != 0:
+        r0 = impl.reference(0.0)
+        raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], np.zeros((1, 2)), r0[None, :],
+                   np.array([init]), (loop.x0, np.zeros(2), r0, init), [], 0)
+    elif isinstance(impl, FirmwareImplementation) and not python_loop:
+        raw = impl.run(loop)
+    else:
+        raw = run_python(scenario, impl, loop)
+    return _result(scenario, raw, impl, init, time.perf_counter() - t0)
