@@ -58,6 +58,8 @@ def __getattr__(name: str):
             return importlib.import_module(f"{__name__}.{name}")
         raise AttributeError(f"module 'wipcas' has no attribute {name!r}") from None
     mod = importlib.import_module(f"{__name__}.{module}")
+    if name in ("simulate", "simulate_batch"):   # implementation = "firmware" needs the C writer
+        importlib.import_module(f"{__name__}.cgen.sil")
     value = mod if attr is None else getattr(mod, attr)
     globals()[name] = value
     return value

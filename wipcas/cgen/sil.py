@@ -1,5 +1,6 @@
 """The C that software-in-the-loop compiles (issue 17): what `wipcas codegen` writes, plus
-the host driver ``c/wip_sil.c``.
+the host driver ``c/wip_sil.c`` and
+``c/wip_sil_plant.c``.
 
 :func:`firmware_kit` writes the generated steps (:func:`wipcas.cgen.firmware.write_firmware`,
 both precisions, and ``wip_controller_dims.h``) and the firmware API ``wip_firmware.c/.h``
@@ -35,7 +36,7 @@ from wipcas.sim.scenario import Initial, Noise, Scenario
 __all__ = ["DRIVER", "firmware_kit", "kit_scenario"]
 
 #: the host driver of the loop (package data, next to the firmware API)
-DRIVER = "wip_sil.c"
+DRIVER = ("wip_sil.c", "wip_sil_plant.c")
 #: the command named in the generated files' headers
 COMMAND = "wipcas sim (implementation = firmware)"
 
@@ -53,7 +54,7 @@ def _kit(sc: Scenario) -> sampled.FirmwareKit:
         paths = write_firmware(out, sc, command=COMMAND)
         files = {p.name: p.read_text(encoding="ascii") for p in paths}
     api = resources.files(__package__).joinpath("c")
-    for name in (*FIRMWARE_API, DRIVER):
+    for name in (*FIRMWARE_API, *DRIVER):
         files[name] = api.joinpath(name).read_text(encoding="ascii")
     return sampled.FirmwareKit(tuple(sorted(files.items())))
 

@@ -93,7 +93,7 @@ def compute_metrics(result) -> dict:
     verdict_, message = outcome_of(result, settle, t_bad)
     outcome = verdict_.value
     t_fall = _f(result.t_fall) if verdict_ is Outcome.FELL else None
-    return {
+    out = {
         "scenario": sc.name,
         "variant": sc.controller.variant.value,
         "vehicle_model": sc.vehicle_model.value,
@@ -117,3 +117,7 @@ def compute_metrics(result) -> dict:
         "torque_limit_Nm": _f(getattr(sc.controller, "torque_limit", math.inf)),
         "wall_time_s": _f(result.wall_time_s),
     }
+    # the sampled-data loop's record (wipcas.sim.sampled.SampledResult.firmware): the
+    # implementation, precision, saturation count and firmware statuses (issue 17)
+    out.update(getattr(result, "firmware", None) or {})
+    return out

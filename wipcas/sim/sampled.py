@@ -36,8 +36,10 @@ and the physics ends it (``fell``, ``diverged``, ``completed``/``settled``).
 ``WIP_ERR_FALLEN`` cannot occur before the loop's own fall test (the same pi/2).
 
 The result is a :class:`SampledResult` (a :class:`~wipcas.sim.result.SimResult`): columns on
-the output grid (samples k = j * dt_out / dt): the states, the references, the posture
-errors, the torques ``tau_l``, ``tau_r`` computed at that sample and the ``status``; a run
+the output grid (samples k = j * dt_out / dt): the states, the continuous loop's diagnostic
+columns (the model's law at the recorded state and adaptive state), the references the
+controller was given, the torques ``tau_l``, ``tau_r`` computed at that sample and the
+``status``; a run
 that stops between grid points gets one more row at its last sample.  ``metrics`` adds
 ``implementation``, ``precision``, ``n_saturated``, ``n_status`` and the first statuses.
 """
@@ -57,7 +59,6 @@ import casadi as ca
 import numpy as np
 
 from wipcas.base.errors import UsageError
-from wipcas.control.planner import posture_error
 from wipcas.control.trajectory import REF_NAMES
 from wipcas.model.exported import STATE_NAMES
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
@@ -83,7 +84,7 @@ SIL_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 3: Stop.FIRMWARE
 MAX_EVENTS = 1000
 _SYMBOLS = ("wip_sil_init", "wip_sil_step", "wip_sil_run", "wip_sil_reference",
             "wip_sil_counters", "wip_sil_precision_bytes", "wip_status_name",
-            "wip_config_field_name", "wip_sil_plant")
+            "wip_config_field_name", "wip_sil_plant", "wip_sil_adaptive", "wip_sil_n_adaptive")
 
 
 # --------------------------------------------------------------------------- the kit
@@ -96,7 +97,7 @@ class FirmwareKit:
 
     def __post_init__(self):
         names = [n for n, _ in self.files]
-        for need in ("wip_firmware.c", "wip_sil.c", "wip_plant_step.c"):
+        for need in ("wip_firmware.c", "wip_sil.c", "wip_sil_plant.c", "wip_plant_step.c"):
             if need not in names:
                 raise ValueError(f"FirmwareKit: {need} is missing (files: {names})")
 
@@ -178,10 +179,12 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.wip_sil_counters.restype = None
     lib.wip_status_name.restype = ctypes.c_char_p
     lib.wip_config_field_name.restype = ctypes.c_char_p
+    lib.wip_sil_adaptive.argtypes = [D]
+    lib.wip_sil_adaptive.restype = None
     lib.wip_sil_run.argtypes = [ctypes.c_long, ctypes.c_double, ctypes.c_long, D, D,
                                 D, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_double,
                                 ctypes.c_double, ctypes.c_double,
-                                D, D, D, I, D, D, D, I, L, I, ctypes.c_long, L, L]
+                                D, D, D, D, I, D, D, D, D, I, L, I, ctypes.c_long, L, L]
     return lib
 
 
@@ -209,6 +212,9 @@ class ModelImplementation:
         self.a = self.a0.copy()
         self.n_saturated = 0
         return 0
+
+    def adaptive(self) -> np.ndarray:
+        return self.a.copy()
 
     def reference(self, t: float) -> np.ndarray:
         return np.asarray(self.F_r(t)).ravel()
@@ -243,6 +249,7 @@ class FirmwareImplementation:
                                f"byte reals; precision {self.precision.value} needs {want}")
         self._tau = np.zeros(2)
         self._ref = np.zeros(7)
+        self.n_a = int(self.lib.wip_sil_n_adaptive())
 
     def reset(self) -> int:
         """wip_init with the run's configuration; its status (``self.bad_field`` names the
@@ -255,6 +262,11 @@ class FirmwareImplementation:
     def reference(self, t: float) -> np.ndarray:
         self.lib.wip_sil_reference(float(t), _ptr(self._ref))
         return self._ref.copy()
+
+    def adaptive(self) -> np.ndarray:
+        a = np.zeros(self.n_a)
+        self.lib.wip_sil_adaptive(_ptr(a))
+        return a
 
     def step(self, t: float, y: np.ndarray, ref: np.ndarray):
         y = np.ascontiguousarray(y, dtype=float)
@@ -274,9 +286,9 @@ class FirmwareImplementation:
     def run(self, loop: "_Loop") -> "_Raw":
         """The whole loop in C (one call, GIL released); ``reset`` must have returned 0."""
         n_rows = loop.n // loop.m + 1
-        X, TAU = np.zeros((n_rows, 7)), np.zeros((n_rows, 2))
+        X, TAU, A = np.zeros((n_rows, 7)), np.zeros((n_rows, 2)), np.zeros((n_rows, self.n_a))
         REF, ST = np.zeros((n_rows, 7)), np.zeros(n_rows, dtype=np.intc)
-        x_end, tau_end, ref_end = np.zeros(7), np.zeros(2), np.zeros(7)
+        x_end, tau_end, ref_end, a_end = np.zeros(7), np.zeros(2), np.zeros(7), np.zeros(self.n_a)
         st_end = ctypes.c_int(0)
         ev_k = np.zeros(MAX_EVENTS, dtype=np.int_)
         ev_st = np.zeros(MAX_EVENTS, dtype=np.intc)
@@ -288,8 +300,8 @@ class FirmwareImplementation:
             loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p),
             None if noise is None else _ptr(noise), 0 if noise is None else len(noise),
             loop.noise_per, loop.kick_k, loop.kick, FALL_ANGLE, DIVERGENCE_LIMIT,
-            _ptr(X), _ptr(TAU), _ptr(REF), _ptr(ST, ctypes.c_int),
-            _ptr(x_end), _ptr(tau_end), _ptr(ref_end), ctypes.byref(st_end),
+            _ptr(X), _ptr(A), _ptr(TAU), _ptr(REF), _ptr(ST, ctypes.c_int),
+            _ptr(x_end), _ptr(tau_end), _ptr(ref_end), _ptr(a_end), ctypes.byref(st_end),
             _ptr(ev_k, ctypes.c_long), _ptr(ev_st, ctypes.c_int), MAX_EVENTS,
             ctypes.byref(n_ev), ctypes.byref(k_end))
         k = int(k_end.value)
@@ -297,8 +309,8 @@ class FirmwareImplementation:
         rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT)
                 else (k - 1) // loop.m + 1)
         kept = min(int(n_ev.value), MAX_EVENTS)
-        return _Raw(SIL_STOPS[stop], k, X[:rows], TAU[:rows], REF[:rows], ST[:rows].astype(int),
-                    (x_end, tau_end, ref_end, int(st_end.value)),
+        return _Raw(SIL_STOPS[stop], k, X[:rows], A[:rows], TAU[:rows], REF[:rows],
+                    ST[:rows].astype(int), (x_end, tau_end, ref_end, int(st_end.value), a_end),
                     list(zip(ev_k[:kept].tolist(), ev_st[:kept].tolist())), int(n_ev.value))
 
 
@@ -315,6 +327,7 @@ class _Loop:
     noise_per: int
     kick_k: int
     kick: float
+    a0: np.ndarray             # the model's initial adaptive state (diagnostics only)
 
 
 @dataclass
@@ -322,10 +335,11 @@ class _Raw:
     stop: Stop
     k_end: int
     X: np.ndarray
+    A: np.ndarray              # adaptive state each recorded sample's wip_step starts from
     TAU: np.ndarray
     REF: np.ndarray
     ST: np.ndarray
-    end: tuple                 # (x, tau, ref, status) at k_end
+    end: tuple                 # (x, tau, ref, status, a) at k_end
     events: list               # [(k, status)], the first MAX_EVENTS
     n_events: int
 
@@ -344,8 +358,8 @@ def _loop(scenario: Scenario) -> _Loop:
     push = scenario.push
     kick_k = -1 if push is None else int(round(push.t / FIRMWARE_DT))
     kick = 0.0 if push is None else float(push.theta_dot)
-    x0 = np.asarray(initial_state(scenario), dtype=float)[:7]
-    return _Loop(n, m, x0, scenario.vehicle.as_vector(), noise, per, kick_k, kick)
+    X0 = np.asarray(initial_state(scenario), dtype=float)
+    return _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:])
 
 
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
@@ -355,7 +369,7 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
     _, F_p = discrete._step_functions(discrete.firmware_controller(scenario).structure,
                                       scenario.actuation)
     x = lp.x0.copy()
-    Xs, TAUs, REFs, STs, events = [], [], [], [], []
+    Xs, As, TAUs, REFs, STs, events = [], [], [], [], [], []
     n_ev, stop, k = 0, Stop.COMPLETED, 0
     tau, ref, st = np.zeros(2), np.zeros(7), 0
     while True:
@@ -363,6 +377,8 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
             x[6] += lp.kick
         ref = impl.reference(k * FIRMWARE_DT)
         y = x if lp.noise is None else x + lp.noise[min(k // lp.noise_per, len(lp.noise) - 1)]
+        if k % lp.m == 0:
+            As.append(impl.adaptive())
         tau, st = impl.step(k * FIRMWARE_DT, y, ref)
         if k % lp.m == 0:
             Xs.append(x.copy()), TAUs.append(tau), REFs.append(ref), STs.append(st)
@@ -383,9 +399,10 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
         if abs(x[3]) >= FALL_ANGLE:
             stop = Stop.FELL
             break
-    return _Raw(stop, k, np.array(Xs).reshape(-1, 7), np.array(TAUs).reshape(-1, 2),
-                np.array(REFs).reshape(-1, 7), np.array(STs, dtype=int), (x, tau, ref, st),
-                events, n_ev)
+    n_a = len(impl.adaptive())
+    return _Raw(stop, k, np.array(Xs).reshape(-1, 7), np.array(As).reshape(-1, n_a),
+                np.array(TAUs).reshape(-1, 2), np.array(REFs).reshape(-1, 7),
+                np.array(STs, dtype=int), (x, tau, ref, st, impl.adaptive()), events, n_ev)
 
 
 # --------------------------------------------------------------------------- result
@@ -394,41 +411,60 @@ class SampledResult(SimResult):
     """A :class:`SimResult` of the sampled-data loop with the firmware's record."""
 
     firmware: dict = field(default_factory=dict)
-
-    @property
-    def metrics(self) -> dict:
-        m = super().metrics
-        m.update(self.firmware)
-        m["integrator"] = f"sampled ({FIRMWARE_DT * 1e3:g} ms, RK4 plant step)"
-        return m
+    """Added to the metrics (``compute_metrics``): ``implementation``, ``precision``,
+    ``integrator`` (the sampled loop), ``n_saturated``, ``n_status``, ``firmware_init``,
+    ``status_events`` (the first 20, with their times)."""
 
 
-@lru_cache(maxsize=4)
-def _posture_map(n: int) -> ca.Function:
-    s = ca.SX.sym("s", 6)
-    f = ca.Function("wip_posture", [s], [ca.vertcat(*posture_error(*(s[i] for i in range(6))))])
-    return f.map(n)
+@lru_cache(maxsize=8)
+def _diag_map(structure, n: int) -> ca.Function:
+    from wipcas.sim.closedloop import closed_loop
+    return closed_loop(structure).diag.map(n)
 
 
-def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float) -> SampledResult:
+def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
+    """The continuous loop's diagnostic columns (``ClosedLoop.diag``: references, planner and
+    controller signals, estimates, true f and g) at the recorded samples: the model's law
+    evaluated at the recorded state, adaptive state and noise (the firmware's adaptive state
+    in its precision, as double).  One map over the longest grid (cached), padded."""
+    from wipcas.sim.closedloop import closed_loop, pack, structure_of
+    st = structure_of(sc)
+    cl = closed_loop(st)
+    N, n_max = len(t), loop.n // loop.m + 2
+    if loop.noise is None:
+        nz = np.zeros((N, 7))
+    else:
+        nz = loop.noise[np.minimum(np.asarray(K) // loop.noise_per, len(loop.noise) - 1)]
+    pad = n_max - N
+    T = np.concatenate([t, np.repeat(t[:1], pad)])
+    XA = np.vstack([np.hstack([X, A]), np.repeat(np.hstack([X, A])[:1], pad, axis=0)])
+    NZ = np.vstack([nz, np.repeat(nz[:1], pad, axis=0)])
+    P = np.tile(pack(sc)[:, None], n_max)
+    D = np.array(_diag_map(st, n_max)(T[None, :], XA.T, P, NZ.T))[:, :N]
+    return {name: D[i].copy() for i, name in enumerate(cl.diag_names)}
+
+
+def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
+            loop: _Loop) -> SampledResult:
     dt = FIRMWARE_DT
+    m = loop.m
     t = np.arange(len(raw.X)) * sc.sim.dt_out
-    X, TAU, REF, ST = raw.X, raw.TAU, raw.REF, raw.ST
-    m = int(round(sc.sim.dt_out / dt))
+    K = list(range(0, len(raw.X) * m, m))
+    X, A, TAU, REF, ST = raw.X, raw.A, raw.TAU, raw.REF, raw.ST
     if raw.stop is Stop.FELL or (raw.stop is Stop.FIRMWARE_FAULT and raw.k_end % m != 0):
-        x, tau, ref, st = raw.end          # the last sample (for a fall: the fallen state,
+        x, tau, ref, st, a = raw.end       # the last sample (for a fall: the fallen state,
         t = np.append(t, raw.k_end * dt)   # the torque held over the last step)
-        X, TAU = np.vstack([X, x]), np.vstack([TAU, tau])
+        K.append(raw.k_end)
+        X, A, TAU = np.vstack([X, x]), np.vstack([A, a]), np.vstack([TAU, tau])
         REF, ST = np.vstack([REF, ref]), np.append(ST, st)
     cols = {"t": t}
     for i, name in enumerate(STATE_NAMES):
         cols[name] = X[:, i].copy()
-    for i, name in enumerate(REF_NAMES):
-        cols[name] = REF[:, i].copy()
     if len(t):
-        e = np.array(_posture_map(len(t))(np.vstack([X[:, :3].T, REF[:, :3].T])))
-        cols["x_e"], cols["y_e"], cols["phi_e"] = e[0], e[1], e[2]
-    cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()
+        cols.update(_diagnostics(sc, t, X, A, K, loop))
+    for i, name in enumerate(REF_NAMES):      # what the controller was given
+        cols[name] = REF[:, i].copy()
+    cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
     cols["status"] = ST.astype(float)
     name = getattr(impl, "status_name", lambda s: f"status {s}")
     k_end_t = raw.k_end * dt
@@ -453,6 +489,7 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float) -> Sam
     counters = impl.counters() if init_status == 0 else {"n_saturated": 0}
     fw = {"implementation": sc.implementation.value if impl.name == "firmware" else "model",
           "precision": (impl.precision.value if impl.name == "firmware" else "double"),
+          "integrator": f"sampled ({dt * 1e3:g} ms samples, RK4 plant step)",
           "sample_time_s": dt,
           "n_saturated": counters.get("n_saturated", 0),
           "n_status": raw.n_events + (1 if init_status != 0 else 0),
@@ -474,20 +511,23 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
     firmware fault (they are the outcome)."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"simulate_sampled(scenario={scenario!r}): expected a Scenario")
-    t0 = time.perf_counter()
     if implementation is None:
         implementation = (FirmwareImplementation(scenario, kit)
                           if scenario.implementation is Implementation.FIRMWARE
                           else ModelImplementation(scenario))
     impl = implementation
     loop = _loop(scenario)
+    from wipcas.sim.closedloop import structure_of
+    _diag_map(structure_of(scenario), loop.n // loop.m + 2)    # built before the clock starts
+    t0 = time.perf_counter()     # the wall time excludes code generation, compiling, building
     init = impl.reset()
     if init != 0:
         r0 = impl.reference(0.0)
-        raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], np.zeros((1, 2)), r0[None, :],
-                   np.array([init]), (loop.x0, np.zeros(2), r0, init), [], 0)
+        a0 = loop.a0      # no firmware state: the model's initial adaptive state, for the diagnostics
+        raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], a0[None, :], np.zeros((1, 2)),
+                   r0[None, :], np.array([init]), (loop.x0, np.zeros(2), r0, init, a0), [], 0)
     elif isinstance(impl, FirmwareImplementation) and not python_loop:
         raw = impl.run(loop)
     else:
         raw = run_python(scenario, impl, loop)
-    return _result(scenario, raw, impl, init, time.perf_counter() - t0)
+    return _result(scenario, raw, impl, init, time.perf_counter() - t0, loop)

@@ -2,20 +2,29 @@
 
 :func:`run_chunk` is the unit of work every backend (local or Dask) executes: it
 is a plain function of picklable arguments, so a chunk gives the same rows on any
-machine.  Each worker builds (or loads from its cache) the closed loop itself.
+machine.  Each worker builds (or loads from its cache) the closed loop itself.  With
+``[controller] implementation = "firmware"`` the batch carries the firmware's C (a
+:class:`~wipcas.sim.sampled.FirmwareKit`, written once in the parent) and each worker
+compiles it through its compile cache (:mod:`wipcas.sim.sampled`).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from wipcas.sim import sampled
 from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
-from wipcas.sim.scenario import Scenario
+from wipcas.sim.scenario import Implementation, Scenario
 
 #: The columns of a row after the varied quantities (issue 8, section 3).
+#: ``n_saturated``: controller samples with a clipped torque (firmware: its own counter,
+#: ``wip_ctx.n_saturated``, over the 1 kHz samples; model: output-grid samples with a torque
+#: at the limit); ``n_status``: non-OK firmware statuses (model: 0) -- issue 17.
 RESULT_COLUMNS = ("outcome", "settle_time_s", "t_fall_s", "max_abs_theta", "peak_torque",
-                  "final_position_error")
+                  "final_position_error", "n_saturated", "n_status")
 
 
 @dataclass(frozen=True)
@@ -27,6 +36,12 @@ class Batch:
     """N*m per wheel for every run (None: the base scenario's)."""
     noise: object = None
     """Sensor noise for every run (None: the base scenario's); its seed is set per run."""
+    kit: object = None
+    """The firmware's C (``implementation = "firmware"``; None: written from ``base``)."""
+
+    def __post_init__(self):
+        if self.kit is None and self.base.implementation is Implementation.FIRMWARE:
+            object.__setattr__(self, "kit", sampled.kit_for(self.base))
 
     def scenario(self, point: RunPoint) -> Scenario:
         """The plain scenario of one run (what ``wipcas mc --export-run`` writes)."""
@@ -51,12 +66,29 @@ def row(point: RunPoint, result) -> dict:
         "max_abs_theta": m["max_abs_theta"],
         "peak_torque": max(peaks) if peaks else None,
         "final_position_error": _number(math.hypot(float(c["x_e"][-1]), float(c["y_e"][-1]))),
+        "n_saturated": m.get("n_saturated", _saturated(result)),
+        "n_status": m.get("n_status", 0),
     }
+
+
+def _saturated(result) -> int:
+    """Output-grid samples of a continuous run with a torque at the limit."""
+    limit = result.scenario.controller.torque_limit
+    if not math.isfinite(limit):
+        return 0
+    c = result.columns
+    tau = np.maximum(np.abs(np.asarray(c["tau_l"], dtype=float)),
+                     np.abs(np.asarray(c["tau_r"], dtype=float)))
+    return int(np.sum(tau >= limit))
 
 
 def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
     """Simulate the runs of ``points`` together (one ``simulate_batch``; each of its results
     equals the run's own ``simulate``) and return their rows, in the order of ``points``.
     Parallelism is the backend's: one chunk runs on one thread."""
-    results = simulate_batch([batch.scenario(p) for p in points])
+    scenarios = [batch.scenario(p) for p in points]
+    if batch.base.implementation is Implementation.FIRMWARE:
+        results = [sampled.simulate_sampled(sc, kit=batch.kit) for sc in scenarios]
+    else:
+        results = simulate_batch(scenarios)
     return [row(p, r) for p, r in zip(points, results)]

@@ -1,7 +1,7 @@
 /* wip_sil.c: software-in-the-loop driver of the firmware (issue 17).  Hand-written
  * (wipcas/cgen/c/); NOT part of the firmware: wipcas compiles it with the output of
  * `wipcas codegen` (wip_firmware.c, wip_controller_step[_f32].c, wip_reference[_f32].c,
- * wip_plant_step.c) into one shared library that wipcas.sim.sampled calls through ctypes.
+ * wip_plant_step.c) and wip_sil_plant.c into one shared library that wipcas.sim.sampled calls through ctypes.
  *
  * The sampled-data loop of docs/core.md, at t_k = k*dt, k = 0..n:
  *   push:  if k == kick_k: x[6] += kick                       (theta_dot jumps, rad/s)
@@ -20,7 +20,9 @@
 #include <string.h>
 
 #include "wip_firmware.h"
-#include "wip_plant_step.h"
+/* no generated double header here: casadi_real is the firmware's (see wip_sil_plant.c) */
+int wip_sil_plant(const double x[7], const double u[2], const double p[10], double dt,
+                  double x_next[7]);
 #if WIP_SINGLE
 #include "wip_reference_f32.h"
 #define REF_FN wip_reference_f32
@@ -66,6 +68,16 @@ void wip_sil_counters(unsigned long out[4])
     out[3] = s_ctx.n_adaptive_resets;
 }
 
+/* the adaptive state of the context (before the next wip_step), WIP_N_ADAPTIVE values */
+int wip_sil_n_adaptive(void) { return WIP_N_ADAPTIVE; }
+
+void wip_sil_adaptive(double a_out[WIP_N_ADAPTIVE])
+{
+    int i;
+    for (i = 0; i < WIP_N_ADAPTIVE; i++)
+        a_out[i] = (double)s_ctx.a[i];
+}
+
 /* the reference in firmware precision */
 void wip_sil_reference(double t, double ref_out[WIP_N_REF])
 {
@@ -95,21 +107,6 @@ int wip_sil_step(const double y_in[WIP_N_STATE], const double ref_in[WIP_N_REF],
     return st;
 }
 
-/* one RK4 step of the plant (double) */
-int wip_sil_plant(const double x[7], const double u[2], const double p[10], double dt,
-                  double x_next[7])
-{
-    const double *arg[wip_plant_step_SZ_ARG];
-    double *res[wip_plant_step_SZ_RES];
-    double w[wip_plant_step_SZ_W + 1];
-    arg[0] = x;
-    arg[1] = u;
-    arg[2] = p;
-    arg[3] = &dt;
-    res[0] = x_next;
-    return wip_plant_step(arg, res, 0, w, 0);
-}
-
 /* a status after which the controller computes nothing any more */
 int wip_sil_stopping(int st)
 {
@@ -117,16 +114,17 @@ int wip_sil_stopping(int st)
 }
 
 /* The whole loop (see the top of the file) after a successful wip_sil_init.
- * Outputs every m-th sample k = j*m into row j of X (7), TAU (2), REF (7), ST;
+ * Outputs every m-th sample k = j*m into row j of X (7), A (WIP_N_ADAPTIVE: the adaptive
+ * state wip_step starts from), TAU (2), REF (7), ST;
  * the last sample reached (k_end, not necessarily on the grid) into x_end, tau_end,
- * ref_end, *st_end (for a fall or divergence: the state after the step, the torque
+ * ref_end, a_end, *st_end (for a fall or divergence: the state after the step, the torque
  * held over it); non-OK statuses into ev_k / ev_st (the first max_ev; *n_ev counts all).
  * Returns the stop (SIL_*); *k_end the sample index it refers to. */
 int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10],
                 const double *noise, long n_noise, long noise_per, long kick_k, double kick,
                 double fall_limit, double div_limit,
-                double *X, double *TAU, double *REF, int *ST,
-                double x_end[7], double tau_end[2], double ref_end[7], int *st_end,
+                double *X, double *A, double *TAU, double *REF, int *ST,
+                double x_end[7], double tau_end[2], double ref_end[7], double *a_end, int *st_end,
                 long *ev_k, int *ev_st, long max_ev, long *n_ev, long *k_end)
 {
     double x[7], xn[7], y[7], ref[7], tau[2];
@@ -147,6 +145,8 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
         } else {
             memcpy(y, x, sizeof y);
         }
+        if (k % m == 0)
+            wip_sil_adaptive(A + (long)WIP_N_ADAPTIVE * (k / m));
         st = wip_sil_step(y, ref, tau);
         if (k % m == 0) {
             j = k / m;
@@ -187,6 +187,7 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
     memcpy(x_end, x, sizeof x);
     memcpy(tau_end, tau, sizeof tau);
     memcpy(ref_end, ref, sizeof ref);
+    wip_sil_adaptive(a_end);
     *st_end = st;
     *k_end = k;
     return stop;

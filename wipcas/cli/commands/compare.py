@@ -32,14 +32,30 @@ def run(args) -> int:
     from wipcas.base.interrupt import raise_if_interrupted
     from wipcas.io.rundir import _json_safe, check_out_dir, staged_dir
 
+    import dataclasses
+
+    import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+    from wipcas.sim.scenario import Implementation
+
     scenario = load_scenario(args.config)
     check_out_dir(args.out)            # before the runs, not after them
-    scenarios = compare.variant_scenarios(scenario)
+    # implementation = "firmware": the corrected controller runs as the firmware; printed and
+    # lqr have no firmware and run on the model (comparison.json says which ran how)
+    fw = scenario.implementation is Implementation.FIRMWARE
+    scenarios = compare.variant_scenarios(
+        dataclasses.replace(scenario, implementation=Implementation.MODEL) if fw else scenario)
+    if fw:
+        scenarios["corrected"] = dataclasses.replace(
+            scenarios["corrected"], implementation=Implementation.FIRMWARE,
+            precision=scenario.precision)
     results = {}
     for v, sc in scenarios.items():
         results[v] = simulate(sc)
         raise_if_interrupted()
     rows = {v: compare.row(r) for v, r in results.items()}
+    for v, sc in scenarios.items():
+        rows[v]["implementation"] = (f"firmware ({sc.precision.value})"
+                                     if sc.implementation is Implementation.FIRMWARE else "model")
     mc = _montecarlo(scenarios, args) if getattr(scenario, "montecarlo", None) else None
     if mc:
         for v, s in mc.items():

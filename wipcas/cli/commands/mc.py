@@ -43,8 +43,19 @@ def run(args) -> int:
     from wipcas.studies.figures import outcome_scatter, settle_histogram
     from wipcas.io.tables import write_json, write_rows
 
+    import math
+
+    import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+    from wipcas.io.config import ConfigError
+    from wipcas.sim.scenario import Implementation
+
     scenario = load_scenario(args.config)
     spec = study_spec(scenario, args.n, args.seed)
+    if (scenario.implementation is Implementation.FIRMWARE and spec.torque_limit is None
+            and not math.isfinite(scenario.controller.torque_limit)):
+        raise ConfigError(f"{args.config}: [controller] implementation = \"firmware\" needs a "
+                          "finite torque limit: set [controller] torque_limit or [montecarlo] "
+                          "torque_limit (N*m per wheel; the firmware saturates to it)")
     if args.export_run is not None:
         run_k = export_scenario(scenario, spec, args.export_run)
         path = write_text_atomic(export_path(Path(args.out), f"run_{args.export_run}.toml"),

@@ -37,6 +37,8 @@ def run(args) -> int:
     from wipcas.base.interrupt import held_c_stderr, raise_if_interrupted
     from wipcas.io.rundir import check_out_dir, summary_line, write_run
 
+    import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+
     formats = parse_formats(args.format)
     scenario = load_scenario(args.config)
     check_out_dir(args.out)            # before the run, not after it
