@@ -268,3 +268,29 @@ def test_stats_and_figures_know_the_new_outcome():
     assert s["n_firmware_fault"] == 1 and s["n_settled"] == 1
     assert "1 firmware faults" in summary_text(s)
     assert "firmware_fault" in COLOURS
+
+
+@pytest.mark.slow
+def test_dask_workers_build_the_firmware_from_the_kit(paper):
+    """The batch carries the kit; each Dask worker process compiles (or loads from its cache)
+    the library itself and gives the local rows, value for value."""
+    distributed = pytest.importorskip("distributed")
+    from wipcas.studies.backends import DaskBackend, LocalBackend
+    from wipcas.studies.montecarlo import plan, run_points
+    from wipcas.studies.spec import MonteCarloSpec
+    base = replace(paper, precision="single", sim=replace(paper.sim, t_end=1.0))
+    spec = MonteCarloSpec(n=6, seed=2, vary=(("m_p", 0.2), ("l", 0.2)))
+    batch, points = plan(base, spec)
+    local = run_points(batch, points, LocalBackend(1))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        dask = DaskBackend(cluster.scheduler_address)
+        try:
+            remote = run_points(batch, points, dask)
+            registered = dask.client.run(
+                lambda: __import__("wipcas.sim.sampled", fromlist=["x"])._kit_writer is None)
+        finally:
+            dask.close()
+    assert remote == local
+    assert all(r["n_status"] == 0 for r in local) and len({r["final_position_error"] for r in local}) > 1
+    assert all(registered.values())   # the workers never wrote C: the kit came with the batch

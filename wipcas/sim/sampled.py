@@ -59,6 +59,7 @@ import casadi as ca
 import numpy as np
 
 from wipcas.base.errors import UsageError
+from wipcas.control.planner import posture_error
 from wipcas.control.trajectory import REF_NAMES
 from wipcas.model.exported import STATE_NAMES
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
@@ -418,8 +419,39 @@ class SampledResult(SimResult):
 
 @lru_cache(maxsize=8)
 def _diag_map(structure, n: int) -> ca.Function:
+    """``ClosedLoop.diag`` mapped over n points: compiled (the compile cache), else the VM."""
     from wipcas.sim.closedloop import closed_loop
-    return closed_loop(structure).diag.map(n)
+    diag = closed_loop(structure).diag
+    lib = compiler.compiled([diag], diag.name() + "_sil")
+    return (diag if lib is None else lib[diag.name()]).map(n)
+
+
+@lru_cache(maxsize=8)
+def _posture_map(trajectory, n: int) -> ca.Function:
+    """(t[1 x n], y[3 x n]) -> posture errors (19) [x_e, y_e, phi_e] of the measured posture
+    y against the double reference (``Trajectory.function()``), over n points."""
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 3)
+    ref = trajectory.function()(t)
+    e = posture_error(y[0], y[1], y[2], ref[0], ref[1], ref[2])
+    return ca.Function("wip_sil_posture", [t, y], [ca.vertcat(*e)]).map(n)
+
+
+def _noise_rows(K, loop: _Loop, N: int) -> np.ndarray:
+    if loop.noise is None:
+        return np.zeros((N, 7))
+    return loop.noise[np.minimum(np.asarray(K) // loop.noise_per, len(loop.noise) - 1)]
+
+
+def _errors(sc: Scenario, t, X, K, loop: _Loop) -> dict:
+    """x_e, y_e, phi_e at the recorded samples, of the measured state (as the continuous
+    loop records them)."""
+    N, n_max = len(t), loop.n // loop.m + 2
+    Y = X[:, :3] + _noise_rows(K, loop, N)[:, :3]
+    pad = n_max - N
+    T = np.concatenate([t, np.repeat(t[:1], pad)])
+    Y = np.vstack([Y, np.repeat(Y[:1], pad, axis=0)])
+    E = np.array(_posture_map(sc.trajectory, n_max)(T[None, :], Y.T))[:, :N]
+    return {"x_e": E[0].copy(), "y_e": E[1].copy(), "phi_e": E[2].copy()}
 
 
 def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
@@ -431,10 +463,7 @@ def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
     st = structure_of(sc)
     cl = closed_loop(st)
     N, n_max = len(t), loop.n // loop.m + 2
-    if loop.noise is None:
-        nz = np.zeros((N, 7))
-    else:
-        nz = loop.noise[np.minimum(np.asarray(K) // loop.noise_per, len(loop.noise) - 1)]
+    nz = _noise_rows(K, loop, N)
     pad = n_max - N
     T = np.concatenate([t, np.repeat(t[:1], pad)])
     XA = np.vstack([np.hstack([X, A]), np.repeat(np.hstack([X, A])[:1], pad, axis=0)])
@@ -445,7 +474,7 @@ def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
 
 
 def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
-            loop: _Loop) -> SampledResult:
+            loop: _Loop, diagnostics: bool = True) -> SampledResult:
     dt = FIRMWARE_DT
     m = loop.m
     t = np.arange(len(raw.X)) * sc.sim.dt_out
@@ -461,7 +490,9 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
     for i, name in enumerate(STATE_NAMES):
         cols[name] = X[:, i].copy()
     if len(t):
-        cols.update(_diagnostics(sc, t, X, A, K, loop))
+        if diagnostics:
+            cols.update(_diagnostics(sc, t, X, A, K, loop))
+        cols.update(_errors(sc, t, X, K, loop))    # one formula in both cases
     for i, name in enumerate(REF_NAMES):      # what the controller was given
         cols[name] = REF[:, i].copy()
     cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
@@ -500,14 +531,16 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
 
 
 def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKit | None = None,
-                     python_loop: bool = False) -> SampledResult:
+                     python_loop: bool = False, diagnostics: bool = True) -> SampledResult:
     """Run ``scenario`` in the sampled-data loop.
 
     ``implementation``: None (from ``scenario.implementation``: ``firmware`` ->
     :class:`FirmwareImplementation`, else :class:`ModelImplementation`), or an
     implementation object.  ``kit``: the firmware's C (default: :func:`kit_for`).
     ``python_loop``: run the firmware through the Python loop (one ctypes call per sample;
-    the slow twin) instead of ``wip_sil_run``.  Never raises for a fall, a divergence or a
+    the slow twin) instead of ``wip_sil_run``.  ``diagnostics=False`` records the states,
+    references, posture errors, torques and statuses only (what a study's row needs: the
+    same metrics, at about a third of the cost).  Never raises for a fall, a divergence or a
     firmware fault (they are the outcome)."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"simulate_sampled(scenario={scenario!r}): expected a Scenario")
@@ -518,7 +551,9 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
     impl = implementation
     loop = _loop(scenario)
     from wipcas.sim.closedloop import structure_of
-    _diag_map(structure_of(scenario), loop.n // loop.m + 2)    # built before the clock starts
+    if diagnostics:                                   # built before the clock starts
+        _diag_map(structure_of(scenario), loop.n // loop.m + 2)
+    _posture_map(scenario.trajectory, loop.n // loop.m + 2)
     t0 = time.perf_counter()     # the wall time excludes code generation, compiling, building
     init = impl.reset()
     if init != 0:
@@ -530,4 +565,4 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
         raw = impl.run(loop)
     else:
         raw = run_python(scenario, impl, loop)
-    return _result(scenario, raw, impl, init, time.perf_counter() - t0, loop)
+    return _result(scenario, raw, impl, init, time.perf_counter() - t0, loop, diagnostics)

@@ -88,7 +88,8 @@ def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
     Parallelism is the backend's: one chunk runs on one thread."""
     scenarios = [batch.scenario(p) for p in points]
     if batch.base.implementation is Implementation.FIRMWARE:
-        results = [sampled.simulate_sampled(sc, kit=batch.kit) for sc in scenarios]
+        results = [sampled.simulate_sampled(sc, kit=batch.kit, diagnostics=False)
+                   for sc in scenarios]
     else:
         results = simulate_batch(scenarios)
     return [row(p, r) for p, r in zip(points, results)]
