@@ -90,6 +90,8 @@ def cost(sc, tau_max, repeats):
     out["firmware_double_c_loop"] = timed(lambda: simulate(fw(sc, tau_max, "double")).metrics, repeats)
     out["firmware_single_c_loop"] = timed(lambda: simulate(fw(sc, tau_max, "single")).metrics, repeats)
     f = fw(sc, tau_max, "single")
+    out["firmware_single_c_loop_study_row"] = timed(   # what a study's worker does per run
+        lambda: sampled.simulate_sampled(f, diagnostics=False).metrics, repeats)
     out["firmware_single_python_loop"] = timed(
         lambda: sampled.simulate_sampled(f, python_loop=True).metrics, 1)
     out["model_sampled_python_loop"] = timed(
@@ -148,7 +150,13 @@ def montecarlo(n, workers):
         d = [abs(rows_by[a][i]["settle_time_s"] - rows_by[b][i]["settle_time_s"]) for i in both]
         res[f"settle_abs_diff_{a}_vs_{b}"] = {"max_s": max(d) if d else None,
                                               "median_s": statistics.median(d) if d else None,
-                                              "n": len(d)}
+                                              "n": len(d),
+                                              "n_over_0.1_s": sum(x > 0.1 for x in d)}
+        big = sorted(zip(d, both), reverse=True)[:8]
+        res[f"settle_largest_diff_{a}_vs_{b}"] = [
+            {"run": i, "diff_s": x, a: rows_by[a][i]["settle_time_s"], b: rows_by[b][i]["settle_time_s"],
+             "final_position_error": [rows_by[a][i]["final_position_error"],
+                                      rows_by[b][i]["final_position_error"]]} for x, i in big]
     return res
 
 
