@@ -64,7 +64,9 @@ __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_di
            "scenario_to_toml"]
 
 SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push",
-            "montecarlo")
+            "montecarlo", "identify", "experiment")
+#: sections read by one command only, and not part of the Scenario (wipcas.io.idconfig)
+COMMAND_SECTIONS = ("identify", "experiment")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
 PUSH_NAMES = ("t", "theta_dot")
 GAIN_NAMES = tuple(f.name for f in fields(Gains))
@@ -163,6 +165,14 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
     without gains; see :func:`scenario_from_dict`.  ``path`` may also name a scenario
     shipped with wipcas (``paper``, ``vehicles/desktop``; :mod:`wipcas.io.shipped`)."""
+    path, data = load_toml(path)
+    return scenario_from_dict(data, source=str(path), default_name=path.stem,
+                              require_gains=require_gains)
+
+
+def load_toml(path: str | Path) -> tuple[Path, dict]:
+    """(resolved path, parsed TOML) of a scenario file, with every check of
+    :func:`load_scenario` on the file itself (size, encoding, nesting, syntax)."""
     if isinstance(path, bool) or not isinstance(path, (str, Path)):
         raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
                         "(str or pathlib.Path)")
@@ -198,8 +208,7 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
                           f"nest arrays/inline tables at most {MAX_NESTING} deep") from None
     except ValueError as err:      # e.g. an integer literal beyond Python's digit limit
         raise ConfigError(f"{path}: not usable TOML: {err}") from None
-    return scenario_from_dict(data, source=str(path), default_name=path.stem,
-                              require_gains=require_gains)
+    return path, data
 
 
 _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
