@@ -423,7 +423,7 @@ def _solve(prob: Problem, pbase, sigma, q0, xs0, fix_q: bool, null: np.ndarray):
     pp = ca.MX.sym("p", 0)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": prob.spec.max_iter, "ipopt.tol": 1e-10,
-            "ipopt.acceptable_tol": 1e-8, "calc_lam_p": False,
+            "ipopt.acceptable_tol": 1e-8, "calc_lam_p": False, "show_eval_warnings": False,
             "calc_lam_x": False, "bound_consistency": False,
             "hess_lag": ca.Function("nlp_hess_l", [w, pp, lam_f, lam_g], [ca.triu(lam_f * H)],
                                     ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])}

@@ -60,6 +60,9 @@ def run(args) -> int:
           f"{sum(lg.t.size for lg in logs)} samples of {list(logs[0].columns)}")
     result = idf.identify(spec, logs, progress=lambda m: print(f"  {m}"))
     raise_if_interrupted()
+    if result.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        print(f"  WARNING: IPOPT did not converge ({result.status}); the values below are its "
+              "last iterate (a longer log, a better guess or a larger [identify] max_iter may help)")
     for line in idf.advice(result.posterior, result.problem.columns):
         print(f"  NOT IDENTIFIABLE: {line}")
     for row in result.table():

@@ -1,0 +1,205 @@
+"""wipcas identify / experiment (issue 19): logs, identifiability, recovery, intervals, chain."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from wipcas.analysis import experiment as ex
+from wipcas.analysis import identify as idf
+from wipcas.cli.app import main
+from wipcas.io.logs import log_text, read_log
+from wipcas.sim.scenario import Scenario
+
+NOISE = {"theta": 0.002, "theta_dot": 0.01, "v": 0.01, "omega": 0.01}
+FREE = ("l", "J_c", "J_phi")
+
+
+@pytest.fixture(autouse=True)
+def _cache(monkeypatch, tmp_path_factory):
+    if "WIPCAS_CACHE_DIR" not in os.environ:
+        monkeypatch.setenv("WIPCAS_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def _truth_and_guess():
+    sc = Scenario.paper("corrected")
+    true = sc.vehicle
+    # +-20 % (the guess is what the fit starts from; the truth is what made the log)
+    guess = true.replace(l=true.l * 0.8, J_c=true.J_c * 1.2, J_phi=true.J_phi * 1.2)
+    return sc, true, guess
+
+
+def _log(sc, true, duration, columns=("theta", "v", "omega", "theta_dot"), seed=1, **changes):
+    esc = ex.experiment_scenario(sc)
+    spec = dataclasses.replace(ex.default_spec(true, 3.0, duration_s=duration), **changes)
+    spec, run = ex.safe_amplitudes(esc, spec, true)
+    cols = run.columns(NOISE, seed)
+    return idf.Log(cols["t"], np.column_stack([cols["tau_l"], cols["tau_r"]]),
+                   {k: cols[k] for k in columns}, f"sim{duration:g}")
+
+
+# --------------------------------------------------------------------------- bad logs
+GOOD = "t,tau_l,tau_r,theta,theta_dot\n" + "".join(
+    f"{0.01 * k!r},0.1,0.1,{0.01 * math.sin(k / 5)!r},0.0\n" for k in range(40))
+
+
+def _bad(tmp_path, capsys, text, name="log.csv"):
+    cfg = tmp_path / "v.toml"
+    cfg.write_text('[vehicle]\npreset = "paper"\n[trajectory]\nkind = "line"\nspeed = 0.2\n'
+                   'heading = 0.0\n[identify]\nfree = ["l"]\n')
+    log = tmp_path / name
+    if text is not None:
+        log.write_text(text)
+    code = main(["identify", "--config", str(cfg), "--log", str(log), "--out",
+                 str(tmp_path / "out.toml")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "out.toml").exists()
+    return err
+
+
+def test_good_log_reads_back_exactly(tmp_path):
+    p = tmp_path / "a.csv"
+    cols = {"t": np.arange(30) * 0.01, "tau_l": np.linspace(0, 1, 30), "tau_r": np.ones(30),
+            "theta": np.linspace(-0.1, 0.1, 30), "v": np.full(30, 0.3)}
+    p.write_text(log_text(cols, ["a comment"]))
+    lg = read_log(p)
+    assert lg.columns == ("theta", "v")
+    assert np.array_equal(lg.t, cols["t"]) and np.array_equal(lg.measured["theta"], cols["theta"])
+    assert np.array_equal(lg.tau[:, 0], cols["tau_l"])
+
+
+def test_non_monotone_t(tmp_path, capsys):
+    lines = GOOD.splitlines()
+    lines[11] = lines[11].replace(lines[11].split(",")[0], "0.05", 1)     # row 11 goes back
+    err = _bad(tmp_path, capsys, "\n".join(lines) + "\n")
+    assert "column t, row 11" in err and "increase" in err
+
+
+def test_nan(tmp_path, capsys):
+    lines = GOOD.splitlines()
+    f = lines[5].split(",")
+    f[3] = "nan"
+    lines[5] = ",".join(f)
+    err = _bad(tmp_path, capsys, "# c\n" + "\n".join(lines) + "\n")
+    assert "column theta, row 5 (line 7)" in err and "finite" in err
+
+
+def test_missing_column(tmp_path, capsys):
+    text = "\n".join(",".join(l.split(",")[:4]) for l in GOOD.splitlines()) + "\n"
+    text = text.replace("t,tau_l,tau_r,theta", "t,tau_l,tau_r,v", 1)
+    err = _bad(tmp_path, capsys, text)
+    assert "'theta' is missing" in err
+
+
+def test_degrees(tmp_path, capsys):
+    lines = GOOD.splitlines()
+    f = lines[8].split(",")
+    f[3] = "12.5"
+    lines[8] = ",".join(f)
+    err = _bad(tmp_path, capsys, "\n".join(lines) + "\n")
+    assert "column theta, row 8" in err and "degrees?" in err
+
+
+def test_raw_sensor_column_is_refused_as_not_yet_supported(tmp_path, capsys):
+    err = _bad(tmp_path, capsys, GOOD.replace("theta_dot", "gyro_y", 1))
+    assert "gyro_y" in err and "sensor" in err
+
+
+def test_huge_file_is_refused_by_size_before_reading(tmp_path, capsys):
+    p = tmp_path / "huge.csv"
+    with open(p, "wb") as fh:
+        fh.truncate(1 << 30)                 # 1 GB, sparse: reading it would take a while
+    err = _bad(tmp_path, capsys, None, "huge.csv")
+    assert "1,073,741,824 bytes" in err
+
+
+# --------------------------------------------------------------------------- identifiability
+def test_fisher_analysis_finds_an_exactly_collinear_direction():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(400, 1))
+    Jq = np.hstack([a, -a, rng.normal(size=(400, 1))])       # q0 and q1 enter as q0 - q1 only
+    prob = SimpleNamespace(S=2, n_free=3, spec=SimpleNamespace(free=("m_p", "l", "J_c")))
+    ide = idf.analyse(prob, Jq, [np.zeros((200, 1)), np.zeros((200, 1))])
+    assert ide.unidentifiable == [2]
+    v = ide.directions[:, 2]
+    assert abs(abs(v[0]) - abs(v[1])) < 1e-9 and v[0] * v[1] > 0 and abs(v[2]) < 1e-9
+    assert set(ide.not_reported()) == {"m_p", "l"}
+    # a start state that explains q2's effect removes its information too
+    ide2 = idf.analyse(prob, Jq, [Jq[:200, 2:3], Jq[200:, 2:3]])
+    assert len(ide2.unidentifiable) == 2
+
+
+@pytest.mark.slow
+def test_pitch_only_log_is_reported_unidentifiable(tmp_path, capsys):
+    sc, true, _ = _truth_and_guess()
+    lg = _log(sc, true, 6.0, columns=("theta", "theta_dot"), amp_diff=0.0)
+    spec = idf.IdentifySpec(guess=true.replace(m_p=true.m_p * 1.1, l=true.l * 0.9),
+                            free=("m_p", "l", "J_c"), max_iter=40)
+    r = idf.identify(spec, [lg])
+    assert r.prior.unidentifiable and {"l", "J_c"} <= set(r.not_reported)
+    rows = {row["name"]: row for row in r.table()}
+    for k in r.not_reported:                       # no value reported: the guess is kept
+        assert not rows[k]["reported"] and rows[k]["value"] == getattr(spec.guess, k)
+    text = " ".join(idf.advice(r.prior, r.problem.columns))
+    assert "not identifiable" in text and "log v" in text
+
+
+# --------------------------------------------------------------------------- recovery
+@pytest.mark.slow
+def test_perturbed_vehicle_is_recovered_within_its_interval_and_intervals_shrink():
+    sc, true, guess = _truth_and_guess()
+    spec = idf.IdentifySpec(guess=guess, free=FREE)
+    sd = {}
+    for T in (10.0, 40.0):
+        r = idf.identify(spec, [_log(sc, true, T)])
+        assert r.status == "Solve_Succeeded" and not r.not_reported
+        for row in r.table():
+            t = getattr(true, row["name"])
+            assert row["lo"] <= t <= row["hi"], (T, row, t)
+            assert abs(row["value"] / t - 1) < 0.05
+        sd[T] = {row["name"]: row["rel_sd"] for row in r.table()}
+        # the noise the fit estimates is the noise that was added
+        for i, c in enumerate(r.problem.columns):
+            assert r.sigma[i] == pytest.approx(NOISE[c], rel=0.1)
+    ratio = {k: sd[40.0][k] / sd[10.0][k] for k in FREE}
+    # 1/sqrt(4) = 0.5 for a stationary excitation
+    assert 0.35 < ratio["J_phi"] < 0.65, ratio
+    assert all(x < 0.9 for x in ratio.values()), ratio
+
+
+# --------------------------------------------------------------------------- the chain
+@pytest.mark.slow
+def test_chain_experiment_log_identify_tune_mc_codegen(tmp_path, capsys):
+    base = ('[trajectory]\nkind = "circle"\nradius = 2.0\nomega = 0.5\n')
+    guess = tmp_path / "vehicle.toml"
+    guess.write_text('name = "mine"\n[vehicle]\npreset = "paper"\nl = 0.8\nJ_c = 0.75\n'
+                     'J_phi = 1.8\n[controller]\ngains = "defaults"\n' + base +
+                     '[identify]\nfree = ["l", "J_c", "J_phi"]\n')
+    truth = tmp_path / "truth.toml"                  # hidden from the fit: only the log sees it
+    truth.write_text('[vehicle]\npreset = "paper"\n' + base)
+    exp, log = tmp_path / "exp.toml", tmp_path / "log.csv"
+    assert main(["experiment", "--config", str(guess), "--out", str(exp), "--log", str(log),
+                 "--true", str(truth), "--duration", "20"]) == 0
+    ident = tmp_path / "ident.toml"
+    assert main(["identify", "--config", str(guess), "--log", str(log), "--out", str(ident)]) == 0
+    out = capsys.readouterr().out
+    data = tomllib.loads(ident.read_text())
+    for k, t in (("l", 1.0), ("J_c", 0.625), ("J_phi", 1.5)):
+        assert abs(data["vehicle"][k] / t - 1) < 0.1, (k, data["vehicle"][k])
+        assert 0 < data["montecarlo"]["vary"][k] < 0.2
+    assert (tmp_path / "ident.report" / "identify.md").is_file()
+    assert (tmp_path / "ident.report" / "residual_theta.png").is_file()
+    assert "95 %" in out
+    tuned = tmp_path / "tuned.toml"
+    assert main(["tune", "--config", str(ident), "--out", str(tuned)]) == 0
+    assert main(["mc", "--config", str(tuned), "--n", "4", "--out", str(tmp_path / "mc")]) == 0
+    assert main(["codegen", "--config", str(tuned), "--out", str(tmp_path / "cg"),
+                 "--tau-max", "50"]) == 0
+    assert (tmp_path / "cg" / "wip_config_mine.c").is_file()
