@@ -43,6 +43,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from wipcas.base.hashing import sha256_file
 from wipcas.base.errors import IOFault, OutputError
 
 MANIFEST = "manifest.json"
@@ -89,13 +90,7 @@ def _shown(p, staging: Path | None, out: Path) -> str:
 
 
 # --------------------------------------------------------------------------- manifests
-def sha256(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+sha256 = sha256_file
 
 
 def _fsync(path: Path, directory: bool = False) -> None:

@@ -61,6 +61,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from wipcas.base.hashing import sha256_file
+
 FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden",
          "-DGCC_HASCLASSVISIBILITY")
 ENV_CACHE = "WIPCAS_CACHE_DIR"
@@ -286,12 +288,7 @@ def check_entry(lib: Path, key: str) -> str | None:
     return None
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+_sha256 = sha256_file
 
 
 def _remove_entry(lib: Path) -> None:
