@@ -31,7 +31,8 @@ HANGUP = 129
 INTERRUPTED = 130
 TERMINATED = 143
 
-#: metrics["outcome"] -> exit code (docs/core.md).
+#: Outcome (wipcas.sim.outcome, a str enum) -> exit code (docs/core.md).  Keyed by the values,
+#: so that this module imports nothing: the CLI sets its signal handlers after importing it.
 OUTCOME_EXIT = {"settled": OK, "completed": OK, "fell": FELL, "diverged": DIVERGED}
 
 HELP = """exit status:
@@ -51,6 +52,6 @@ HELP = """exit status:
 def for_outcome(outcome: str) -> int:
     """Exit code of a run's ``metrics["outcome"]``."""
     try:
-        return OUTCOME_EXIT[outcome]
+        return OUTCOME_EXIT[str(getattr(outcome, "value", outcome))]
     except KeyError:
         raise ValueError(f"outcome = {outcome!r}: must be one of {list(OUTCOME_EXIT)}") from None
