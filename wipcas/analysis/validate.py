@@ -46,6 +46,7 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from wipcas.model.exported import STATE_NAMES
 from wipcas.model import exported as model
 from wipcas.model.params import Params
 
@@ -385,3 +386,56 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+# --------------------------------------------------------------------------- identification logs
+def identification_log(veh: RigidVehicle, scenario, spec, dt: float = 1e-4, noise=None,
+                       seed: int = 0):
+    """A log of ``veh`` in MuJoCo under an identification experiment (issue 19): every
+    ``spec.dt`` the scenario's controller step (:func:`wipcas.sim.discrete.
+    controller_step_function`, wheel actuation) on the observed state plus the multisine of
+    :mod:`wipcas.analysis.experiment`, held while MuJoCo integrates at ``dt``.  Returns
+    the log's columns {t, tau_l, tau_r, states} with Gaussian noise ``noise[state]`` (std)
+    added from ``numpy.random.default_rng(seed)``."""
+    from wipcas.analysis.experiment import multisine
+    from wipcas.sim.closedloop import initial_state
+    from wipcas.sim.discrete import controller_step_function
+    ctrl = scenario.controller
+    Fc = controller_step_function(ctrl.structure)
+    c = ctrl.param_vector()
+    m = mujoco.MjModel.from_xml_string(veh.mjcf(dt, "wheel"))
+    dat = mujoco.MjData(m)
+    X0 = initial_state(scenario)
+    _set_state(m, dat, veh, X0[:7])
+    chassis = m.body("chassis").id
+    wheels = (m.body("wheel_l").id, m.body("wheel_r").id)
+    N = spec.n_samples
+    t = np.arange(N) * spec.dt
+    exc = multisine(spec, t)
+    ref = np.asarray(scenario.trajectory.function().map(N)(t.reshape(1, -1)))
+    per = int(round(spec.dt / dt))
+    a = X0[7:]
+    xs, taus = [], []
+    for k in range(N):
+        mujoco.mj_kinematics(m, dat)
+        x = np.array(_observe(dat, chassis))
+        if xs:                                       # unwrap phi against the previous sample
+            x[2] = xs[-1][2] + (x[2] - xs[-1][2] + math.pi) % (2 * math.pi) - math.pi
+        tau, a = Fc(x, ref[:, k], a, spec.dt, c)
+        tau = np.clip(np.asarray(tau).ravel() + exc[k], -ctrl.torque_limit, ctrl.torque_limit)
+        a = np.asarray(a).ravel()
+        xs.append(x)
+        taus.append(tau)
+        for _ in range(per):
+            mujoco.mj_step1(m, dat)
+            axle = dat.xmat[chassis].reshape(3, 3)[:, 1]
+            for b, tq in zip(wheels, tau):
+                dat.xfrc_applied[b, 3:6] = tq * axle
+            mujoco.mj_step2(m, dat)
+    xs, taus = np.array(xs), np.array(taus)
+    rng = np.random.default_rng(seed)
+    out = {"t": t, "tau_l": taus[:, 0], "tau_r": taus[:, 1]}
+    for i, n in enumerate(STATE_NAMES):
+        s = float((noise or {}).get(n, 0.0))
+        out[n] = xs[:, i] + (rng.normal(0.0, s, N) if s > 0 else 0.0)
+    return out
