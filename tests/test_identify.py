@@ -226,3 +226,31 @@ def test_mujoco_logged_vehicle_is_recovered_within_3_percent_and_its_interval():
         t = getattr(true, row["name"])
         assert abs(row["value"] / t - 1) < 0.03, row
         assert row["lo"] <= t <= row["hi"], (row, t)
+
+
+# --------------------------------------------------------------------------- fast path vs slow
+def test_compiled_segment_and_its_sensitivities_match_the_vm_and_finite_differences():
+    from wipcas.model.exported import Actuation, PlantVariant
+    from wipcas.model.params import Params
+    args = (PlantVariant.DERIVED, Actuation.WHEEL, 2)
+    F_vm = idf.interval_function(*args)
+    F, _ = idf.compiled_steps(*args)
+    cols = ("theta", "v", "theta_dot")
+    fy, fj = idf.segment_functions(*args, 11, cols)
+    rng = np.random.default_rng(4)
+    x0 = np.array([0.0, 0.0, 0.1, 0.05, 0.3, 0.2, -0.1])
+    U = np.vstack([rng.normal(0, 1, (2, 10)), np.full((1, 10), 0.01)])
+    p = Params.paper().as_vector()
+    # compiled interval == the virtual machine's
+    assert np.allclose(np.asarray(F(x0, U[:, 0], p)), np.asarray(F_vm(x0, U[:, 0], p)),
+                       rtol=1e-13, atol=1e-15)
+    Jx, Jp = (np.asarray(v) for v in fj(x0, U, p))
+    y = lambda x, q: np.asarray(fy(x, U, q)).ravel(order="F")
+    for j in range(7):
+        e = np.zeros(7); e[j] = 1e-6
+        fd = (y(x0 + e, p) - y(x0 - e, p)) / 2e-6
+        assert np.allclose(Jx[:, j], fd, atol=1e-6), j
+    for j in range(10):
+        e = np.zeros(10); e[j] = 1e-6 * p[j]
+        fd = (y(x0, p + e) - y(x0, p - e)) / (2 * e[j])
+        assert np.allclose(Jp[:, j], fd, atol=1e-5 * max(1.0, np.abs(fd).max())), j
