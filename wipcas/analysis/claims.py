@@ -21,6 +21,7 @@ import numpy as np
 HOLDS, FAILS = "holds", "does not hold"
 NA_SHORT = "not applicable (run too short)"
 NA_NOT_CIRCLE = "not applicable (the reference is not a circle)"
+NA_NOT_DECLARED = "not applicable (not claimed for this variant)"
 
 # criteria parameters
 A_T, A_POS, A_ANG = 15.0, 0.02, 0.02
@@ -83,9 +84,11 @@ def _maxabs(x) -> float:
     return float(np.max(np.abs(x))) if np.size(x) else float("nan")
 
 
-def evaluate(columns: dict, info: dict) -> list[Claim]:
+def evaluate(columns: dict, info: dict, applicable=None) -> list[Claim]:
     """The claims for one run.  ``columns`` as in SimResult.columns (or read back from
-    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json)."""
+    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json).  ``applicable``:
+    the claim keys the controller's family declares (``ControllerFamily.claims``); the
+    others are 'not applicable'.  None: every claim whose columns the run has."""
     c = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
     t = c["t"]
     t_last = float(t[-1])
@@ -164,6 +167,8 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                        ("d_s", (("fhat_s", "f_s", "f"), ("ghat_s", "g_s", "g"),
                                 ("fhat_omega", "f_omega", "f")))):
         missing = [e for e, _, _ in pairs if e not in c]
+        if applicable is not None and key not in applicable and not missing:
+            missing = [e for e, _, _ in pairs]
         if missing:
             out.append(Claim(key, STATEMENTS[key], crit,
                              f"this controller does not estimate {', '.join(missing)}",
@@ -194,7 +199,7 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
             f"over the last quarter <= {E_GROWTH:g} x max|e| over [{E_T:g} s, start of the last "
             "quarter] (not growing).  Holds if both.  When ghat_omega(0) starts within "
             f"{E_TRIVIAL:.0%} of g_omega(0), 'bounded' is nearly trivial and the table says so")
-    if "ghat_omega" not in c:
+    if "ghat_omega" not in c or (applicable is not None and "e" not in applicable):
         out.append(Claim("e", STATEMENTS["e"], crit, "this controller does not estimate ghat_omega",
                          "not applicable (not estimated by this variant)"))
     elif not early("e", crit, 2 * E_T):
@@ -245,6 +250,11 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                 f"max|omega - omega_c| = {mw:.2e} rad/s (at t = {tt[np.argmax(ww)]:.2f} s)")
         out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas,
                          HOLDS if (mv < F7_V and mw < F7_W) else FAILS))
+    if applicable is not None:         # the family does not make the claim at all
+        out = [cl if cl.key in applicable or cl.verdict.startswith("not applicable")
+               else Claim(cl.key, cl.statement, cl.criterion,
+                          f"the {info.get('variant')} controller family does not declare this claim",
+                          NA_NOT_DECLARED) for cl in out]
     return out
 
 
@@ -253,37 +263,15 @@ def deviations(scenario) -> list[str]:
     """Every deviation from the paper (or choice where it is silent) that a run of
     ``scenario`` depends on, one sentence each (README, "Parameter and design choices"
     and "The corrected controller")."""
-    from wipcas.control.controllers import Gains
     ctrl = scenario.controller
-    variant = ctrl.variant.value
-    k = ctrl.gains
-    paper = Gains.paper()
     out = []
     if scenario.vehicle_model.value == "derived":
         out.append("plant: the derived model (our Lagrange-d'Alembert derivation), not the printed "
                    "V-bar_m and B-bar (sign errors, missing gyroscopic terms, d/r for d/(2r))")
     out.append("J_c = m_c r^2/2 and g = 9.81 m/s^2 (not given in the paper)")
-    if variant == "corrected":
-        out.append(f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop settles only "
-                   "after about 18 s")
-        out.append(f"a single sliding surface s = theta' + c theta + c_v e_v with c_v = {k.c_v:g} "
-                   "driving tau_v alone, in place of (38)+(54) and the composite (60), which is "
-                   "unstable for every positive gain; the fuzzy systems estimate f_s, g_s")
-        out.append("certainty-equivalence signs: -f-hat - c theta' in (43) (printed: +c theta') and "
-                   "-f-hat + omega_c' in (66) (printed: +f-hat)")
-        out.append("normalised g-hat adaptation: gamma2, gamma6 and rho scaled by the nominal "
-                   "g at rest squared in (45), (68), (72)")
-        out.append("feed-forwards c_v v_c' and omega_c' (v_c', omega_c' from (21) along (20))")
-    elif variant == "printed":
-        out.append("tanh in place of sgn (Section 6)")
-    else:
-        out.append(f"variant {variant!r} is not the paper's controller")
-    if variant in ("printed", "corrected"):
-        out.append(f"gamma5, gamma6 = {k.gamma5:g}, {k.gamma6:g} (not given); the fuzzy inputs "
-                   "are (theta, theta'), 25 rules; Theta-hat_f(0) = 0 and Theta-hat_g(0) = the "
-                   "nominal g at rest (not given)"
-                   + (f", with g-hat_omega(0) scaled by ghat_omega0_scale = {k.ghat_omega0_scale:g}"
-                      if k.ghat_omega0_scale != 1.0 else ""))
+    family = ctrl.family                  # the controller's own deviations (its module)
+    out += (family.deviations(ctrl) if family.deviations is not None
+            else [f"variant {ctrl.variant!r} is not the paper's controller"])
     tr = scenario.trajectory
     if tr.kind.value == "circle":
         R, w = tr.keys["radius"], tr.keys["omega"]

@@ -1,4 +1,5 @@
-"""printed, corrected and lqr side by side on one scenario (``wipcas compare``).
+"""printed, corrected and lqr -- and the scenario's own variant if it is another registered
+family -- side by side on one scenario (``wipcas compare``).
 
     scenarios = variant_scenarios(scenario)        # {variant: Scenario}
     rows = {v: row(simulate(sc)) for v, sc in ...} # comparison.json "runs"
@@ -9,8 +10,9 @@ options, nominal parameters, believed actuation and torque limit.  The scenario'
 own variant keeps the scenario's gains; the other variants use their defaults
 (``Gains.paper()`` for printed, ``Gains.corrected()``, ``LqrGains.defaults()``) on the
 paper's vehicle, and gains designed by ``wipcas.design.tune`` on any other (:func:`variant_gains`).
-The printed controller therefore runs the scenario's reference here, not the
-printed one of ``scenarios/paper_printed.toml``.
+A family that cannot be tuned (printed, or a plug-in without ``tuning``) keeps its
+defaults there.  The printed controller therefore runs the scenario's reference here, not
+the printed one of ``scenarios/paper_printed.toml``.
 """
 from __future__ import annotations
 
@@ -19,32 +21,43 @@ import dataclasses
 import numpy as np
 from matplotlib.figure import Figure
 
-from wipcas.control.controllers import Controller, ControllerVariant, default_gains
+from wipcas.control import registry
+from wipcas.control.controllers import Controller, default_gains
 from wipcas.sim.metrics import settle_criterion
 from wipcas.model.params import Params
 from wipcas.sim.scenario import Scenario
 
-VARIANTS = (ControllerVariant.PRINTED, ControllerVariant.CORRECTED, ControllerVariant.LQR)
+#: the families every comparison runs (the scenario's own is added if it is another)
+VARIANTS = ("printed", "corrected", "lqr")
 COLORS = {"printed": "tab:red", "corrected": "tab:blue", "lqr": "tab:green"}
+
+
+def variants(scenario: Scenario) -> tuple[str, ...]:
+    """The variants compared on ``scenario``: VARIANTS, then the scenario's own if it is
+    another registered family (a plug-in)."""
+    own = scenario.controller.variant
+    return VARIANTS + (() if own in VARIANTS else (own,))
 
 
 def variant_gains(scenario: Scenario) -> dict[str, tuple[object, str]]:
     """{variant: (gains, where they come from)}.  The scenario's own variant keeps its gains.
     On the paper's vehicle the others use their defaults; on any other vehicle the Section 6
-    gains do not carry over, so corrected and lqr get gains designed by ``wipcas.design.tune``
-    for it (printed cannot be tuned and keeps Gains.paper(), which the output says)."""
+    gains do not carry over, so a family with a tuning method (corrected, lqr) gets gains
+    designed by ``wipcas.design.tune`` for it (one without, such as printed, keeps its
+    defaults, which the output says)."""
     from wipcas.design import tune
     ctrl = scenario.controller
     paper = scenario.vehicle == Params.paper()
     out = {}
-    for v in VARIANTS:
-        if ctrl.variant is v:
-            out[v.value] = (ctrl.gains, "the scenario's")
-        elif paper or v is ControllerVariant.PRINTED:
-            out[v.value] = (default_gains(v), "the defaults" if paper else
-                            "Section 6 (printed cannot be tuned; not the paper's vehicle)")
+    for v in variants(scenario):
+        family = registry.get(v)
+        if ctrl.variant == v:
+            out[v] = (ctrl.gains, "the scenario's")
+        elif paper or family.tuning is None:
+            out[v] = (default_gains(v), "the defaults" if paper else
+                      f"the defaults ({v} cannot be tuned; not the paper's vehicle)")
         else:
-            out[v.value] = (tune.design_for(scenario, variant=v).gains, "tuned (wipcas tune)")
+            out[v] = (tune.design_for(scenario, variant=v).gains, "tuned (wipcas tune)")
     return out
 
 
@@ -52,10 +65,10 @@ def variant_scenarios(scenario: Scenario) -> dict[str, Scenario]:
     out = {}
     ctrl = scenario.controller
     chosen = variant_gains(scenario)
-    for v in VARIANTS:
-        gains, _ = chosen[v.value]
+    for v in variants(scenario):
+        gains, _ = chosen[v]
         c = Controller.build(v, ctrl.nominal, gains, ctrl.fuzzy, ctrl.actuation, ctrl.torque_limit)
-        out[v.value] = dataclasses.replace(scenario, controller=c, name=f"{scenario.name}_{v.value}")
+        out[v] = dataclasses.replace(scenario, controller=c, name=f"{scenario.name}_{v}")
     return out
 
 
@@ -148,6 +161,8 @@ def comparison_figure(results: dict, name: str) -> Figure:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="best")
-    fig.suptitle(f"printed, corrected and lqr on {name}: tilt and tracking errors", fontsize=10)
+    names = list(results)
+    which = ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else "".join(names)
+    fig.suptitle(f"{which} on {name}: tilt and tracking errors", fontsize=10)
     fig.tight_layout()
     return fig

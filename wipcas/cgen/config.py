@@ -62,17 +62,21 @@ _PARAM_RANGE = {
     "g": (0.1, 100.0, "m/s^2"),
 }
 assert tuple(_PARAM_RANGE) == PARAM_NAMES
-#: every gain of the corrected controller is > 0; this range has decades of margin
-#: around the tuned gains of the vehicles in scenarios/vehicles
-_GAIN_RANGE = (1e-9, 1e6, "(gain)")
+#: the default range of a gain (``FirmwareSupport.gain_range``): every gain of the corrected
+#: controller is > 0; this range has decades of margin around the tuned gains of the
+#: vehicles in scenarios/vehicles
+_GAIN_RANGE = (1e-9, 1e6)
 
 
-def fields(param_names) -> tuple[Field, ...]:
-    """The fields of wip_config for a controller whose c has names ``param_names``."""
+def fields(param_names, gain_range=_GAIN_RANGE) -> tuple[Field, ...]:
+    """The fields of wip_config for a controller whose c has names ``param_names``; every
+    entry of c that is not a nominal parameter ranges over ``gain_range`` (the family's
+    ``FirmwareSupport.gain_range``)."""
     out = list(SCALARS)
     for name in param_names:
         key = name[len("nominal."):] if name.startswith("nominal.") else None
-        lo, hi, unit = _PARAM_RANGE[key] if key is not None else _GAIN_RANGE
+        lo, hi, unit = (_PARAM_RANGE[key] if key is not None
+                        else (float(gain_range[0]), float(gain_range[1]), "(gain)"))
         out.append(Field(name, lo, hi, unit))
     return tuple(out)
 
@@ -108,7 +112,8 @@ def firmware_config(scenario, dt: float = DT_DEFAULT, tau_max: float | None = No
         tau_max = ctrl.torque_limit
     cfg = FirmwareConfig(scenario.name, dt, tau_max, fall_limit, input_limit,
                          tuple(float(v) for v in ctrl.param_vector()), tuple(ctrl.param_names()))
-    bad = [r for f, v in zip(fields(cfg.c_names), cfg.values()) if (r := f.check(v))]
+    bad = [r for f, v in zip(fields(cfg.c_names, ctrl.family.firmware.gain_range), cfg.values())
+           if (r := f.check(v))]
     if bad:
         raise ValueError(f"scenario {scenario.name!r}: firmware configuration out of range: "
                          + "; ".join(bad))

@@ -98,11 +98,11 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
     if stem == "wip_controller_step":
         n = ctrl.fuzzy.n_rules
         names = ctrl.param_names()
+        fw = ctrl.family.firmware          # what the family says of its step (registry)
+        fill = dict(suf=suf, n_blocks=len(ctrl.blocks), n_rules=n)
         return [
-            f"wip_controller_step{suf}: one sample of the corrected adaptive fuzzy / sliding-mode",
-            "controller of Yue et al. (2015) (wipcas.controllers.law): planner (19), (21),",
-            f"{len(ctrl.blocks)} fuzzy blocks x {n} rules, and one explicit-Euler step a_next = a + dt*a_dot.",
-            f"Structure: variant {ctrl.variant.value}, believed actuation {ctrl.actuation.value}, "
+            *(line.format(**fill) for line in fw.description),
+            f"Structure: variant {ctrl.variant}, believed actuation {ctrl.actuation.value}, "
             f"fuzzy system of Section 6 ({n} rules).",
             "Vehicle-independent: the nominal parameters and the gains are the input c, so one image",
             f"serves any vehicle.  Written for: {_vehicle_line(sc)}",
@@ -113,7 +113,7 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
             "    (Controller.param_vector(): nominal p in kg, kg*m^2, m, m/s^2, then the gains)",
             f"  -> {_TAU_DOC}", f"  -> a_next[{ctrl.n_adaptive}], same order as a",
             f"wip_controller_init{suf}(c) -> a0[{ctrl.n_adaptive}]: initial_adaptive(structure, c),",
-            "  f-hat = 0, g-hat = nominal g at the upright rest state (every rule).",
+            *(line.format(**fill) for line in fw.init_description),
         ]
     if stem == "wip_plant_step":
         return [
@@ -161,7 +161,7 @@ def _dims_header(sc, command: str, versions: str) -> str:
     for f in SCALARS:
         defs += [(f"WIP_{f.name.upper()}_MIN", repr(f.lo), f"{f.name}, {f.unit}"),
                  (f"WIP_{f.name.upper()}_MAX", repr(f.hi), f"{f.name}, {f.unit}")]
-    flds = fields(names)
+    flds = fields(names, ctrl.family.firmware.gain_range)
     defs.append(("WIP_N_CONFIG_FIELDS", str(len(flds)), "dt, tau_max, fall_limit, input_limit, c[0..]"))
     body = "".join(f"#define {n} {v}  /* {d} */\n" for n, v, d in defs)
     body += ("/* X(name, lower, upper): the fields of wip_config in order (the bad_field index),\n"
@@ -193,7 +193,7 @@ def write_firmware(out: Path, scenario=None, command: str = "wipcas codegen",
 def write_config(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list[Path]:
     """``wip_config_<name>.c/.h``: the validated configuration ``cfg`` as a const wip_config."""
     ident = c_identifier(cfg.name)
-    flds = fields(cfg.c_names)
+    flds = fields(cfg.c_names, scenario.controller.family.firmware.gain_range)
     lines = [
         f"wip_config_{ident}: the firmware configuration of scenario '{scenario.name}', validated",
         "against the ranges of wip_controller_dims.h (wip_init checks them again).",

@@ -9,6 +9,11 @@ and exit 2; SIGINT, SIGTERM and SIGHUP become one line and exit 130, 143 and 129
 (also while the program is still loading: the handlers are set before anything heavy
 is imported, so this module imports only what that needs).  Anything else is a bug
 and is not hidden.  Exit codes: :mod:`wipcas.cli.exitcodes`.
+
+Controller plug-ins (docs/controllers.md): after the arguments are parsed and before the
+command runs, the modules named in ``WIPCAS_PLUGINS`` (comma-separated) and those of the
+entry-point group ``wipcas.controllers`` are imported; one that fails to import is one
+line naming it and exit 2.
 """
 from __future__ import annotations
 
@@ -102,6 +107,15 @@ def _workers_lost():
     return WorkersLost
 
 
+def _load_plugins() -> None:
+    """Import the controller plug-ins (``WIPCAS_PLUGINS``, entry points ``wipcas.controllers``)
+    before the command runs; a module that fails is a PluginError (one line, exit 2)."""
+    from importlib.metadata import entry_points
+    if os.environ.get("WIPCAS_PLUGINS", "").strip() or entry_points(group="wipcas.controllers"):
+        from wipcas.control.registry import load_plugins
+        load_plugins()
+
+
 def _main(argv) -> int:
     try:
         with guard():
@@ -111,6 +125,7 @@ def _main(argv) -> int:
                 args = build_parser().parse_args(argv)
             except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
                 return stop.code if isinstance(stop.code, int) else exitcodes.USAGE
+            _load_plugins()
             return args.func(args)
     except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
         return _stopped(err)

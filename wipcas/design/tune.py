@@ -50,7 +50,8 @@ import casadi as ca
 import numpy as np
 
 from wipcas.model import exported as model
-from wipcas.control.controllers import Controller, ControllerVariant, Gains
+from wipcas.control import registry
+from wipcas.control.controllers import Controller, Gains
 from wipcas.control.fuzzy import FuzzySystem
 from wipcas.model.exported import Actuation
 from wipcas.model.params import Params
@@ -315,10 +316,10 @@ def closed_loop_poles(controller: Controller, v_ref: float) -> np.ndarray:
     return _sorted(ev[keep])
 
 
-def tuned_scenario(scenario, gains, variant=ControllerVariant.CORRECTED):
+def tuned_scenario(scenario, gains, variant="corrected"):
     """The scenario with its controller's variant and gains replaced (everything else kept)."""
     ctrl = dataclasses.replace(scenario.controller,
-                               variant=ControllerVariant.parse(variant, "--variant"), gains=gains)
+                               variant=registry.get(variant, "--variant").name, gains=gains)
     return dataclasses.replace(scenario, controller=ctrl)
 
 
@@ -360,20 +361,35 @@ def design_lqr(nominal: Params, v_ref: float, actuation=Actuation.WHEEL) -> Desi
     return Design(gains, lin, float(v_ref), float("nan"), req, "LQR weights by Bryson's rule")
 
 
-def design_for(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.CORRECTED) -> Design:
-    """:func:`design` (corrected) or :func:`design_lqr` (lqr) for a scenario's controller: its
-    nominal model, believed actuation, fuzzy system and reference."""
-    variant = ControllerVariant.parse(variant, "--variant")
+def _pole_placement(scenario, spec: PoleSpec) -> Design:
     ctrl = scenario.controller
     v_ref = reference_speed(scenario.trajectory, scenario.sim.t_end)
-    if variant is ControllerVariant.LQR:
-        return design_lqr(ctrl.nominal, v_ref, ctrl.actuation)
-    if variant is not ControllerVariant.CORRECTED:
-        raise TuneError(
-            f"variant = {variant.value!r}: 'printed' cannot be tuned; its composite law (60) "
-            "is unstable for every positive gain (derive/composite.py); use --variant corrected "
-            "or --variant lqr")
     return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, ctrl.actuation)
+
+
+def _bryson(scenario, spec: PoleSpec) -> Design:
+    ctrl = scenario.controller
+    return design_lqr(ctrl.nominal, reference_speed(scenario.trajectory, scenario.sim.t_end),
+                      ctrl.actuation)
+
+
+#: the tuning methods a controller family may name (``ControllerFamily.tuning``)
+TUNERS = {"pole_placement": _pole_placement, "bryson": _bryson}
+
+
+def design_for(scenario, spec: PoleSpec = PoleSpec(), variant="corrected") -> Design:
+    """The tuning method of the family ``variant`` (``ControllerFamily.tuning``: pole
+    placement, :func:`design`, for corrected; Bryson's rule, :func:`design_lqr`, for lqr; a
+    plug-in's callable) for a scenario's controller: its nominal model, believed actuation,
+    fuzzy system and reference.  TuneError if the family cannot be tuned."""
+    family = registry.get(variant, "--variant")
+    if family.tuning is None:
+        tunable = [n for n in registry.names() if registry.get(n).tuning is not None]
+        raise TuneError(f"variant = {family.name!r}: "
+                        + (family.tuning_note or f"the {family.name!r} family has no tuning method")
+                        + "; use --variant " + " or --variant ".join(tunable))
+    tuner = TUNERS[family.tuning] if isinstance(family.tuning, str) else family.tuning
+    return tuner(scenario, spec)
 
 
 def format_poles(poles) -> str:

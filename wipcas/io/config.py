@@ -48,11 +48,13 @@ import re
 import tomllib
 import unicodedata
 from dataclasses import fields
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from wipcas.io import shipped as scenario_files
-from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
@@ -67,18 +69,34 @@ SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "no
             "montecarlo")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
 PUSH_NAMES = ("t", "theta_dot")
-GAIN_NAMES = tuple(f.name for f in fields(Gains))
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 SIM_NAMES = tuple(f.name for f in fields(SimOptions))
 PRESETS = ("paper",)
-#: ``[controller] gains``: "defaults" opts in to Gains.defaults(variant) for any vehicle.
+#: ``[controller] gains``: "defaults" opts in to the family's default gains for any vehicle.
 GAIN_SOURCES = ("defaults",)
-#: The gains each variant's law uses (the others are carried but unused).
-USED_GAINS = {
-    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k not in ("c_v", "ghat_omega0_scale")),
-    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES
-                                       if k not in ("k3", "gamma3", "gamma4", "ghat_omega0_scale")),
-}
+
+
+class _UsedGains(Mapping):
+    """{variant: the gains a scenario must give on a vehicle other than the paper's}, read
+    from the registry (``ControllerFamily.required_gains``)."""
+
+    def __getitem__(self, variant) -> tuple[str, ...]:
+        fam = registry.find(variant)
+        if fam is None:
+            raise KeyError(variant)
+        return fam.required_gains()
+
+    def __iter__(self):
+        return iter(registry.names())
+
+    def __len__(self) -> int:
+        return len(registry.names())
+
+
+#: The gains each family's law needs (the others are carried but unused); from the registry.
+USED_GAINS = _UsedGains()
+#: The gain names of the built-in adaptive fuzzy families (printed, corrected).
+GAIN_NAMES = registry.get("corrected").gain_names
 MAX_FILE_BYTES = 1_000_000
 MAX_NAME = 200
 #: deepest nesting of arrays and inline tables ([ and { outside strings and comments) that
@@ -378,16 +396,15 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
-    variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
-                                          tuple(v.value for v in ControllerVariant)))
-    # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
-    cls = gains_class(variant)
-    names = tuple(f.name for f in fields(cls))
+    variant = cx.choice("[controller].variant", t.get("variant", "corrected"), registry.names())
+    # the keys of the chosen family's gains (its gains dataclass), the ones it needs
+    family = registry.get(variant)
+    cls = family.gains
+    names = family.gain_names
     cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
-    # lqr designs K from the nominal model of whatever vehicle: its weights carry over
-    missing = ([] if variant is ControllerVariant.LQR
-               else [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t])
+    # portable gains (lqr: K is designed from the nominal model of whatever vehicle) carry over
+    missing = [k for k in family.required_gains() if k not in t]
     if require_gains and missing and not defaults_ok and vehicle != Params.paper():
         raise ConfigError(
             f"{cx.source}: [controller]: the vehicle is not the paper's and {missing} "
@@ -395,7 +412,7 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
             f"carry over. Run `wipcas tune --config {cx.source} --out TUNED.toml` to design "
             "gains for this vehicle (and use TUNED.toml), or set [controller] gains = "
             "\"defaults\" to use the Section 6 gains anyway")
-    values = cls.defaults(variant).as_dict()
+    values = registry.gains_dict(family.default_gains())
     for k in names:
         if k in t:
             values[k] = cx.number(f"[controller].{k}", t[k])
@@ -498,8 +515,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "name": sc.name,
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
                     **sc.vehicle.as_dict()},
-        "controller": {"variant": ctrl.variant.value, "actuation": ctrl.actuation.value,
-                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict()},
+        "controller": {"variant": ctrl.variant, "actuation": ctrl.actuation.value,
+                       **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict()},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)

@@ -127,12 +127,13 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         _write_text(staging / "metrics.json",
                     json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
         _write_text(staging / "scenario.toml", scenario_to_toml(result.scenario))
-        verdicts = claims_mod.evaluate(result.columns, metrics)
+        family = result.scenario.controller.family
+        verdicts = claims_mod.evaluate(result.columns, metrics, family.claims)
         info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
         _write_text(staging / "claims.md",
                     claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
         if formats:                      # () = no figures (batch runs)
-            write_figures(result.columns, metrics, staging, formats=formats)
+            write_figures(result.columns, metrics, staging, formats=formats, figures=family.figures)
     return metrics
 
 

@@ -1,7 +1,10 @@
 """Figures 5-10 of Section 6 for one run, plus the wheel torques against their limit.
 
-    plot_all(columns, info)                   -> {name: matplotlib Figure}
-    write_figures(columns, info, out_dir, formats=("png",)) -> [paths]
+    plot_all(columns, info, figures)          -> {name: matplotlib Figure}
+    write_figures(columns, info, out_dir, formats=("png",), figures) -> [paths]
+
+``figures`` names the figures (ids of :data:`FIGURE_BUILDERS`, the controller family's
+``figures``); None gives Section 6's figures as printed (:data:`PAPER_FIGURES`).
 
 ``columns`` as SimResult.columns (or read back from trajectory.csv); ``info`` the
 metrics dict (scenario, variant, message, fell, t_fall, torque_limit_Nm).  The
@@ -19,7 +22,7 @@ from matplotlib.figure import Figure
 
 DPI = 200
 FORMATS = ("png", "svg", "pdf")
-#: Figure names, in order (file = name + "." + format).
+#: File names of the paper's figures, in order (file = name + "." + format).
 FIGURE_NAMES = ("fig5_xy", "fig6_errors", "fig7_velocities", "fig8_tilt", "fig9_fv_gv",
                 "fig10_fw_gw", "fig_torques")
 FIGURES = tuple(f"{n}.png" for n in FIGURE_NAMES)
@@ -161,49 +164,90 @@ def _fig_torques(c, info) -> Figure:
     return fig
 
 
-def plot_all(columns: dict, info: dict) -> dict:
-    """Every figure of a run, {name: Figure} in the order of FIGURE_NAMES."""
-    c = {k: _clean(v) for k, v in columns.items()}
-    figs = {"fig5_xy": _fig_xy(c, info), "fig6_errors": _fig_errors(c, info)}
-    figs["fig7_velocities"] = _time_panels(
+def _fig_velocities(c, info) -> Figure:
+    return _time_panels(
         c, info, "Fig. 7: velocity tracking",
         [("v [m/s]", [("v_c", "v_c (planner)", "k--"), ("v", "v", "b-")]),
          ("omega [rad/s]", [("omega_c", "omega_c (planner)", "k--"), ("omega", "omega", "r-")])])
-    figs["fig8_tilt"] = _time_panels(
+
+
+def _fig_tilt(c, info) -> Figure:
+    return _time_panels(
         c, info, "Fig. 8: tilt angle and tilt rate",
         [("theta [rad]", [("theta", "theta", "b-")]),
          ("theta_dot [rad/s]", [("theta_dot", "theta_dot", "r-")])])
-    if "fhat_s" in c:   # the corrected controller estimates the composite f_s, g_s
-        figs["fig9_fv_gv"] = _time_panels(
-            c, info, "Fig. 9 (corrected variant): composite f_s = f_theta + c_v f_v and "
-            "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, not f_v and g_v)",
-            [("f_s [1/s^2]", [("f_s", "f_s (true)", "k--"), ("fhat_s", "fhat_s (estimate)", "b-")]),
-             ("g_s [1/(N m s^2)]", [("g_s", "g_s (true)", "k--"),
-                                    ("ghat_s", "ghat_s (estimate)", "r-")])])
-    else:
-        figs["fig9_fv_gv"] = _time_panels(
-            c, info, "Fig. 9: f_v, fhat_v and g_v, ghat_v",
-            [("f_v [m/s^2]", [("f_v", "f_v (true)", "k--"), ("fhat_v", "fhat_v (estimate)", "b-")]),
-             ("g_v [m/(N m s^2)]", [("g_v", "g_v (true)", "k--"),
-                                    ("ghat_v", "ghat_v (estimate)", "r-")])])
-    figs["fig10_fw_gw"] = _time_panels(
+
+
+def _fig_fs_gs(c, info) -> Figure:
+    """Fig. 9 of a controller that estimates the composite f_s, g_s (corrected)."""
+    return _time_panels(
+        c, info, "Fig. 9 (corrected variant): composite f_s = f_theta + c_v f_v and "
+        "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, not f_v and g_v)",
+        [("f_s [1/s^2]", [("f_s", "f_s (true)", "k--"), ("fhat_s", "fhat_s (estimate)", "b-")]),
+         ("g_s [1/(N m s^2)]", [("g_s", "g_s (true)", "k--"),
+                                ("ghat_s", "ghat_s (estimate)", "r-")])])
+
+
+def _fig_fv_gv(c, info) -> Figure:
+    return _time_panels(
+        c, info, "Fig. 9: f_v, fhat_v and g_v, ghat_v",
+        [("f_v [m/s^2]", [("f_v", "f_v (true)", "k--"), ("fhat_v", "fhat_v (estimate)", "b-")]),
+         ("g_v [m/(N m s^2)]", [("g_v", "g_v (true)", "k--"),
+                                ("ghat_v", "ghat_v (estimate)", "r-")])])
+
+
+def _fig_fw_gw(c, info) -> Figure:
+    return _time_panels(
         c, info, "Fig. 10: f_omega, fhat_omega and g_omega, ghat_omega",
         [("f_omega [rad/s^2]", [("f_omega", "f_omega (true)", "k--"),
                                 ("fhat_omega", "fhat_omega (estimate)", "b-")]),
          ("g_omega [rad/(N m s^2)]", [("g_omega", "g_omega (true)", "k--"),
                                       ("ghat_omega", "ghat_omega (estimate)", "r-")])])
-    figs["fig_torques"] = _fig_torques(c, info)
-    return figs
 
 
-def write_figures(c: dict, info: dict, out_dir, formats=("png",)) -> list[Path]:
-    """Write every figure into ``out_dir`` in each of ``formats`` (png at DPI dpi)."""
+#: {figure id: (file name, builder(columns, info))}.  A controller family declares the ids
+#: of its figures (``ControllerFamily.figures``); ``fig9_fs_gs`` is written as fig9_fv_gv
+#: (Fig. 9 of the corrected controller, which estimates the composite f_s, g_s).
+FIGURE_BUILDERS = {
+    "fig5_xy": ("fig5_xy", _fig_xy),
+    "fig6_errors": ("fig6_errors", _fig_errors),
+    "fig7_velocities": ("fig7_velocities", _fig_velocities),
+    "fig8_tilt": ("fig8_tilt", _fig_tilt),
+    "fig9_fv_gv": ("fig9_fv_gv", _fig_fv_gv),
+    "fig9_fs_gs": ("fig9_fv_gv", _fig_fs_gs),
+    "fig10_fw_gw": ("fig10_fw_gw", _fig_fw_gw),
+    "fig_torques": ("fig_torques", _fig_torques),
+}
+#: the figures when none are named: Section 6's Figs. 5-10 (as printed) and the torques
+PAPER_FIGURES = ("fig5_xy", "fig6_errors", "fig7_velocities", "fig8_tilt", "fig9_fv_gv",
+                 "fig10_fw_gw", "fig_torques")
+
+
+def plot_all(columns: dict, info: dict, figures=None) -> dict:
+    """The figures of a run, {file name: Figure}.  ``figures``: ids of FIGURE_BUILDERS in
+    order (the controller family's ``figures``; ``SimResult.figures()`` and ``wipcas sim``
+    pass them); None: PAPER_FIGURES."""
+    ids = PAPER_FIGURES if figures is None else tuple(figures)
+    bad = [f for f in ids if f not in FIGURE_BUILDERS]
+    if bad:
+        raise ValueError(f"figures = {bad}: each must be one of {list(FIGURE_BUILDERS)}")
+    c = {k: _clean(v) for k, v in columns.items()}
+    out = {}
+    for fid in ids:
+        name, build = FIGURE_BUILDERS[fid]
+        out[name] = build(c, info)
+    return out
+
+
+def write_figures(c: dict, info: dict, out_dir, formats=("png",), figures=None) -> list[Path]:
+    """Write the figures (:func:`plot_all`'s ``figures``) into ``out_dir`` in each of
+    ``formats`` (png at DPI dpi)."""
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
         raise ValueError(f"--format = {','.join(formats)}: each must be one of {list(FORMATS)}")
     out_dir = Path(out_dir)
     paths = []
-    for name, fig in plot_all(c, info).items():
+    for name, fig in plot_all(c, info, figures).items():
         for fmt in formats:
             path = out_dir / f"{name}.{fmt}"
             fig.savefig(path, dpi=DPI, format=fmt)

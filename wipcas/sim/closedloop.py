@@ -9,8 +9,8 @@ runs as the input ``P``:
     n (7)                                                  held sensor noise
 
 * ``rhs(t, X, P) -> Xdot`` (no noise) and ``rhs_noisy(t, X, P, n)``: the plant (12), (13),
-  (16)-(18) of the true vehicle driven by the law of ``wipcas.control.controllers`` (measured
-  state y = x + n), tau = clip(tau_law, +-torque_limit).
+  (16)-(18) of the true vehicle driven by the law of the controller's family
+  (``wipcas.control.registry``; measured state y = x + n), tau = clip(tau_law, +-torque_limit).
 * ``diag(t, X, P, n) -> D``: the columns of :data:`ClosedLoop.diag_names` (references,
   controller signals, applied torques, the true vehicle's f and g).
 * ``step(Z, P, U) -> (Z', P, D)``: one classical RK4 step (``casadi.simpleRK``) of length
@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from wipcas.model import exported as model
-from wipcas.control.controllers import GAIN_NAMES, ControllerStructure, ControllerVariant, law
+from wipcas.control.controllers import ControllerStructure, law
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
@@ -151,10 +151,12 @@ class ClosedLoop:
         Xdot = ca.vertcat(xdot, a_dot)
         true = model.subsystems(structure.plant, structure.actuation)(x=x, p=p_true)
         truth = {name: true[name] for name in TRUTH_NAMES}
-        if cs.variant is ControllerVariant.CORRECTED:
-            cv = c[len(PARAM_NAMES) + GAIN_NAMES.index("c_v")]
-            truth["f_s"] = truth["f_theta"] + cv * truth["f_v"]
-            truth["g_s"] = truth["g_theta"] + cv * truth["g_v"]
+        family = cs.family
+        if family.diagnostics is not None and tuple(diag) != family.diagnostics:
+            raise ValueError(f"controller family {family.name!r}: its law returned the "
+                             f"diagnostics {list(diag)}, it declares {list(family.diagnostics)}")
+        if family.truth_columns is not None:       # e.g. the composite f_s, g_s of corrected
+            truth.update(family.truth_columns(cs, truth, c))
         self.diag_names = (list(REF_NAMES) + list(diag) + ["tau_l", "tau_r"] + list(truth))
         D = ca.vertcat(ref, *diag.values(), tau, *truth.values())
 

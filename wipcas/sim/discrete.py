@@ -35,8 +35,8 @@ import casadi as ca
 import numpy as np
 
 from wipcas.model.limits import FALL_ANGLE
-from wipcas.control.controllers import (Controller, ControllerStructure, ControllerVariant,
-                                        initial_adaptive, law)
+from wipcas.control import registry
+from wipcas.control.controllers import Controller, ControllerStructure, initial_adaptive, law
 from wipcas.model.exported import STATE_NAMES, Actuation
 from wipcas.model.params import PARAM_NAMES
 
@@ -59,11 +59,14 @@ def paper_scenario():
 
 
 def firmware_controller(scenario=None) -> Controller:
-    """The scenario's controller; only the corrected variant is generated for the firmware."""
+    """The scenario's controller, if its family declares firmware support
+    (``ControllerFamily.firmware``; of the built-in ones only corrected does)."""
     ctrl = (scenario or paper_scenario()).controller
-    if ctrl.variant is not ControllerVariant.CORRECTED:
-        raise ValueError(f"controller.variant = {ctrl.variant.value!r}: only the corrected "
-                         "controller is generated for the firmware")
+    if ctrl.family.firmware is None:
+        have = [n for n in registry.names() if registry.get(n).firmware is not None]
+        raise ValueError(f"controller.variant = {ctrl.variant!r}: the {ctrl.variant!r} controller "
+                         "family declares no firmware support, so no firmware is generated for "
+                         f"it (families with firmware support: {have})")
     return ctrl
 
 

@@ -95,7 +95,7 @@ def compute_metrics(result) -> dict:
     t_fall = _f(result.t_fall) if verdict_ is Outcome.FELL else None
     return {
         "scenario": sc.name,
-        "variant": sc.controller.variant.value,
+        "variant": sc.controller.variant,
         "vehicle_model": sc.vehicle_model.value,
         "trajectory": sc.trajectory.kind.value,
         "integrator": sc.sim.integrator.value,

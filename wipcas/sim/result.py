@@ -40,6 +40,7 @@ class SimResult:
         return compute_metrics(self)
 
     def plot(self) -> dict:
-        """The run's figures, {name: matplotlib Figure} (see ``wipcas.plots.figures.plot_all``)."""
+        """The run's figures, {name: matplotlib Figure}: those of the controller's family
+        (``ControllerFamily.figures``; see ``wipcas.plots.figures.plot_all``)."""
         from wipcas.plots.figures import plot_all
-        return plot_all(self.columns, self.metrics)
+        return plot_all(self.columns, self.metrics, self.scenario.controller.family.figures)

@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from wipcas.control.controllers import Controller, ControllerVariant
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.base.options import Option
 from wipcas.model.params import Params, finite_float, show_value
@@ -274,7 +275,8 @@ class Scenario:
         ``wipcas tune`` does; the name then ends in ``_tuned``).  Like a scenario file, a
         vehicle other than the paper's with no gains is an error: Section 6's gains do not
         carry over (they fall on the three example vehicles of scenarios/vehicles/)."""
-        variant = ControllerVariant.parse(variant, "controller.variant")
+        family = registry.get(variant, "controller.variant")
+        variant = family.name
         p = changes.get("vehicle", Params.paper())
         if not isinstance(p, Params):
             raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
@@ -289,16 +291,15 @@ class Scenario:
         if isinstance(gains, str) and gains not in ("defaults", "tune"):
             raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
                              "\"defaults\" or \"tune\"")
-        traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
-                if variant is ControllerVariant.PRINTED
-                else make_trajectory("circle", radius=2.0, omega=0.5))
+        # the family's paper reference (printed: the printed one) and integrator (printed:
+        # cvodes, ``wipcas.control.laws.adaptive_fuzzy``)
+        traj = make_trajectory(family.paper_trajectory, radius=2.0, omega=0.5)
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
                     controller=Controller.build(variant, p, explicit),
-                    trajectory=traj, name=f"paper_{variant.value}")
-        if variant is ControllerVariant.PRINTED:
-            # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
-            # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
-            base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
+                    trajectory=traj, name=f"paper_{variant}")
+        if family.paper_integrator is not None:
+            base["sim"] = SimOptions(integrator=IntegratorKind.parse(family.paper_integrator,
+                                                                     "paper_integrator"))
         base.update(changes)
         sc = cls(**base)
         if gains == "tune":

@@ -25,6 +25,7 @@ def _deviations(run_dir: Path) -> list[str]:
 
 def run(args) -> int:
     from wipcas.analysis import claims
+    from wipcas.control import registry
     from wipcas.io.rundir import check_out_file, read_run, write_text_atomic
 
     check_out_file(args.out)
@@ -32,7 +33,10 @@ def run(args) -> int:
     for d in args.runs:
         cols, metrics = read_run(d)
         info = {**metrics, "deviations": _deviations(Path(d))}
-        runs.append((metrics.get("scenario") or Path(d).name, info, claims.evaluate(cols, metrics)))
+        family = registry.find(metrics.get("variant"))     # None: a family not loaded here
+        applicable = None if family is None else family.claims
+        runs.append((metrics.get("scenario") or Path(d).name, info,
+                     claims.evaluate(cols, metrics, applicable)))
     labels = [r[0] for r in runs]
     if len(set(labels)) < len(labels):  # same scenario twice: use the directories
         runs = [(str(d), m, c) for d, (_, m, c) in zip(args.runs, runs)]

@@ -58,6 +58,6 @@ def run(args) -> int:
         written = write_kit(d, scenario, cfg, command)
     ctrl = scenario.controller
     print(f"wipcas codegen: {scenario.name}: {len(written)} files in {args.out} "
-          f"({ctrl.variant.value} controller, believed actuation {ctrl.actuation.value}, "
+          f"({ctrl.variant} controller, believed actuation {ctrl.actuation.value}, "
           f"dt = {cfg.dt:g} s, tau_max = {cfg.tau_max:g} N*m, c[{len(cfg.c)}])")
     return 0

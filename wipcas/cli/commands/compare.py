@@ -1,7 +1,8 @@
-"""``wipcas compare --config FILE --out DIR``: printed, corrected and lqr on one scenario.
+"""``wipcas compare --config FILE --out DIR``: printed, corrected and lqr on one scenario
+(and the scenario's own variant when it is another registered family, e.g. a plug-in).
 
 Writes comparison.md, comparison.json and comparison.png (theta and the tracking errors
-of the three).  With a ``[montecarlo]`` section in the scenario, each variant also runs
+of each).  With a ``[montecarlo]`` section in the scenario, each variant also runs
 that study and the table gets its success rate.  Exit status 0 when the comparison ran,
 whatever the outcomes (they are its results); 2 on a configuration or usage error.
 """
@@ -10,7 +11,8 @@ from __future__ import annotations
 from wipcas.cli.commands._study import add_backend_arguments
 
 NAME = "compare"
-HELP = "printed, corrected and lqr on one scenario: comparison.md, .json and a figure"
+HELP = ("printed, corrected, lqr (and the scenario's own variant) on one scenario: "
+        "comparison.md, .json and a figure")
 ORDER = 25
 
 
@@ -26,6 +28,7 @@ def run(args) -> int:
     import json
 
     from wipcas.analysis import compare
+    from wipcas.control import registry
     from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
     from wipcas.plots.figures import DPI
@@ -46,7 +49,7 @@ def run(args) -> int:
             rows[v]["mc"] = {k: s[k] for k in ("n", "n_settled", "success_rate", "success_ci95")}
     text = compare.comparison_markdown(scenario, rows, mc)
     doc = {"scenario": scenario.name, "runs": rows,
-           "gains": {v: sc.controller.gains.as_dict() for v, sc in scenarios.items()}}
+           "gains": {v: registry.gains_dict(sc.controller.gains) for v, sc in scenarios.items()}}
     with staged_dir(args.out) as d:
         (d / "comparison.md").write_text(text, encoding="utf-8")
         (d / "comparison.json").write_text(

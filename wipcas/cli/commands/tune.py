@@ -50,7 +50,7 @@ def _spec(args):
 def run(args) -> int:
     from wipcas.sim.run import simulate
     from wipcas.io.config import load_scenario
-    from wipcas.control.controllers import ControllerVariant
+    from wipcas.control import registry
     from wipcas.base.errors import UsageError
     from wipcas.cli.exitcodes import NOT_SETTLED, for_outcome
     from wipcas.base.interrupt import raise_if_interrupted
@@ -62,29 +62,33 @@ def run(args) -> int:
     check_out_file(args.out)             # before the work, not after it
     spec = _spec(args)
     scenario = load_scenario(args.config, require_gains=False)
-    variant = (scenario.controller.variant if args.variant is None
-               else ControllerVariant.parse(args.variant, "--variant"))
-    if variant is ControllerVariant.LQR and (args.poles, args.yaw, args.planner) != (None,) * 3:
+    family = registry.get(scenario.controller.variant if args.variant is None else args.variant,
+                          "--variant")
+    variant = family.name
+    poles = family.tuning == "pole_placement"      # the only method --poles etc. steer
+    if not poles and (args.poles, args.yaw, args.planner) != (None,) * 3:
         raise UsageError("--poles, --yaw and --planner place the corrected variant's poles; "
-                         "with --variant lqr the weights follow Bryson's rule (README)")
+                         f"with --variant {variant} they do not apply"
+                         + (" (the weights follow Bryson's rule, README)"
+                            if family.tuning == "bryson" else ""))
     d = tune.design_for(scenario, spec, variant)
     lin = d.linearisation
     tuned = tune.tuned_scenario(scenario, d.gains, variant)
     predicted = tune.closed_loop_poles(tuned.controller, d.v_ref)
 
-    print(f"wipcas tune: {scenario.name}, variant {variant.value}, {d.method}, on the nominal vehicle")
+    print(f"wipcas tune: {scenario.name}, variant {variant}, {d.method}, on the nominal vehicle")
     zero = "none" if lin.speed_zero is None else f"{lin.speed_zero:.4g} 1/s"
     print(f"  linearised at upright straight-line motion (wip_subsystems): "
           f"df_theta/dtheta = {lin.a_theta:.4g} 1/s^2, omega0 = {lin.omega0:.4g} 1/s "
           f"(time constant sqrt(l_eff/g) = {1 / lin.omega0:.4g} s, l_eff = {lin.l_eff:.4g} m), "
           f"right-half-plane zero of tau_v -> v: {zero}")
     print(f"  reference speed v_ref = {d.v_ref:.4g} m/s (RMS of v_d over the run)"
-          + ("" if variant is ControllerVariant.LQR else f", |xi(0)|^2 = {d.xi0_sq:.4g}"))
+          + (f", |xi(0)|^2 = {d.xi0_sq:.4g}" if poles else ""))
     for name, poles in d.requested.items():
         print(f"  requested poles, {name} (1/s): {tune.format_poles(poles)}")
     print(f"  predicted poles of the closed loop as simulated, linearised on the line at v_ref "
           f"(1/s): {tune.format_poles(predicted)}")
-    print("  gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in d.gains.as_dict().items()))
+    print("  gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in registry.gains_dict(d.gains).items()))
 
     result = simulate(tuned)
     raise_if_interrupted()
