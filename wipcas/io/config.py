@@ -11,7 +11,7 @@ Layout (every section optional except where stated)::
     m_p = 3.0                         # any Params field, overriding the preset
 
     [controller]
-    variant = "corrected"             # "corrected" (default) | "printed" | "lqr"
+    variant = "corrected"             # "corrected" (default) | "printed" | "lqr" | a plug-in
     k1 = 4.0                          # any field of the variant's gains, overriding its
                                       # defaults: Gains (printed, corrected) or LqrGains (lqr)
     torque_limit = 30.0               # N*m per wheel (default: none)
@@ -396,7 +396,11 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
-    variant = cx.choice("[controller].variant", t.get("variant", "corrected"), registry.names())
+    variant = t.get("variant", "corrected")
+    if not isinstance(variant, str) or registry.find(variant) is None:
+        raise cx.fail("[controller].variant", variant,
+                      f"must be one of {list(registry.names())} (the registered controller "
+                      "families; a plug-in's module is named in WIPCAS_PLUGINS, docs/controllers.md)")
     # the keys of the chosen family's gains (its gains dataclass), the ones it needs
     family = registry.get(variant)
     cls = family.gains
