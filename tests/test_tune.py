@@ -160,7 +160,7 @@ def test_tune_lqr_uses_brysons_rule_and_settles(tmp_path, capsys):
     assert "Bryson" in capsys.readouterr().out
     sc = load_scenario(out)
     g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle), sc.vehicle
-    assert sc.controller.variant.value == "lqr"
+    assert sc.controller.variant == "lqr"
     assert g.q_theta == pytest.approx(1 / tune.BRYSON_TILT ** 2)
     # r: the torque that balances gravity at the design tilt, per wheel
     assert g.r == pytest.approx((2 * abs(lin.g_theta) / (lin.a_theta * tune.BRYSON_TILT)) ** 2)

@@ -32,8 +32,9 @@ from wipcas.model.params import Params, finite_float, show_value
 from wipcas.control import registry
 from wipcas.control.registry import ControllerStructure, ControllerVariant, gains_vector
 from wipcas.control.laws.adaptive_fuzzy import GAIN_NAMES, Gains, nominal_gains
+from wipcas.control.lqr import LqrGains
 
-__all__ = ["Controller", "ControllerStructure", "ControllerVariant", "Gains", "GAIN_NAMES",
+__all__ = ["Controller", "ControllerStructure", "ControllerVariant", "Gains", "GAIN_NAMES", "LqrGains",
            "gains_class", "default_gains", "law", "initial_adaptive", "nominal_gains"]
 
 
