@@ -19,6 +19,7 @@ from . import energies as en
 from . import kinematics as kin
 from . import printed as pr
 from . import reduction as red
+from . import sensors
 from . import subsystems as sub
 from . import symbols as s
 from .record import AGREES, DIFFERS, Record
@@ -294,6 +295,7 @@ def run_all():
 
     recs.extend(composite.records())
     recs.extend(actuation.records(Record))
+    recs.extend(sensors.records(Record))
     recs.extend(section6_checks())
     return recs
 

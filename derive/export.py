@@ -24,6 +24,7 @@ from . import euler_lagrange as el
 from . import kinematics as kin
 from . import printed as pr
 from . import reduction as red
+from . import sensors as sen
 from . import subsystems as sub
 from . import symbols as s
 from .to_casadi import to_casadi
@@ -34,7 +35,10 @@ X_DOC = "x[7] = [x, y, phi, theta, v, omega, theta_dot]  (m, m, rad, rad, m/s, r
 U_DOC = "u[2] = [tau_l, tau_r]  (N*m, wheel torques)"
 P_DOC = ("p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]  "
          "(kg, kg, kg, kg*m^2, kg*m^2, kg*m^2, m, m, m, m/s^2)")
-ARG_DOCS = {"x": X_DOC, "u": U_DOC, "p": P_DOC}
+XDOT_DOC = ("xdot[7] = dx/dt, same order as x (the output of wip_plant*; wip_imu reads "
+            "xdot[4:7] = [vdot, omegadot, theta_ddot] only)")
+H_DOC = "h = height of the IMU above the axle on the pendulum axis (m, scalar)"
+ARG_DOCS = {"x": X_DOC, "u": U_DOC, "p": P_DOC, "xdot": XDOT_DOC, "h": H_DOC}
 
 
 @dataclass(frozen=True)
@@ -143,13 +147,50 @@ def build_functions():
     out.append((spec, ca.Function(spec.name, [X, P], [Ts, Us], list(spec.inputs), ["T", "U"])))
 
     X, U, P, symmap = _sx_args()
-    rates = sp.Matrix([kin.theta_l_dot, kin.theta_r_dot]).subs(
-        {s.xd: s.v * sp.cos(s.phi), s.yd: s.v * sp.sin(s.phi), s.phid: s.omega}, simultaneous=True)
-    rates = rates.applyfunc(lambda e: sp.simplify(e))
-    (Rs,) = _matrix_to_sx([rates], symmap)
+    # the wheel-mounted encoders' rates (derive/sensors.py), which are the rolling rates
+    (Rs,) = _matrix_to_sx([sen.encoders("wheel")], symmap)
     spec = Spec("wip_wheel_rates", "wheel spin rates under pure rolling (Section 2.3)", ("x", "p"),
                 (("wheel_rates", "[theta_l', theta_r'] (rad/s)"),))
     out.append((spec, ca.Function(spec.name, [X, P], [Rs], list(spec.inputs), ["wheel_rates"])))
+    out += sensor_functions()
+    return out
+
+
+#: (actuation, name suffix, what the encoder measures), in export order
+ENCODERS = (
+    ("wheel", "", "wheel-mounted motors (the paper's): the wheel's spin about the axle n, "
+                  "theta_i' = v/r -+ omega d/(2r), equal to wip_wheel_rates"),
+    ("body", "_body", "body-mounted motors (stator on the chassis): the wheel's spin relative "
+                      "to the pitching body, theta_i' - theta'"),
+)
+
+
+def sensor_functions():
+    """wip_encoders[_body](x, p) and wip_imu(x, xdot, p, h) (derive/sensors.py)."""
+    out = []
+    for actuation, suffix, what in ENCODERS:
+        X, U, P, symmap = _sx_args()
+        (Es,) = _matrix_to_sx([sen.encoders(actuation)], symmap)
+        spec = Spec(f"wip_encoders{suffix}", f"rates the wheel encoders measure for {what}; "
+                    "[left, right], positive rolling forward, theta' > 0 tilting forward", ("x", "p"),
+                    (("encoder_rates", "encoder_rates[2] = [left, right] (rad/s)"),))
+        out.append((spec, ca.Function(spec.name, [X, P], [Es], list(spec.inputs), ["encoder_rates"])))
+
+    X, U, P, symmap = _sx_args()
+    XD = ca.SX.sym("xdot", 7)
+    H = ca.SX.sym("h")
+    symmap.update({sym: XD[4 + i] for i, sym in enumerate(sen.ZDOT)})
+    symmap[sen.h] = H
+    Gs, As = _matrix_to_sx([sen.gyro(), sen.accel()], symmap)
+    spec = Spec("wip_imu", "IMU on the pendulum axis at height h above the axle, in the body frame "
+                "b = R_z(phi) R_y(theta) (x_b forward, y_b = the axle to the left, z_b along the "
+                "pendulum, up at theta = 0); independent of the actuation (the accelerations come "
+                "from xdot)", ("x", "xdot", "p", "h"),
+                (("gyro", "gyro[3] = angular velocity of the body in b (rad/s)"),
+                 ("accel", "accel[3] = specific force (inertial acceleration minus gravity) in b "
+                           "(m/s^2), (0, 0, +g) at rest upright")))
+    out.append((spec, ca.Function(spec.name, [X, XD, P, H], [Gs, As], list(spec.inputs),
+                                  ["gyro", "accel"])))
     return out
 
 

@@ -16,15 +16,18 @@ GEN = ROOT / "generated"
 
 FUNCTIONS = ["wip_plant", "wip_plant_printed", "wip_plant_body", "wip_matrices", "wip_matrices_printed",
              "wip_matrices_body", "wip_subsystems", "wip_subsystems_printed", "wip_subsystems_body",
-             "wip_energy", "wip_wheel_rates"]
+             "wip_energy", "wip_wheel_rates", "wip_encoders", "wip_encoders_body", "wip_imu"]
 INPUTS = {"wip_plant": ["x", "u", "p"], "wip_plant_printed": ["x", "u", "p"],
-          "wip_plant_body": ["x", "u", "p"]}
+          "wip_plant_body": ["x", "u", "p"], "wip_imu": ["x", "xdot", "p", "h"]}
 OUTPUTS = {
     "wip_plant": [("xdot", [7, 1])],
     "wip_matrices": [("M", [3, 3]), ("Vm", [3, 3]), ("G", [3, 1]), ("B", [3, 2])],
     "wip_subsystems": [(k, [1, 1]) for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")],
     "wip_energy": [("T", [1, 1]), ("U", [1, 1])],
     "wip_wheel_rates": [("wheel_rates", [2, 1])],
+    "wip_encoders": [("encoder_rates", [2, 1])],
+    "wip_encoders_body": [("encoder_rates", [2, 1])],
+    "wip_imu": [("gyro", [3, 1]), ("accel", [3, 1])],
 }
 for _n in ("wip_plant", "wip_matrices", "wip_subsystems"):
     OUTPUTS[_n + "_printed"] = OUTPUTS[_n]
@@ -34,8 +37,12 @@ ORDER = {
     "x": "x[7] = [x, y, phi, theta, v, omega, theta_dot]",
     "u": "u[2] = [tau_l, tau_r]",
     "p": "p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]",
+    "xdot": "xdot[7] = dx/dt, same order as x",
+    "h": "h = height of the IMU above the axle",
 }
-SIZES = {"x": 7, "u": 2, "p": 10}
+SIZES = {"x": 7, "u": 2, "p": 10, "xdot": 7, "h": 1}
+#: the orders every generated file states (those of the plant's arguments)
+PLANT_ORDER = {a: ORDER[a] for a in ("x", "u", "p")}
 REPORT_KEYS = {"item", "equation", "printed", "derived", "verdict", "detail"}
 #: verdicts on the paper, and "design" for records about wipcas's own modelling
 VERDICTS = ("agrees", "differs", "not checkable", "design")
@@ -107,7 +114,8 @@ def test_casadi_file_header_is_appended_and_file_still_loads(name):
     assert [o for o, _ in OUTPUTS[name]] == f.name_out()
     # evaluates to finite numbers at the paper set
     p = np.array([3, 5, 1, 1.5, 1.5, 0.625, 0.5, 1, 1, 9.81])
-    args = {"x": np.array([0.1, -0.2, 0.3, 0.2, 0.5, 0.4, -0.3]), "u": np.array([1.0, -0.5]), "p": p}
+    args = {"x": np.array([0.1, -0.2, 0.3, 0.2, 0.5, 0.4, -0.3]), "u": np.array([1.0, -0.5]), "p": p,
+            "xdot": np.array([0.5, 0.1, 0.4, -0.3, 0.7, -0.2, 1.1]), "h": 0.3}
     outs = f(*[args[a] for a in f.name_in()])
     outs = outs if isinstance(outs, tuple) else (outs,)
     assert all(np.all(np.isfinite(np.array(o))) for o in outs)
@@ -164,14 +172,14 @@ def test_every_generated_file_names_its_generator_and_versions(rel):
 @pytest.mark.parametrize("rel", ["manifest.json", "derivation_report.md"])
 def test_manifest_and_report_state_the_argument_order(rel):
     head = (GEN / rel).read_text()
-    missing = [a for a, order in ORDER.items() if order not in head]
+    missing = [a for a, order in PLANT_ORDER.items() if order not in head]
     assert not missing, f"{rel} does not state the order of {missing}"
 
 
 def test_manifest_orders():
     m = json.loads((GEN / "manifest.json").read_text())
     assert "make derive" in m["generated_by"]
-    for a, order in ORDER.items():
+    for a, order in PLANT_ORDER.items():
         assert m["orders"][a].startswith(order)
 
 

@@ -11,6 +11,8 @@ are found with importlib.resources, so an installed wipcas works from any direct
     subsystems(variant, actuation)  wip_subsystems(x, p) -> (f_omega, g_omega, f_v, g_v, f_theta, g_theta)
     energy()             wip_energy(x, p) -> (T, U)
     wheel_rates()        wip_wheel_rates(x, p) -> [theta_l', theta_r']
+    encoders(actuation)  wip_encoders[_body](x, p) -> encoder_rates[2] (what each encoder measures)
+    imu()                wip_imu(x, xdot[7], p, h) -> (gyro[3], accel[3]) in the body frame
 
 ``actuation`` is ``wheel`` (the paper's input matrix B-bar: the torques act on the wheels
 and their reaction acts on nothing that is modelled) or ``body`` (the stator is mounted on
@@ -163,3 +165,19 @@ def energy() -> ca.Function:
 
 def wheel_rates() -> ca.Function:
     return load("wip_wheel_rates")
+
+
+def encoders(actuation="wheel") -> ca.Function:
+    """wip_encoders(x, p) -> encoder_rates [left, right] (rad/s): the wheel's spin for
+    ``wheel`` actuation, the spin relative to the body theta_i' - theta' for ``body``
+    (``generated/wip_encoders_body.casadi``).  docs/sensors.md."""
+    actuation = Actuation.parse(actuation, "vehicle.actuation")
+    return load("wip_encoders" + ("" if actuation is Actuation.WHEEL else "_body"))
+
+
+def imu() -> ca.Function:
+    """wip_imu(x, xdot, p, h) -> (gyro, accel): the body's angular velocity (rad/s) and the
+    specific force (m/s^2, (0, 0, +g) at rest upright) of an IMU on the pendulum axis at
+    height h above the axle, both in the body frame.  Independent of the actuation: it
+    reads the accelerations xdot[4:7] (from ``plant(...)``).  docs/sensors.md."""
+    return load("wip_imu")
