@@ -9,6 +9,9 @@ Layout (every section optional except where stated)::
     model = "derived"                 # "derived" (default) | "printed"
     actuation = "wheel"               # "wheel" (default, the paper's B-bar) | "body"
     m_p = 3.0                         # any Params field, overriding the preset
+    [vehicle.geometry]                # or: masses and sizes instead of Params (then [vehicle]
+    body_mass = 2.4                   # gives only model, actuation and g, all required but
+                                      # model): wipcas.model.geometry.VehicleGeometry
 
     [controller]
     variant = "corrected"             # "corrected" (default) | "printed" | "lqr"
@@ -47,6 +50,7 @@ from enum import Enum
 import re
 import tomllib
 import unicodedata
+import warnings
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -56,6 +60,7 @@ from wipcas.control.controllers import Controller, ControllerVariant, Gains, gai
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
+from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
 from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise,
                                  Push, Scenario, SimOptions)
 from wipcas.control.trajectory import TrajectoryKind, make_trajectory
@@ -364,8 +369,43 @@ def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
     return Params(**values)
 
 
+def _geo_key(msg: str) -> str:
+    """'geometry.r = ...' (wipcas.model.geometry) -> '[vehicle.geometry].r = ...'."""
+    return "[vehicle.geometry]." + msg[len("geometry."):] if msg.startswith("geometry.") else msg
+
+
+def _vehicle_geometry(cx: _Ctx, t: dict) -> Params:
+    """``[vehicle.geometry]``: masses and sizes instead of inertias (wipcas.model.geometry);
+    [vehicle] then gives only model, actuation (required) and g."""
+    clash = [k for k in ("preset",) + PARAM_NAMES if k in t and k != "g"]
+    if clash:
+        raise cx.fail(f"[vehicle].{clash[0]}", t[clash[0]], "not allowed with [vehicle.geometry] "
+                      "(the geometry gives the masses, sizes and inertias; only g goes beside it)")
+    for k in ("actuation", "g"):
+        if k not in t:
+            raise cx.fail(f"[vehicle].{k}", _MISSING, "required with [vehicle.geometry]")
+    geo = cx.table("[vehicle.geometry]", t["geometry"])
+    names = tuple(f.name for f in fields(VehicleGeometry))
+    cx.known("[vehicle.geometry]", geo, names)
+    missing = [k for k in names if k not in geo]
+    if missing:
+        raise cx.fail(f"[vehicle.geometry].{missing[0]}", _MISSING, f"required (give all of {list(names)})")
+    try:
+        geom = VehicleGeometry(**{k: cx.number(f"[vehicle.geometry].{k}", geo[k]) for k in names})
+    except ValueError as err:
+        raise ConfigError(f"{cx.source}: {_geo_key(str(err))}") from None
+    for w in geometry_warnings(geom):
+        warnings.warn(f"{cx.source}: {_geo_key(w)}", stacklevel=2)
+    return params_from_geometry(geom, cx.number("[vehicle].g", t["g"]))
+
+
 def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
-    cx.known("[vehicle]", t, ("preset", "model", "actuation") + PARAM_NAMES)
+    cx.known("[vehicle]", t, ("preset", "model", "actuation", "geometry") + PARAM_NAMES)
+    if "geometry" in t:
+        params = _vehicle_geometry(cx, t)
+        model = cx.choice("[vehicle].model", t.get("model", "derived"), ("derived",))
+        actuation = cx.choice("[vehicle].actuation", t["actuation"], tuple(v.value for v in Actuation))
+        return params, PlantVariant(model), Actuation(actuation)
     base = None
     if "preset" in t:
         cx.choice("[vehicle].preset", t["preset"], PRESETS)
