@@ -195,3 +195,51 @@ def test_generated_c_equals_casadi(tmp_path, name):
             w_ = np.array(w_).ravel()
             worst = max(worst, np.max(np.abs(g_ - w_)) / max(1.0, np.max(np.abs(w_))))
     assert worst <= 1e-13, worst
+
+
+# ------------------------------------------------------------------ MuJoCo (short runs)
+def _short_case(name, t_end=0.3, actuation="wheel"):
+    from wipcas.analysis import validate as V
+    c = next(c for c in V.CASES if c.name == name)
+    return V.Case(c.name, c.x0, t_end, c.torque, actuation)
+
+
+@pytest.mark.parametrize("name, actuation", [("falling from a tilt", "wheel"),
+                                             ("constant torques", "body")])
+def test_mujoco_sensors_agree_with_wip_imu_to_the_step(name, actuation):
+    """MuJoCo's gyro/accelerometer on a site h above the axle, wheel gyros and hinge
+    jointvel agree with wip_imu / wip_encoders[_body]; halving MuJoCo's step halves the
+    deviation (semi-implicit Euler, first order); a sign error in the specific force
+    (gravity added instead of subtracted) or the wrong encoder is far outside."""
+    pytest.importorskip("mujoco")
+    from wipcas.analysis import validate as V
+    veh, case = V.RigidVehicle(), _short_case(name, actuation=actuation)
+    t, _, s1 = V.run_mujoco(veh, case, 1e-4, sensors=True)
+    _, _, s2 = V.run_mujoco(veh, case, 5e-5, sensors=True)
+    der = V.run_model(veh.params(), case, t)
+    md = V.model_sensors(veh.params(), case, t, der)
+    d1, d2 = V.sensor_deviations(md, s1, t), V.sensor_deviations(md, s2, t)
+    for q in V.SENSORS:
+        assert d1[q] <= V.SENSOR_THRESHOLDS[q], (q, d1[q])
+        assert d1[q] / d2[q] > 1.5, (q, d1[q], d2[q])
+    wrong = md.copy()
+    # gravity's direction in b is (-sin(theta), 0, cos(theta)): flip its sign
+    wrong[:, 3:6] -= 2 * veh.g * np.c_[-np.sin(der[:, 3]), 0 * der[:, 3], np.cos(der[:, 3])]
+    assert V.sensor_deviations(wrong, s1, t)["accel"] > 100 * V.SENSOR_THRESHOLDS["accel"]
+    swapped = md.copy()
+    swapped[:, 6:8] = md[:, 8:10]          # body-relative rates where absolute ones belong
+    if np.max(np.abs(der[:, 6])) > 0.1:
+        assert V.sensor_deviations(swapped, s1, t)["enc_wheel"] > V.SENSOR_THRESHOLDS["enc_wheel"]
+
+
+def test_mujoco_accelerometer_at_rest_reads_plus_g_in_the_site_frame():
+    """Sign and frame convention of MuJoCo's accelerometer: specific force, +g up, after the
+    soft contact has settled (the reason for ACCEL_SETTLE)."""
+    pytest.importorskip("mujoco")
+    from wipcas.analysis import validate as V
+    veh = V.RigidVehicle()
+    case = V.Case("rest", (0, 0, 0, 0, 0, 0, 0), 0.05)
+    t, _, s = V.run_mujoco(veh, case, 1e-4, sensors=True)
+    assert np.allclose(s[0, 3:6], 0.0, atol=1e-9)           # t = 0: contact carries nothing yet
+    settled = s[t >= V.ACCEL_SETTLE, 3:6]
+    assert np.allclose(settled, [0, 0, veh.g], atol=2e-3)

@@ -69,6 +69,10 @@ THRESHOLDS = {"theta": 5e-3, "v": 5e-3, "omega": 5e-3, "x": 5e-3, "y": 5e-3, "ph
 CONTACT_STEPS = 20
 #: Halving the step must reduce the largest relative deviation by at least this factor.
 MIN_SHRINK = 1.5
+#: Height of the IMU site above the axle in the MuJoCo model (m); wip_imu's h.
+IMU_HEIGHT = 0.6
+#: sensor quantities compared with wip_imu / wip_encoders, in the order of the sensor table
+SENSORS = ("gyro", "accel", "enc_wheel", "enc_body")
 
 
 @dataclass(frozen=True)
@@ -124,11 +128,20 @@ class RigidVehicle:
         return Params(m_p=self.m_p, m_c=self.m_c, m_w=self.m_w, J_w=self.J_w, J_phi=J_phi,
                       J_c=self.J_c, r=self.r, l=self.l, d=self.d, g=self.g)
 
-    def mjcf(self, timestep: float = 1e-4, actuation: str = "wheel") -> str:
+    def mjcf(self, timestep: float = 1e-4, actuation: str = "wheel",
+             imu_height: float = IMU_HEIGHT) -> str:
         """MJCF text.  ``actuation`` "wheel": torques through xfrc_applied on the wheels;
-        "body": hinge motors between chassis and wheels (reaction on the chassis)."""
+        "body": hinge motors between chassis and wheels (reaction on the chassis).
+        Sensors (:data:`SENSORS`, they do not act on the dynamics): ``gyro`` and
+        ``accelerometer`` on the site ``imu`` of the chassis, ``imu_height`` above the axle
+        with the chassis' axes (the body frame b of wip_imu); ``jointvel`` of each hinge (the
+        wheel relative to the chassis: a body-mounted motor's encoder); ``gyro`` on a site
+        at each wheel centre (its y component is the wheel's absolute spin: a wheel-mounted
+        motor's encoder)."""
         if actuation not in ("wheel", "body"):
             raise ValueError(f"actuation = {actuation!r}: must be 'wheel' or 'body'")
+        if not (math.isfinite(imu_height) and 0 <= imu_height <= 10):
+            raise ValueError(f"imu_height = {imu_height!r}: must be in [0, 10] m")
         h = self.d / 2
         tc = CONTACT_STEPS * timestep
         wheel = lambda side, y: f"""
@@ -136,6 +149,7 @@ class RigidVehicle:
         <joint name="hinge_{side}" type="hinge" axis="0 1 0" damping="0" armature="0"/>
         <inertial pos="0 0 0" mass="{self.m_w:.17g}" diaginertia="{self.I_d:.17g} {self.J_w:.17g} {self.I_d:.17g}"/>
         <geom type="sphere" size="{self.r:.17g}" condim="3" friction="3 0 0" solref="{tc:.17g} 1" solimp="0.99 0.99 0.001"/>
+        <site name="wheel_site_{side}" pos="0 0 0"/>
       </body>"""
         motors = ("" if actuation == "wheel" else """
   <actuator>
@@ -151,12 +165,21 @@ class RigidVehicle:
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="{self.m_c:.17g}" diaginertia="{self.I_c_yaw:.17g} {self.I_c_pitch:.17g} {self.I_c_yaw:.17g}"/>
       <geom type="box" size="0.05 {h:.17g} 0.05" contype="0" conaffinity="0"/>
+      <site name="imu" pos="0 0 {imu_height:.17g}"/>
       <body name="bob" pos="0 0 {self.l:.17g}">
         <inertial pos="0 0 0" mass="{self.m_p:.17g}" diaginertia="{self.I_bob:.17g} {self.I_bob:.17g} {self.I_bob:.17g}"/>
         <geom type="sphere" size="0.1" contype="0" conaffinity="0"/>
       </body>{wheel("l", h)}{wheel("r", -h)}
     </body>
   </worldbody>{motors}
+  <sensor>
+    <gyro name="gyro" site="imu"/>
+    <accelerometer name="accel" site="imu"/>
+    <jointvel name="hinge_rate_l" joint="hinge_l"/>
+    <jointvel name="hinge_rate_r" joint="hinge_r"/>
+    <gyro name="wheel_gyro_l" site="wheel_site_l"/>
+    <gyro name="wheel_gyro_r" site="wheel_site_r"/>
+  </sensor>
 </mujoco>"""
 
 
@@ -234,33 +257,63 @@ def _observe(dat, chassis):
     return [dat.qpos[0], dat.qpos[1], phi, theta, dat.qvel[:3] @ t_hat, w_world[2], w_world @ n_hat]
 
 
-def run_mujoco(veh: RigidVehicle, case: Case, dt: float, dt_out: float = 1e-3):
-    """(t, states N x 7) of MuJoCo on the output grid; phi and theta unwrapped."""
-    m = mujoco.MjModel.from_xml_string(veh.mjcf(dt, case.actuation))
+def _apply_torques(m, dat, case: Case, chassis, wheels) -> None:
+    """The case's wheel torques at dat.time: xfrc_applied about the axle (wheel actuation)
+    or the hinge motors' ctrl (body actuation)."""
+    tau = case.torque(dat.time)
+    if case.actuation == "wheel":
+        axle = dat.xmat[chassis].reshape(3, 3)[:, 1]
+        for b, tq in zip(wheels, tau):
+            dat.xfrc_applied[b, 3:6] = tq * axle
+    else:
+        dat.ctrl[:] = tau
+
+
+def _read_sensors(m, dat) -> list[float]:
+    """[gyro (3), accel (3), wheel-mounted encoders (2), body-mounted encoders (2)] of the
+    MuJoCo sensors (mjcf): the wheel gyros' y component is the wheel's absolute spin about
+    the axle, the hinge rate its spin relative to the chassis."""
+    s = lambda name: np.array(dat.sensor(name).data)  # noqa: E731
+    return [*s("gyro"), *s("accel"), s("wheel_gyro_l")[1], s("wheel_gyro_r")[1],
+            *s("hinge_rate_l"), *s("hinge_rate_r")]
+
+
+def run_mujoco(veh: RigidVehicle, case: Case, dt: float, dt_out: float = 1e-3,
+               sensors: bool = False, imu_height: float = IMU_HEIGHT):
+    """(t, states N x 7) of MuJoCo on the output grid; phi and theta unwrapped.  With
+    ``sensors``, also the readings N x 10 (:func:`_read_sensors`) at each output time:
+    the torques of that time are applied and ``mj_forward`` evaluates the accelerations."""
+    m = mujoco.MjModel.from_xml_string(veh.mjcf(dt, case.actuation, imu_height))
     dat = mujoco.MjData(m)
     _set_state(m, dat, veh, case.x0)
     chassis = m.body("chassis").id
     wheels = (m.body("wheel_l").id, m.body("wheel_r").id)
     n_out = int(round(case.t_end / dt_out))
     per = int(round(dt_out / dt))
-    ts, xs = [0.0], [_observe(dat, chassis)]
+    ts, xs, ss = [0.0], [_observe(dat, chassis)], []
+
+    def sense():
+        _apply_torques(m, dat, case, chassis, wheels)
+        mujoco.mj_forward(m, dat)
+        ss.append(_read_sensors(m, dat))
+
+    if sensors:
+        sense()
     for k in range(n_out):
         for _ in range(per):
             mujoco.mj_step1(m, dat)
-            tau = case.torque(dat.time)
-            if case.actuation == "wheel":
-                axle = dat.xmat[chassis].reshape(3, 3)[:, 1]
-                for b, tq in zip(wheels, tau):
-                    dat.xfrc_applied[b, 3:6] = tq * axle
-            else:
-                dat.ctrl[:] = tau
+            _apply_torques(m, dat, case, chassis, wheels)
             mujoco.mj_step2(m, dat)
         mujoco.mj_kinematics(m, dat)
         ts.append((k + 1) * dt_out)
         xs.append(_observe(dat, chassis))
+        if sensors:
+            sense()
     xs = np.array(xs)
     xs[:, 2] = np.unwrap(xs[:, 2])
     xs[:, 3] = np.unwrap(xs[:, 3])
+    if sensors:
+        return np.array(ts), xs, np.array(ss)
     return np.array(ts), xs
 
 
@@ -282,6 +335,54 @@ def run_model(params: Params, case: Case, t_grid, variant: str = "derived"):
                       {"abstol": 1e-11, "reltol": 1e-11, "max_num_steps": 10**6})
     out = np.array(F(x0=np.array(case.x0, dtype=float))["xf"]).T
     return np.vstack([np.array(case.x0, dtype=float), out])
+
+
+def model_sensors(params: Params, case: Case, t_grid, states, imu_height: float = IMU_HEIGHT):
+    """wip_imu and wip_encoders[_body] along a derived trajectory: N x 10 in the order of
+    :func:`_read_sensors`; xdot from wip_plant (the case's actuation) under the case's torques."""
+    p = ca.DM(params.as_vector())
+    f = plant_function("derived", case.actuation)
+    imu, enc_w, enc_b = model.imu(), model.encoders("wheel"), model.encoders("body")
+    out = []
+    for t, x in zip(t_grid, states):
+        xdot = f(x, case.torque(float(t)), p)
+        g, a = imu(x, xdot, p, imu_height)
+        out.append(np.concatenate([g.full().ravel(), a.full().ravel(), enc_w(x, p).full().ravel(),
+                                   enc_b(x, p).full().ravel()]))
+    return np.array(out)
+
+
+#: The accelerometer is compared from this time on (s): MuJoCo starts the wheels exactly
+#: touching the floor, and its soft contact takes a few contact time constants to carry the
+#: weight (the accelerometer reads free fall at t = 0, 10.2 m/s^2 one step later).
+ACCEL_SETTLE = 0.02
+#: Cases whose accelerometer is compared.  In the others MuJoCo drops one loaded wheel's
+#: sphere-plane contact for single steps (seen at 48 N of normal force in "constant
+#: torques"): the states and the gyro barely notice, but the specific force carries
+#: 1-4 m/s^2 spikes that do not shrink with the step (a contact margin to keep the contact
+#: breaks the state agreement instead).  docs/sensors.md gives the numbers.
+ACCEL_CASES = ("falling from a tilt", "moving forward", "sinusoidal torques")
+
+_SENSOR_COLS = {"gyro": slice(0, 3), "accel": slice(3, 6), "enc_wheel": slice(6, 8),
+                "enc_body": slice(8, 10)}
+#: Pass thresholds on the max deviation of the derived sensors from MuJoCo's at dt = 1e-4 s
+#: (rad/s, m/s^2, rad/s, rad/s); see docs/sensors.md for the measured values.
+SENSOR_THRESHOLDS = {"gyro": 5e-3, "accel": 5e-2, "enc_wheel": 1e-2, "enc_body": 1e-2}
+
+
+def sensor_deviations(a, b, t=None) -> dict[str, float]:
+    """Max |a - b| per sensor group over the run (all components); the accelerometer's from
+    t >= ACCEL_SETTLE when the output times ``t`` are given."""
+    keep = slice(None) if t is None else np.asarray(t) >= ACCEL_SETTLE
+    out = {q: float(np.max(np.abs(a[:, c] - b[:, c]))) for q, c in _SENSOR_COLS.items()}
+    c = _SENSOR_COLS["accel"]
+    out["accel"] = float(np.max(np.abs(a[keep, c] - b[keep, c])))
+    return out
+
+
+def _sensor_relative(dev, case_name) -> float:
+    qs = [q for q in SENSORS if q != "accel" or case_name in ACCEL_CASES]
+    return max(dev[q] / SENSOR_THRESHOLDS[q] for q in qs)
 
 
 def deviations(a, b) -> dict[str, float]:
@@ -308,13 +409,16 @@ def validate(veh: RigidVehicle | None = None, dt: float = 1e-4, cases=None):
     p = veh.params()
     rows = []
     for case in cases or available_cases():
-        t, mj = run_mujoco(veh, case, dt)
-        _, mj2 = run_mujoco(veh, case, dt / 2)
+        t, mj, s1 = run_mujoco(veh, case, dt, sensors=True)
+        _, mj2, s2 = run_mujoco(veh, case, dt / 2, sensors=True)
         der = run_model(p, case, t)
+        sen = model_sensors(p, case, t, der)
         # the printed matrices exist for the paper's wheel actuation only
         pri = run_model(p, case, t, "printed") if case.actuation == "wheel" else None
         rows.append({"case": case.name, "actuation": case.actuation, "t_end": case.t_end,
                      "derived": deviations(der, mj), "derived_half_dt": deviations(der, mj2),
+                     "sensors": sensor_deviations(sen, s1, t),
+                     "sensors_half_dt": sensor_deviations(sen, s2, t),
                      "printed": None if pri is None else deviations(pri, mj)})
     return rows
 
@@ -330,6 +434,19 @@ def check(rows) -> list[str]:
         shrink = _relative(r["derived"]) / max(_relative(r["derived_half_dt"]), 1e-300)
         if shrink < MIN_SHRINK:
             fails.append(f"{label}: halving MuJoCo's step shrank the deviation only "
+                         f"{shrink:.2f}x (< {MIN_SHRINK}): not a discretisation residual")
+        if "sensors" not in r:
+            continue
+        for q in SENSORS:
+            if q == "accel" and r["case"] not in ACCEL_CASES:
+                continue
+            if not r["sensors"][q] <= SENSOR_THRESHOLDS[q]:
+                fails.append(f"{label}: sensors: max |d{q}| = {r['sensors'][q]:.3g} > "
+                             f"{SENSOR_THRESHOLDS[q]:g}")
+        shrink = (_sensor_relative(r["sensors"], r["case"])
+                  / max(_sensor_relative(r["sensors_half_dt"], r["case"]), 1e-300))
+        if shrink < MIN_SHRINK:
+            fails.append(f"{label}: sensors: halving MuJoCo's step shrank the deviation only "
                          f"{shrink:.2f}x (< {MIN_SHRINK}): not a discretisation residual")
     turning = [r for r in rows if r["printed"] is not None
                and r["case"] in ("turning", "spinning in place")]
@@ -360,6 +477,26 @@ def table(rows, dt: float) -> str:
     return "\n".join(lines)
 
 
+def sensor_table(rows, dt: float) -> str:
+    """MuJoCo's gyro, accelerometer and encoders against wip_imu / wip_encoders[_body]."""
+    lines = [f"| case | act. | MuJoCo dt | " + " | ".join(f"max Δ{q}" for q in SENSORS)
+             + " | shrink at dt/2 |", "|---|---|---|" + "---|" * len(SENSORS) + "---|"]
+    for r in rows:
+        shrink = (_sensor_relative(r["sensors"], r["case"])
+                  / max(_sensor_relative(r["sensors_half_dt"], r["case"]), 1e-300))
+        for key, d, extra in (("sensors", dt, f"{shrink:.2f}x"), ("sensors_half_dt", dt / 2, "")):
+            cells = [f"{r[key][q]:.1e}" + ("" if q != "accel" or r["case"] in ACCEL_CASES
+                                           else " (not checked)") for q in SENSORS]
+            lines.append(f"| {r['case']} | {r['actuation']} | {d:g} | " + " | ".join(cells)
+                         + f" | {extra} |")
+    lines.append("")
+    lines.append(f"IMU at h = {IMU_HEIGHT:g} m; thresholds (dt = {dt:g}): "
+                 + ", ".join(f"{q} {SENSOR_THRESHOLDS[q]:g}" for q in SENSORS)
+                 + f"; accel from t >= {ACCEL_SETTLE:g} s; enc_wheel: wheel-site gyro y vs "
+                 "wip_encoders, enc_body: hinge jointvel vs wip_encoders_body")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m wipcas.analysis.validate", description=__doc__.splitlines()[0])
     ap.add_argument("--dt", type=float, default=1e-4, help="MuJoCo time step, s (default 1e-4)")
@@ -374,6 +511,10 @@ def main(argv=None) -> int:
     print(f"MuJoCo {mujoco.__version__} against wip_plant (cvodes, tol 1e-11); vehicle "
           + ", ".join(f"{k} = {v:.6g}" for k, v in p.as_dict().items()))
     print(table(rows, args.dt))
+    print()
+    print(f"Sensors: MuJoCo gyro, accelerometer (site 'imu'), wheel gyros and hinge jointvel "
+          f"against wip_imu, wip_encoders, wip_encoders_body along the derived trajectories")
+    print(sensor_table(rows, args.dt))
     fails = check(rows)
     print(f"({time.perf_counter() - t0:.1f} s)")
     if fails:
