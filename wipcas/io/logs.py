@@ -13,8 +13,8 @@ Format (CSV, UTF-8)::
 * measured states by their names ``x, y, phi, theta, v, omega, theta_dot`` (SI units: m,
   rad, m/s, rad/s): any subset that includes ``theta`` and at least one of ``v`` /
   ``theta_dot``.  This is the *measured-state* kind of log; raw sensor columns (``gyro_x``
-  ... ``accel_z``, ``enc_l``, ``enc_r``, ``duty_l``, ``duty_r``, ``v_bat``) need the sensor
-  and motor models, which do not exist yet, and are refused with a line saying so.
+  ... ``accel_z``, ``enc_l``, ``enc_r``, ``duty_l``, ``duty_r``, ``v_bat``) are refused with a
+  line saying so: fitting through the sensor and motor models (issue 16) is a later step.
 
 Every problem is one :class:`LogError` line (exit 2) naming the file, the column and the
 row (1-based data row, and the file's line): a missing or unknown column, a value that is
@@ -130,8 +130,9 @@ def _check_header(path, line: int, names: list) -> None:
             raise LogError(f"--log {path}: line {line}: column {name!r} appears twice in the header")
         seen.add(name)
         if name in SENSOR_COLUMNS:
-            raise LogError(f"--log {path}: column {name!r}: raw sensor columns are not supported "
-                           "yet (the sensor and motor models do not exist); log the measured states "
+            raise LogError(f"--log {path}: column {name!r}: raw sensor columns are not fitted yet "
+                           "(identify works on measured states; fitting through the sensor and motor "
+                           "models is a later step); log the measured states "
                            f"{list(STATE_NAMES)} instead")
         if name not in LOG_COLUMNS:
             raise LogError(f"--log {path}: line {line}: unknown column {name!r}; allowed columns "

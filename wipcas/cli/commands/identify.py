@@ -7,7 +7,7 @@ shooting with IPOPT, then standard errors and 95 % intervals.  Writes IDENTIFIED
 scenario with the identified [vehicle] and a [montecarlo] vary from the intervals, for
 ``wipcas tune`` and ``wipcas mc``) and a report directory (``--report``, default
 IDENTIFIED.report/) with identify.md and one residual figure per logged column, each
-written atomically.  Raw sensor columns are not supported yet (no sensor models).
+written atomically.  Raw sensor columns are not fitted yet (a later step).
 """
 from __future__ import annotations
 
