@@ -347,7 +347,7 @@ class _Raw:
 
 def _loop(scenario: Scenario) -> _Loop:
     from wipcas.sim.closedloop import initial_state
-    from wipcas.sim.integration import noise_samples
+    from wipcas.sim.integrators.common import noise_samples
     o = scenario.sim
     n = int(round(o.t_end / FIRMWARE_DT))
     m = int(round(o.dt_out / FIRMWARE_DT))

@@ -6,16 +6,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from wipcas.control.controllers import Controller, ControllerVariant
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
-from wipcas.base.options import Option
 from wipcas.model.params import Params, finite_float, show_value
 from wipcas.control.trajectory import Trajectory, make_trajectory
-
-
-class IntegratorKind(Option):
-    RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled: the default
-    CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
+from wipcas.base.options import Option
+from wipcas.sim import integrators
+from wipcas.sim.integrators import IntegratorKind
+from wipcas.sim.integrators.cvodes import (ATOL_RANGE, MAX_STEPS_LIMIT, RTOL_RANGE,  # noqa: F401 (re-exported)
+                                          CvodesMethod, check_max_steps, check_tolerances)
 
 
 class Implementation(Option):
@@ -34,11 +34,6 @@ class Precision(Option):
 
 #: sample time of the firmware loop, s (= wipcas.sim.discrete.DT, the generated default)
 FIRMWARE_DT = 1e-3
-
-
-class CvodesMethod(Option):
-    ADAMS = "adams"     # Adams-Moulton with functional iteration: fast for this non-stiff loop (default)
-    BDF = "bdf"         # BDF with Newton iteration: for stiff variants
 
 
 def _real(where, value, allowed):
@@ -79,13 +74,6 @@ def _finite(where, value):
 
 #: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
 MAX_OUTPUT_POINTS = 1_000_000
-#: cvodes tolerances outside these ranges are either below double precision or too loose to
-#: trust a fall/divergence verdict.
-RTOL_RANGE = (1e-13, 1e-3)
-ATOL_RANGE = (1e-14, 1e-3)
-MAX_STEPS_LIMIT = 10**9
-
-
 @dataclass(frozen=True)
 class SimOptions:
     t_end: float = 20.0
@@ -93,18 +81,19 @@ class SimOptions:
     dt_out: float = 0.01
     """Output grid step, s."""
     integrator: IntegratorKind = IntegratorKind.RK
-    """``rk`` (default; fixed step rk_step, compiled whole run) or ``cvodes``."""
+    """A name of the registry ``wipcas.sim.integrators``: ``rk`` (default; fixed step
+    rk_step, compiled whole run), ``cvodes`` or ``dopri5`` (docs/integrators.md)."""
     method: CvodesMethod = CvodesMethod.ADAMS
     """cvodes linear multistep method."""
     rtol: float = 1e-6
-    """cvodes relative tolerance."""
+    """Relative tolerance of cvodes and dopri5."""
     atol: float = 1e-8
-    """cvodes absolute tolerance."""
+    """Absolute tolerance of cvodes and dopri5."""
     rk_step: float = 0.01
     """Fixed step of the rk integrator, s (must divide dt_out).  10 ms keeps the error on
     theta below 1e-9 rad on the paper scenario (README, "Integrators")."""
     max_steps: int = 100000
-    """cvodes step budget per output interval (a failing integrator stops, never hangs)."""
+    """cvodes / dopri5 step budget per output interval (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
     settle_dwell_s: float = 2.0
@@ -117,15 +106,8 @@ class SimOptions:
         object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
         object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
-        if (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
-                or not 1 <= self.max_steps <= MAX_STEPS_LIMIT):
-            raise ValueError(f"sim.max_steps = {_short(self.max_steps)}: must be an integer "
-                             f"from 1 to {MAX_STEPS_LIMIT:.0e}")
-        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(f"sim.{name} = {v!r}: must be from {lo:g} to {hi:g} "
-                                 "(cvodes tolerance)")
+        check_max_steps(self.max_steps)
+        check_tolerances(self.rtol, self.atol)
         if self.dt_out > self.t_end:
             raise ValueError(f"sim.dt_out = {self.dt_out}: must not exceed sim.t_end = {self.t_end}")
         n_out = self.t_end / self.dt_out
@@ -138,9 +120,12 @@ class SimOptions:
             raise ValueError(f"sim.t_end = {self.t_end:g}: must be a whole multiple of sim.dt_out = "
                              f"{self.dt_out:g} (the output grid would end at "
                              f"{round(n_out) * self.dt_out:g} s); e.g. t_end = {lo:g} or {hi:g}")
-        n = self.dt_out / self.rk_step
-        if self.integrator is IntegratorKind.RK and abs(n - round(n)) > 1e-9 * n:
-            raise ValueError(f"sim.rk_step = {self.rk_step}: must divide sim.dt_out = {self.dt_out}")
+        integrators.options(self)          # the integrator's own options, validated
+
+    @property
+    def integrator_options(self):
+        """The frozen options of ``integrator`` (its registry module's ``Options``)."""
+        return integrators.options(self)
 
 
 @dataclass(frozen=True)
@@ -289,10 +274,10 @@ class Scenario:
 
     def _check_firmware(self):
         """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
-        if self.controller.variant is not ControllerVariant.CORRECTED:
+        if self.controller.family.firmware is None:
             raise ValueError(f"controller.implementation = 'firmware': controller.variant = "
-                             f"{self.controller.variant.value!r}; only the corrected controller "
-                             "is generated as firmware")
+                             f"{self.controller.variant!r} declares no firmware support; only "
+                             "the corrected controller is generated as firmware")
         if self.vehicle_model is not PlantVariant.DERIVED:
             raise ValueError("controller.implementation = 'firmware': vehicle.model = "
                              f"{self.vehicle_model.value!r}; the firmware loop's plant step is "
@@ -320,7 +305,8 @@ class Scenario:
         ``wipcas tune`` does; the name then ends in ``_tuned``).  Like a scenario file, a
         vehicle other than the paper's with no gains is an error: Section 6's gains do not
         carry over (they fall on the three example vehicles of scenarios/vehicles/)."""
-        variant = ControllerVariant.parse(variant, "controller.variant")
+        family = registry.get(variant, "controller.variant")
+        variant = family.name
         p = changes.get("vehicle", Params.paper())
         if not isinstance(p, Params):
             raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
@@ -335,16 +321,15 @@ class Scenario:
         if isinstance(gains, str) and gains not in ("defaults", "tune"):
             raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
                              "\"defaults\" or \"tune\"")
-        traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
-                if variant is ControllerVariant.PRINTED
-                else make_trajectory("circle", radius=2.0, omega=0.5))
+        # the family's paper reference (printed: the printed one) and integrator (printed:
+        # cvodes, ``wipcas.control.laws.adaptive_fuzzy``)
+        traj = make_trajectory(family.paper_trajectory, radius=2.0, omega=0.5)
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
                     controller=Controller.build(variant, p, explicit),
-                    trajectory=traj, name=f"paper_{variant.value}")
-        if variant is ControllerVariant.PRINTED:
-            # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
-            # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
-            base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
+                    trajectory=traj, name=f"paper_{variant}")
+        if family.paper_integrator is not None:
+            base["sim"] = SimOptions(integrator=IntegratorKind.parse(family.paper_integrator,
+                                                                     "paper_integrator"))
         base.update(changes)
         sc = cls(**base)
         if gains == "tune":
