@@ -12,6 +12,12 @@ class UsageError(ValueError):
     """Bad user input; the message names the file/option, the value and what is allowed."""
 
 
+class ConfigError(UsageError):
+    """Invalid scenario file: the message names the file, the key, the value and what is
+    allowed.  Raised by :mod:`wipcas.io.config` (and re-exported there as
+    ``wipcas.io.config.ConfigError``); a :class:`UsageError`, hence also a ``ValueError``."""
+
+
 class OutputError(UsageError):
     """The output location cannot be written (checked before a run starts)."""
 

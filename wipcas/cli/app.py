@@ -3,12 +3,19 @@
 ``wipcas sim --config FILE --out DIR`` runs one scenario; ``wipcas claims --runs
 DIR [DIR ...] --out FILE`` checks Section 6's claims; ``wipcas --help`` lists all.
 
-One error boundary (:func:`main`): bad user input (``UsageError``, ``ConfigError``
-and the ``ValueError`` of the validating constructors) becomes one line on stderr
-and exit 2; SIGINT, SIGTERM and SIGHUP become one line and exit 130, 143 and 129
-(also while the program is still loading: the handlers are set before anything heavy
-is imported, so this module imports only what that needs).  Anything else is a bug
-and is not hidden.  Exit codes: :mod:`wipcas.cli.exitcodes`.
+One error boundary (:func:`main`): bad user input, and only that, is a
+:class:`~wipcas.base.errors.UsageError` (``ConfigError``, ``OutputError``,
+``RunDirError``, ``BackendError`` are subclasses): one line on stderr and exit 2.  The
+validating constructors raise plain ``ValueError``; user input reaches them through
+:mod:`wipcas.io.config` and the commands, which re-raise it as ``ConfigError`` /
+``UsageError`` naming the file, key or flag.  SIGINT, SIGTERM and SIGHUP become one line
+and exit 130, 143 and 129 (also while the program is still loading: the handlers are set
+before anything heavy is imported, so this module imports only what that needs).  Any
+other exception (a plain ``ValueError`` from deep inside, ``TypeError``, ``KeyError``,
+...) is a bug in wipcas: one line ``wipcas: internal error: <Type>: <message> (this is a
+bug in wipcas; please report it with the command line)`` and exit 70
+(:data:`~wipcas.cli.exitcodes.INTERNAL`); the traceback is printed too when the
+environment variable ``WIPCAS_DEBUG`` is ``1``.  Exit codes: :mod:`wipcas.cli.exitcodes`.
 """
 from __future__ import annotations
 
@@ -17,7 +24,7 @@ import signal
 import sys
 
 from wipcas.cli import exitcodes
-from wipcas.base.errors import IOFault
+from wipcas.base.errors import IOFault, UsageError
 from wipcas.base.interrupt import guard, install, pending, restore
 
 DESCRIPTION = """\
@@ -117,8 +124,8 @@ def _main(argv) -> int:
     except IOFault as err:               # the system failed writing an output (disk full, EIO, ...)
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.IO_ERROR
-    except ValueError as err:            # UsageError, ConfigError, validating constructors
-        if pending() is not None:        # a signal that C code turned into a ValueError
+    except UsageError as err:            # ConfigError, OutputError, RunDirError, BackendError
+        if pending() is not None:        # a signal that C code turned into an exception
             return _stopped(pending())
         print(f"wipcas: error: {_one_line(err)}", file=sys.stderr)
         return exitcodes.USAGE
@@ -129,6 +136,33 @@ def _main(argv) -> int:
         # Python would report the pipe again when it flushes stdout at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as err:             # anything else is a bug in wipcas, never a "usage error"
+        if pending() is not None:        # a signal that C code turned into an exception
+            return _stopped(pending())
+        return _internal(err)
+
+
+#: the environment variable that adds the traceback to an internal error's line
+DEBUG_ENV = "WIPCAS_DEBUG"
+
+
+def internal_error_line(err: BaseException) -> str:
+    """The one line printed for an internal error (exit 70)."""
+    return (f"wipcas: internal error: {type(err).__name__}: {_one_line(err)} "
+            "(this is a bug in wipcas; please report it with the command line)")
+
+
+def _internal(err: BaseException) -> int:
+    """Report an exception that is not the user's fault: one line (and the traceback if
+    WIPCAS_DEBUG=1); exit 70."""
+    try:
+        if os.environ.get(DEBUG_ENV) == "1":
+            import traceback
+            traceback.print_exception(type(err), err, err.__traceback__, file=sys.stderr)
+        print(internal_error_line(err), file=sys.stderr)
+    except (OSError, ValueError):        # stderr closed: the exit code still says it
+        pass
+    return exitcodes.INTERNAL
 
 
 if __name__ == "__main__":

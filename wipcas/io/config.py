@@ -51,6 +51,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from wipcas.base.errors import ConfigError
 from wipcas.io import shipped as scenario_files
 from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
@@ -85,10 +86,6 @@ MAX_NAME = 200
 #: a scenario file may have; a real one has 2.  Checked before parsing: Python's TOML
 #: parser recurses once per level, so 100,000 levels (200 kB) would exhaust the stack.
 MAX_NESTING = 32
-
-
-class ConfigError(ValueError):
-    """Invalid scenario file: the message names the file, the key, the value and what is allowed."""
 
 
 # --------------------------------------------------------------------------- checks

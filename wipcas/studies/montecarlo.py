@@ -15,6 +15,7 @@ import sys
 import time
 from dataclasses import replace
 
+from wipcas.base.errors import UsageError
 from wipcas.studies.backends import WorkersLost, chunks
 from wipcas.studies.batch import Batch, run_chunk
 from wipcas.studies.spec import MonteCarloSpec
@@ -24,15 +25,15 @@ from wipcas.sim.scenario import Scenario
 
 def study_spec(scenario: Scenario, n: int | None = None, seed: int | None = None) -> MonteCarloSpec:
     """The scenario's ``[montecarlo]`` spec (defaults if it has none), with the
-    command line's ``n`` and ``seed`` (validated: ValueError naming --n / --seed)."""
+    command line's ``n`` and ``seed`` (validated: UsageError naming --n / --seed)."""
     spec = scenario.montecarlo or MonteCarloSpec()
     for flag, v in (("--n", n), ("--seed", seed)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < (1 if flag == "--n" else 0)):
-            raise ValueError(f"{flag} = {v!r}: must be an integer >= {1 if flag == '--n' else 0}")
+            raise UsageError(f"{flag} = {v!r}: must be an integer >= {1 if flag == '--n' else 0}")
     try:
         return spec.with_run_count(n, seed)
     except ValueError as err:
-        raise ValueError(str(err).replace("montecarlo.n", "--n").replace("montecarlo.seed", "--seed")) from None
+        raise UsageError(str(err).replace("montecarlo.n", "--n").replace("montecarlo.seed", "--seed")) from None
 
 
 def make_batch(scenario: Scenario, spec: MonteCarloSpec) -> Batch:
@@ -47,15 +48,16 @@ def plan(scenario: Scenario, spec: MonteCarloSpec) -> tuple[Batch, list[RunPoint
     try:
         batch.scenario(points[0])
     except ValueError as err:
-        raise ValueError(f"[montecarlo] with this scenario: {err}") from None
+        raise UsageError(f"[montecarlo] with this scenario: {err}") from None
     return batch, points
 
 
 def export_scenario(scenario: Scenario, spec: MonteCarloSpec, k: int) -> Scenario:
     """Run ``k`` of the study as a plain scenario (sampled values, noise seed, the batch's
-    integrator settings); ``wipcas sim`` on it reproduces row ``k`` of runs.csv."""
+    integrator settings); ``wipcas sim`` on it reproduces row ``k`` of runs.csv.  A ``k``
+    outside the study is a UsageError naming --export-run."""
     if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < spec.n:
-        raise ValueError(f"--export-run = {k!r}: must be a run index with 0 <= K < n = {spec.n}")
+        raise UsageError(f"--export-run = {k!r}: must be a run index with 0 <= K < n = {spec.n}")
     sc = make_batch(scenario, spec).scenario(sample_point(spec, scenario, k))
     return replace(sc, name=f"{scenario.name}_run{k}")
 

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from wipcas.base.errors import UsageError
 from wipcas.studies.batch import Batch
 from wipcas.studies.montecarlo import PartialStudy, Progress, run_points
 from wipcas.studies.sampling import RunPoint
@@ -24,21 +25,21 @@ MAX_GRID = 1000
 
 def parse_grid(flag: str, text: str, limit: float | None = None) -> np.ndarray:
     """``LO:HI:N`` -> N evenly spaced values from LO to HI (N >= 1; N = 1 needs LO = HI).
-    ValueError naming the flag, the value and the rule."""
+    UsageError (a ValueError) naming the flag, the value and the rule."""
     parts = str(text).split(":")
     rule = "must be LO:HI:N with numbers LO <= HI and an integer N >= 1 (e.g. -0.5:0.5:21)"
     if len(parts) != 3:
-        raise ValueError(f"{flag} = {text!r}: {rule}")
+        raise UsageError(f"{flag} = {text!r}: {rule}")
     try:
         lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
-        raise ValueError(f"{flag} = {text!r}: {rule}") from None
+        raise UsageError(f"{flag} = {text!r}: {rule}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or n < 1 or (n == 1 and lo != hi):
-        raise ValueError(f"{flag} = {text!r}: {rule}")
+        raise UsageError(f"{flag} = {text!r}: {rule}")
     if n > MAX_GRID:
-        raise ValueError(f"{flag} = {text!r}: N = {n} points; at most {MAX_GRID} per axis")
+        raise UsageError(f"{flag} = {text!r}: N = {n} points; at most {MAX_GRID} per axis")
     if limit is not None and max(abs(lo), abs(hi)) >= limit:
-        raise ValueError(f"{flag} = {text!r}: |value| must stay below {limit:.6g} (upright)")
+        raise UsageError(f"{flag} = {text!r}: |value| must stay below {limit:.6g} (upright)")
     return np.linspace(lo, hi, n)
 
 
