@@ -132,8 +132,9 @@ def test_failed_write_leaves_the_earlier_result(good_run, tmp_path, monkeypatch)
     def boom(*a, **k):
         raise RuntimeError("figure failure")
     monkeypatch.setattr(figs, "write_figures", boom)
-    with pytest.raises(RuntimeError, match="figure failure"):   # a bug is not hidden ...
-        run_cli(["sim", "--config", str(cfg), "--out", str(d)])
+    # a bug is not hidden (exit 70, named as an internal error, not a usage error) ...
+    rc, _, err = run_cli(["sim", "--config", str(cfg), "--out", str(d)])
+    assert rc == 70 and "internal error: RuntimeError: figure failure" in err, err
     assert _digest(d) == before                                 # ... and nothing is lost
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "ok.toml"]
 
@@ -219,7 +220,7 @@ def test_sigint_inside_the_integration_is_not_a_result(tmp_path):
     script = textwrap.dedent(f"""
         import json, os, signal, threading
         from wipcas import interrupt
-        from wipcas.sim.closedloop import simulate
+        from wipcas.sim.run import simulate
         from wipcas.io.config import load_scenario
         sc = load_scenario({str(cfg)!r})
         simulate(load_scenario({str(tmp_path / 'short.toml')!r}))   # loads and builds

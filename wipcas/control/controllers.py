@@ -39,7 +39,8 @@ from wipcas.model import exported as model
 from wipcas.model.exported import Actuation
 from wipcas.control.fuzzy import FuzzySystem
 from wipcas.base.options import Option
-from wipcas.model.params import PARAM_NAMES, Params, finite_float, show_value
+from wipcas.base import validation
+from wipcas.model.params import PARAM_NAMES, Params
 from wipcas.control import lqr
 from wipcas.control.lqr import LQR_GAIN_NAMES, LqrGains, check_gain_fields
 from wipcas.control.planner import (PlannerGains, PlannerGainsExpr, planner, planner_rates,
@@ -332,15 +333,8 @@ def _lqr_law(t, y, ref, c):
 
 
 def _torque_limit(value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value <= 0:
-        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
-                         "(N*m per wheel; math.inf for no limit)")
-    x = finite_float(value)
-    if x is None and isinstance(value, int):
-        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
-                         "(N*m per wheel; math.inf for no limit); this integer is beyond the "
-                         "floating-point range")
-    return math.inf if x is None else x
+    return validation.positive_or_inf("controller.torque_limit", value,
+                                      "must be a number > 0 (N*m per wheel; math.inf for no limit)")
 
 
 @dataclass(frozen=True)

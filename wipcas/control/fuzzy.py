@@ -49,6 +49,8 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 
+from wipcas.base.validation import is_real as _is_real
+
 __all__ = [
     "SECTION6_LABELS",
     "SECTION6_CENTRES",
@@ -70,10 +72,6 @@ SECTION6_WIDTH: float = math.pi / 24.0
 _SATURATION_GAP = 800.0
 # Largest |x - c| / sigma kept in an exponent: its square (1e300) is still finite.
 _Z_MAX = 1e150
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _as_float_rows(name: str, value: Any) -> tuple[tuple[float, ...], ...]:

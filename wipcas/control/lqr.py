@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from wipcas.model import exported as model
-from wipcas.model.params import finite_float, show_value
+from wipcas.base import validation
 from wipcas.control.planner import (PlannerGains, PlannerGainsExpr, planner, planner_rates,
                                     posture_error)
 
@@ -48,15 +48,8 @@ def check_gain_fields(gains) -> None:
     """Every field of a frozen gains dataclass is a finite number > 0 (stored as float);
     ValueError naming ``controller.<field>`` otherwise.  Used by Gains and LqrGains."""
     for f in fields(gains):
-        v = getattr(gains, f.name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"controller.{f.name} = {show_value(v)}: expected a number")
-        x = finite_float(v)
-        if x is None or x <= 0:
-            raise ValueError(f"controller.{f.name} = {show_value(v)}: must be finite and > 0"
-                             + (" (this integer is beyond the floating-point range)"
-                                if x is None and isinstance(v, int) else ""))
-        object.__setattr__(gains, f.name, x)
+        object.__setattr__(gains, f.name,
+                           validation.positive(f"controller.{f.name}", getattr(gains, f.name)))
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ SX ``casadi.Function``, so the expressions can be code-generated to C.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, fields
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -31,7 +30,8 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from wipcas.model.params import finite_float, show_value
+from wipcas.base import validation
+from wipcas.base.validation import finite_float, is_real as _is_real, show_value
 
 __all__ = [
     "PlannerGains",
@@ -57,18 +57,9 @@ class PlannerGains:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not _is_real(value):
-                raise ValueError(
-                    f"PlannerGains.{f.name} = {value!r} (type {type(value).__name__}); "
-                    "allowed: a finite real number > 0 (bool is not accepted)"
-                )
-            v = finite_float(value)     # None also for an int beyond the float range
-            if v is None or not v > 0.0:
-                raise ValueError(
-                    f"PlannerGains.{f.name} = {show_value(value)}; allowed: a finite real number > 0"
-                )
-            object.__setattr__(self, f.name, v)
+            object.__setattr__(self, f.name, validation.positive(
+                f"PlannerGains.{f.name}", getattr(self, f.name),
+                "allowed: a finite real number > 0 (bool is not accepted)"))
 
     @classmethod
     def paper(cls) -> "PlannerGains":
@@ -82,10 +73,6 @@ class PlannerGains:
 
 
 # --------------------------------------------------------------------------- helpers
-def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
 def _scalar(name: str, value: Any) -> Any:
     if isinstance(value, (ca.SX, ca.MX, ca.DM)):
         if not value.is_scalar():

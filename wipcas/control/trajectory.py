@@ -36,7 +36,6 @@ can be code-generated to C.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cached_property
@@ -45,6 +44,8 @@ from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
+
+from wipcas.base import validation
 
 __all__ = [
     "REF_NAMES",
@@ -124,8 +125,7 @@ def _coerce_kind(kind: Any) -> TrajectoryKind:
     )
 
 
-def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+_is_real = validation.is_real
 
 
 def _check_key(kind: TrajectoryKind, spec: _KeySpec, value: Any) -> float:

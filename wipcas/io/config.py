@@ -20,6 +20,10 @@ Layout (every section optional except where stated)::
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
 
+    [controller.fuzzy]                # the fuzzy system (28)-(31) over (theta, theta_dot);
+    centres = [[-0.52, 0.0, 0.52], [-0.52, 0.0, 0.52]]   # default: Section 6's, 5 sets of
+    widths = [[0.13, 0.13, 0.13], [0.13, 0.13, 0.13]]   # width pi/24 per input (rad, rad/s)
+
     [trajectory]                      # required
     kind = "circle"                   # and that kind's keys (see wipcas.control.trajectory)
     radius = 2.0
@@ -51,9 +55,11 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from wipcas.base import validation
 from wipcas.base.errors import ConfigError
 from wipcas.io import shipped as scenario_files
 from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
+from wipcas.control.fuzzy import FuzzySystem
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
@@ -97,32 +103,22 @@ class _Ctx:
         shown = "(missing)" if value is _MISSING else _show(value)
         return ConfigError(f"{self.source}: {key} = {shown}: {allowed}")
 
+    def check(self, rule, key: str, value: Any, *args, **kw):
+        """``rule(where, value, ...)`` of :mod:`wipcas.base.validation` for ``key`` of this
+        file: a ConfigError naming the file and key, the value as TOML spells it."""
+        return rule(f"{self.source}: {key}", value, *args, show=_show, error=ConfigError, **kw)
+
     def number(self, key: str, value: Any, rule: str = "positive") -> float:
-        allowed = {"positive": "must be a finite number > 0",
-                   "nonnegative": "must be a finite number >= 0",
-                   "finite": "must be a finite number"}[rule]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
-                            "true/false and strings are not numbers)")
-        try:
-            x = float(value)
-        except OverflowError:
-            raise self.fail(key, value, f"{allowed} (this integer is beyond the "
-                            "floating-point range)") from None
-        if not math.isfinite(x):
-            raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
-        if (rule == "positive" and not x > 0) or (rule == "nonnegative" and not x >= 0):
-            raise self.fail(key, value, allowed)
-        return x
+        check = {"positive": validation.positive, "nonnegative": validation.nonnegative,
+                 "finite": validation.finite}[rule]
+        return self.check(check, key, value, type_note="; true/false and strings are not numbers")
 
     def integer(self, key: str, value: Any, minimum: int = 1, maximum: int | None = None) -> int:
         """An integer >= minimum (and <= maximum; default: fits in 64 bits)."""
         hi = 2**63 - 1 if maximum is None else maximum
-        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= hi:
-            allowed = (f"must be an integer >= {minimum}" if maximum is None
-                       else f"must be an integer from {minimum} to {maximum:.0e}")
-            raise self.fail(key, value, allowed + (" (below 2^63)" if maximum is None else ""))
-        return int(value)
+        allowed = (f"must be an integer >= {minimum} (below 2^63)" if maximum is None
+                   else f"must be an integer from {minimum} to {maximum:.0e}")
+        return self.check(validation.integer, key, value, minimum, hi, allowed)
 
     def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
         if not isinstance(value, str) or value not in allowed:
@@ -380,7 +376,8 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
     # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
     cls = gains_class(variant)
     names = tuple(f.name for f in fields(cls))
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + names)
+    cx.known("[controller]", t, ("variant", "nominal", "fuzzy", "actuation", "torque_limit", "gains")
+             + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
     # lqr designs K from the nominal model of whatever vehicle: its weights carry over
     missing = ([] if variant is ControllerVariant.LQR

@@ -13,33 +13,14 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from wipcas.base import validation
+# re-exported: the one definition is in wipcas.base.validation
+from wipcas.base.validation import finite_float, show_value  # noqa: F401
+
 #: Field names in the order of the parameter vector p (one source of truth).
 PARAM_NAMES: tuple[str, ...] = (
     "m_p", "m_c", "m_w", "J_w", "J_phi", "J_c", "r", "l", "d", "g",
 )
-
-
-def finite_float(value) -> float | None:
-    """float(value) if that is finite, else None (NaN, +-inf, or an int too large for a
-    float, where float() itself would raise OverflowError).  ``value`` must be a real number."""
-    try:
-        x = float(value)
-    except OverflowError:
-        return None
-    return x if math.isfinite(x) else None
-
-
-def show_value(value, limit: int = 60) -> str:
-    """repr(value) for an error message: at most ``limit`` characters, then its length; an
-    integer too long to print (Python's 4,300-digit limit) is described by its size."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 14_000:
-        # beyond Python's 4,300-digit limit for int -> str
-        return f"an integer of about {int(value.bit_length() * 0.30103) + 1:,} digits"
-    try:
-        text = repr(value)
-    except ValueError:           # e.g. a numpy object array of huge ints
-        return f"a {type(value).__name__} that cannot be printed"
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 @dataclass(frozen=True)
@@ -80,24 +61,9 @@ class Params:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ValueError(
-                    f"Params.{f.name}: expected a real number, got {show_value(value)} "
-                    f"(type {type(value).__name__})"
-                )
-            x = finite_float(value)
-            if x is None:
-                raise ValueError(
-                    f"Params.{f.name} = {show_value(value)}: must be finite (NaN, inf and "
-                    "integers beyond the floating-point range are not allowed)"
-                )
-            value = x
-            if value <= 0.0:
-                raise ValueError(
-                    f"Params.{f.name} = {value!r}: must be > 0 "
-                    f"({_KIND[f.name]} must be strictly positive)"
-                )
+            value = validation.positive(
+                f"Params.{f.name}", getattr(self, f.name),
+                f"must be a finite number > 0 ({_KIND[f.name]} must be strictly positive)")
             object.__setattr__(self, f.name, value)
 
     # ------------------------------------------------------------------ constructors

@@ -34,6 +34,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from wipcas.base import validation
 from wipcas.model.limits import FALL_ANGLE
 from wipcas.control.controllers import (Controller, ControllerStructure, ControllerVariant,
                                         initial_adaptive, law)
@@ -46,7 +47,8 @@ __all__ = [
     "functions", "simulate_discrete", "DiscreteResult",
 ]
 
-#: sample time of the firmware, s
+#: sample time of the firmware (1 ms), s: the one definition (wip_controller_dims.h's
+#: WIP_DT_DEFAULT, cgen.config.DT_DEFAULT and simulate_discrete's default are this)
 DT = 1e-3
 #: |theta| at which the vehicle has fallen (the continuous loop's)
 FALL_LIMIT = FALL_ANGLE
@@ -188,10 +190,11 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
                         f"or None (got {type(sc).__name__})")
     dt = _positive_arg("dt", dt)
     t_end = _positive_arg("t_end", t_end)
-    if isinstance(tau_max, bool) or not isinstance(tau_max, (int, float)) or math.isnan(tau_max) \
-            or not tau_max > 0:
-        raise ValueError(f"simulate_discrete(tau_max={tau_max!r}): expected a number > 0 "
-                         "(N m per wheel; math.inf for no limit)")
+    try:
+        tau_max = validation.positive_or_inf("tau_max", tau_max)
+    except ValueError:
+        raise ValueError(f"simulate_discrete(tau_max={validation.show_value(tau_max)}): expected "
+                         "a number > 0 (N m per wheel; math.inf for no limit)") from None
     n = int(round(t_end / dt))
     if n < 1 or n > 10**8:
         raise ValueError(f"simulate_discrete: t_end / dt = {t_end / dt:.3g} steps; expected "
@@ -250,8 +253,11 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
 
 
 def _positive_arg(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError(f"simulate_discrete({name}={value!r}): expected a number of seconds")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"simulate_discrete({name}={value!r}): expected a finite number > 0 (s)")
-    return float(value)
+    if not validation.is_real(value):
+        raise TypeError(f"simulate_discrete({name}={validation.show_value(value)}): expected a "
+                        "number of seconds")
+    x = validation.finite_float(value)
+    if x is None or not x > 0:        # an int beyond the float range too (not OverflowError)
+        raise ValueError(f"simulate_discrete({name}={validation.show_value(value)}): expected a "
+                         "finite number > 0 (s)")
+    return x

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field, fields, replace
 from wipcas.control.controllers import Controller, ControllerVariant
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.base.options import Option
-from wipcas.model.params import Params, finite_float, show_value
+from wipcas.base import validation
+from wipcas.model.params import Params
 from wipcas.control.trajectory import Trajectory, make_trajectory
 
 
@@ -23,40 +24,13 @@ class CvodesMethod(Option):
     BDF = "bdf"         # BDF with Newton iteration: for stiff variants
 
 
-def _real(where, value, allowed):
-    """float(value) for a real number (not bool); ValueError naming ``where`` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where} = {_short(value)}: {allowed} (got {type(value).__name__})")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise ValueError(f"{where} = {_short(value)}: {allowed} (this integer is beyond the "
-                         "floating-point range)") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{where} = {value!r}: {allowed} (nan and inf are not allowed)")
-    return x
-
-
 def _short(value, n: int = 60) -> str:
-    return show_value(value, n)
+    return validation.show_value(value, n)
 
 
-def _positive(where, value):
-    x = _real(where, value, "must be a finite number > 0")
-    if x <= 0:
-        raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
-    return x
-
-
-def _nonnegative(where, value):
-    x = _real(where, value, "must be a finite number >= 0")
-    if x < 0:
-        raise ValueError(f"{where} = {value!r}: must be a finite number >= 0")
-    return x
-
-
-def _finite(where, value):
-    return _real(where, value, "must be a finite number")
+_positive = validation.positive
+_nonnegative = validation.nonnegative
+_finite = validation.finite
 
 
 #: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
@@ -99,10 +73,8 @@ class SimOptions:
         object.__setattr__(self, "settle_dwell_s", _nonnegative("sim.settle_dwell_s", self.settle_dwell_s))
         object.__setattr__(self, "integrator", IntegratorKind.parse(self.integrator, "sim.integrator"))
         object.__setattr__(self, "method", CvodesMethod.parse(self.method, "sim.method"))
-        if (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
-                or not 1 <= self.max_steps <= MAX_STEPS_LIMIT):
-            raise ValueError(f"sim.max_steps = {_short(self.max_steps)}: must be an integer "
-                             f"from 1 to {MAX_STEPS_LIMIT:.0e}")
+        validation.integer("sim.max_steps", self.max_steps, 1, MAX_STEPS_LIMIT,
+                           f"must be an integer from 1 to {MAX_STEPS_LIMIT:.0e}")
         for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
             v = getattr(self, name)
             if not lo <= v <= hi:
@@ -143,8 +115,7 @@ class Initial:
     def __post_init__(self):
         for f in fields(self):
             object.__setattr__(self, f.name, _finite(f"initial.{f.name}", getattr(self, f.name)))
-        if abs(self.theta) >= math.pi / 2:
-            raise ValueError(f"initial.theta = {self.theta}: must satisfy |theta| < pi/2 (upright)")
+        validation.upright("initial.theta", self.theta)
 
 
 @dataclass(frozen=True)
@@ -171,15 +142,8 @@ class Noise:
 
     def __post_init__(self):
         for name in STATE_NAMES:
-            v = getattr(self, name)
-            x = (None if isinstance(v, bool) or not isinstance(v, (int, float))
-                 else finite_float(v))
-            if x is None or x < 0:
-                raise ValueError(f"noise.{name} = {_short(v)}: must be a finite number >= 0 "
-                                 "(standard deviation in the state's unit)")
-            object.__setattr__(self, name, x)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"noise.seed = {_short(self.seed)}: must be an integer >= 0")
+            object.__setattr__(self, name, validation.noise_std(f"noise.{name}", getattr(self, name)))
+        object.__setattr__(self, "seed", validation.integer("noise.seed", self.seed, 0))
         object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
 
     @property

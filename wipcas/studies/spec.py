@@ -19,11 +19,12 @@ the same support and a physical parameter stays positive.  The sampling rule is 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
 from wipcas.base.options import Option
-from wipcas.model.params import PARAM_NAMES, finite_float, show_value
+from wipcas.base import validation
+from wipcas.base.validation import show_value
+from wipcas.model.params import PARAM_NAMES
 from wipcas.sim.scenario import Initial, Noise
 
 KEYS = ("n", "seed", "distribution", "vary", "initial", "sensor_noise", "torque_limit")
@@ -82,11 +83,10 @@ class MonteCarloSpec:
                                                   for k in INITIAL_NAMES if k in ini))
         if self.sensor_noise is not None and not isinstance(self.sensor_noise, Noise):
             raise ValueError(f"montecarlo.sensor_noise = {self.sensor_noise!r}: expected a Noise or None")
-        if self.torque_limit is not None and (_bad_number(self.torque_limit) or self.torque_limit <= 0):
-            raise ValueError(f"montecarlo.torque_limit = {show_value(self.torque_limit)}: must be a finite "
-                             "number > 0 (N*m per wheel)")
         if self.torque_limit is not None:
-            object.__setattr__(self, "torque_limit", float(self.torque_limit))
+            object.__setattr__(self, "torque_limit", validation.positive(
+                "montecarlo.torque_limit", self.torque_limit,
+                "must be a finite number > 0 (N*m per wheel)"))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -122,20 +122,17 @@ def range_problem(name: str, rng) -> str | None:
         return "must be a range [lo, hi] of two finite numbers"
     if rng[0] > rng[1]:
         return "must be a range [lo, hi] with lo <= hi"
-    if name == "theta" and max(abs(rng[0]), abs(rng[1])) >= math.pi / 2:
+    if name == "theta" and not (validation.is_upright(rng[0]) and validation.is_upright(rng[1])):
         return "must lie within (-pi/2, pi/2) (upright)"
     return None
 
 
 def _bad_number(x) -> bool:
-    return isinstance(x, bool) or not isinstance(x, (int, float)) or finite_float(x) is None
+    return not validation.is_real(x) or validation.finite_float(x) is None
 
 
 def _int(where, value, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo or (hi is not None and value > hi):
-        bound = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
-        shown = show_value(value)
-        raise ValueError(f"{where} = {shown}: must be {bound}")
+    validation.integer(where, value, lo, hi)
 
 
 def montecarlo_to_dict(spec: MonteCarloSpec) -> dict:
