@@ -20,11 +20,13 @@ from dataclasses import dataclass
 
 from wipcas.model.limits import FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
+from wipcas.sim.discrete import DT
 
 __all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",
            "DT_DEFAULT", "FALL_LIMIT_DEFAULT", "INPUT_LIMIT_DEFAULT"]
 
-DT_DEFAULT = 1e-3
+#: the firmware's sample time, s: the one definition is wipcas.sim.discrete.DT
+DT_DEFAULT = DT
 FALL_LIMIT_DEFAULT = FALL_ANGLE          # the fall of wipcas.closedloop
 INPUT_LIMIT_DEFAULT = 1e6
 

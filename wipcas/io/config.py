@@ -401,7 +401,33 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
                                                tuple(v.value for v in Actuation)))}
     if "torque_limit" in t:
         extra["torque_limit"] = cx.number("[controller].torque_limit", t["torque_limit"])
+    if "fuzzy" in t:
+        extra["fuzzy"] = _fuzzy(cx, cx.table("[controller.fuzzy]", t["fuzzy"]))
     return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
+
+
+#: the fuzzy system's inputs: the controllers evaluate xi(theta, theta_dot) (31)
+FUZZY_INPUTS = ("theta", "theta_dot")
+FUZZY_NAMES = ("centres", "widths")
+
+
+def _fuzzy(cx: _Ctx, t: dict) -> FuzzySystem:
+    """[controller.fuzzy]: centres and widths, one row per input (theta, theta_dot)."""
+    cx.known("[controller.fuzzy]", t, FUZZY_NAMES)
+    for k in FUZZY_NAMES:
+        if k not in t:
+            raise cx.fail(f"[controller.fuzzy].{k}", _MISSING,
+                          f"required; [controller.fuzzy] needs {list(FUZZY_NAMES)}")
+        rows = t[k]
+        if not isinstance(rows, list) or len(rows) != len(FUZZY_INPUTS) \
+                or not all(isinstance(r, list) for r in rows):
+            raise cx.fail(f"[controller.fuzzy].{k}", rows,
+                          f"must be {len(FUZZY_INPUTS)} arrays of numbers, one per input "
+                          f"{list(FUZZY_INPUTS)} (one number per fuzzy set)")
+    try:
+        return FuzzySystem(centres=t["centres"], widths=t["widths"])
+    except ValueError as err:           # shapes, non-finite values, widths <= 0, spacing
+        raise ConfigError(f"{cx.source}: [controller.fuzzy].{err}") from None
 
 
 _TRAJ_KEY = re.compile(r"key '([^']+)'")
@@ -427,8 +453,8 @@ def _trajectory(cx: _Ctx, t: dict):
 def _initial(cx: _Ctx, t: dict) -> Initial:
     cx.known("[initial]", t, INITIAL_NAMES)
     values = {k: cx.number(f"[initial].{k}", v, "finite") for k, v in t.items()}
-    if "theta" in values and abs(values["theta"]) >= math.pi / 2:
-        raise cx.fail("[initial].theta", t["theta"], "must satisfy |theta| < pi/2 (upright)")
+    if "theta" in values:
+        cx.check(validation.upright, "[initial].theta", t["theta"])
     return Initial(**values)
 
 
@@ -462,9 +488,8 @@ def _noise(cx: _Ctx, t: dict, section: str = "[noise]") -> Noise:
         elif k == "rate_hz":
             values[k] = cx.number(f"{section}.rate_hz", v)
         else:
-            values[k] = cx.number(f"{section}.{k}", v, "finite")
-            if values[k] < 0:
-                raise cx.fail(f"{section}.{k}", v, "must be a standard deviation >= 0")
+            values[k] = cx.check(validation.noise_std, f"{section}.{k}", v,
+                                 type_note="; true/false and strings are not numbers")
     return Noise(**values)
 
 
@@ -479,8 +504,8 @@ def _push(cx: _Ctx, t: dict) -> Push:
 
 # --------------------------------------------------------------------------- dumping
 def scenario_to_dict(sc: Scenario) -> dict:
-    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset).
-    The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
+    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset; the
+    fuzzy system as ``[controller.fuzzy]`` centres and widths)."""
     ctrl = sc.controller
     limit = {} if math.isinf(ctrl.torque_limit) else {"torque_limit": ctrl.torque_limit}
     extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
@@ -493,7 +518,9 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
                     **sc.vehicle.as_dict()},
         "controller": {"variant": ctrl.variant.value, "actuation": ctrl.actuation.value,
-                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict()},
+                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict(),
+                       "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
+                                 "widths": [list(r) for r in ctrl.fuzzy.widths]}},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
