@@ -83,34 +83,55 @@ def _maxabs(x) -> float:
     return float(np.max(np.abs(x))) if np.size(x) else float("nan")
 
 
+class _Run:
+    """One run's columns and fall for the claim functions."""
+
+    def __init__(self, columns: dict, info: dict):
+        self.c = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+        self.t = self.c["t"]
+        self.t_last = float(self.t[-1])
+        self.fell = bool(info.get("fell"))
+        self.t_fall = info.get("t_fall")
+        if self.fell and self.t_fall is None:
+            self.t_fall = self.t_last
+
+    def begin(self):
+        """(columns, t, t_last, a new list of claims, early): ``early(key, crit, need_t,
+        detail)`` records the verdict of a run that fell or is too short in that list and
+        returns True if it did."""
+        out: list[Claim] = []
+        fell, t_fall, t_last = self.fell, self.t_fall, self.t_last
+
+        def early(key, crit, need_t, detail=""):
+            """Record the verdict of a run that fell or is too short; True if recorded."""
+            if fell:
+                verdict = fails_fell(t_fall) if key in REFUTED_BY_FALL else na_fell(t_fall)
+                why = ("a fall refutes a claim of convergence" if key in REFUTED_BY_FALL
+                       else "the claim needs the data after the fall")
+                out.append(Claim(key, STATEMENTS[key], crit,
+                                 f"the vehicle fell at t = {t_fall:.3f} s ({why})" + detail, verdict))
+                return True
+            if t_last < need_t:
+                out.append(Claim(key, STATEMENTS[key], crit,
+                                 f"run ends at t = {t_last:g} s < {need_t:g} s", NA_SHORT))
+                return True
+            return False
+
+        return self.c, self.t, self.t_last, out, early
+
+
 def evaluate(columns: dict, info: dict) -> list[Claim]:
     """The claims for one run.  ``columns`` as in SimResult.columns (or read back from
-    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json)."""
-    c = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
-    t = c["t"]
-    t_last = float(t[-1])
-    fell = bool(info.get("fell"))
-    t_fall = info.get("t_fall")
-    if fell and t_fall is None:
-        t_fall = t_last
-    out = []
+    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json).  One function
+    per claim (:data:`CLAIMS`), in the order of the report."""
+    run = _Run(columns, info)
+    return [claim for check in CLAIMS for claim in check(run)]
 
-    def early(key, crit, need_t, detail=""):
-        """Record the verdict of a run that fell or is too short; True if recorded."""
-        if fell:
-            verdict = fails_fell(t_fall) if key in REFUTED_BY_FALL else na_fell(t_fall)
-            why = ("a fall refutes a claim of convergence" if key in REFUTED_BY_FALL
-                   else "the claim needs the data after the fall")
-            out.append(Claim(key, STATEMENTS[key], crit,
-                             f"the vehicle fell at t = {t_fall:.3f} s ({why})" + detail, verdict))
-            return True
-        if t_last < need_t:
-            out.append(Claim(key, STATEMENTS[key], crit,
-                             f"run ends at t = {t_last:g} s < {need_t:g} s", NA_SHORT))
-            return True
-        return False
 
-    # (a) ------------------------------------------------------------------
+# (a) ------------------------------------------------------------------
+def claim_a(run: "_Run") -> list[Claim]:
+    """(a) posture errors converge."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"max over {A_T:g} s <= t <= t_end of |x_e|, |y_e| < {A_POS} m and of "
             f"|phi_e| < {A_ANG} rad (the run must reach t >= {A_T:g} s without falling)")
     if not early("a", crit, A_T):
@@ -119,8 +140,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         meas = (f"for t >= {A_T:g} s: max|x_e| = {m['x_e']:.2e} m, max|y_e| = {m['y_e']:.2e} m, "
                 f"max|phi_e| = {m['phi_e']:.2e} rad")
         out.append(Claim("a", STATEMENTS["a"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (b) ------------------------------------------------------------------
+
+# (b) ------------------------------------------------------------------
+def claim_b(run: "_Run") -> list[Claim]:
+    """(b) the kink in v."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"with a = |dv/dt| (central differences of v on the output grid): "
             f"max a over {B_WIN[0]:g}-{B_WIN[1]:g} s > {B_RATIO:g} x max a over the "
             f"neighbouring windows {B_NEIGH[0][0]:g}-{B_NEIGH[0][1]:g} s and "
@@ -140,8 +166,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                 f"{a_out:.3f} m/s^2 in the neighbouring windows (ratio {a_in / a_out if a_out > 0 else float('inf'):.2f}); "
                 f"largest |dv/dt| for t >= 1 s is at t = {t_glob:.2f} s")
         out.append(Claim("b", STATEMENTS["b"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (c) ------------------------------------------------------------------
+
+# (c) ------------------------------------------------------------------
+def claim_c(run: "_Run") -> list[Claim]:
+    """(c) the tilt settles."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"there is a time <= {C_T:g} s from which |theta| < {C_TH} rad and "
             f"|theta_dot| < {C_THD} rad/s hold to the end of the run")
     if not early("c", crit, C_T, f"; max|theta| before it = {_maxabs(c['theta']):.3f} rad"):
@@ -154,8 +185,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                 f"max|theta_dot| = {_maxabs(c['theta_dot']):.3f} rad/s, "
                 f"final |theta| = {abs(c['theta'][-1]):.1e} rad")
         out.append(Claim("c", STATEMENTS["c"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (d), (d_s) --------------------------------------------------------------
+
+# (d), (d_s) --------------------------------------------------------------
+def claim_d(run: "_Run") -> list[Claim]:
+    """(d), (d_s): the f and g estimates converge."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"over t >= {D_T:g} s: for each f estimate, max|fhat - f| <= {D_F_BAND:g} x max|f| "
             f"over the same window (fhat = 0 would meet a band of 1); for each g estimate, "
             f"max |ghat - g|/|g| <= {D_G_BAND:.0%}")
@@ -187,8 +223,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                              f"({'in' if good else 'OUT'})")
             ok &= good
         out.append(Claim(key, STATEMENTS[key], crit, "; ".join(parts), HOLDS if ok else FAILS))
+    return out
 
-    # (e) ------------------------------------------------------------------
+
+# (e) ------------------------------------------------------------------
+def claim_e(run: "_Run") -> list[Claim]:
+    """(e) ghat_omega disagrees but stays bounded."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"e = ghat_omega - g_omega. 'Does not agree well': mean |e|/|g_omega| over the last "
             f"quarter of the run > {E_DISAGREE:.0%}.  'Bounded': e finite throughout and max|e| "
             f"over the last quarter <= {E_GROWTH:g} x max|e| over [{E_T:g} s, start of the last "
@@ -216,8 +257,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         if trivial and verdict == HOLDS:
             verdict = "holds (trivially: ghat_omega starts at the true value)"
         out.append(Claim("e", STATEMENTS["e"], crit, meas, verdict))
+    return out
 
-    # Fig. 5 ---------------------------------------------------------------
+
+# Fig. 5 ---------------------------------------------------------------
+def claim_fig5(run: "_Run") -> list[Claim]:
+    """Fig. 5: the path converges to the circle."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"the reference is a circle of radius R about the origin (|(x_d, y_d)| constant); "
             f"over t >= {F5_T:g} s, max | |(x, y)| - R | < {F5_POS} m")
     rad_d = np.hypot(c["x_d"], c["y_d"])
@@ -231,8 +277,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         meas = (f"R = {R:g} m; max distance from the circle: {_maxabs(dist):.3g} m over the run, "
                 f"{late:.3g} m for t >= {F5_T:g} s, {dist[-1]:.2g} m at the end")
         out.append(Claim("fig5", STATEMENTS["fig5"], crit, meas, HOLDS if late < F5_POS else FAILS))
+    return out
 
-    # Fig. 7 ---------------------------------------------------------------
+
+# Fig. 7 ---------------------------------------------------------------
+def claim_fig7(run: "_Run") -> list[Claim]:
+    """Fig. 7: v and omega track v_c and omega_c."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"over t >= {F7_T:g} s, max|v - v_c| < {F7_V} m/s and max|omega - omega_c| < "
             f"{F7_W:g} rad/s")
     if not early("fig7", crit, F7_T + 1.0):
@@ -246,6 +297,11 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas,
                          HOLDS if (mv < F7_V and mw < F7_W) else FAILS))
     return out
+
+
+#: The claim functions in report order: each takes a :class:`_Run` and returns its claims
+#: ((d) gives two: d and d_s)
+CLAIMS = (claim_a, claim_b, claim_c, claim_d, claim_e, claim_fig5, claim_fig7)
 
 
 # --------------------------------------------------------------------------- deviations
