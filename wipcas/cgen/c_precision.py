@@ -333,8 +333,19 @@ def to_single_precision(c_source: str, extra_functions: Iterable[str] = ()) -> s
     toks = _tokenize(c_source)
     sig = _significant(toks)
     declared = _declared_names(toks, sig) | set(extra_functions)
+    _check_float_real(toks, sig)          # the input must be a float file
+    out = [t.text for t in toks]
+    for k, i in enumerate(sig):
+        t = toks[i]
+        if t.kind == "number":
+            out[i] = _convert_directive_number(t) if t.directive else _convert_number(t.text, t.line)
+        elif t.kind == "ident":
+            out[i] = _convert_ident(toks, sig, k, declared, c_source)
+    return "".join(out)
 
-    # the input must be a float file
+
+def _check_float_real(toks: list[_Tok], sig: list[int]) -> None:
+    """SinglePrecisionError unless the file has ``#define casadi_real float`` (on one line)."""
     has_float_real = False
     for k, i in enumerate(sig[:-2]):
         if (
@@ -354,51 +365,62 @@ def to_single_precision(c_source: str, extra_functions: Iterable[str] = ()) -> s
             "casadi_real='float'"
         )
 
-    out = [t.text for t in toks]
-    for k, i in enumerate(sig):
-        t = toks[i]
-        if t.kind == "number":
-            out[i] = _convert_directive_number(t) if t.directive else _convert_number(t.text, t.line)
-            continue
-        if t.kind != "ident":
-            continue
-        name = t.text
-        prev = toks[sig[k - 1]].text if k >= 1 else ""
-        nxt = toks[sig[k + 1]].text if k + 1 < len(sig) else ""
-        if name == "double":
-            raise SinglePrecisionError(
-                f"line {t.line}: 'double' in the generated code "
-                f"({_line_text(c_source, t.line).strip()!r}): the file is not pure float "
-                "(printing/main helpers are not supported)"
-            )
-        is_call = nxt == "(" and prev not in (".", "->")
-        if name in DOUBLE_TO_FLOAT:
-            if is_call:
-                if name in declared:
-                    raise SinglePrecisionError(
-                        f"line {t.line}: the file declares its own {name!r}"
-                    )
-                out[i] = DOUBLE_TO_FLOAT[name]
-            elif not t.directive and prev not in (".", "->"):
-                raise SinglePrecisionError(
-                    f"line {t.line}: libm function {name!r} used without a call "
-                    "(function pointer?): cannot convert safely"
-                )
-            continue
-        if not is_call or t.directive:
-            continue
-        if name in FLOAT_MATH_FUNCTIONS or name in _CALL_KEYWORDS or name in declared:
-            continue
-        if name in _LONG_DOUBLE_MATH:
-            raise SinglePrecisionError(f"line {t.line}: long double math function {name!r}")
+
+def _convert_ident(toks: list[_Tok], sig: list[int], k: int, declared: set[str],
+                   c_source: str) -> str:
+    """The single-precision text of identifier ``toks[sig[k]]``: a double libm call
+    becomes its float twin; ``double``, an unknown call or a libm name used without a call
+    is a SinglePrecisionError; anything else is unchanged."""
+    t = toks[sig[k]]
+    name = t.text
+    prev = toks[sig[k - 1]].text if k >= 1 else ""
+    nxt = toks[sig[k + 1]].text if k + 1 < len(sig) else ""
+    if name == "double":
         raise SinglePrecisionError(
-            f"line {t.line}: call to unknown function {name!r} "
-            f"({_line_text(c_source, t.line).strip()!r}); not a known C99 libm "
-            "function and not declared in the file.  Add it to DOUBLE_TO_FLOAT if "
-            "it is a math function, or pass it in extra_functions if it is an "
-            "external float function."
+            f"line {t.line}: 'double' in the generated code "
+            f"({_line_text(c_source, t.line).strip()!r}): the file is not pure float "
+            "(printing/main helpers are not supported)"
         )
-    return "".join(out)
+    is_call = nxt == "(" and prev not in (".", "->")
+    if name in DOUBLE_TO_FLOAT:
+        return _convert_libm_name(t, is_call, prev, declared)
+    if is_call and not t.directive:
+        _check_call(t, declared, c_source)
+    return name
+
+
+def _convert_libm_name(t: _Tok, is_call: bool, prev: str, declared: set[str]) -> str:
+    """A double libm name (``sin``, ``pow`` ...): its float twin when called."""
+    name = t.text
+    if is_call:
+        if name in declared:
+            raise SinglePrecisionError(
+                f"line {t.line}: the file declares its own {name!r}"
+            )
+        return DOUBLE_TO_FLOAT[name]
+    if not t.directive and prev not in (".", "->"):
+        raise SinglePrecisionError(
+            f"line {t.line}: libm function {name!r} used without a call "
+            "(function pointer?): cannot convert safely"
+        )
+    return name
+
+
+def _check_call(t: _Tok, declared: set[str], c_source: str) -> None:
+    """A call outside directives must be to a float libm function, a C keyword that
+    looks like a call, or a function the file declares (or ``extra_functions``)."""
+    name = t.text
+    if name in FLOAT_MATH_FUNCTIONS or name in _CALL_KEYWORDS or name in declared:
+        return
+    if name in _LONG_DOUBLE_MATH:
+        raise SinglePrecisionError(f"line {t.line}: long double math function {name!r}")
+    raise SinglePrecisionError(
+        f"line {t.line}: call to unknown function {name!r} "
+        f"({_line_text(c_source, t.line).strip()!r}); not a known C99 libm "
+        "function and not declared in the file.  Add it to DOUBLE_TO_FLOAT if "
+        "it is a math function, or pass it in extra_functions if it is an "
+        "external float function."
+    )
 
 
 def _convert_directive_number(t: _Tok) -> str:
