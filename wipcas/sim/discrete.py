@@ -112,17 +112,18 @@ def _load_plant(generated: Path | None, actuation=Actuation.WHEEL) -> ca.Functio
 
 def plant_step_function(name: str = "wip_plant_step", plant: ca.Function | None = None) -> ca.Function:
     """(x, u, p, dt) -> x_next: one classical RK4 step of ``plant`` (default: the derived
-    wheel-actuated wip_plant) with u held constant."""
+    wheel-actuated wip_plant) with u held constant: ``casadi.simpleRK(f, 1, 4)``, the same
+    RK4 as the continuous loop's fixed-step integrator (:mod:`wipcas.sim.closedloop`)."""
     f = plant or _load_plant(None)
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", len(PARAM_NAMES))
     dt = ca.SX.sym("dt")
-    k1 = f(x, u, p)
-    k2 = f(x + dt / 2 * k1, u, p)
-    k3 = f(x + dt / 2 * k2, u, p)
-    k4 = f(x + dt * k3, u, p)
-    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # simpleRK integrates f(x, q) with a constant q: here q = [u, p] (the held input)
+    q = ca.SX.sym("q", 2 + len(PARAM_NAMES))
+    xs = ca.SX.sym("xs", 7)
+    rhs = ca.Function("f", [xs, q], [f(xs, q[:2], q[2:])])
+    x_next = ca.simpleRK(rhs, 1, 4)(x, ca.vertcat(u, p), dt)
     return ca.Function(name, [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
 
 
