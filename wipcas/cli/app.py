@@ -16,6 +16,11 @@ other exception (a plain ``ValueError`` from deep inside, ``TypeError``, ``KeyEr
 bug in wipcas; please report it with the command line)`` and exit 70
 (:data:`~wipcas.cli.exitcodes.INTERNAL`); the traceback is printed too when the
 environment variable ``WIPCAS_DEBUG`` is ``1``.  Exit codes: :mod:`wipcas.cli.exitcodes`.
+
+Controller plug-ins (docs/controllers.md): after the arguments are parsed and before the
+command runs, the modules named in ``WIPCAS_PLUGINS`` (comma-separated) and those of the
+entry-point group ``wipcas.controllers`` are imported; one that fails to import is one
+line naming it and exit 2.
 """
 from __future__ import annotations
 
@@ -109,6 +114,15 @@ def _workers_lost():
     return WorkersLost
 
 
+def _load_plugins() -> None:
+    """Import the controller plug-ins (``WIPCAS_PLUGINS``, entry points ``wipcas.controllers``)
+    before the command runs; a module that fails is a PluginError (one line, exit 2)."""
+    from importlib.metadata import entry_points
+    if os.environ.get("WIPCAS_PLUGINS", "").strip() or entry_points(group="wipcas.controllers"):
+        from wipcas.control.registry import load_plugins
+        load_plugins()
+
+
 def _main(argv) -> int:
     try:
         with guard():
@@ -118,6 +132,7 @@ def _main(argv) -> int:
                 args = build_parser().parse_args(argv)
             except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)
                 return stop.code if isinstance(stop.code, int) else exitcodes.USAGE
+            _load_plugins()
             return args.func(args)
     except KeyboardInterrupt as err:     # interrupt.Interrupted: SIGINT, SIGTERM, SIGHUP
         return _stopped(err)

@@ -9,9 +9,12 @@ Layout (every section optional except where stated)::
     model = "derived"                 # "derived" (default) | "printed"
     actuation = "wheel"               # "wheel" (default, the paper's B-bar) | "body"
     m_p = 3.0                         # any Params field, overriding the preset
+    [vehicle.geometry]                # or: masses and sizes instead of Params (then [vehicle]
+    body_mass = 2.4                   # gives only model, actuation and g, all required but
+                                      # model): wipcas.model.geometry.VehicleGeometry
 
     [controller]
-    variant = "corrected"             # "corrected" (default) | "printed" | "lqr"
+    variant = "corrected"             # "corrected" (default) | "printed" | "lqr" | a plug-in
     k1 = 4.0                          # any field of the variant's gains, overriding its
                                       # defaults: Gains (printed, corrected) or LqrGains (lqr)
     torque_limit = 30.0               # N*m per wheel (default: none)
@@ -51,18 +54,22 @@ from enum import Enum
 import re
 import tomllib
 import unicodedata
+import warnings
 from dataclasses import fields
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from wipcas.base import validation
 from wipcas.base.errors import ConfigError
 from wipcas.io import shipped as scenario_files
-from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
 from wipcas.control.fuzzy import FuzzySystem
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
+from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
 from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise,
                                  Push, Scenario, SimOptions)
 from wipcas.control.trajectory import TrajectoryKind, make_trajectory
@@ -71,21 +78,39 @@ __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_di
            "scenario_to_toml"]
 
 SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push",
-            "montecarlo")
+            "montecarlo", "identify", "experiment")
+#: sections read by one command only, and not part of the Scenario (wipcas.io.idconfig)
+COMMAND_SECTIONS = ("identify", "experiment")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
 PUSH_NAMES = ("t", "theta_dot")
-GAIN_NAMES = tuple(f.name for f in fields(Gains))
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 SIM_NAMES = tuple(f.name for f in fields(SimOptions))
 PRESETS = ("paper",)
-#: ``[controller] gains``: "defaults" opts in to Gains.defaults(variant) for any vehicle.
+#: ``[controller] gains``: "defaults" opts in to the family's default gains for any vehicle.
 GAIN_SOURCES = ("defaults",)
-#: The gains each variant's law uses (the others are carried but unused).
-USED_GAINS = {
-    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k not in ("c_v", "ghat_omega0_scale")),
-    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES
-                                       if k not in ("k3", "gamma3", "gamma4", "ghat_omega0_scale")),
-}
+
+
+class _UsedGains(Mapping):
+    """{variant: the gains a scenario must give on a vehicle other than the paper's}, read
+    from the registry (``ControllerFamily.required_gains``)."""
+
+    def __getitem__(self, variant) -> tuple[str, ...]:
+        fam = registry.find(variant)
+        if fam is None:
+            raise KeyError(variant)
+        return fam.required_gains()
+
+    def __iter__(self):
+        return iter(registry.names())
+
+    def __len__(self) -> int:
+        return len(registry.names())
+
+
+#: The gains each family's law needs (the others are carried but unused); from the registry.
+USED_GAINS = _UsedGains()
+#: The gain names of the built-in adaptive fuzzy families (printed, corrected).
+GAIN_NAMES = registry.get("corrected").gain_names
 MAX_FILE_BYTES = 1_000_000
 MAX_NAME = 200
 #: deepest nesting of arrays and inline tables ([ and { outside strings and comments) that
@@ -156,6 +181,14 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
     without gains; see :func:`scenario_from_dict`.  ``path`` may also name a scenario
     shipped with wipcas (``paper``, ``vehicles/desktop``; :mod:`wipcas.io.shipped`)."""
+    path, data = load_toml(path)
+    return scenario_from_dict(data, source=str(path), default_name=path.stem,
+                              require_gains=require_gains)
+
+
+def load_toml(path: str | Path) -> tuple[Path, dict]:
+    """(resolved path, parsed TOML) of a scenario file, with every check of
+    :func:`load_scenario` on the file itself (size, encoding, nesting, syntax)."""
     if isinstance(path, bool) or not isinstance(path, (str, Path)):
         raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
                         "(str or pathlib.Path)")
@@ -191,8 +224,7 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
                           f"nest arrays/inline tables at most {MAX_NESTING} deep") from None
     except ValueError as err:      # e.g. an integer literal beyond Python's digit limit
         raise ConfigError(f"{path}: not usable TOML: {err}") from None
-    return scenario_from_dict(data, source=str(path), default_name=path.stem,
-                              require_gains=require_gains)
+    return path, data
 
 
 _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
@@ -357,8 +389,43 @@ def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
     return Params(**values)
 
 
+def _geo_key(msg: str) -> str:
+    """'geometry.r = ...' (wipcas.model.geometry) -> '[vehicle.geometry].r = ...'."""
+    return "[vehicle.geometry]." + msg[len("geometry."):] if msg.startswith("geometry.") else msg
+
+
+def _vehicle_geometry(cx: _Ctx, t: dict) -> Params:
+    """``[vehicle.geometry]``: masses and sizes instead of inertias (wipcas.model.geometry);
+    [vehicle] then gives only model, actuation (required) and g."""
+    clash = [k for k in ("preset",) + PARAM_NAMES if k in t and k != "g"]
+    if clash:
+        raise cx.fail(f"[vehicle].{clash[0]}", t[clash[0]], "not allowed with [vehicle.geometry] "
+                      "(the geometry gives the masses, sizes and inertias; only g goes beside it)")
+    for k in ("actuation", "g"):
+        if k not in t:
+            raise cx.fail(f"[vehicle].{k}", _MISSING, "required with [vehicle.geometry]")
+    geo = cx.table("[vehicle.geometry]", t["geometry"])
+    names = tuple(f.name for f in fields(VehicleGeometry))
+    cx.known("[vehicle.geometry]", geo, names)
+    missing = [k for k in names if k not in geo]
+    if missing:
+        raise cx.fail(f"[vehicle.geometry].{missing[0]}", _MISSING, f"required (give all of {list(names)})")
+    try:
+        geom = VehicleGeometry(**{k: cx.number(f"[vehicle.geometry].{k}", geo[k]) for k in names})
+    except ValueError as err:
+        raise ConfigError(f"{cx.source}: {_geo_key(str(err))}") from None
+    for w in geometry_warnings(geom):
+        warnings.warn(f"{cx.source}: {_geo_key(w)}", stacklevel=2)
+    return params_from_geometry(geom, cx.number("[vehicle].g", t["g"]))
+
+
 def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
-    cx.known("[vehicle]", t, ("preset", "model", "actuation") + PARAM_NAMES)
+    cx.known("[vehicle]", t, ("preset", "model", "actuation", "geometry") + PARAM_NAMES)
+    if "geometry" in t:
+        params = _vehicle_geometry(cx, t)
+        model = cx.choice("[vehicle].model", t.get("model", "derived"), ("derived",))
+        actuation = cx.choice("[vehicle].actuation", t["actuation"], tuple(v.value for v in Actuation))
+        return params, PlantVariant(model), Actuation(actuation)
     base = None
     if "preset" in t:
         cx.choice("[vehicle].preset", t["preset"], PRESETS)
@@ -371,17 +438,20 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
-    variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
-                                          tuple(v.value for v in ControllerVariant)))
-    # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
-    cls = gains_class(variant)
-    names = tuple(f.name for f in fields(cls))
+    variant = t.get("variant", "corrected")
+    if not isinstance(variant, str) or registry.find(variant) is None:
+        raise cx.fail("[controller].variant", variant,
+                      f"must be one of {list(registry.names())} (the registered controller "
+                      "families; a plug-in's module is named in WIPCAS_PLUGINS, docs/controllers.md)")
+    # the keys of the chosen family's gains (its gains dataclass), the ones it needs
+    family = registry.get(variant)
+    cls = family.gains
+    names = family.gain_names
     cx.known("[controller]", t, ("variant", "nominal", "fuzzy", "actuation", "torque_limit", "gains")
              + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
-    # lqr designs K from the nominal model of whatever vehicle: its weights carry over
-    missing = ([] if variant is ControllerVariant.LQR
-               else [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t])
+    # portable gains (lqr: K is designed from the nominal model of whatever vehicle) carry over
+    missing = [k for k in family.required_gains() if k not in t]
     if require_gains and missing and not defaults_ok and vehicle != Params.paper():
         raise ConfigError(
             f"{cx.source}: [controller]: the vehicle is not the paper's and {missing} "
@@ -389,7 +459,7 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
             f"carry over. Run `wipcas tune --config {cx.source} --out TUNED.toml` to design "
             "gains for this vehicle (and use TUNED.toml), or set [controller] gains = "
             "\"defaults\" to use the Section 6 gains anyway")
-    values = cls.defaults(variant).as_dict()
+    values = registry.gains_dict(family.default_gains())
     for k in names:
         if k in t:
             values[k] = cx.number(f"[controller].{k}", t[k])
@@ -517,8 +587,8 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "name": sc.name,
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
                     **sc.vehicle.as_dict()},
-        "controller": {"variant": ctrl.variant.value, "actuation": ctrl.actuation.value,
-                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict(),
+        "controller": {"variant": ctrl.variant, "actuation": ctrl.actuation.value,
+                       **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict(),
                        "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
                                  "widths": [list(r) for r in ctrl.fuzzy.widths]}},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
