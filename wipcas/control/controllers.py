@@ -28,7 +28,8 @@ import numpy as np
 
 from wipcas.model.exported import Actuation
 from wipcas.control.fuzzy import FuzzySystem
-from wipcas.model.params import Params, finite_float, show_value
+from wipcas.base import validation
+from wipcas.model.params import Params
 from wipcas.control import registry
 from wipcas.control.registry import ControllerStructure, ControllerVariant, gains_vector
 from wipcas.control.laws.adaptive_fuzzy import GAIN_NAMES, Gains, nominal_gains
@@ -70,15 +71,8 @@ def _initial_adaptive_function(structure: ControllerStructure) -> ca.Function:
 
 
 def _torque_limit(value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value <= 0:
-        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
-                         "(N*m per wheel; math.inf for no limit)")
-    x = finite_float(value)
-    if x is None and isinstance(value, int):
-        raise ValueError(f"controller.torque_limit = {show_value(value)}: must be a number > 0 "
-                         "(N*m per wheel; math.inf for no limit); this integer is beyond the "
-                         "floating-point range")
-    return math.inf if x is None else x
+    return validation.positive_or_inf("controller.torque_limit", value,
+                                      "must be a number > 0 (N*m per wheel; math.inf for no limit)")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,10 @@ Layout (every section optional except where stated)::
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
 
+    [controller.fuzzy]                # the fuzzy system (28)-(31) over (theta, theta_dot);
+    centres = [[-0.52, 0.0, 0.52], [-0.52, 0.0, 0.52]]   # default: Section 6's, 5 sets of
+    widths = [[0.13, 0.13, 0.13], [0.13, 0.13, 0.13]]   # width pi/24 per input (rad, rad/s)
+
     [trajectory]                      # required
     kind = "circle"                   # and that kind's keys (see wipcas.control.trajectory)
     radius = 2.0
@@ -58,9 +62,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from wipcas.base import validation
+from wipcas.base.errors import ConfigError
 from wipcas.io import shipped as scenario_files
 from wipcas.control import registry
 from wipcas.control.controllers import Controller
+from wipcas.control.fuzzy import FuzzySystem
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
@@ -114,10 +121,6 @@ MAX_NAME = 200
 MAX_NESTING = 32
 
 
-class ConfigError(ValueError):
-    """Invalid scenario file: the message names the file, the key, the value and what is allowed."""
-
-
 # --------------------------------------------------------------------------- checks
 class _Ctx:
     def __init__(self, source: str):
@@ -127,32 +130,22 @@ class _Ctx:
         shown = "(missing)" if value is _MISSING else _show(value)
         return ConfigError(f"{self.source}: {key} = {shown}: {allowed}")
 
+    def check(self, rule, key: str, value: Any, *args, **kw):
+        """``rule(where, value, ...)`` of :mod:`wipcas.base.validation` for ``key`` of this
+        file: a ConfigError naming the file and key, the value as TOML spells it."""
+        return rule(f"{self.source}: {key}", value, *args, show=_show, error=ConfigError, **kw)
+
     def number(self, key: str, value: Any, rule: str = "positive") -> float:
-        allowed = {"positive": "must be a finite number > 0",
-                   "nonnegative": "must be a finite number >= 0",
-                   "finite": "must be a finite number"}[rule]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
-                            "true/false and strings are not numbers)")
-        try:
-            x = float(value)
-        except OverflowError:
-            raise self.fail(key, value, f"{allowed} (this integer is beyond the "
-                            "floating-point range)") from None
-        if not math.isfinite(x):
-            raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
-        if (rule == "positive" and not x > 0) or (rule == "nonnegative" and not x >= 0):
-            raise self.fail(key, value, allowed)
-        return x
+        check = {"positive": validation.positive, "nonnegative": validation.nonnegative,
+                 "finite": validation.finite}[rule]
+        return self.check(check, key, value, type_note="; true/false and strings are not numbers")
 
     def integer(self, key: str, value: Any, minimum: int = 1, maximum: int | None = None) -> int:
         """An integer >= minimum (and <= maximum; default: fits in 64 bits)."""
         hi = 2**63 - 1 if maximum is None else maximum
-        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= hi:
-            allowed = (f"must be an integer >= {minimum}" if maximum is None
-                       else f"must be an integer from {minimum} to {maximum:.0e}")
-            raise self.fail(key, value, allowed + (" (below 2^63)" if maximum is None else ""))
-        return int(value)
+        allowed = (f"must be an integer >= {minimum} (below 2^63)" if maximum is None
+                   else f"must be an integer from {minimum} to {maximum:.0e}")
+        return self.check(validation.integer, key, value, minimum, hi, allowed)
 
     def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
         if not isinstance(value, str) or value not in allowed:
@@ -457,7 +450,7 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
     family = registry.get(variant)
     cls = family.gains
     names = family.gain_names
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains",
+    cx.known("[controller]", t, ("variant", "nominal", "fuzzy", "actuation", "torque_limit", "gains",
                                  "implementation", "precision") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
     # portable gains (lqr: K is designed from the nominal model of whatever vehicle) carry over
@@ -484,7 +477,33 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
     for key, opt in (("implementation", Implementation), ("precision", Precision)):  # issue 17
         if key in t:
             extra[key] = opt(cx.choice(f"[controller].{key}", t[key], tuple(v.value for v in opt)))
+    if "fuzzy" in t:
+        extra["fuzzy"] = _fuzzy(cx, cx.table("[controller.fuzzy]", t["fuzzy"]))
     return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
+
+
+#: the fuzzy system's inputs: the controllers evaluate xi(theta, theta_dot) (31)
+FUZZY_INPUTS = ("theta", "theta_dot")
+FUZZY_NAMES = ("centres", "widths")
+
+
+def _fuzzy(cx: _Ctx, t: dict) -> FuzzySystem:
+    """[controller.fuzzy]: centres and widths, one row per input (theta, theta_dot)."""
+    cx.known("[controller.fuzzy]", t, FUZZY_NAMES)
+    for k in FUZZY_NAMES:
+        if k not in t:
+            raise cx.fail(f"[controller.fuzzy].{k}", _MISSING,
+                          f"required; [controller.fuzzy] needs {list(FUZZY_NAMES)}")
+        rows = t[k]
+        if not isinstance(rows, list) or len(rows) != len(FUZZY_INPUTS) \
+                or not all(isinstance(r, list) for r in rows):
+            raise cx.fail(f"[controller.fuzzy].{k}", rows,
+                          f"must be {len(FUZZY_INPUTS)} arrays of numbers, one per input "
+                          f"{list(FUZZY_INPUTS)} (one number per fuzzy set)")
+    try:
+        return FuzzySystem(centres=t["centres"], widths=t["widths"])
+    except ValueError as err:           # shapes, non-finite values, widths <= 0, spacing
+        raise ConfigError(f"{cx.source}: [controller.fuzzy].{err}") from None
 
 
 _TRAJ_KEY = re.compile(r"key '([^']+)'")
@@ -510,8 +529,8 @@ def _trajectory(cx: _Ctx, t: dict):
 def _initial(cx: _Ctx, t: dict) -> Initial:
     cx.known("[initial]", t, INITIAL_NAMES)
     values = {k: cx.number(f"[initial].{k}", v, "finite") for k, v in t.items()}
-    if "theta" in values and abs(values["theta"]) >= math.pi / 2:
-        raise cx.fail("[initial].theta", t["theta"], "must satisfy |theta| < pi/2 (upright)")
+    if "theta" in values:
+        cx.check(validation.upright, "[initial].theta", t["theta"])
     return Initial(**values)
 
 
@@ -545,9 +564,8 @@ def _noise(cx: _Ctx, t: dict, section: str = "[noise]") -> Noise:
         elif k == "rate_hz":
             values[k] = cx.number(f"{section}.rate_hz", v)
         else:
-            values[k] = cx.number(f"{section}.{k}", v, "finite")
-            if values[k] < 0:
-                raise cx.fail(f"{section}.{k}", v, "must be a standard deviation >= 0")
+            values[k] = cx.check(validation.noise_std, f"{section}.{k}", v,
+                                 type_note="; true/false and strings are not numbers")
     return Noise(**values)
 
 
@@ -562,8 +580,8 @@ def _push(cx: _Ctx, t: dict) -> Push:
 
 # --------------------------------------------------------------------------- dumping
 def scenario_to_dict(sc: Scenario) -> dict:
-    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset).
-    The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
+    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset; the
+    fuzzy system as ``[controller.fuzzy]`` centres and widths)."""
     ctrl = sc.controller
     limit = {} if math.isinf(ctrl.torque_limit) else {"torque_limit": ctrl.torque_limit}
     if sc.implementation is not Implementation.MODEL:   # the default is not written (issue 17)
@@ -578,7 +596,9 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
                     **sc.vehicle.as_dict()},
         "controller": {"variant": ctrl.variant, "actuation": ctrl.actuation.value,
-                       **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict()},
+                       **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict(),
+                       "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
+                                 "widths": [list(r) for r in ctrl.fuzzy.widths]}},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
