@@ -9,16 +9,25 @@ Layout (every section optional except where stated)::
     model = "derived"                 # "derived" (default) | "printed"
     actuation = "wheel"               # "wheel" (default, the paper's B-bar) | "body"
     m_p = 3.0                         # any Params field, overriding the preset
+    [vehicle.geometry]                # or: masses and sizes instead of Params (then [vehicle]
+    body_mass = 2.4                   # gives only model, actuation and g, all required but
+                                      # model): wipcas.model.geometry.VehicleGeometry
 
     [controller]
-    variant = "corrected"             # "corrected" (default) | "printed" | "lqr"
+    variant = "corrected"             # "corrected" (default) | "printed" | "lqr" | a plug-in
     k1 = 4.0                          # any field of the variant's gains, overriding its
                                       # defaults: Gains (printed, corrected) or LqrGains (lqr)
     torque_limit = 30.0               # N*m per wheel (default: none)
     actuation = "wheel"               # what the controller believes (default: [vehicle] actuation)
+    implementation = "model"          # "model" (default) | "firmware": the generated C in the
+    precision = "single"              # sampled loop, "single" (default) | "double" (docs/firmware-in-the-loop.md)
 
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)
+
+    [controller.fuzzy]                # the fuzzy system (28)-(31) over (theta, theta_dot);
+    centres = [[-0.52, 0.0, 0.52], [-0.52, 0.0, 0.52]]   # default: Section 6's, 5 sets of
+    widths = [[0.13, 0.13, 0.13], [0.13, 0.13, 0.13]]   # width pi/24 per input (rad, rad/s)
 
     [trajectory]                      # required
     kind = "circle"                   # and that kind's keys (see wipcas.control.trajectory)
@@ -47,48 +56,69 @@ from enum import Enum
 import re
 import tomllib
 import unicodedata
+import warnings
 from dataclasses import fields
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from wipcas.base import validation
+from wipcas.base.errors import ConfigError
 from wipcas.io import shipped as scenario_files
-from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
+from wipcas.control.fuzzy import FuzzySystem
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.params import PARAM_NAMES, Params
-from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise,
-                                 Push, Scenario, SimOptions)
+from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
+from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Implementation, Initial,
+                                 IntegratorKind, Noise, Precision, Push, Scenario, SimOptions)
 from wipcas.control.trajectory import TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
            "scenario_to_toml"]
 
 SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push",
-            "montecarlo")
+            "montecarlo", "identify", "experiment")
+#: sections read by one command only, and not part of the Scenario (wipcas.io.idconfig)
+COMMAND_SECTIONS = ("identify", "experiment")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
 PUSH_NAMES = ("t", "theta_dot")
-GAIN_NAMES = tuple(f.name for f in fields(Gains))
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
 SIM_NAMES = tuple(f.name for f in fields(SimOptions))
 PRESETS = ("paper",)
-#: ``[controller] gains``: "defaults" opts in to Gains.defaults(variant) for any vehicle.
+#: ``[controller] gains``: "defaults" opts in to the family's default gains for any vehicle.
 GAIN_SOURCES = ("defaults",)
-#: The gains each variant's law uses (the others are carried but unused).
-USED_GAINS = {
-    ControllerVariant.PRINTED: tuple(k for k in GAIN_NAMES if k not in ("c_v", "ghat_omega0_scale")),
-    ControllerVariant.CORRECTED: tuple(k for k in GAIN_NAMES
-                                       if k not in ("k3", "gamma3", "gamma4", "ghat_omega0_scale")),
-}
+
+
+class _UsedGains(Mapping):
+    """{variant: the gains a scenario must give on a vehicle other than the paper's}, read
+    from the registry (``ControllerFamily.required_gains``)."""
+
+    def __getitem__(self, variant) -> tuple[str, ...]:
+        fam = registry.find(variant)
+        if fam is None:
+            raise KeyError(variant)
+        return fam.required_gains()
+
+    def __iter__(self):
+        return iter(registry.names())
+
+    def __len__(self) -> int:
+        return len(registry.names())
+
+
+#: The gains each family's law needs (the others are carried but unused); from the registry.
+USED_GAINS = _UsedGains()
+#: The gain names of the built-in adaptive fuzzy families (printed, corrected).
+GAIN_NAMES = registry.get("corrected").gain_names
 MAX_FILE_BYTES = 1_000_000
 MAX_NAME = 200
 #: deepest nesting of arrays and inline tables ([ and { outside strings and comments) that
 #: a scenario file may have; a real one has 2.  Checked before parsing: Python's TOML
 #: parser recurses once per level, so 100,000 levels (200 kB) would exhaust the stack.
 MAX_NESTING = 32
-
-
-class ConfigError(ValueError):
-    """Invalid scenario file: the message names the file, the key, the value and what is allowed."""
 
 
 # --------------------------------------------------------------------------- checks
@@ -100,32 +130,22 @@ class _Ctx:
         shown = "(missing)" if value is _MISSING else _show(value)
         return ConfigError(f"{self.source}: {key} = {shown}: {allowed}")
 
+    def check(self, rule, key: str, value: Any, *args, **kw):
+        """``rule(where, value, ...)`` of :mod:`wipcas.base.validation` for ``key`` of this
+        file: a ConfigError naming the file and key, the value as TOML spells it."""
+        return rule(f"{self.source}: {key}", value, *args, show=_show, error=ConfigError, **kw)
+
     def number(self, key: str, value: Any, rule: str = "positive") -> float:
-        allowed = {"positive": "must be a finite number > 0",
-                   "nonnegative": "must be a finite number >= 0",
-                   "finite": "must be a finite number"}[rule]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, value, f"{allowed} (got {type(value).__name__}; "
-                            "true/false and strings are not numbers)")
-        try:
-            x = float(value)
-        except OverflowError:
-            raise self.fail(key, value, f"{allowed} (this integer is beyond the "
-                            "floating-point range)") from None
-        if not math.isfinite(x):
-            raise self.fail(key, value, f"{allowed} (nan and inf are not allowed)")
-        if (rule == "positive" and not x > 0) or (rule == "nonnegative" and not x >= 0):
-            raise self.fail(key, value, allowed)
-        return x
+        check = {"positive": validation.positive, "nonnegative": validation.nonnegative,
+                 "finite": validation.finite}[rule]
+        return self.check(check, key, value, type_note="; true/false and strings are not numbers")
 
     def integer(self, key: str, value: Any, minimum: int = 1, maximum: int | None = None) -> int:
         """An integer >= minimum (and <= maximum; default: fits in 64 bits)."""
         hi = 2**63 - 1 if maximum is None else maximum
-        if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= hi:
-            allowed = (f"must be an integer >= {minimum}" if maximum is None
-                       else f"must be an integer from {minimum} to {maximum:.0e}")
-            raise self.fail(key, value, allowed + (" (below 2^63)" if maximum is None else ""))
-        return int(value)
+        allowed = (f"must be an integer >= {minimum} (below 2^63)" if maximum is None
+                   else f"must be an integer from {minimum} to {maximum:.0e}")
+        return self.check(validation.integer, key, value, minimum, hi, allowed)
 
     def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
         if not isinstance(value, str) or value not in allowed:
@@ -163,6 +183,14 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
     ``require_gains=False`` (``wipcas tune``) accepts a vehicle other than the paper's
     without gains; see :func:`scenario_from_dict`.  ``path`` may also name a scenario
     shipped with wipcas (``paper``, ``vehicles/desktop``; :mod:`wipcas.io.shipped`)."""
+    path, data = load_toml(path)
+    return scenario_from_dict(data, source=str(path), default_name=path.stem,
+                              require_gains=require_gains)
+
+
+def load_toml(path: str | Path) -> tuple[Path, dict]:
+    """(resolved path, parsed TOML) of a scenario file, with every check of
+    :func:`load_scenario` on the file itself (size, encoding, nesting, syntax)."""
     if isinstance(path, bool) or not isinstance(path, (str, Path)):
         raise TypeError(f"load_scenario(path = {path!r}): expected the path of a TOML file "
                         "(str or pathlib.Path)")
@@ -198,8 +226,7 @@ def load_scenario(path: str | Path, require_gains: bool = True) -> Scenario:
                           f"nest arrays/inline tables at most {MAX_NESTING} deep") from None
     except ValueError as err:      # e.g. an integer literal beyond Python's digit limit
         raise ConfigError(f"{path}: not usable TOML: {err}") from None
-    return scenario_from_dict(data, source=str(path), default_name=path.stem,
-                              require_gains=require_gains)
+    return path, data
 
 
 _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
@@ -341,8 +368,9 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     push = _push(cx, cx.table("[push]", data["push"])) if "push" in data else None
     montecarlo = (parse_montecarlo(cx, data["montecarlo"], lambda sec, t: _noise(cx, t, sec))
                   if "montecarlo" in data else None)
+    code = {k: extra.pop(k) for k in ("implementation", "precision") if k in extra}
     try:
-        scenario = Scenario(vehicle=vehicle, vehicle_model=model,
+        scenario = Scenario(vehicle=vehicle, vehicle_model=model, **code,
                             controller=Controller.build(variant, nominal, gains, **extra),
                             trajectory=trajectory, initial=initial, sim=sim, name=name,
                             actuation=actuation, noise=noise, push=push, montecarlo=montecarlo)
@@ -364,8 +392,43 @@ def _params(cx: _Ctx, section: str, table: dict, base: Params | None) -> Params:
     return Params(**values)
 
 
+def _geo_key(msg: str) -> str:
+    """'geometry.r = ...' (wipcas.model.geometry) -> '[vehicle.geometry].r = ...'."""
+    return "[vehicle.geometry]." + msg[len("geometry."):] if msg.startswith("geometry.") else msg
+
+
+def _vehicle_geometry(cx: _Ctx, t: dict) -> Params:
+    """``[vehicle.geometry]``: masses and sizes instead of inertias (wipcas.model.geometry);
+    [vehicle] then gives only model, actuation (required) and g."""
+    clash = [k for k in ("preset",) + PARAM_NAMES if k in t and k != "g"]
+    if clash:
+        raise cx.fail(f"[vehicle].{clash[0]}", t[clash[0]], "not allowed with [vehicle.geometry] "
+                      "(the geometry gives the masses, sizes and inertias; only g goes beside it)")
+    for k in ("actuation", "g"):
+        if k not in t:
+            raise cx.fail(f"[vehicle].{k}", _MISSING, "required with [vehicle.geometry]")
+    geo = cx.table("[vehicle.geometry]", t["geometry"])
+    names = tuple(f.name for f in fields(VehicleGeometry))
+    cx.known("[vehicle.geometry]", geo, names)
+    missing = [k for k in names if k not in geo]
+    if missing:
+        raise cx.fail(f"[vehicle.geometry].{missing[0]}", _MISSING, f"required (give all of {list(names)})")
+    try:
+        geom = VehicleGeometry(**{k: cx.number(f"[vehicle.geometry].{k}", geo[k]) for k in names})
+    except ValueError as err:
+        raise ConfigError(f"{cx.source}: {_geo_key(str(err))}") from None
+    for w in geometry_warnings(geom):
+        warnings.warn(f"{cx.source}: {_geo_key(w)}", stacklevel=2)
+    return params_from_geometry(geom, cx.number("[vehicle].g", t["g"]))
+
+
 def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
-    cx.known("[vehicle]", t, ("preset", "model", "actuation") + PARAM_NAMES)
+    cx.known("[vehicle]", t, ("preset", "model", "actuation", "geometry") + PARAM_NAMES)
+    if "geometry" in t:
+        params = _vehicle_geometry(cx, t)
+        model = cx.choice("[vehicle].model", t.get("model", "derived"), ("derived",))
+        actuation = cx.choice("[vehicle].actuation", t["actuation"], tuple(v.value for v in Actuation))
+        return params, PlantVariant(model), Actuation(actuation)
     base = None
     if "preset" in t:
         cx.choice("[vehicle].preset", t["preset"], PRESETS)
@@ -378,16 +441,20 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):
-    variant = ControllerVariant(cx.choice("[controller].variant", t.get("variant", "corrected"),
-                                          tuple(v.value for v in ControllerVariant)))
-    # the keys of the chosen variant's gains (Gains, or LqrGains for lqr)
-    cls = gains_class(variant)
-    names = tuple(f.name for f in fields(cls))
-    cx.known("[controller]", t, ("variant", "nominal", "actuation", "torque_limit", "gains") + names)
+    variant = t.get("variant", "corrected")
+    if not isinstance(variant, str) or registry.find(variant) is None:
+        raise cx.fail("[controller].variant", variant,
+                      f"must be one of {list(registry.names())} (the registered controller "
+                      "families; a plug-in's module is named in WIPCAS_PLUGINS, docs/controllers.md)")
+    # the keys of the chosen family's gains (its gains dataclass), the ones it needs
+    family = registry.get(variant)
+    cls = family.gains
+    names = family.gain_names
+    cx.known("[controller]", t, ("variant", "nominal", "fuzzy", "actuation", "torque_limit", "gains",
+                                 "implementation", "precision") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
-    # lqr designs K from the nominal model of whatever vehicle: its weights carry over
-    missing = ([] if variant is ControllerVariant.LQR
-               else [k for k in USED_GAINS.get(variant, GAIN_NAMES) if k not in t])
+    # portable gains (lqr: K is designed from the nominal model of whatever vehicle) carry over
+    missing = [k for k in family.required_gains() if k not in t]
     if require_gains and missing and not defaults_ok and vehicle != Params.paper():
         raise ConfigError(
             f"{cx.source}: [controller]: the vehicle is not the paper's and {missing} "
@@ -395,7 +462,7 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
             f"carry over. Run `wipcas tune --config {cx.source} --out TUNED.toml` to design "
             "gains for this vehicle (and use TUNED.toml), or set [controller] gains = "
             "\"defaults\" to use the Section 6 gains anyway")
-    values = cls.defaults(variant).as_dict()
+    values = registry.gains_dict(family.default_gains())
     for k in names:
         if k in t:
             values[k] = cx.number(f"[controller].{k}", t[k])
@@ -407,7 +474,36 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
                                                tuple(v.value for v in Actuation)))}
     if "torque_limit" in t:
         extra["torque_limit"] = cx.number("[controller].torque_limit", t["torque_limit"])
+    for key, opt in (("implementation", Implementation), ("precision", Precision)):  # issue 17
+        if key in t:
+            extra[key] = opt(cx.choice(f"[controller].{key}", t[key], tuple(v.value for v in opt)))
+    if "fuzzy" in t:
+        extra["fuzzy"] = _fuzzy(cx, cx.table("[controller.fuzzy]", t["fuzzy"]))
     return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
+
+
+#: the fuzzy system's inputs: the controllers evaluate xi(theta, theta_dot) (31)
+FUZZY_INPUTS = ("theta", "theta_dot")
+FUZZY_NAMES = ("centres", "widths")
+
+
+def _fuzzy(cx: _Ctx, t: dict) -> FuzzySystem:
+    """[controller.fuzzy]: centres and widths, one row per input (theta, theta_dot)."""
+    cx.known("[controller.fuzzy]", t, FUZZY_NAMES)
+    for k in FUZZY_NAMES:
+        if k not in t:
+            raise cx.fail(f"[controller.fuzzy].{k}", _MISSING,
+                          f"required; [controller.fuzzy] needs {list(FUZZY_NAMES)}")
+        rows = t[k]
+        if not isinstance(rows, list) or len(rows) != len(FUZZY_INPUTS) \
+                or not all(isinstance(r, list) for r in rows):
+            raise cx.fail(f"[controller.fuzzy].{k}", rows,
+                          f"must be {len(FUZZY_INPUTS)} arrays of numbers, one per input "
+                          f"{list(FUZZY_INPUTS)} (one number per fuzzy set)")
+    try:
+        return FuzzySystem(centres=t["centres"], widths=t["widths"])
+    except ValueError as err:           # shapes, non-finite values, widths <= 0, spacing
+        raise ConfigError(f"{cx.source}: [controller.fuzzy].{err}") from None
 
 
 _TRAJ_KEY = re.compile(r"key '([^']+)'")
@@ -433,8 +529,8 @@ def _trajectory(cx: _Ctx, t: dict):
 def _initial(cx: _Ctx, t: dict) -> Initial:
     cx.known("[initial]", t, INITIAL_NAMES)
     values = {k: cx.number(f"[initial].{k}", v, "finite") for k, v in t.items()}
-    if "theta" in values and abs(values["theta"]) >= math.pi / 2:
-        raise cx.fail("[initial].theta", t["theta"], "must satisfy |theta| < pi/2 (upright)")
+    if "theta" in values:
+        cx.check(validation.upright, "[initial].theta", t["theta"])
     return Initial(**values)
 
 
@@ -468,9 +564,8 @@ def _noise(cx: _Ctx, t: dict, section: str = "[noise]") -> Noise:
         elif k == "rate_hz":
             values[k] = cx.number(f"{section}.rate_hz", v)
         else:
-            values[k] = cx.number(f"{section}.{k}", v, "finite")
-            if values[k] < 0:
-                raise cx.fail(f"{section}.{k}", v, "must be a standard deviation >= 0")
+            values[k] = cx.check(validation.noise_std, f"{section}.{k}", v,
+                                 type_note="; true/false and strings are not numbers")
     return Noise(**values)
 
 
@@ -485,10 +580,12 @@ def _push(cx: _Ctx, t: dict) -> Push:
 
 # --------------------------------------------------------------------------- dumping
 def scenario_to_dict(sc: Scenario) -> dict:
-    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset).
-    The fuzzy system is always FuzzySystem.section6(2) and is not recorded."""
+    """The resolved scenario as a TOML-shaped dict (everything explicit, no preset; the
+    fuzzy system as ``[controller.fuzzy]`` centres and widths)."""
     ctrl = sc.controller
     limit = {} if math.isinf(ctrl.torque_limit) else {"torque_limit": ctrl.torque_limit}
+    if sc.implementation is not Implementation.MODEL:   # the default is not written (issue 17)
+        limit.update(implementation=sc.implementation.value, precision=sc.precision.value)
     extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
     if sc.push is not None:
         extra["push"] = {"t": sc.push.t, "theta_dot": sc.push.theta_dot}
@@ -498,8 +595,10 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "name": sc.name,
         "vehicle": {"model": sc.vehicle_model.value, "actuation": sc.actuation.value,
                     **sc.vehicle.as_dict()},
-        "controller": {"variant": ctrl.variant.value, "actuation": ctrl.actuation.value,
-                       **limit, **ctrl.gains.as_dict(), "nominal": ctrl.nominal.as_dict()},
+        "controller": {"variant": ctrl.variant, "actuation": ctrl.actuation.value,
+                       **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict(),
+                       "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
+                                 "widths": [list(r) for r in ctrl.fuzzy.widths]}},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)

@@ -34,9 +34,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from wipcas.base import validation
 from wipcas.model.limits import FALL_ANGLE
-from wipcas.control.controllers import (Controller, ControllerStructure, ControllerVariant,
-                                        initial_adaptive, law)
+from wipcas.control import registry
+from wipcas.control.controllers import Controller, ControllerStructure, initial_adaptive, law
 from wipcas.model.exported import STATE_NAMES, Actuation
 from wipcas.model.params import PARAM_NAMES
 
@@ -46,7 +47,8 @@ __all__ = [
     "functions", "simulate_discrete", "DiscreteResult",
 ]
 
-#: sample time of the firmware, s
+#: sample time of the firmware (1 ms), s: the one definition (wip_controller_dims.h's
+#: WIP_DT_DEFAULT, cgen.config.DT_DEFAULT and simulate_discrete's default are this)
 DT = 1e-3
 #: |theta| at which the vehicle has fallen (the continuous loop's)
 FALL_LIMIT = FALL_ANGLE
@@ -59,11 +61,14 @@ def paper_scenario():
 
 
 def firmware_controller(scenario=None) -> Controller:
-    """The scenario's controller; only the corrected variant is generated for the firmware."""
+    """The scenario's controller, if its family declares firmware support
+    (``ControllerFamily.firmware``; of the built-in ones only corrected does)."""
     ctrl = (scenario or paper_scenario()).controller
-    if ctrl.variant is not ControllerVariant.CORRECTED:
-        raise ValueError(f"controller.variant = {ctrl.variant.value!r}: only the corrected "
-                         "controller is generated for the firmware")
+    if ctrl.family.firmware is None:
+        have = [n for n in registry.names() if registry.get(n).firmware is not None]
+        raise ValueError(f"controller.variant = {ctrl.variant!r}: the {ctrl.variant!r} controller "
+                         "family declares no firmware support, so no firmware is generated for "
+                         f"it (families with firmware support: {have})")
     return ctrl
 
 
@@ -110,17 +115,18 @@ def _load_plant(generated: Path | None, actuation=Actuation.WHEEL) -> ca.Functio
 
 def plant_step_function(name: str = "wip_plant_step", plant: ca.Function | None = None) -> ca.Function:
     """(x, u, p, dt) -> x_next: one classical RK4 step of ``plant`` (default: the derived
-    wheel-actuated wip_plant) with u held constant."""
+    wheel-actuated wip_plant) with u held constant: ``casadi.simpleRK(f, 1, 4)``, the same
+    RK4 as the continuous loop's fixed-step integrator (:mod:`wipcas.sim.closedloop`)."""
     f = plant or _load_plant(None)
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", len(PARAM_NAMES))
     dt = ca.SX.sym("dt")
-    k1 = f(x, u, p)
-    k2 = f(x + dt / 2 * k1, u, p)
-    k3 = f(x + dt / 2 * k2, u, p)
-    k4 = f(x + dt * k3, u, p)
-    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # simpleRK integrates f(x, q) with a constant q: here q = [u, p] (the held input)
+    q = ca.SX.sym("q", 2 + len(PARAM_NAMES))
+    xs = ca.SX.sym("xs", 7)
+    rhs = ca.Function("f", [xs, q], [f(xs, q[:2], q[2:])])
+    x_next = ca.simpleRK(rhs, 1, 4)(x, ca.vertcat(u, p), dt)
     return ca.Function(name, [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
 
 
@@ -188,10 +194,11 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
                         f"or None (got {type(sc).__name__})")
     dt = _positive_arg("dt", dt)
     t_end = _positive_arg("t_end", t_end)
-    if isinstance(tau_max, bool) or not isinstance(tau_max, (int, float)) or math.isnan(tau_max) \
-            or not tau_max > 0:
-        raise ValueError(f"simulate_discrete(tau_max={tau_max!r}): expected a number > 0 "
-                         "(N m per wheel; math.inf for no limit)")
+    try:
+        tau_max = validation.positive_or_inf("tau_max", tau_max)
+    except ValueError:
+        raise ValueError(f"simulate_discrete(tau_max={validation.show_value(tau_max)}): expected "
+                         "a number > 0 (N m per wheel; math.inf for no limit)") from None
     n = int(round(t_end / dt))
     if n < 1 or n > 10**8:
         raise ValueError(f"simulate_discrete: t_end / dt = {t_end / dt:.3g} steps; expected "
@@ -250,8 +257,11 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
 
 
 def _positive_arg(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError(f"simulate_discrete({name}={value!r}): expected a number of seconds")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"simulate_discrete({name}={value!r}): expected a finite number > 0 (s)")
-    return float(value)
+    if not validation.is_real(value):
+        raise TypeError(f"simulate_discrete({name}={validation.show_value(value)}): expected a "
+                        "number of seconds")
+    x = validation.finite_float(value)
+    if x is None or not x > 0:        # an int beyond the float range too (not OverflowError)
+        raise ValueError(f"simulate_discrete({name}={validation.show_value(value)}): expected a "
+                         "finite number > 0 (s)")
+    return x

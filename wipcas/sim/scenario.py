@@ -6,50 +6,44 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from wipcas.control.controllers import Controller, ControllerVariant
+from wipcas.control import registry
+from wipcas.control.controllers import Controller
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
-from wipcas.model.params import Params, finite_float, show_value
+from wipcas.base import validation
+from wipcas.model.params import Params
 from wipcas.control.trajectory import Trajectory, make_trajectory
+from wipcas.base.options import Option
 from wipcas.sim import integrators
 from wipcas.sim.integrators import IntegratorKind
 from wipcas.sim.integrators.cvodes import (ATOL_RANGE, MAX_STEPS_LIMIT, RTOL_RANGE,  # noqa: F401 (re-exported)
                                           CvodesMethod, check_max_steps, check_tolerances)
 
 
-def _real(where, value, allowed):
-    """float(value) for a real number (not bool); ValueError naming ``where`` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where} = {_short(value)}: {allowed} (got {type(value).__name__})")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise ValueError(f"{where} = {_short(value)}: {allowed} (this integer is beyond the "
-                         "floating-point range)") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{where} = {value!r}: {allowed} (nan and inf are not allowed)")
-    return x
+class Implementation(Option):
+    """``[controller] implementation``: what computes the torques (issue 17)."""
+
+    MODEL = "model"         # the CasADi law inside the continuous loop (the default)
+    FIRMWARE = "firmware"   # the generated C of `wipcas codegen`, sampled at FIRMWARE_DT (SIL)
+
+
+class Precision(Option):
+    """``[controller] precision`` of the firmware build (``-DWIP_SINGLE=1`` or ``0``)."""
+
+    SINGLE = "single"       # float, as on the Cortex-M4F (default)
+    DOUBLE = "double"
+
+
+#: sample time of the firmware loop, s (= wipcas.sim.discrete.DT, the generated default)
+FIRMWARE_DT = 1e-3
 
 
 def _short(value, n: int = 60) -> str:
-    return show_value(value, n)
+    return validation.show_value(value, n)
 
 
-def _positive(where, value):
-    x = _real(where, value, "must be a finite number > 0")
-    if x <= 0:
-        raise ValueError(f"{where} = {value!r}: must be a finite number > 0")
-    return x
-
-
-def _nonnegative(where, value):
-    x = _real(where, value, "must be a finite number >= 0")
-    if x < 0:
-        raise ValueError(f"{where} = {value!r}: must be a finite number >= 0")
-    return x
-
-
-def _finite(where, value):
-    return _real(where, value, "must be a finite number")
+_positive = validation.positive
+_nonnegative = validation.nonnegative
+_finite = validation.finite
 
 
 #: Bounds of what a configuration may demand (issue 10): the output grid is allocated in full.
@@ -126,8 +120,7 @@ class Initial:
     def __post_init__(self):
         for f in fields(self):
             object.__setattr__(self, f.name, _finite(f"initial.{f.name}", getattr(self, f.name)))
-        if abs(self.theta) >= math.pi / 2:
-            raise ValueError(f"initial.theta = {self.theta}: must satisfy |theta| < pi/2 (upright)")
+        validation.upright("initial.theta", self.theta)
 
 
 @dataclass(frozen=True)
@@ -154,15 +147,8 @@ class Noise:
 
     def __post_init__(self):
         for name in STATE_NAMES:
-            v = getattr(self, name)
-            x = (None if isinstance(v, bool) or not isinstance(v, (int, float))
-                 else finite_float(v))
-            if x is None or x < 0:
-                raise ValueError(f"noise.{name} = {_short(v)}: must be a finite number >= 0 "
-                                 "(standard deviation in the state's unit)")
-            object.__setattr__(self, name, x)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"noise.seed = {_short(self.seed)}: must be an integer >= 0")
+            object.__setattr__(self, name, validation.noise_std(f"noise.{name}", getattr(self, name)))
+        object.__setattr__(self, "seed", validation.integer("noise.seed", self.seed, 0))
         object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
 
     @property
@@ -208,10 +194,18 @@ class Scenario:
     push: Push | None = None
     montecarlo: object | None = None
     """The [montecarlo] specification (only read by ``wipcas mc``)."""
+    implementation: Implementation = Implementation.MODEL
+    """``[controller] implementation``: ``model`` (the continuous loop) or ``firmware``
+    (the generated C in the sampled-data loop, :mod:`wipcas.sim.sampled`)."""
+    precision: Precision = Precision.SINGLE
+    """``[controller] precision`` of the firmware (only with ``implementation = "firmware"``)."""
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle_model", PlantVariant.parse(self.vehicle_model, "vehicle.model"))
         object.__setattr__(self, "actuation", Actuation.parse(self.actuation, "vehicle.actuation"))
+        object.__setattr__(self, "implementation",
+                           Implementation.parse(self.implementation, "controller.implementation"))
+        object.__setattr__(self, "precision", Precision.parse(self.precision, "controller.precision"))
         for name, cls in (("vehicle", Params), ("controller", Controller), ("trajectory", Trajectory),
                           ("initial", Initial), ("sim", SimOptions), ("noise", Noise)):
             if not isinstance(getattr(self, name), cls):
@@ -241,6 +235,26 @@ class Scenario:
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
                                  f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
                                  f"of sim.dt_out = {sim.dt_out} s")
+        if self.implementation is Implementation.FIRMWARE:
+            self._check_firmware()
+
+    def _check_firmware(self):
+        """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
+        if self.controller.family.firmware is None:
+            raise ValueError(f"controller.implementation = 'firmware': controller.variant = "
+                             f"{self.controller.variant!r} declares no firmware support; only "
+                             "the corrected controller is generated as firmware")
+        if self.vehicle_model is not PlantVariant.DERIVED:
+            raise ValueError("controller.implementation = 'firmware': vehicle.model = "
+                             f"{self.vehicle_model.value!r}; the firmware loop's plant step is "
+                             "generated from the derived model only")
+        dt = FIRMWARE_DT
+        if not _on_grid(self.sim.dt_out, dt):
+            raise ValueError(f"sim.dt_out = {self.sim.dt_out}: with controller.implementation = "
+                             f"'firmware' it must be a multiple of the sample time {dt:g} s")
+        if self.noise.active and not _on_grid(1.0 / self.noise.rate_hz, dt):
+            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with controller.implementation"
+                             f" = 'firmware' its period must be a multiple of {dt:g} s")
 
     @classmethod
     def paper(cls, variant="corrected", gains=None, **changes) -> "Scenario":
@@ -257,7 +271,8 @@ class Scenario:
         ``wipcas tune`` does; the name then ends in ``_tuned``).  Like a scenario file, a
         vehicle other than the paper's with no gains is an error: Section 6's gains do not
         carry over (they fall on the three example vehicles of scenarios/vehicles/)."""
-        variant = ControllerVariant.parse(variant, "controller.variant")
+        family = registry.get(variant, "controller.variant")
+        variant = family.name
         p = changes.get("vehicle", Params.paper())
         if not isinstance(p, Params):
             raise TypeError(f"Scenario.paper(vehicle={p!r}): expected a Params "
@@ -272,16 +287,15 @@ class Scenario:
         if isinstance(gains, str) and gains not in ("defaults", "tune"):
             raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
                              "\"defaults\" or \"tune\"")
-        traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
-                if variant is ControllerVariant.PRINTED
-                else make_trajectory("circle", radius=2.0, omega=0.5))
+        # the family's paper reference (printed: the printed one) and integrator (printed:
+        # cvodes, ``wipcas.control.laws.adaptive_fuzzy``)
+        traj = make_trajectory(family.paper_trajectory, radius=2.0, omega=0.5)
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
                     controller=Controller.build(variant, p, explicit),
-                    trajectory=traj, name=f"paper_{variant.value}")
-        if variant is ControllerVariant.PRINTED:
-            # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would
-            # put the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
-            base["sim"] = SimOptions(integrator=IntegratorKind.CVODES)
+                    trajectory=traj, name=f"paper_{variant}")
+        if family.paper_integrator is not None:
+            base["sim"] = SimOptions(integrator=IntegratorKind.parse(family.paper_integrator,
+                                                                     "paper_integrator"))
         base.update(changes)
         sc = cls(**base)
         if gains == "tune":
