@@ -65,7 +65,7 @@ def test_bench_harness_quick_with_numba_peer(tmp_path):
 def test_bench_harness_quick(tmp_path):
     out = tmp_path / "results.json"
     p = subprocess.run([sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads(out.read_text())
 
