@@ -111,11 +111,11 @@ def run_points(batch: Batch, points: list[RunPoint], backend, progress=None) -> 
     return [r for part in results for r in part]
 
 
-def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = True):
-    """(rows, wall_time_s) of the whole study."""
-    t0 = time.perf_counter()
-    batch, points = plan(scenario, spec)
-    bar = Progress(len(points), quiet, "wipcas mc")
+def timed_points(batch: Batch, points: list[RunPoint], backend, quiet: bool, label: str,
+                 t0: float) -> tuple[list[dict], float]:
+    """(rows, wall time since ``t0``) of :func:`run_points` with a progress bar labelled
+    ``label``; a :class:`PartialStudy` carries the wall time up to the loss."""
+    bar = Progress(len(points), quiet, label)
     try:
         rows = run_points(batch, points, backend, bar)
     except PartialStudy as partial:
@@ -124,3 +124,10 @@ def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = T
     finally:
         bar.close()
     return rows, time.perf_counter() - t0
+
+
+def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = True):
+    """(rows, wall_time_s) of the whole study (planning included)."""
+    t0 = time.perf_counter()
+    batch, points = plan(scenario, spec)
+    return timed_points(batch, points, backend, quiet, "wipcas mc", t0)

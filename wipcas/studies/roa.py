@@ -14,7 +14,7 @@ import numpy as np
 
 from wipcas.base.errors import UsageError
 from wipcas.studies.batch import Batch
-from wipcas.studies.montecarlo import PartialStudy, Progress, run_points
+from wipcas.studies.montecarlo import timed_points
 from wipcas.studies.sampling import RunPoint
 from wipcas.sim.scenario import Scenario
 
@@ -53,13 +53,5 @@ def run_roa(scenario: Scenario, theta: np.ndarray, theta_dot: np.ndarray, backen
     """(rows, wall_time_s) over the grid, in run order (PartialStudy if the backend
     loses its workers)."""
     t0 = time.perf_counter()
-    points = grid_points(theta, theta_dot)
-    bar = Progress(len(points), quiet, "wipcas roa")
-    try:
-        rows = run_points(Batch(scenario), points, backend, bar)
-    except PartialStudy as partial:
-        partial.wall_time_s = time.perf_counter() - t0
-        raise
-    finally:
-        bar.close()
-    return rows, time.perf_counter() - t0
+    return timed_points(Batch(scenario), grid_points(theta, theta_dot), backend, quiet,
+                        "wipcas roa", t0)
