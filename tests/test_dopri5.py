@@ -99,16 +99,24 @@ def test_batch_equals_single_runs_bit_for_bit(threads):
     assert len({b.columns["theta"][100] for b in batch[:5]}) == 5
 
 
-def test_vm_twin_equals_compiled():
-    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), noise=Noise(theta=0.002, seed=1),
-               push=Push(t=1.0, theta_dot=0.3))
+@pytest.mark.parametrize("case", ["noise_and_push", "fall"])
+def test_vm_twin_equals_compiled(case):
+    if case == "fall":       # a push that topples it: the fall row and time of both drivers
+        sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), push=Push(t=0.5, theta_dot=8.0))
+    else:
+        sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), noise=Noise(theta=0.002, seed=1),
+                   push=Push(t=1.0, theta_dot=0.3))
     cl = closed_loop(structure_of(sc))
     a = dopri5.run(cl, [sc], False, 1)[0]
     b = dopri5.run_vm(cl, sc)
     assert a.ending == b.ending and a.stats["n_steps"] == b.stats["n_steps"]
+    assert (a.ending.stop.value == "fell") == (case == "fall")
     n = a.ending.k + 1
     np.testing.assert_allclose(a.X[:n], b.X[:n], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(a.D[:n], b.D[:n], rtol=1e-9, atol=1e-9)
+    # after an 8 rad/s kick the torques are large and the controller's terms nearly cancel:
+    # the VM's and the compiled code's different libm roundings then show at 1e-8 relative
+    tol = 1e-7 if case == "fall" else 1e-9
+    np.testing.assert_allclose(a.D[:n], b.D[:n], rtol=tol, atol=1e-9)
 
 
 def test_outputs_only_on_the_grid_and_metrics_pass():

@@ -256,6 +256,11 @@ _PD = np.array([
     [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
 
 
+def _powers(x: float) -> np.ndarray:
+    """[x, x^2, x^3, x^4]: the dense-output polynomial's basis at the fraction x of a step."""
+    return np.array([x, x * x, x ** 3, x ** 4])
+
+
 def _rms(v, scale):
     return math.sqrt(float(np.sum((v / scale) ** 2)) / v.size)
 
@@ -300,6 +305,20 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
         if not ok:
             info[I_LASTBAD] = k
 
+    def emit_rows(until, strict, state_at):
+        """Emit the grid rows from k_next on with tg <= until (< until if ``strict``), the
+        state at each from ``state_at(t_k)``; True if the vehicle has fallen at one of them
+        (k_next stays on that row)."""
+        nonlocal k_next, steps_here
+        while k_next <= n_out and (tg[k_next] < until if strict else tg[k_next] <= until):
+            yk = state_at(tg[k_next])
+            emit(k_next, yk, n)
+            steps_here = 0
+            if abs(yk[3]) >= FALL_ANGLE:
+                return True
+            k_next += 1
+        return False
+
     rtol, atol = opt.rtol, opt.atol
     t_end = tg[-1]
     t = 0.0
@@ -327,14 +346,8 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
             y[6] += seg.kick[j]
             j += 1
             n = seg.noise[j]
-            while k_next <= n_out and tg[k_next] <= t:
-                emit(k_next, y, n)
-                steps_here = 0
-                if abs(y[3]) >= FALL_ANGLE:
-                    stop = Stop.FELL
-                    break
-                k_next += 1
-            if stop is not Stop.COMPLETED:
+            if emit_rows(t, False, lambda _tk: y):
+                stop = Stop.FELL
                 break
             if j < len(seg.end):
                 f = rhs(t, y, n)
@@ -392,27 +405,13 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
             fell_pending = True
         elif fell_pending and abs(y_new[3]) < FALL_ANGLE:
             fell_pending = False
-        while k_next <= n_out and tg[k_next] < t_new:
-            x = (tg[k_next] - t) / h
-            yk = y + h * (Q @ np.array([x, x * x, x ** 3, x ** 4]))
-            emit(k_next, yk, n)
-            steps_here = 0
-            if abs(yk[3]) >= FALL_ANGLE:
-                stop = Stop.FELL
-                break
-            k_next += 1
-        if stop is not Stop.COMPLETED:
+        if emit_rows(t_new, True, lambda tk: y + h * (Q @ _powers((tk - t) / h))):
+            stop = Stop.FELL
             break
         y, f, t = y_new, K[6].copy(), t_new
         if t < t_bound:
-            while k_next <= n_out and tg[k_next] <= t:
-                emit(k_next, y, n)
-                steps_here = 0
-                if abs(y[3]) >= FALL_ANGLE:
-                    stop = Stop.FELL
-                    break
-                k_next += 1
-            if stop is not Stop.COMPLETED:
+            if emit_rows(t, False, lambda _tk: y):
+                stop = Stop.FELL
                 break
     if stop is Stop.FELL:
         info[I_K] = k_next
