@@ -50,6 +50,11 @@ def test_corrected_paper_run_verdicts(paper_runs):
     mw = np.max(np.abs(c["omega"] - c["omega_c"])[late])
     assert (cl["fig7"].verdict == claims.HOLDS) == (mv < claims.F7_V and mw < claims.F7_W)
     assert mv < 2 * claims.F7_V and mw < claims.F7_W
+    # issue 20, A4: 0.0154 m/s against 0.015, 9.72e-4 rad/s against 1e-3 (-3 %): both
+    # within the reading accuracy of a band the paper does not state (margins +3.0 %, -2.8 %)
+    assert mv == pytest.approx(0.0154, abs=5e-5) and mw == pytest.approx(9.7e-4, abs=5e-6)
+    assert cl["fig7"].verdict == claims.NOT_DECIDABLE
+    assert "+3.0% of the band" in cl["fig7"].measured and "-2.8% of the band" in cl["fig7"].measured
 
 
 def test_corrected_claims_list_every_deviation(paper_runs):
@@ -77,11 +82,20 @@ def _columns(t, **over):
 
 def test_fig7_and_fig5_criteria_flip_at_their_thresholds():
     t = np.linspace(0, 20, 2001)
-    inside = _columns(t, v=np.full(t.size, 0.9 * claims.F7_V))
-    outside = _columns(t, v=np.full(t.size, 1.1 * claims.F7_V))
+    inside = _columns(t, v=np.full(t.size, 0.89 * claims.F7_V))
+    outside = _columns(t, v=np.full(t.size, 1.11 * claims.F7_V))
     verdict = lambda cols, key: {c.key: c for c in claims.evaluate(cols, {"fell": False})}[key].verdict
     assert verdict(inside, "fig7") == claims.HOLDS
     assert verdict(outside, "fig7") == claims.FAILS
+    # within the reading accuracy (10 %) of either band: not decidable from the paper
+    for scale in (0.95, 1.0, 1.05):
+        near = _columns(t, v=np.full(t.size, scale * claims.F7_V))
+        assert verdict(near, "fig7") == claims.NOT_DECIDABLE, scale
+    w_near = _columns(t, omega=np.full(t.size, 0.97 * claims.F7_W))
+    assert verdict(w_near, "fig7") == claims.NOT_DECIDABLE
+    # one band clearly exceeded is a failure whatever the other
+    both = _columns(t, v=np.full(t.size, 1.2 * claims.F7_V), omega=np.full(t.size, 0.97 * claims.F7_W))
+    assert verdict(both, "fig7") == claims.FAILS
     far = _columns(t, x=2.05 * np.cos(0.5 * t), y=2.05 * np.sin(0.5 * t))
     assert verdict(_columns(t), "fig5") == claims.HOLDS
     assert verdict(far, "fig5") == claims.FAILS

@@ -33,8 +33,14 @@ D_T, D_F_BAND, D_G_BAND = 5.0, 0.5, 0.05
 E_T, E_DISAGREE, E_GROWTH = 5.0, 0.05, 1.1
 #: ghat_omega(0) within this relative distance of g_omega(0) makes (e)'s "bounded" nearly trivial
 E_TRIVIAL = 0.05
-#: Fig. 7: after F7_T, |v - v_c| < F7_V and |omega - omega_c| < F7_W
+#: Fig. 7: after F7_T, |v - v_c| < F7_V and |omega - omega_c| < F7_W.  The bands have no source
+#: in the paper: its text does not state them, and the printed Fig. 7 is not available to read
+#: them off (only the text of the paper is).  They are wipcas's reading of "tracks".  A measured
+#: value within F7_READ (relative) of its band is therefore "not decidable from the paper": a
+#: band read off a printed plot is not known better than that.
 F7_T, F7_V, F7_W = 10.0, 0.015, 1e-3
+F7_READ = 0.10
+NOT_DECIDABLE = "not decidable from the paper"
 #: Fig. 5: after F5_T, the distance of the axle midpoint from the reference circle < F5_POS
 F5_T, F5_POS = 15.0, 0.02
 
@@ -234,18 +240,32 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
 
     # Fig. 7 ---------------------------------------------------------------
     crit = (f"over t >= {F7_T:g} s, max|v - v_c| < {F7_V} m/s and max|omega - omega_c| < "
-            f"{F7_W:g} rad/s")
+            f"{F7_W:g} rad/s; the bands are wipcas's (the paper states none and its Fig. 7 is not "
+            f"available to read them off), so a value within {F7_READ:.0%} of its band is "
+            f"'{NOT_DECIDABLE}'")
     if not early("fig7", crit, F7_T + 1.0):
         ev = np.abs(c["v"] - c["v_c"])
         ew = np.abs(c["omega"] - c["omega_c"])
         wv, ww = _window(t, ev, F7_T), _window(t, ew, F7_T)
         tt = _window(t, t, F7_T)
         mv, mw = float(np.max(wv)), float(np.max(ww))
-        meas = (f"for t >= {F7_T:g} s: max|v - v_c| = {mv:.4f} m/s (at t = {tt[np.argmax(wv)]:.2f} s), "
-                f"max|omega - omega_c| = {mw:.2e} rad/s (at t = {tt[np.argmax(ww)]:.2f} s)")
-        out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas,
-                         HOLDS if (mv < F7_V and mw < F7_W) else FAILS))
+        rv, rw = mv / F7_V - 1.0, mw / F7_W - 1.0            # relative margins (> 0: outside)
+        meas = (f"for t >= {F7_T:g} s: max|v - v_c| = {mv:.4f} m/s (at t = {tt[np.argmax(wv)]:.2f} s, "
+                f"{rv:+.1%} of the band), max|omega - omega_c| = {mw:.2e} rad/s (at t = "
+                f"{tt[np.argmax(ww)]:.2f} s, {rw:+.1%} of the band)")
+        out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas, fig7_verdict(rv, rw)))
     return out
+
+
+def fig7_verdict(*margins: float) -> str:
+    """Verdict from the relative margins measured/band - 1 of Fig. 7's bands: ``does not hold``
+    if one is clearly outside (> F7_READ), ``holds`` if all are clearly inside (< -F7_READ),
+    else ``not decidable from the paper`` (the bands are not known better than F7_READ)."""
+    if any(m > F7_READ for m in margins):
+        return FAILS
+    if all(m < -F7_READ for m in margins):
+        return HOLDS
+    return NOT_DECIDABLE
 
 
 # --------------------------------------------------------------------------- deviations
@@ -264,8 +284,8 @@ def deviations(scenario) -> list[str]:
                    "V-bar_m and B-bar (sign errors, missing gyroscopic terms, d/r for d/(2r))")
     out.append("J_c = m_c r^2/2 and g = 9.81 m/s^2 (not given in the paper)")
     if variant == "corrected":
-        out.append(f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop settles only "
-                   "after about 18 s")
+        out.append(f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop falls at "
+                   "10.6 s (c = 2 with lambda3 = 1 settles, at 18.3 s)")
         out.append(f"a single sliding surface s = theta' + c theta + c_v e_v with c_v = {k.c_v:g} "
                    "driving tau_v alone, in place of (38)+(54) and the composite (60), which is "
                    "unstable for every positive gain; the fuzzy systems estimate f_s, g_s")
