@@ -175,7 +175,11 @@ def run_all():
     M, V, G, B, Vc, W = red.reduced_matrices()
 
     # (7)-(11) energies
-    recs.append(compare("T_w", "(7)", pr.T_w, en.constrained(en.T_w)))
+    recs.append(compare("T_w", "(7)", pr.T_w, en.constrained(en.T_w),
+                        note_agree="(7) is the wheels' rolling energy only: it omits the wheels' yaw "
+                                   "inertia (their spin about the vertical axis when omega != 0).  wipcas "
+                                   "folds that into J_v, against Table 1's definition of J_v (chassis and "
+                                   "pendulum about the vertical axis); the lumped J_phi of (16) holds it."))
     recs.append(compare("T_c", "(8)", pr.T_c, en.constrained(en.T_c)))
     recs.append(compare("T_p", "(9)", pr.T_p, en.constrained(en.T_p),
                         note_agree="With the lateral velocity kept, T_p has the extra term "

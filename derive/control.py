@@ -140,7 +140,32 @@ def records_planner():
                     f"(22) differentiated along (20) with v = v_c, omega = omega_c of (21): derived - printed "
                     f"= {sp.sstr(d24)}.  From the printed (23) instead it would be {sp.sstr(d24p)} off.  "
                     "(24) assumes ideal velocity tracking (v, omega) = (v_c, omega_c)."))
+    out.append(_lasalle(V1dot, closed))
     return out
+
+
+def _lasalle(V1dot, closed):
+    """Theorem 3.1's last step: 'V1' <= 0 ... and LaSalle's invariance principle give q_e -> 0'."""
+    Vc = sp.expand(V1dot.subs(closed, simultaneous=True))
+    semidef = sp.diff(Vc, s.y_e) == 0                                  # y_e does not appear
+    rates = pr.eq20.subs(closed, simultaneous=True)
+    on_set = {s.x_e: 0, s.phi_e: 0}
+    stop = rates.subs(on_set).subs({s.v_d: 0, s.omega_d: 0})
+    rest_for_any_y = stop.applyfunc(sp.simplify) == sp.zeros(3, 1)
+    phi_rate = sp.simplify(rates[2].subs(on_set))
+    return _rec("LaSalle step of Theorem 3.1", "Theorem 3.1 (after (24))",
+                "V1' <= 0; by the Lyapunov criterion and LaSalle's invariance principle q_e -> 0 for all "
+                "initial conditions",
+                f"V1' = {sp.sstr(Vc)} (free of y_e); on x_e = phi_e = 0: phi_e' = {sp.sstr(phi_rate)}; "
+                f"with v_d = omega_d = 0 the rates there are {sp.sstr(stop.T)}",
+                DIFFERS if (semidef and rest_for_any_y) else AGREES,
+                "V1' (24) does not contain y_e, so it is only negative semidefinite: it vanishes on the whole "
+                "line x_e = phi_e = 0.  The planner loop is time-varying through v_d(t), omega_d(t), so "
+                "LaSalle's invariance principle (autonomous systems) does not apply as cited.  On that line "
+                f"phi_e' = {sp.sstr(phi_rate)}, so y_e is forced to zero only while v_d stays away from zero "
+                "(Barbalat's lemma with bounded v_d, v_d' and v_d not tending to 0 gives it).  For v_d = "
+                "omega_d = 0 every (0, y_e, 0) is an equilibrium (derived above), so 'for all initial "
+                "conditions' fails for a reference at rest.")
 
 
 # ------------------------------------------------------------------ Section 4
@@ -399,10 +424,12 @@ def records_eps(which):
                       "as (65)."}.get(which, "")
     return _rec(f"minimum approximation errors, {SUBSYSTEMS[which]['name']}", eqn,
                 "eps_f = f-hat(x|Theta_f*) - f(x), eps_g = g-hat(x|Theta_g*) - g(x)",
-                f"f = {sp.sstr(f_def)}; {chain} uses f = {sp.sstr(f_use)}", DIFFERS,
-                f"By the definition f = Theta*^T xi - eps_f (and g likewise), but {chain} substitutes "
-                f"f = Theta*^T xi + eps_f: they differ by {sp.sstr(diff)}.  The sign is immaterial for the "
-                "argument (eps is only bounded), but the chain is inconsistent with the definition." + extra)
+                f"f = {sp.sstr(f_def)}; {chain} uses f = {sp.sstr(f_use)}", NOT_CHECKABLE,
+                f"Definitions (of eps, given Theta*), nothing to derive them from.  Checked of them: "
+                f"solved for f they give f = {sp.sstr(f_def)}.  {chain} substitutes f = {sp.sstr(f_use)} "
+                f"(a difference of {sp.sstr(diff)}); that sign clash is a finding on the chain and is "
+                f"recorded there (item 'V' chain'), not here.  The sign is immaterial for the argument "
+                "(eps is only bounded)." + extra)
 
 
 def records_optimal(which):

@@ -253,7 +253,17 @@ EXPECTED = {
     ("V1' with the planner (21)", "(24)"): "agrees",
     ("generic adaptive laws", "(35)-(36)"): "not checkable",
     ("sliding surface, as printed", "(38)"): "agrees",
-    ("minimum approximation errors, theta-subsystem", "(41)-(42)"): "differs",
+    # issue 20, A1: (41)-(42), (52)-(53), (64)-(65) are definitions; the sign clash is on the chains
+    ("minimum approximation errors, theta-subsystem", "(41)-(42)"): "not checkable",
+    ("minimum approximation errors, v-subsystem", "(52)-(53)"): "not checkable",
+    ("minimum approximation errors, omega-subsystem", "(64)-(65)"): "not checkable",
+    # issue 20, A2 and A5
+    ("composite law (60) with the f-hat adaptation (44), (55), linearised on a line",
+     "(60), (44), (55), Remark 2"): "differs",
+    ("printed yaw law (66) with (67) and the planner (21), linearised on a line",
+     "(66)-(67), (21), (71)"): "differs",
+    ("LaSalle step of Theorem 3.1", "Theorem 3.1 (after (24))"): "differs",
+    ("T_w", "(7)"): "agrees",
     ("control law, theta-subsystem", "(43)"): "differs",
     ("adaptive law f-hat, theta-subsystem", "(44)"): "agrees",
     ("adaptive law g-hat, theta-subsystem", "(45)"): "agrees",
@@ -360,12 +370,35 @@ def test_report_findings_of_issue_11():
     assert "2*epsilon_f" in d["(41)-(42)"]
 
 
-def test_readme_states_the_report_count():
-    """The README's summary of findings quotes the regenerated report's count."""
+def test_report_findings_of_issue_20():
+    recs = {(r["item"], r["equation"]): r for r in _records()}
+    d = {k[1]: v["detail"] for k, v in recs.items()}
+    for eq, chain in (("(41)-(42)", "(47)"), ("(52)-(53)", "(58)"), ("(64)-(65)", "(70)")):
+        assert "Definitions" in d[eq] and chain in d[eq]
+        assert "opposite sign of eps" in d[chain] or "sign opposite to" in d[chain]
+    assert "Gamma3*lambda3*(A1*G_V - A2*G_T)/G_V" in d["(60), (44), (55), Remark 2"]
+    assert "Hurwitz (slowest root" in d["(60), (44), (55), Remark 2"]
+    assert "-Gamma5*lambda1*v_d**2 < 0" in d["(66)-(67), (21), (71)"]
+    assert "omits the wheels' yaw inertia" in d["(7)"]
+    assert "only negative semidefinite" in d["Theorem 3.1 (after (24))"]
+
+
+def test_docs_state_the_report_count():
+    """Every page that quotes the report's count (README.md, docs/*.md) quotes the regenerated
+    one, and docs/faithfulness.md does (issue 20: the counts change together)."""
     recs = _records()
     n = {v: sum(r["verdict"] == v for r in recs) for v in VERDICTS}
-    readme = " ".join((ROOT / "README.md").read_text().split())
     want = (f"{len(recs)} records: {len(recs) - n['design']} on the paper's equations "
             f"({n['agrees']} agree, {n['differs']} differ, {n['not checkable']} not checkable) "
             f"and {n['design']} design records")
-    assert want in readme, want
+    pattern = re.compile(r"\d+ records: \d+ on the paper's equations \(\d+ agree, \d+ differ, "
+                         r"\d+ not checkable\) and \d+ design records")
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    found = {}
+    for page in pages:
+        if page.exists():
+            text = " ".join(page.read_text().replace("**", "").split())
+            found[page.relative_to(ROOT).as_posix()] = pattern.findall(text)
+    assert want in found.get("docs/faithfulness.md", []), want
+    stale = {p: q for p, qs in found.items() for q in qs if q != want}
+    assert not stale, f"stale counts (want {want!r}): {stale}"

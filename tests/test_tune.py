@@ -142,7 +142,8 @@ def test_tune_says_so_and_writes_nothing_when_verification_fails(tmp_path, capsy
 def test_tune_refuses_the_printed_variant(tmp_path, capsys):
     code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"),
                  "--variant", "printed"])
-    assert code == 2 and "unstable for every positive gain" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and "unstable for every positive gain" in err and "(66)+(67)" in err
 
 
 @pytest.mark.parametrize("args, key", [(["--poles", "1,2,3"], "longitudinal"),

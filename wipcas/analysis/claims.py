@@ -287,8 +287,9 @@ def deviations(scenario) -> list[str]:
         out.append(f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop falls at "
                    "10.6 s (c = 2 with lambda3 = 1 settles, at 18.3 s)")
         out.append(f"a single sliding surface s = theta' + c theta + c_v e_v with c_v = {k.c_v:g} "
-                   "driving tau_v alone, in place of (38)+(54) and the composite (60), which is "
-                   "unstable for every positive gain; the fuzzy systems estimate f_s, g_s")
+                   "driving tau_v alone, in place of (38)+(54) and the composite (60), which with exact "
+                   "f, g is unstable for every positive gain (with adapting f-hat only some gains "
+                   "stabilise its longitudinal loop); the fuzzy systems estimate f_s, g_s")
         out.append("certainty-equivalence signs: -f-hat - c theta' in (43) (printed: +c theta') and "
                    "-f-hat + omega_c' in (66) (printed: +f-hat)")
         out.append("normalised g-hat adaptation: gamma2, gamma6 and rho scaled by the nominal "

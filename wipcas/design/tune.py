@@ -370,9 +370,10 @@ def design_for(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.
         return design_lqr(ctrl.nominal, v_ref, ctrl.actuation)
     if variant is not ControllerVariant.CORRECTED:
         raise TuneError(
-            f"variant = {variant.value!r}: 'printed' cannot be tuned; its composite law (60) "
-            "is unstable for every positive gain (derive/composite.py); use --variant corrected "
-            "or --variant lqr")
+            f"variant = {variant.value!r}: 'printed' cannot be tuned; its yaw law (66)+(67) with "
+            "the planner (21) is unstable for every positive gain (constant term "
+            "-Gamma5 lambda1 v_d^2 < 0; derive/composite.py), whatever its longitudinal gains; "
+            "use --variant corrected or --variant lqr")
     return design(ctrl.nominal, v_ref, spec, ctrl.fuzzy, ctrl.actuation)
 
 
