@@ -57,14 +57,32 @@ def void_unused_parameters(src: str) -> str:
     return "".join(out)
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where /proc allows (Linux), else by the
+    classic set-and-restore."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_text(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file in the same directory)."""
+    """Write ``text`` to ``path`` atomically (temporary file in the same directory).  The file
+    gets the mode an ordinary ``open(path, "w")`` would give it, 0666 less the umask (0644
+    under umask 022): mkstemp's 0600 would make generated sources private (issue 20, B7)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
