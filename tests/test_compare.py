@@ -88,3 +88,26 @@ def test_compare_with_montecarlo_reports_each_variants_success_rate(tmp_path):
     # the printed law falls in every run
     assert runs["printed"]["mc"]["n_settled"] == 0
     assert "MC success rate" in (out / "comparison.md").read_text()
+
+
+def test_engineering_notation_keeps_small_efforts_visible():
+    """Issue 20, B4: 0.0133 and 0.0100 were printed as 0.0 in comparison.md."""
+    assert compare.eng(0.0133) == "13.3e-3"
+    assert compare.eng(0.0100) == "10.0e-3"
+    assert compare.eng(21.63) == "21.6"
+    assert compare.eng(1234.5) == "1.23e3"
+    assert compare.eng(999.96) == "1.00e3"
+    assert compare.eng(-4.2e-7) == "-420e-9"
+    assert compare.eng(0.0) == "0" and compare.eng(None) == "-"
+    for x in (0.0133, 3.7e-5, 512.0, 7.77e8):
+        assert float(compare.eng(x)) == pytest.approx(x, rel=5e-3)
+
+
+def test_comparison_markdown_prints_small_efforts_in_engineering_notation():
+    from wipcas.sim.scenario import Scenario
+    sc = Scenario.paper("corrected")
+    row = {"outcome": "settled", "t_fall_s": None, "settle_time_s": 1.0, "max_abs_theta_rad": 0.1,
+           "peak_torque_Nm": 0.2, "effort_N2m2s": 0.0133,
+           "final_errors": {"x_e": 0.0, "y_e": 0.0, "phi_e": 0.0}}
+    md = compare.comparison_markdown(sc, {"corrected": row, "lqr": {**row, "effort_N2m2s": 0.0100}})
+    assert "| 13.3e-3 |" in md and "| 10.0e-3 |" in md and "| 0.0 |" not in md

@@ -90,6 +90,27 @@ def _fmt(x, f):
     return "-" if x is None else format(x, f)
 
 
+def eng(x, digits: int = 3) -> str:
+    """``x`` in engineering notation with ``digits`` significant digits: 0.0133 -> "13.3e-3",
+    1.2e4 -> "12.0e3", 21.6 -> "21.6"; an exponent is a multiple of 3 (issue 20: a fixed
+    ".1f" printed every small effort as 0.0)."""
+    import math
+    if x is None:
+        return "-"
+    x = float(x)
+    if x == 0 or not math.isfinite(x):
+        return format(x, "g")
+    e3 = 3 * math.floor(math.log10(abs(x)) / 3)
+    m = x / 10 ** e3
+    decimals = max(digits - 1 - int(math.floor(math.log10(abs(m)))), 0)
+    text = f"{m:.{decimals}f}"
+    if abs(float(text)) >= 1000:          # rounding carried into the next group: 999.96 -> 1.00e3
+        e3 += 3
+        m = x / 10 ** e3
+        text = f"{m:.{digits - 1}f}"
+    return text if e3 == 0 else f"{text}e{e3}"
+
+
 def comparison_markdown(scenario: Scenario, rows: dict, mc: dict | None = None) -> str:
     lines = [f"# Controller comparison on `{scenario.name}`", "",
              f"Vehicle: {scenario.vehicle_model.value} model, actuation "
@@ -111,7 +132,7 @@ def comparison_markdown(scenario: Scenario, rows: dict, mc: dict | None = None) 
         out = r["outcome"] + (f" at {r['t_fall_s']:.2f} s" if r["outcome"] == "fell" else "")
         fe = r["final_errors"]
         cells = [v, out, _fmt(r["settle_time_s"], ".2f"), _fmt(r["max_abs_theta_rad"], ".3f"),
-                 _fmt(r["peak_torque_Nm"], ".2f"), _fmt(r["effort_N2m2s"], ".1f"),
+                 _fmt(r["peak_torque_Nm"], ".2f"), eng(r["effort_N2m2s"]),
                  _fmt(fe["x_e"], ".1e"), _fmt(fe["y_e"], ".1e"), _fmt(fe["phi_e"], ".1e")]
         if mc:
             s = mc[v]
