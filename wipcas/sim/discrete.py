@@ -39,6 +39,7 @@ from wipcas.control.controllers import (Controller, ControllerStructure, Control
                                         initial_adaptive, law)
 from wipcas.model.exported import STATE_NAMES, Actuation
 from wipcas.model.params import PARAM_NAMES
+from wipcas.sim.integration import noise_samples
 
 __all__ = [
     "DT", "FALL_LIMIT", "paper_scenario", "firmware_controller", "controller_step_function",
@@ -173,7 +174,9 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     ``scenario`` may be a Params: the paper scenario on that vehicle, whose controller's
     nominal follows it.  The loop stops at a fall (|theta| >= pi/2: ``fell``, ``t_fall``)
     or when the state becomes non-finite (``diverged``); the arrays end there.
-    Sensor noise and pushes are not part of this loop: such a scenario is refused.
+    Sensor noise is the continuous loop's (same seed, same held samples: the controller at t_k
+    sees x(t_k) + the sample held at t_k; its period must be a multiple of ``dt``); a push
+    adds ``push.theta_dot`` to theta_dot at t = push.t (a multiple of ``dt``).
     Arguments are validated (TypeError/ValueError naming the argument).
     """
     from wipcas.sim.closedloop import initial_state
@@ -199,9 +202,24 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     if sc.vehicle_model is not PlantVariant.DERIVED:
         raise ValueError("vehicle.model = 'printed': wip_plant_step is generated from the "
                          "derived plant only")
-    if sc.push is not None or any(getattr(sc.noise, k) for k in STATE_NAMES):
-        raise ValueError(f"scenario {sc.name!r}: [noise] and [push] are not modelled by "
-                         "simulate_discrete; remove them")
+    noise, m_noise = None, 1
+    if sc.noise.active:
+        # the continuous loop's held noise (wipcas.sim.integration.noise_samples, same seed):
+        # sample s holds on [s / rate_hz, (s + 1) / rate_hz); the controller at t_k measures
+        # x(t_k) + sample floor(t_k rate_hz).  The period must be a multiple of dt.
+        period = 1.0 / sc.noise.rate_hz
+        m_noise = int(round(period / dt))
+        if m_noise < 1 or abs(m_noise * dt - period) > 1e-9 * period:
+            raise ValueError(f"noise.rate_hz = {sc.noise.rate_hz:g}: with simulate_discrete its "
+                             f"period 1/rate_hz must be a multiple of dt = {dt:g} s (the noise is "
+                             "held over whole samples)")
+        noise = noise_samples(sc, n // m_noise + 1)
+    kick_k = None
+    if sc.push is not None:
+        kick_k = int(round(sc.push.t / dt))
+        if abs(kick_k * dt - sc.push.t) > 1e-9 * max(1.0, sc.push.t) or not 0 < kick_k <= n:
+            raise ValueError(f"push.t = {sc.push.t:g}: with simulate_discrete it must be a "
+                             f"multiple of dt = {dt:g} s within (0, t_end]")
     ctrl = firmware_controller(sc)
     F_c, F_p = _step_functions(ctrl.structure, sc.actuation)
     F_r = sc.trajectory.function()
@@ -234,10 +252,14 @@ def simulate_discrete(scenario=None, t_end: float = 20.0, dt: float = DT,
     fell, t_fall, diverged = False, None, False
     for k in range(n):
         r = np.asarray(F_r(k * dt)).ravel()
-        tau, a_next = F_c(x, r, a, dt, c)
+        meas = x if noise is None else x + noise[min(k // m_noise, len(noise) - 1)]
+        tau, a_next = F_c(meas, r, a, dt, c)
         tau = np.clip(np.asarray(tau).ravel(), -tau_max, tau_max)
         a = np.asarray(a_next).ravel()
         x = np.asarray(F_p(x, tau, p, dt)).ravel()
+        if kick_k == k + 1:                     # the push: theta_dot jumps at t = push.t
+            x = x.copy()
+            x[6] += sc.push.theta_dot
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(a))):
             diverged, n = True, k
             break
