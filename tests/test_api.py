@@ -106,10 +106,10 @@ def test_model_functions_check_shapes():
 
 def test_nominal_follows_the_vehicle():
     my = Params.paper().replace(m_p=8.0)
-    sc = wipcas.Scenario.paper(vehicle=my, gains="defaults")
+    sc = wipcas.Scenario.paper(vehicle=my, gains="defaults", actuation="wheel")
     assert sc.controller.nominal == my
-    assert wipcas.Scenario.paper(vehicle=my, variant="printed",
-                                 gains="defaults").controller.nominal == my
+    assert wipcas.Scenario.paper(vehicle=my, variant="printed", gains="defaults",
+                                 actuation="wheel").controller.nominal == my
 
 
 def test_another_vehicle_without_gains_is_an_error_not_the_paper_gains():
@@ -127,24 +127,26 @@ def test_another_vehicle_without_gains_is_an_error_not_the_paper_gains():
     # the paper's own vehicle keeps Section 6's gains; explicit gains are taken as given
     assert wipcas.Scenario.paper().controller.gains == Gains.corrected()
     g = dataclasses.replace(Gains.corrected(), c=2.5)
-    assert wipcas.Scenario.paper(vehicle=my, gains=g).controller.gains == g
+    assert wipcas.Scenario.paper(vehicle=my, gains=g, actuation="wheel").controller.gains == g
 
 
 def test_tuned_gains_for_another_vehicle_settle():
     from wipcas.control.controllers import Gains
     heavy = wipcas.load_scenario("vehicles/heavy_short_tuned").vehicle
-    sc = wipcas.Scenario.paper(vehicle=heavy, gains="tune")
+    sc = wipcas.Scenario.paper(vehicle=heavy, gains="tune", actuation="wheel")
     assert sc.name == "paper_corrected_tuned" and sc.controller.gains != Gains.corrected()
     assert wipcas.simulate(sc).metrics["outcome"] == "settled"
-    assert wipcas.simulate(wipcas.Scenario.paper(vehicle=heavy, gains="defaults")).fell
+    assert wipcas.simulate(wipcas.Scenario.paper(vehicle=heavy, gains="defaults",
+                                                 actuation="wheel")).fell
 
 
 def test_simulate_discrete_nominal_follows_the_vehicle():
     from wipcas.sim.discrete import simulate_discrete
     my = Params.paper().replace(m_p=3.3)
-    a = simulate_discrete(wipcas.Scenario.paper(vehicle=my, gains="defaults"), t_end=0.05)
+    a = simulate_discrete(wipcas.Scenario.paper(vehicle=my, gains="defaults", actuation="wheel"),
+                          t_end=0.05)
     assert a.x.shape[0] == 51
-    ctrl = wipcas.Scenario.paper(vehicle=my, gains="defaults").controller
+    ctrl = wipcas.Scenario.paper(vehicle=my, gains="defaults", actuation="wheel").controller
     assert ctrl.nominal == my
 
 

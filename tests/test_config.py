@@ -196,12 +196,12 @@ def test_nominal_mismatch_override(tmp_path):
 
 
 def test_nominal_defaults_follow_vehicle_override(tmp_path):
-    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0", controller='gains = "defaults"'))
+    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0\nactuation = \"wheel\"", controller='gains = "defaults"'))
     assert sc.vehicle.m_p == 4.0 and sc.controller.nominal.m_p == 4.0
 
 
 def test_other_vehicle_without_gains_says_run_wipcas_tune(tmp_path):
-    p = write(tmp_path, vehicle="m_p = 4.0", controller="k1 = 6")
+    p = write(tmp_path, vehicle="m_p = 4.0\nactuation = \"wheel\"", controller="k1 = 6")
     with pytest.raises(ConfigError) as err:
         load_scenario(p)
     msg = str(err.value)
@@ -214,7 +214,7 @@ def test_other_vehicle_without_gains_says_run_wipcas_tune(tmp_path):
 def test_other_vehicle_with_every_used_gain_loads(tmp_path):
     gains = Gains.corrected().as_dict()
     given = "\n".join(f"{k} = {gains[k] * 1.5!r}" for k in USED_GAINS[ControllerVariant.CORRECTED])
-    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0", controller=given))
+    sc = load_scenario(write(tmp_path, vehicle="m_p = 4.0\nactuation = \"wheel\"", controller=given))
     assert sc.controller.gains.c == 4.5 and sc.controller.gains.k3 == gains["k3"]   # k3 unused
 
 

@@ -68,6 +68,10 @@ def scenario_text(section: str | None = None, key: str | None = None, value: str
     if section is not None:
         body = {**parts, **extra}.get(section, "")
         lines = [ln for ln in body.splitlines() if not ln.startswith(f"{key} ")]
+        if section == "vehicle" and key != "actuation":
+            # a changed vehicle is not the paper's: it must state its actuation (issue 20, B2),
+            # so that the case still exercises the key it is about
+            lines.append('actuation = "wheel"')
         body = "\n".join(lines + [f"{key} = {value}"])
         if section in parts:
             parts[section] = body

@@ -109,8 +109,9 @@ def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():
 @pytest.mark.parametrize("actuation", ["wheel", "body"])
 def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys, actuation):
     cfg = tmp_path / "heavy.toml"
-    cfg.write_text((VEHICLES / "heavy_short.toml").read_text().replace(
-        "[vehicle]\n", f'[vehicle]\nactuation = "{actuation}"\n'))
+    text = (VEHICLES / "heavy_short.toml").read_text()
+    assert 'actuation = "wheel"' in text                      # stated (issue 20, B2)
+    cfg.write_text(text.replace('actuation = "wheel"', f'actuation = "{actuation}"', 1))
     out = tmp_path / "tuned.toml"
     assert main(["tune", "--config", str(cfg), "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -160,7 +161,8 @@ def test_tune_lqr_uses_brysons_rule_and_settles(tmp_path, capsys):
                  "--variant", "lqr"]) == 0
     assert "Bryson" in capsys.readouterr().out
     sc = load_scenario(out)
-    g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle), sc.vehicle
+    g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle, sc.controller.actuation), sc.vehicle
+    assert sc.controller.actuation.value == "body"           # desktop.toml states it (issue 20)
     assert sc.controller.variant.value == "lqr"
     assert g.q_theta == pytest.approx(1 / tune.BRYSON_TILT ** 2)
     # r: the torque that balances gravity at the design tilt, per wheel

@@ -7,7 +7,7 @@ Layout (every section optional except where stated)::
     [vehicle]                         # the true vehicle (required)
     preset = "paper"                  # optional; without it all Params fields are required
     model = "derived"                 # "derived" (default) | "printed"
-    actuation = "wheel"               # "wheel" (default, the paper's B-bar) | "body"
+    actuation = "wheel"               # "wheel" (the paper's B-bar) | "body"; required unless the vehicle is the paper's
     m_p = 3.0                         # any Params field, overriding the preset
 
     [controller]
@@ -332,6 +332,13 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     vehicle, model, actuation = _vehicle(cx, cx.table("[vehicle]", data["vehicle"]))
     variant, gains, nominal, extra = _controller(
         cx, cx.table("[controller]", data.get("controller", {})), vehicle, actuation, require_gains)
+    if "actuation" not in data["vehicle"] and vehicle != Params.paper():
+        # issue 20, B2: wheel is the paper's idealisation (no reaction on the body), physically
+        # impossible for a self-propelled robot; a robot of one's own must say which it has
+        raise cx.fail("[vehicle].actuation", _MISSING,
+                      "required for a vehicle that is not the paper's: \"wheel\" (the paper's "
+                      "B-bar, no motor reaction on the body) or \"body\" (motors' stators on the "
+                      "chassis, as on any self-propelled robot)")
     if "trajectory" not in data:
         raise cx.fail("[trajectory]", _MISSING, "the section is required")
     trajectory = _trajectory(cx, cx.table("[trajectory]", data["trajectory"]))
@@ -372,9 +379,10 @@ def _vehicle(cx: _Ctx, t: dict) -> tuple[Params, PlantVariant, Actuation]:
         base = Params.paper()
     model = cx.choice("[vehicle].model", t.get("model", "derived"),
                       tuple(v.value for v in PlantVariant))
+    params = _params(cx, "[vehicle]", t, base)
     actuation = cx.choice("[vehicle].actuation", t.get("actuation", "wheel"),
                           tuple(v.value for v in Actuation))
-    return _params(cx, "[vehicle]", t, base), PlantVariant(model), Actuation(actuation)
+    return params, PlantVariant(model), Actuation(actuation)
 
 
 def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, require_gains: bool = True):

@@ -265,8 +265,9 @@ class Scenario:
         0.5 rad/s is used.  The printed variant also uses the printed reference, and cvodes.
 
         ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
-        controller's nominal parameters follow ``my`` (a mismatch must be asked for by
-        passing a controller with another nominal).
+        controller's nominal parameters and believed actuation follow ``my`` and ``actuation``
+        (a mismatch must be asked for by passing a controller).  ``actuation`` (``"wheel"`` or
+        ``"body"``) is required for a vehicle other than the paper's.
 
         ``gains``: None (Section 6's, allowed only for the paper's own vehicle), a gains
         object of the variant, ``"defaults"`` (Section 6's on any vehicle, explicitly) or
@@ -292,8 +293,17 @@ class Scenario:
         traj = (make_trajectory("paper_printed", radius=2.0, omega=0.5)
                 if variant is ControllerVariant.PRINTED
                 else make_trajectory("circle", radius=2.0, omega=0.5))
+        if "actuation" not in changes and p != Params.paper():
+            raise ValueError(
+                "Scenario.paper(vehicle=...): the vehicle is not the paper's and actuation is not "
+                "given; pass actuation=\"wheel\" (the paper's B-bar, no motor reaction on the "
+                "body) or actuation=\"body\" (motors' stators on the chassis, as on any "
+                "self-propelled robot)")
+        actuation = Actuation.parse(changes.get("actuation", Actuation.WHEEL), "actuation")
+        # the controller believes the scenario's actuation; a mismatch is asked for by passing
+        # a controller (issue 20, B1)
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
-                    controller=Controller.build(variant, p, explicit),
+                    controller=Controller.build(variant, p, explicit, actuation=actuation),
                     trajectory=traj, name=f"paper_{variant.value}")
         if variant is ControllerVariant.PRINTED:
             # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would

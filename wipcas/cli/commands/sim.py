@@ -44,5 +44,8 @@ def run(args) -> int:
         result = simulate(scenario)
     raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
     metrics = write_run(result, args.out, formats=formats)
-    print(summary_line(metrics))
+    act, believed = scenario.actuation.value, scenario.controller.actuation.value
+    # one line (the CLI contract): the summary, then the actuation assumed (issue 20, B2)
+    print(summary_line(metrics) + f"; actuation {act}, controller assumes {believed}"
+          + ("" if act == believed else " (a mismatch, as the scenario asks)"))
     return for_outcome(metrics["outcome"])

@@ -5,7 +5,9 @@ placement (:mod:`wipcas.design.tune`), prints the linearisation, the requested p
 the predicted poles of the closed loop as simulated, then simulates the tuned
 scenario.  TUNED.toml (the same scenario with an explicit ``[controller]``) is
 written only if that verification run settles; otherwise the exit code says why
-(3 fell, 4 diverged, 5 did not settle) and nothing is written.
+(3 fell, 4 diverged, 5 did not settle) and nothing is written -- unless ``--keep-failed``
+asks for the failed gains: then they go to ``TUNED.failed.toml`` (never to TUNED.toml),
+headed "NOT verified", for inspection.
 """
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ def add_arguments(p) -> None:
                    help="corrected: longitudinal poles as multiples of -omega0 (default 2,1,0.6,0.45,0.3)")
     p.add_argument("--yaw", type=float, default=None,
                    help="corrected: double pole of the yaw-rate loop, multiple of -omega0 (default 1)")
+    p.add_argument("--keep-failed", action="store_true",
+                   help="if the verification run does not settle, write the gains that failed to "
+                        "OUT with .toml replaced by .failed.toml (headed 'NOT verified')")
     p.add_argument("--planner", type=float, default=None,
                    help="corrected: double pole of the lateral planner loop, multiple of -omega0 (default 0.5)")
 
@@ -45,6 +50,12 @@ def _spec(args):
         return PoleSpec(**kw)
     except ValueError as err:
         raise UsageError(f"--poles/--yaw/--planner: {err}") from None
+
+
+def failed_path(out) -> str:
+    """Where ``--keep-failed`` writes: OUT with its .toml replaced by .failed.toml."""
+    s = str(out)
+    return (s[:-5] if s.endswith(".toml") else s) + ".failed.toml"
 
 
 def run(args) -> int:
@@ -73,6 +84,9 @@ def run(args) -> int:
     predicted = tune.closed_loop_poles(tuned.controller, d.v_ref)
 
     print(f"wipcas tune: {scenario.name}, variant {variant.value}, {d.method}, on the nominal vehicle")
+    print(f"  actuation: the vehicle's is {scenario.actuation.value}, the controller assumes "
+          f"{tuned.controller.actuation.value}"
+          + ("" if tuned.controller.actuation is scenario.actuation else " (a MISMATCH, as the file asks)"))
     zero = "none" if lin.speed_zero is None else f"{lin.speed_zero:.4g} 1/s"
     print(f"  linearised at upright straight-line motion (wip_subsystems): "
           f"df_theta/dtheta = {lin.a_theta:.4g} 1/s^2, omega0 = {lin.omega0:.4g} 1/s "
@@ -95,6 +109,11 @@ def run(args) -> int:
         print(f"wipcas tune: verification FAILED ({m['outcome']}): the tuned gains do not settle "
               f"this scenario; {args.out} not written (try other --poles: faster ones follow a "
               "curving reference more closely, slower ones need less torque)")
+        if args.keep_failed:
+            failed = failed_path(args.out)
+            out = write_text_atomic(failed, tuned_toml(tuned, d, m, source=str(args.config)),
+                                    "toml", "tune")
+            print(f"wrote the failed gains to {out} (--keep-failed; NOT verified)")
         return code
     text = tuned_toml(tuned, d, m, source=str(args.config))
     out = write_text_atomic(args.out, text, "toml", "tune")
