@@ -204,3 +204,22 @@ def test_compare_on_another_vehicle_tunes_the_other_variants_and_says_so():
     assert chosen["printed"][0] == Gains.paper() and "cannot be tuned" in chosen["printed"][1]
     md = compare.comparison_markdown(sc, {})
     assert "`lqr` tuned (wipcas tune)" in md
+
+
+def test_keep_failed_writes_the_failed_gains_to_a_failed_toml(tmp_path, capsys):
+    """Issue 20, B10: --keep-failed writes the gains that failed to TUNED.failed.toml, headed
+    'NOT verified', and never to TUNED.toml; the exit code still says it failed."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text((VEHICLES / "transporter.toml").read_text().replace("t_end = 10.0", "t_end = 1.0"))
+    out = tmp_path / "tuned.toml"
+    code = main(["tune", "--config", str(cfg), "--out", str(out), "--keep-failed"])
+    text = capsys.readouterr().out
+    failed = tmp_path / "tuned.failed.toml"
+    assert code == 5 and "verification FAILED" in text and not out.exists()
+    assert failed.is_file() and str(failed) in text
+    body = failed.read_text()
+    assert "# NOT verified: the simulation" in body
+    sc = load_scenario(failed)                      # every gain explicit: inspectable, loadable
+    assert sc.controller.gains != Gains.corrected()
+    from wipcas.cli.commands.tune import failed_path
+    assert failed_path("a/b.toml") == "a/b.failed.toml" and failed_path("x") == "x.failed.toml"
