@@ -47,6 +47,7 @@ from enum import Enum
 import re
 import tomllib
 import unicodedata
+import warnings
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,7 @@ from wipcas.io import shipped as scenario_files
 from wipcas.control.controllers import Controller, ControllerVariant, Gains, gains_class
 from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
+from wipcas.model import plausibility
 from wipcas.model.params import PARAM_NAMES, Params
 from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Initial, IntegratorKind, Noise,
                                  Push, Scenario, SimOptions)
@@ -339,6 +341,14 @@ def scenario_from_dict(data: dict, source: str = "<config>",
                       "required for a vehicle that is not the paper's: \"wheel\" (the paper's "
                       "B-bar, no motor reaction on the body) or \"body\" (motors' stators on the "
                       "chassis, as on any self-propelled robot)")
+    if vehicle != Params.paper():       # the paper's own numbers are in the derivation report
+        slips = plausibility.unit_slips(vehicle)
+        if slips:
+            raise ConfigError(f"{cx.source}: [vehicle].{slips[0]}" + (
+                f" (and {len(slips) - 1} more: {'; '.join(slips[1:])})" if len(slips) > 1 else ""))
+        for msg in plausibility.check_plausible(vehicle):
+            warnings.warn(f"{cx.source}: [vehicle].{msg}", plausibility.PlausibilityWarning,
+                          stacklevel=3)
     if "trajectory" not in data:
         raise cx.fail("[trajectory]", _MISSING, "the section is required")
     trajectory = _trajectory(cx, cx.table("[trajectory]", data["trajectory"]))

@@ -299,6 +299,13 @@ class Scenario:
                 "given; pass actuation=\"wheel\" (the paper's B-bar, no motor reaction on the "
                 "body) or actuation=\"body\" (motors' stators on the chassis, as on any "
                 "self-propelled robot)")
+        if p != Params.paper():            # issue 20, B3: the unit slips of a vehicle of one's own
+            import warnings
+            from wipcas.model import plausibility
+            plausibility.check_units(p, "Scenario.paper(vehicle=...)")
+            for msg in plausibility.check_plausible(p):
+                warnings.warn(f"Scenario.paper(vehicle=...): {msg}",
+                              plausibility.PlausibilityWarning, stacklevel=2)
         actuation = Actuation.parse(changes.get("actuation", Actuation.WHEEL), "actuation")
         # the controller believes the scenario's actuation; a mismatch is asked for by passing
         # a controller (issue 20, B1)
