@@ -120,14 +120,16 @@ def _zoom_inset(ax, t, series, info) -> None:
     tail_max, full_max = float(np.max(np.abs(tail))), float(np.nanmax(np.abs(full)))
     if not tail_max < 0.3 * max(full_max, 1e-12):
         return
-    ins = ax.inset_axes([0.45, 0.5, 0.52, 0.45])
+    # the inset's top stays well inside the panel, so that its title sits below the panel's
+    # frame; the title goes right, the y offset label ("1e-6") left (issue 20, B5)
+    ins = ax.inset_axes([0.45, 0.42, 0.52, 0.38])
     for y, st in series:
         ins.plot(t[m], y[m], st, lw=1.0)
     span = max(tail_max, 1e-6) * 1.15
     ins.set_xlim(t0, t_last)
     ins.set_ylim(-span, span)
     ins.axhline(0.0, color="k", lw=0.5)
-    ins.set_title(f"zoom, t >= {t0:.3g} s", fontsize=8)
+    ins.set_title(f"zoom, t >= {t0:.3g} s", fontsize=8, loc="right", pad=3)
     ins.tick_params(labelsize=7)
     ins.grid(True, alpha=0.3)
     ax.indicate_inset_zoom(ins, edgecolor="0.4")
