@@ -78,3 +78,9 @@ def test_a_file_with_a_negative_J_v_loads_with_a_warning(tmp_path):
     f = _robot_file(tmp_path, J_phi=1e-4)
     with pytest.warns(pl.PlausibilityWarning, match=r"\[vehicle\]\.J_phi = 0.0001"):
         load_scenario(f)
+
+
+def test_extreme_values_do_not_break_the_checks():
+    for k in ("r", "d", "m_w", "J_w", "J_phi"):
+        for v in (1e308, 1e-308):
+            pl.check_plausible(ME.replace(**{k: v}))          # no OverflowError / ZeroDivisionError

@@ -13,6 +13,8 @@ are recorded in the derivation report and not repeated here (``is_paper``).
 """
 from __future__ import annotations
 
+import numpy as np
+
 from wipcas.model.params import Params
 
 #: lengths (m) above this are read as millimetres when a thousandth of them is ordinary
@@ -34,7 +36,10 @@ class ImplausibleUnits(ValueError):
 
 def implied_J_v(p: Params) -> float:
     """J_v = J_phi - (m_w + J_w/r^2) d^2/2 (Section 2.3), kg m^2."""
-    return p.J_phi - 0.5 * (p.m_w + p.J_w / p.r ** 2) * p.d ** 2
+    # numpy floats: extreme inputs (1e308, 1e-308) give inf or nan, not an exception
+    with np.errstate(all="ignore"):
+        r, d = np.float64(p.r), np.float64(p.d)
+        return float(p.J_phi - 0.5 * (p.m_w + p.J_w / (r * r)) * (d * d))
 
 
 def unit_slips(p: Params) -> list[str]:
@@ -64,8 +69,10 @@ def check_plausible(p: Params) -> list[str]:
                    f"(m_w + J_w/r^2) d^2/2 = {share:.3g} kg m^2, so J_v = {jv:.3g} kg m^2 < 0; "
                    "J_phi is the whole vehicle's yaw inertia about the vertical axis (wheels "
                    "included), not the body's alone, or a length/mass is in the wrong unit")
-    if p.J_w > p.m_w * p.r ** 2 * (1 + 1e-12):
-        out.append(f"J_w = {p.J_w:g} kg m^2: above m_w r^2 = {p.m_w * p.r ** 2:.3g} kg m^2, the "
+    with np.errstate(all="ignore"):
+        ring = float(np.float64(p.m_w) * p.r * p.r)
+    if p.J_w > ring * (1 + 1e-12):
+        out.append(f"J_w = {p.J_w:g} kg m^2: above m_w r^2 = {ring:.3g} kg m^2, the "
                    "largest inertia a wheel whose mass lies within radius r can have (a thin "
                    "ring); a uniform disc has m_w r^2/2 (J_w is per wheel, about its axle)")
     return out
