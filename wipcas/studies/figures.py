@@ -13,6 +13,23 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 
 from wipcas.sim.metrics import OUTCOMES  # noqa: E402
 
+from wipcas.plots.figures import DPI  # noqa: E402  (200 dpi, as the run figures)
+#: units of the quantities a study varies: vehicle parameters (true vehicle) and initial state
+UNITS = {"m_p": "kg", "m_c": "kg", "m_w": "kg", "J_w": "kg m^2", "J_phi": "kg m^2",
+         "J_c": "kg m^2", "r": "m", "l": "m", "d": "m", "g": "m/s^2",
+         "x_e": "m", "y_e": "m", "phi_e": "rad", "theta": "rad", "v": "m/s", "omega": "rad/s",
+         "theta_dot": "rad/s"}
+
+
+def axis_label(name: str) -> str:
+    """``name (unit)`` for a varied quantity: every parameter axis carries its unit."""
+    unit = UNITS.get(name)
+    if unit is None:
+        raise KeyError(f"no unit for the varied quantity {name!r}; add it to UNITS")
+    where = "initial " if name in ("x_e", "y_e", "phi_e", "theta", "v", "omega", "theta_dot") else ""
+    return f"{where}{name} ({unit})"
+
+
 COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black"}
 
 
@@ -27,7 +44,7 @@ def settle_histogram(rows: list[dict], title: str, path: Path) -> None:
     ax.set(xlabel="settle time (s)", ylabel="runs", title=f"{title}\n{counts}")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -49,7 +66,7 @@ def outcome_scatter(rows: list[dict], names: list[str], title: str, path: Path) 
                  for r in sel]
             ax.scatter([r[name] for r in sel], y, s=8, color=COLOURS[o], label=f"{o} ({len(sel)})")
         ax.axhline(top * 0.97, color="grey", lw=0.6, ls=":")
-        ax.set(xlabel=name, ylabel="settle time (s)")
+        ax.set(xlabel=axis_label(name), ylabel="settle time (s)")
         ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
@@ -60,7 +77,7 @@ def outcome_scatter(rows: list[dict], names: list[str], title: str, path: Path) 
         fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     fig.suptitle(f"{title}\n(runs that did not settle: above the dotted line)", fontsize=10)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -93,5 +110,5 @@ def roa_heatmap(theta: np.ndarray, theta_dot: np.ndarray, rows: list[dict], titl
            title="settle time (blank: not settled)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
