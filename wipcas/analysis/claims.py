@@ -268,6 +268,13 @@ def fig7_verdict(*margins: float) -> str:
     return NOT_DECIDABLE
 
 
+def is_paper_scenario(scenario) -> bool:
+    """True for a run of the paper's vehicle (Section 6's parameters): only such a run is graded
+    against Section 6's claims and titled with the paper's figure numbers."""
+    from wipcas.model.params import Params
+    return scenario.vehicle == Params.paper()
+
+
 # --------------------------------------------------------------------------- deviations
 def deviations(scenario) -> list[str]:
     """Every deviation from the paper (or choice where it is silent) that a run of

@@ -1,4 +1,5 @@
-"""A run directory: trajectory.csv, metrics.json, scenario.toml, claims.md, figures, manifest.json.
+"""A run directory: trajectory.csv, metrics.json, scenario.toml, claims.md (runs of the paper's
+vehicle only), figures, manifest.json.
 
     check_out_dir(out_dir)      -> Staging    (before a run: is the location writable?)
     write_run(result, out_dir)  -> metrics    (atomic: staged beside out_dir, renamed into place)
@@ -127,12 +128,17 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         _write_text(staging / "metrics.json",
                     json.dumps(_json_safe(metrics), indent=2, allow_nan=False) + "\n")
         _write_text(staging / "scenario.toml", scenario_to_toml(result.scenario))
-        verdicts = claims_mod.evaluate(result.columns, metrics)
-        info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
-        _write_text(staging / "claims.md",
-                    claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
+        # the paper's claims grade only the paper's vehicle; another robot gets no claims.md
+        # and figures titled by content (issue 20, B6)
+        paper = claims_mod.is_paper_scenario(result.scenario)
+        if paper:
+            verdicts = claims_mod.evaluate(result.columns, metrics)
+            info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
+            _write_text(staging / "claims.md",
+                        claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
         if formats:                      # () = no figures (batch runs)
-            write_figures(result.columns, metrics, staging, formats=formats)
+            write_figures(result.columns, {**metrics, "paper_vehicle": paper}, staging,
+                          formats=formats)
     return metrics
 
 

@@ -42,6 +42,12 @@ def _no_data(ax) -> None:
             transform=ax.transAxes, color="0.4")
 
 
+def _fig(info: dict, number: str, what: str) -> str:
+    """``Fig. <number>: <what>`` for a run of the paper's vehicle (``info["paper_vehicle"]``),
+    else ``<what>`` alone: another robot's run is not the paper's figure (issue 20, B6)."""
+    return f"Fig. {number}: {what}" if info.get("paper_vehicle") is True else what
+
+
 def _title(fig, info: dict, what: str) -> None:
     msg, outcome = info.get("message"), info.get("outcome")
     if outcome == "settled" and isinstance(info.get("settle_time_s"), (int, float)):
@@ -101,7 +107,7 @@ def _fig_xy(c, info) -> Figure:
         _no_data(ax)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    _title(fig, info, "Fig. 5: actual and desired x-y path")
+    _title(fig, info, _fig(info, "5", "actual and desired x-y path"))
     return _finish(fig, [ax])
 
 
@@ -138,7 +144,7 @@ def _zoom_inset(ax, t, series, info) -> None:
 
 def _fig_errors(c, info) -> Figure:
     """Fig. 6 on two axes: x_e, y_e in m; phi_e in rad."""
-    fig = _time_panels(c, info, "Fig. 6: posture tracking errors (19)",
+    fig = _time_panels(c, info, _fig(info, "6", "posture tracking errors (19)"),
                        [("x_e, y_e [m]", [("x_e", "x_e", "b-"), ("y_e", "y_e", "g-")]),
                         ("phi_e [rad]", [("phi_e", "phi_e", "r-")])])
     top, bottom = fig.axes[0], fig.axes[1]
@@ -168,28 +174,28 @@ def plot_all(columns: dict, info: dict) -> dict:
     c = {k: _clean(v) for k, v in columns.items()}
     figs = {"fig5_xy": _fig_xy(c, info), "fig6_errors": _fig_errors(c, info)}
     figs["fig7_velocities"] = _time_panels(
-        c, info, "Fig. 7: velocity tracking",
+        c, info, _fig(info, "7", "velocity tracking"),
         [("v [m/s]", [("v_c", "v_c (planner)", "k--"), ("v", "v", "b-")]),
          ("omega [rad/s]", [("omega_c", "omega_c (planner)", "k--"), ("omega", "omega", "r-")])])
     figs["fig8_tilt"] = _time_panels(
-        c, info, "Fig. 8: tilt angle and tilt rate",
+        c, info, _fig(info, "8", "tilt angle and tilt rate"),
         [("theta [rad]", [("theta", "theta", "b-")]),
          ("theta_dot [rad/s]", [("theta_dot", "theta_dot", "r-")])])
     if "fhat_s" in c:   # the corrected controller estimates the composite f_s, g_s
         figs["fig9_fv_gv"] = _time_panels(
-            c, info, "Fig. 9 (corrected variant): composite f_s = f_theta + c_v f_v and "
-            "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, not f_v and g_v)",
+            c, info, _fig(info, "9 (corrected variant)", "composite f_s = f_theta + c_v f_v and "
+                 "g_s = g_theta + c_v g_v\n(the corrected controller estimates these, not f_v and g_v)"),
             [("f_s [1/s^2]", [("f_s", "f_s (true)", "k--"), ("fhat_s", "fhat_s (estimate)", "b-")]),
              ("g_s [1/(N m s^2)]", [("g_s", "g_s (true)", "k--"),
                                     ("ghat_s", "ghat_s (estimate)", "r-")])])
     else:
         figs["fig9_fv_gv"] = _time_panels(
-            c, info, "Fig. 9: f_v, fhat_v and g_v, ghat_v",
+            c, info, _fig(info, "9", "f_v, fhat_v and g_v, ghat_v"),
             [("f_v [m/s^2]", [("f_v", "f_v (true)", "k--"), ("fhat_v", "fhat_v (estimate)", "b-")]),
              ("g_v [m/(N m s^2)]", [("g_v", "g_v (true)", "k--"),
                                     ("ghat_v", "ghat_v (estimate)", "r-")])])
     figs["fig10_fw_gw"] = _time_panels(
-        c, info, "Fig. 10: f_omega, fhat_omega and g_omega, ghat_omega",
+        c, info, _fig(info, "10", "f_omega, fhat_omega and g_omega, ghat_omega"),
         [("f_omega [rad/s^2]", [("f_omega", "f_omega (true)", "k--"),
                                 ("fhat_omega", "fhat_omega (estimate)", "b-")]),
          ("g_omega [rad/(N m s^2)]", [("g_omega", "g_omega (true)", "k--"),

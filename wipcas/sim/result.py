@@ -34,5 +34,7 @@ class SimResult:
 
     def plot(self) -> dict:
         """The run's figures, {name: matplotlib Figure} (see ``wipcas.plots.figures.plot_all``)."""
+        from wipcas.model.params import Params
         from wipcas.plots.figures import plot_all
-        return plot_all(self.columns, self.metrics)
+        return plot_all(self.columns, {**self.metrics,
+                                       "paper_vehicle": self.scenario.vehicle == Params.paper()})
