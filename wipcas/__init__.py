@@ -11,6 +11,16 @@ Exports (loaded on first use, so ``import wipcas`` stays light): ``Scenario``,
 ``Params``, ``simulate``, ``load_scenario``, ``SimResult``, ``ConfigError``,
 ``figures`` (the figure functions: ``plot_all``, ``write_figures``, ...), and
 ``__version__``.  Importing wipcas never changes matplotlib's backend.
+
+Three function-level API modules (issue 20), each also importable as ``import wipcas.tune``
+etc. (the same module objects as their new paths):
+
+    wipcas.tune.tune(scenario)           -> the scenario with designed gains (wipcas.design.tune)
+    wipcas.montecarlo.study(scenario)    -> Study: .runs (table), .summary (wipcas.studies.montecarlo)
+    wipcas.compare.compare(scenario)     -> {variant: row}                (wipcas.analysis.compare)
+
+``SimResult.to_pandas()`` gives the columns as a DataFrame with units in ``df.attrs["units"]``
+(pandas is optional: the ``pandas`` extra).
 """
 from __future__ import annotations
 
@@ -40,6 +50,11 @@ _EXPORTS = {
     "plot_all": ("plots.figures", "plot_all"),
     "write_figures": ("plots.figures", "write_figures"),
     "figures": ("plots.figures", None),
+    # the function-level API modules: wipcas.tune.tune, wipcas.montecarlo.study,
+    # wipcas.compare.compare (the modules are also the old flat paths' aliases)
+    "tune": ("design.tune", None),
+    "montecarlo": ("studies.montecarlo", None),
+    "compare": ("analysis.compare", None),
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -172,3 +172,15 @@ def comparison_figure(results: dict, name: str) -> Figure:
     fig.suptitle(f"printed, corrected and lqr on {name}: tilt and tracking errors", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def compare(scenario: Scenario) -> dict[str, dict]:
+    """Every controller variant on ``scenario`` (as ``wipcas compare``, without Monte Carlo):
+    {variant: row} with outcome, settle time (s), max |theta| (rad), peak torque (N m), effort
+    (N^2 m^2 s) and final errors; gains as :func:`variant_gains` chooses them.
+
+        import wipcas, wipcas.compare
+        rows = wipcas.compare.compare(wipcas.Scenario.paper())
+    """
+    from wipcas.sim.run import simulate
+    return {v: row(simulate(sc)) for v, sc in variant_scenarios(scenario).items()}

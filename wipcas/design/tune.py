@@ -385,3 +385,17 @@ def format_poles(poles) -> str:
         else:
             out.append(f"{z.real:.4g}{z.imag:+.4g}j")
     return "[" + ", ".join(out) + "]"
+
+
+def tune(scenario, spec: PoleSpec = PoleSpec(), variant=ControllerVariant.CORRECTED):
+    """Gains for ``scenario``'s vehicle, as ``wipcas tune`` designs them: the scenario with its
+    controller's gains replaced (nominal model, believed actuation, fuzzy system and reference
+    kept).  ``spec``: the requested poles (corrected variant); ``variant``: ``"corrected"``
+    (pole placement) or ``"lqr"`` (Bryson's rule).  Not verified by simulation here: run
+    ``wipcas.simulate`` on the result (``wipcas tune`` does, and writes only what settles).
+
+        import wipcas, wipcas.tune
+        sc = wipcas.tune.tune(wipcas.load_scenario("vehicles/desktop"))
+    """
+    d = design_for(scenario, spec, variant)
+    return tuned_scenario(scenario, d.gains, variant)

@@ -10,6 +10,26 @@ from wipcas.model.exported import STATE_NAMES
 from wipcas.sim.scenario import Scenario
 
 
+#: units of SimResult.columns (units of the printed figures' axes); s is theta' + c theta (+ c_v e_v)
+COLUMN_UNITS = {
+    "t": "s", "x": "m", "y": "m", "phi": "rad", "theta": "rad", "v": "m/s", "omega": "rad/s",
+    "theta_dot": "rad/s", "x_d": "m", "y_d": "m", "phi_d": "rad", "v_d": "m/s",
+    "omega_d": "rad/s", "v_d_dot": "m/s^2", "omega_d_dot": "rad/s^2", "x_e": "m", "y_e": "m",
+    "phi_e": "rad", "v_c": "m/s", "omega_c": "rad/s", "e_v": "m/s", "e_omega": "rad/s",
+    "s": "rad/s", "v_c_dot": "m/s^2", "omega_c_dot": "rad/s^2",
+    "tau_v": "N m", "tau_omega": "N m", "tau_l": "N m", "tau_r": "N m", "u_theta": "N m",
+    "u_v": "N m",
+    "f_omega": "rad/s^2", "fhat_omega": "rad/s^2", "g_omega": "rad/(N m s^2)",
+    "ghat_omega": "rad/(N m s^2)", "f_v": "m/s^2", "fhat_v": "m/s^2", "g_v": "m/(N m s^2)",
+    "ghat_v": "m/(N m s^2)", "f_theta": "rad/s^2", "fhat_theta": "rad/s^2",
+    "g_theta": "rad/(N m s^2)", "ghat_theta": "rad/(N m s^2)", "f_s": "1/s^2", "fhat_s": "1/s^2",
+    "g_s": "1/(N m s^2)", "ghat_s": "1/(N m s^2)",
+}
+
+PANDAS_MISSING = ("SimResult.to_pandas() needs pandas, which is optional: "
+                  "pip install 'wipcas[pandas]' (or pip install pandas)")
+
+
 @dataclass
 class SimResult:
     t: np.ndarray
@@ -31,6 +51,21 @@ class SimResult:
         """The scalar metrics of the run, as written to metrics.json (``outcome`` etc.)."""
         from wipcas.sim.metrics import compute_metrics
         return compute_metrics(self)
+
+    def to_pandas(self):
+        """The columns as a ``pandas.DataFrame`` (one row per output time, column ``t`` in s),
+        with the unit of every column in ``df.attrs["units"]`` ({name: unit}; None where a
+        column has no unit listed) and the run's metrics in ``df.attrs["metrics"]``, as
+        python-control's ``TimeResponseData.to_pandas`` does.  pandas is optional
+        (the ``pandas`` extra): ImportError with the install line if it is missing."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError(PANDAS_MISSING) from None
+        df = pd.DataFrame({k: np.asarray(v) for k, v in self.columns.items()})
+        df.attrs["units"] = {k: COLUMN_UNITS.get(k) for k in df.columns}
+        df.attrs["metrics"] = self.metrics
+        return df
 
     def plot(self) -> dict:
         """The run's figures, {name: matplotlib Figure} (see ``wipcas.plots.figures.plot_all``)."""

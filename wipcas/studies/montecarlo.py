@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from wipcas.studies.backends import WorkersLost, chunks
 from wipcas.studies.batch import Batch, run_chunk
@@ -122,3 +122,53 @@ def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = T
     finally:
         bar.close()
     return rows, time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class Study:
+    """A finished Monte Carlo study (:func:`study`): ``runs``, one row per sampled run (a table:
+    tuple of dicts with the varied quantities and RESULT_COLUMNS, as runs.csv), ``summary``
+    (as summary.json: success rate with its 95 % interval, settle-time percentiles, ...)."""
+    scenario: Scenario
+    spec: MonteCarloSpec
+    runs: tuple
+    summary: dict
+
+    @property
+    def columns(self) -> dict:
+        """The runs as columns {name: list}, in runs.csv order."""
+        names = list(self.runs[0]) if self.runs else []
+        return {k: [r[k] for r in self.runs] for k in names}
+
+    def to_pandas(self):
+        """``runs`` as a pandas DataFrame (pandas optional), ``summary`` in ``df.attrs``."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Study.to_pandas() needs pandas, which is optional: "
+                              "pip install 'wipcas[pandas]' (or pip install pandas)") from None
+        df = pd.DataFrame(list(self.runs))
+        df.attrs["summary"] = self.summary
+        return df
+
+
+def study(scenario: Scenario, n: int | None = None, seed: int | None = None,
+          workers: int | None = 1) -> Study:
+    """Run the scenario's ``[montecarlo]`` study (or a default one, as ``wipcas mc``;
+    ``n``, ``seed`` override it) on ``workers`` local processes; returns a :class:`Study`.
+
+        import wipcas, wipcas.montecarlo
+        st = wipcas.montecarlo.study(wipcas.load_scenario("robust"), n=20)
+        st.summary["success_rate"], st.runs[0]
+    """
+    from wipcas.studies.backends import make_backend
+    from wipcas.studies.stats import summarise
+    spec = study_spec(scenario, n, seed)
+    backend = make_backend(workers=workers)
+    try:
+        rows, wall = run_study(scenario, spec, backend, quiet=True)
+    finally:
+        backend.close()
+    summary = summarise(rows, wall, backend.name)
+    summary.update(scenario=scenario.name, seed=spec.seed, distribution=spec.distribution.value)
+    return Study(scenario, spec, tuple(rows), summary)
