@@ -13,7 +13,7 @@ from wipcas.model.exported import Actuation
 from wipcas.model.params import Params
 
 ROOT = Path(__file__).resolve().parent.parent
-ME = Params.paper().replace(m_p=2.0, m_c=0.3, m_w=0.05, J_w=1e-4, J_phi=0.01, J_c=1e-3,
+ME = Params.paper().replace(m_p=2.0, m_c=0.3, m_w=0.05, J_w=4e-5, J_phi=0.01, J_c=1e-3,
                             r=0.04, l=0.12, d=0.2)
 
 

@@ -131,14 +131,15 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         # the paper's claims grade only the paper's vehicle; another robot gets no claims.md
         # and figures titled by content (issue 20, B6)
         paper = claims_mod.is_paper_scenario(result.scenario)
+        family = result.scenario.controller.family
         if paper:
-            verdicts = claims_mod.evaluate(result.columns, metrics)
+            verdicts = claims_mod.evaluate(result.columns, metrics, family.claims)
             info = {**metrics, "deviations": claims_mod.deviations(result.scenario)}
             _write_text(staging / "claims.md",
                         claims_mod.to_markdown([(metrics["scenario"], info, verdicts)]))
         if formats:                      # () = no figures (batch runs)
             write_figures(result.columns, {**metrics, "paper_vehicle": paper}, staging,
-                          formats=formats)
+                          formats=formats, figures=family.figures)
     return metrics
 
 

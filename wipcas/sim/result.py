@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wipcas.model.exported import STATE_NAMES
+from wipcas.sim.outcome import Stop
 from wipcas.sim.scenario import Scenario
 
 
@@ -32,6 +33,11 @@ PANDAS_MISSING = ("SimResult.to_pandas() needs pandas, which is optional: "
 
 @dataclass
 class SimResult:
+    """One run: the output grid ``t``, every recorded column by name (states, references,
+    controller signals, torques, true f and g), how it stopped (``stop``, with ``fell``,
+    ``t_fall``, ``diverged`` and ``message`` spelled out), the wall time of the integration,
+    and the scenario.  ``metrics["outcome"]`` is the verdict (:class:`~wipcas.sim.outcome.Outcome`)."""
+
     t: np.ndarray
     columns: dict            # name -> array over t
     fell: bool
@@ -40,6 +46,7 @@ class SimResult:
     message: str
     wall_time_s: float
     scenario: Scenario = field(repr=False)
+    stop: Stop = Stop.COMPLETED
 
     @property
     def states(self) -> np.ndarray:
@@ -68,8 +75,11 @@ class SimResult:
         return df
 
     def plot(self) -> dict:
-        """The run's figures, {name: matplotlib Figure} (see ``wipcas.plots.figures.plot_all``)."""
+        """The run's figures, {name: matplotlib Figure}: those of the controller's family
+        (``ControllerFamily.figures``; see ``wipcas.plots.figures.plot_all``); titled with the
+        paper's figure numbers only for a run of the paper's vehicle."""
         from wipcas.model.params import Params
         from wipcas.plots.figures import plot_all
         return plot_all(self.columns, {**self.metrics,
-                                       "paper_vehicle": self.scenario.vehicle == Params.paper()})
+                                       "paper_vehicle": self.scenario.vehicle == Params.paper()},
+                        self.scenario.controller.family.figures)

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from wipcas.sim.metrics import OUTCOMES  # noqa: E402
+from wipcas.sim.outcome import OUTCOMES  # noqa: E402
 
 from wipcas.plots.figures import DPI  # noqa: E402  (200 dpi, as the run figures)
 #: units of the quantities a study varies: vehicle parameters (true vehicle) and initial state
@@ -30,7 +30,8 @@ def axis_label(name: str) -> str:
     return f"{where}{name} ({unit})"
 
 
-COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black"}
+COLOURS = {"settled": "tab:green", "completed": "tab:orange", "fell": "tab:red", "diverged": "black",
+           "firmware_fault": "tab:purple"}
 
 
 def settle_histogram(rows: list[dict], title: str, path: Path) -> None:
