@@ -109,8 +109,9 @@ def test_the_paper_gains_put_the_paper_loop_where_the_linearisation_says():
 @pytest.mark.parametrize("actuation", ["wheel", "body"])
 def test_tune_heavy_short_writes_gains_that_settle(tmp_path, capsys, actuation):
     cfg = tmp_path / "heavy.toml"
-    cfg.write_text((VEHICLES / "heavy_short.toml").read_text().replace(
-        "[vehicle]\n", f'[vehicle]\nactuation = "{actuation}"\n'))
+    text = (VEHICLES / "heavy_short.toml").read_text()
+    assert 'actuation = "wheel"' in text                      # stated (issue 20, B2)
+    cfg.write_text(text.replace('actuation = "wheel"', f'actuation = "{actuation}"', 1))
     out = tmp_path / "tuned.toml"
     assert main(["tune", "--config", str(cfg), "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -142,7 +143,8 @@ def test_tune_says_so_and_writes_nothing_when_verification_fails(tmp_path, capsy
 def test_tune_refuses_the_printed_variant(tmp_path, capsys):
     code = main(["tune", "--config", str(VEHICLES / "desktop.toml"), "--out", str(tmp_path / "t.toml"),
                  "--variant", "printed"])
-    assert code == 2 and "unstable for every positive gain" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and "unstable for every positive gain" in err and "(66)+(67)" in err
 
 
 @pytest.mark.parametrize("args, key", [(["--poles", "1,2,3"], "longitudinal"),
@@ -159,7 +161,8 @@ def test_tune_lqr_uses_brysons_rule_and_settles(tmp_path, capsys):
                  "--variant", "lqr"]) == 0
     assert "Bryson" in capsys.readouterr().out
     sc = load_scenario(out)
-    g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle), sc.vehicle
+    g, lin, p = sc.controller.gains, tune.linearise(sc.vehicle, sc.controller.actuation), sc.vehicle
+    assert sc.controller.actuation.value == "body"           # desktop.toml states it (issue 20)
     assert sc.controller.variant == "lqr"
     assert g.q_theta == pytest.approx(1 / tune.BRYSON_TILT ** 2)
     # r: the torque that balances gravity at the design tilt, per wheel
@@ -201,3 +204,22 @@ def test_compare_on_another_vehicle_tunes_the_other_variants_and_says_so():
     assert chosen["printed"][0] == Gains.paper() and "cannot be tuned" in chosen["printed"][1]
     md = compare.comparison_markdown(sc, {})
     assert "`lqr` tuned (wipcas tune)" in md
+
+
+def test_keep_failed_writes_the_failed_gains_to_a_failed_toml(tmp_path, capsys):
+    """Issue 20, B10: --keep-failed writes the gains that failed to TUNED.failed.toml, headed
+    'NOT verified', and never to TUNED.toml; the exit code still says it failed."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text((VEHICLES / "transporter.toml").read_text().replace("t_end = 10.0", "t_end = 1.0"))
+    out = tmp_path / "tuned.toml"
+    code = main(["tune", "--config", str(cfg), "--out", str(out), "--keep-failed"])
+    text = capsys.readouterr().out
+    failed = tmp_path / "tuned.failed.toml"
+    assert code == 5 and "verification FAILED" in text and not out.exists()
+    assert failed.is_file() and str(failed) in text
+    body = failed.read_text()
+    assert "# NOT verified: the simulation" in body
+    sc = load_scenario(failed)                      # every gain explicit: inspectable, loadable
+    assert sc.controller.gains != Gains.corrected()
+    from wipcas.cli.commands.tune import failed_path
+    assert failed_path("a/b.toml") == "a/b.failed.toml" and failed_path("x") == "x.failed.toml"

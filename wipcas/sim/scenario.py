@@ -262,8 +262,9 @@ class Scenario:
         0.5 rad/s is used.  The printed variant also uses the printed reference, and cvodes.
 
         ``changes`` replace fields.  With ``vehicle=my`` and no ``controller``, the
-        controller's nominal parameters follow ``my`` (a mismatch must be asked for by
-        passing a controller with another nominal).
+        controller's nominal parameters and believed actuation follow ``my`` and ``actuation``
+        (a mismatch must be asked for by passing a controller).  ``actuation`` (``"wheel"`` or
+        ``"body"``) is required for a vehicle other than the paper's.
 
         ``gains``: None (Section 6's, allowed only for the paper's own vehicle), a gains
         object of the variant, ``"defaults"`` (Section 6's on any vehicle, explicitly) or
@@ -287,11 +288,27 @@ class Scenario:
         if isinstance(gains, str) and gains not in ("defaults", "tune"):
             raise ValueError(f"Scenario.paper(gains={gains!r}): must be None, a gains object, "
                              "\"defaults\" or \"tune\"")
+        if "actuation" not in changes and p != Params.paper():
+            raise ValueError(
+                "Scenario.paper(vehicle=...): the vehicle is not the paper's and actuation is not "
+                "given; pass actuation=\"wheel\" (the paper's B-bar, no motor reaction on the "
+                "body) or actuation=\"body\" (motors' stators on the chassis, as on any "
+                "self-propelled robot)")
+        if p != Params.paper():            # issue 20, B3: the unit slips of a vehicle of one's own
+            import warnings
+            from wipcas.model import plausibility
+            plausibility.check_units(p, "Scenario.paper(vehicle=...)")
+            for msg in plausibility.check_plausible(p):
+                warnings.warn(f"Scenario.paper(vehicle=...): {msg}",
+                              plausibility.PlausibilityWarning, stacklevel=2)
+        actuation = Actuation.parse(changes.get("actuation", Actuation.WHEEL), "actuation")
+        # the controller believes the scenario's actuation; a mismatch is asked for by passing
+        # a controller (issue 20, B1)
         # the family's paper reference (printed: the printed one) and integrator (printed:
         # cvodes, ``wipcas.control.laws.adaptive_fuzzy``)
         traj = make_trajectory(family.paper_trajectory, radius=2.0, omega=0.5)
         base = dict(vehicle=p, vehicle_model=PlantVariant.DERIVED,
-                    controller=Controller.build(variant, p, explicit),
+                    controller=Controller.build(variant, p, explicit, actuation=actuation),
                     trajectory=traj, name=f"paper_{variant}")
         if family.paper_integrator is not None:
             base["sim"] = SimOptions(integrator=IntegratorKind.parse(family.paper_integrator,

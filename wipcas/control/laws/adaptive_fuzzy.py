@@ -81,8 +81,8 @@ class Gains:
 
     @classmethod
     def corrected(cls) -> "Gains":
-        """Section 6 gains except c = 3 > lambda3 = 2 (with c = lambda3 = 2 the loop settles
-        only after about 18 s; see the docs)."""
+        """Section 6 gains except c = 3 > lambda3 = 2 (with c = lambda3 = 2 the loop falls at
+        10.6 s; c = 2 with lambda3 = 1 settles at 18.3 s; docs/faithfulness.md)."""
         return cls(**{**cls.paper().as_dict(), "c": 3.0})
 
     @classmethod
@@ -256,11 +256,12 @@ def corrected_deviations(controller) -> list[str]:
     """claims.md: the corrections of the corrected controller (docs, "The corrected controller")."""
     k, paper = controller.gains, Gains.paper()
     return [
-        f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop settles only "
-        "after about 18 s",
+        f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop falls at "
+        "10.6 s (c = 2 with lambda3 = 1 settles, at 18.3 s)",
         f"a single sliding surface s = theta' + c theta + c_v e_v with c_v = {k.c_v:g} "
-        "driving tau_v alone, in place of (38)+(54) and the composite (60), which is "
-        "unstable for every positive gain; the fuzzy systems estimate f_s, g_s",
+        "driving tau_v alone, in place of (38)+(54) and the composite (60), which with exact "
+        "f, g is unstable for every positive gain (with adapting f-hat only some gains "
+        "stabilise its longitudinal loop); the fuzzy systems estimate f_s, g_s",
         "certainty-equivalence signs: -f-hat - c theta' in (43) (printed: +c theta') and "
         "-f-hat + omega_c' in (66) (printed: +f-hat)",
         "normalised g-hat adaptation: gamma2, gamma6 and rho scaled by the nominal "
@@ -285,8 +286,9 @@ PRINTED = register(ControllerFamily(
     claims=("a", "b", "c", "d", "e", "fig5", "fig7"),
     deviations=printed_deviations,
     tuning=None,
-    tuning_note="'printed' cannot be tuned; its composite law (60) is unstable for every "
-                "positive gain (derive/composite.py)",
+    tuning_note="'printed' cannot be tuned; its yaw law (66)+(67) with the planner (21) is "
+                "unstable for every positive gain (constant term -Gamma5 lambda1 v_d^2 < 0; "
+                "derive/composite.py), whatever its longitudinal gains",
     paper_trajectory="paper_printed",
     # the printed loop turns violent before it falls: fixed-step RK4 at 10 ms would put
     # the fall 40 ms early (1.09 s instead of 1.13 s), so it runs on cvodes
