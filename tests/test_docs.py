@@ -133,7 +133,8 @@ def test_the_scenario_reference_is_generated_from_the_loader(ext):
         assert re.search(rf"^\| `{f.name}` \| `", page, re.M), f.name
     # the loader's own words for a bound, and its choices
     assert f"must be from {RTOL_RANGE[0]:g} to {RTOL_RANGE[1]:g}" in page
-    assert "must be one of ['rk', 'cvodes']" in page
+    kinds = [k.value for k in type(SimOptions().integrator)]      # the integrator registry
+    assert len(kinds) >= 2 and f"must be one of {kinds}" in page
     assert "| `q_theta` | `10.0` |" in page              # the lqr variant's gains too
 
 

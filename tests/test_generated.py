@@ -16,15 +16,18 @@ GEN = ROOT / "generated"
 
 FUNCTIONS = ["wip_plant", "wip_plant_printed", "wip_plant_body", "wip_matrices", "wip_matrices_printed",
              "wip_matrices_body", "wip_subsystems", "wip_subsystems_printed", "wip_subsystems_body",
-             "wip_energy", "wip_wheel_rates"]
+             "wip_energy", "wip_wheel_rates", "wip_encoders", "wip_encoders_body", "wip_imu"]
 INPUTS = {"wip_plant": ["x", "u", "p"], "wip_plant_printed": ["x", "u", "p"],
-          "wip_plant_body": ["x", "u", "p"]}
+          "wip_plant_body": ["x", "u", "p"], "wip_imu": ["x", "xdot", "p", "h"]}
 OUTPUTS = {
     "wip_plant": [("xdot", [7, 1])],
     "wip_matrices": [("M", [3, 3]), ("Vm", [3, 3]), ("G", [3, 1]), ("B", [3, 2])],
     "wip_subsystems": [(k, [1, 1]) for k in ("f_omega", "g_omega", "f_v", "g_v", "f_theta", "g_theta")],
     "wip_energy": [("T", [1, 1]), ("U", [1, 1])],
     "wip_wheel_rates": [("wheel_rates", [2, 1])],
+    "wip_encoders": [("encoder_rates", [2, 1])],
+    "wip_encoders_body": [("encoder_rates", [2, 1])],
+    "wip_imu": [("gyro", [3, 1]), ("accel", [3, 1])],
 }
 for _n in ("wip_plant", "wip_matrices", "wip_subsystems"):
     OUTPUTS[_n + "_printed"] = OUTPUTS[_n]
@@ -34,8 +37,12 @@ ORDER = {
     "x": "x[7] = [x, y, phi, theta, v, omega, theta_dot]",
     "u": "u[2] = [tau_l, tau_r]",
     "p": "p[10] = [m_p, m_c, m_w, J_w, J_phi, J_c, r, l, d, g]",
+    "xdot": "xdot[7] = dx/dt, same order as x",
+    "h": "h = height of the IMU above the axle",
 }
-SIZES = {"x": 7, "u": 2, "p": 10}
+SIZES = {"x": 7, "u": 2, "p": 10, "xdot": 7, "h": 1}
+#: the orders every generated file states (those of the plant's arguments)
+PLANT_ORDER = {a: ORDER[a] for a in ("x", "u", "p")}
 REPORT_KEYS = {"item", "equation", "printed", "derived", "verdict", "detail"}
 #: verdicts on the paper, and "design" for records about wipcas's own modelling
 VERDICTS = ("agrees", "differs", "not checkable", "design")
@@ -108,7 +115,8 @@ def test_casadi_file_header_is_appended_and_file_still_loads(name):
     assert [o for o, _ in OUTPUTS[name]] == f.name_out()
     # evaluates to finite numbers at the paper set
     p = np.array([3, 5, 1, 1.5, 1.5, 0.625, 0.5, 1, 1, 9.81])
-    args = {"x": np.array([0.1, -0.2, 0.3, 0.2, 0.5, 0.4, -0.3]), "u": np.array([1.0, -0.5]), "p": p}
+    args = {"x": np.array([0.1, -0.2, 0.3, 0.2, 0.5, 0.4, -0.3]), "u": np.array([1.0, -0.5]), "p": p,
+            "xdot": np.array([0.5, 0.1, 0.4, -0.3, 0.7, -0.2, 1.1]), "h": 0.3}
     outs = f(*[args[a] for a in f.name_in()])
     outs = outs if isinstance(outs, tuple) else (outs,)
     assert all(np.all(np.isfinite(np.array(o))) for o in outs)
@@ -165,14 +173,14 @@ def test_every_generated_file_names_its_generator_and_versions(rel):
 @pytest.mark.parametrize("rel", ["manifest.json", "derivation_report.md"])
 def test_manifest_and_report_state_the_argument_order(rel):
     head = (GEN / rel).read_text()
-    missing = [a for a, order in ORDER.items() if order not in head]
+    missing = [a for a, order in PLANT_ORDER.items() if order not in head]
     assert not missing, f"{rel} does not state the order of {missing}"
 
 
 def test_manifest_orders():
     m = json.loads((GEN / "manifest.json").read_text())
     assert "make derive" in m["generated_by"]
-    for a, order in ORDER.items():
+    for a, order in PLANT_ORDER.items():
         assert m["orders"][a].startswith(order)
 
 
@@ -254,7 +262,17 @@ EXPECTED = {
     ("V1' with the planner (21)", "(24)"): "agrees",
     ("generic adaptive laws", "(35)-(36)"): "not checkable",
     ("sliding surface, as printed", "(38)"): "agrees",
-    ("minimum approximation errors, theta-subsystem", "(41)-(42)"): "differs",
+    # issue 20, A1: (41)-(42), (52)-(53), (64)-(65) are definitions; the sign clash is on the chains
+    ("minimum approximation errors, theta-subsystem", "(41)-(42)"): "not checkable",
+    ("minimum approximation errors, v-subsystem", "(52)-(53)"): "not checkable",
+    ("minimum approximation errors, omega-subsystem", "(64)-(65)"): "not checkable",
+    # issue 20, A2 and A5
+    ("composite law (60) with the f-hat adaptation (44), (55), linearised on a line",
+     "(60), (44), (55), Remark 2"): "differs",
+    ("printed yaw law (66) with (67) and the planner (21), linearised on a line",
+     "(66)-(67), (21), (71)"): "differs",
+    ("LaSalle step of Theorem 3.1", "Theorem 3.1 (after (24))"): "differs",
+    ("T_w", "(7)"): "agrees",
     ("control law, theta-subsystem", "(43)"): "differs",
     ("adaptive law f-hat, theta-subsystem", "(44)"): "agrees",
     ("adaptive law g-hat, theta-subsystem", "(45)"): "agrees",
@@ -361,13 +379,35 @@ def test_report_findings_of_issue_11():
     assert "2*epsilon_f" in d["(41)-(42)"]
 
 
+def test_report_findings_of_issue_20():
+    recs = {(r["item"], r["equation"]): r for r in _records()}
+    d = {k[1]: v["detail"] for k, v in recs.items()}
+    for eq, chain in (("(41)-(42)", "(47)"), ("(52)-(53)", "(58)"), ("(64)-(65)", "(70)")):
+        assert "Definitions" in d[eq] and chain in d[eq]
+        assert "opposite sign of eps" in d[chain] or "sign opposite to" in d[chain]
+    assert "Gamma3*lambda3*(A1*G_V - A2*G_T)/G_V" in d["(60), (44), (55), Remark 2"]
+    assert "Hurwitz (slowest root" in d["(60), (44), (55), Remark 2"]
+    assert "-Gamma5*lambda1*v_d**2 < 0" in d["(66)-(67), (21), (71)"]
+    assert "omits the wheels' yaw inertia" in d["(7)"]
+    assert "only negative semidefinite" in d["Theorem 3.1 (after (24))"]
+
+
 def test_docs_state_the_report_count():
-    """The theory page's summary of findings (docs/theory/derivation.md, once the README's)
-    quotes the regenerated report's count."""
+    """Every page that quotes the report's count (README.md, docs/*.md) quotes the regenerated
+    one, and docs/faithfulness.md does (issue 20: the counts change together)."""
     recs = _records()
     n = {v: sum(r["verdict"] == v for r in recs) for v in VERDICTS}
-    readme = " ".join((ROOT / "docs" / "theory" / "derivation.md").read_text().split())
     want = (f"{len(recs)} records: {len(recs) - n['design']} on the paper's equations "
             f"({n['agrees']} agree, {n['differs']} differ, {n['not checkable']} not checkable) "
             f"and {n['design']} design records")
-    assert want in readme, want
+    pattern = re.compile(r"\d+ records: \d+ on the paper's equations \(\d+ agree, \d+ differ, "
+                         r"\d+ not checkable\) and \d+ design records")
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    found = {}
+    for page in pages:
+        if page.exists():
+            text = " ".join(page.read_text().replace("**", "").split())
+            found[page.relative_to(ROOT).as_posix()] = pattern.findall(text)
+    assert want in found.get("docs/faithfulness.md", []), want
+    stale = {p: q for p, qs in found.items() for q in qs if q != want}
+    assert not stale, f"stale counts (want {want!r}): {stale}"

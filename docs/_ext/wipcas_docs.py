@@ -384,6 +384,9 @@ def scenario_reference() -> str:
         default = mres["montecarlo"].get(k) if k in mres["montecarlo"] else None
         rows.append((f"`{k}`", _fmt_default(default), "; ".join(rules), mdocs.get(k, "")))
     L += _table(rows, head)
+    # sections read by one command only (not part of the Scenario): their keys, as the
+    # command's own parser lists them
+    L += _command_sections()
     # limits: the named bounds of the validation
     from wipcas.sim import scenario as S
     from wipcas.studies import spec as M
@@ -401,6 +404,44 @@ def scenario_reference() -> str:
             ("runs of one study", f"{M.MAX_RUNS:,}", "wipcas.studies.spec.MAX_RUNS")]
     L += _table(rows, ["what", "at most", "defined as"])
     return "\n".join(L)
+
+
+def _command_sections() -> list[str]:
+    """``[identify]``, ``[experiment]``, ...: the sections of ``COMMAND_SECTIONS`` (read by one
+    subcommand, ignored by ``wipcas sim``), with the keys their parser accepts (its "unknown
+    key" error for a probe file)."""
+    import tempfile
+    config = _config()
+    parsers = {}
+    try:
+        from wipcas.io import idconfig
+        sc = config.scenario_from_dict(copy.deepcopy(_BASE))
+        parsers = {"identify": lambda path: idconfig.identify_spec(path, sc),
+                   "experiment": idconfig.experiment_section}
+    except ImportError:
+        pass
+    L = []
+    for section in getattr(config, "COMMAND_SECTIONS", ()):
+        L += [f"## `[{section}]`", "",
+              f"Read only by `wipcas {section}` (ignored by `wipcas sim`); what each key means: "
+              f"the *{section}* feature guide.", ""]
+        parse = parsers.get(section)
+        if parse is None:
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "probe.toml"
+            path.write_text('[vehicle]\npreset = "paper"\n[trajectory]\nkind = "circle"\n'
+                            f'radius = 2.0\nomega = 0.5\n[{section}]\n__probe__ = 1\n')
+            try:
+                parse(path)
+                msg = ""
+            except config.ConfigError as err:
+                msg = str(err)
+        m = re.search(r"allowed keys in \[[^\]]*\] are (\[.*\])$", msg)
+        if not m:
+            raise RuntimeError(f"docs: cannot read the keys of [{section}] from its parser: {msg!r}")
+        L += ["Keys: " + ", ".join(f"`{k}`" for k in ast.literal_eval(m.group(1))) + ".", ""]
+    return L
 
 
 # --------------------------------------------------------------------------- CLI

@@ -12,7 +12,9 @@ verification run -> the firmware C of :mod:`wipcas.cgen` in a directory.
 # The vehicle and the scenario
 # ----------------------------
 # :class:`wipcas.Params` holds the physical parameters in SI units (the field docstrings say
-# what each inertia includes). The reference is a straight line at 0.3 m/s for 10 s.
+# what each inertia includes). The motors are mounted on the body (``actuation = "body"``:
+# a vehicle other than the paper's must say which). The reference is a straight line at
+# 0.3 m/s for 10 s.
 import dataclasses
 
 import wipcas
@@ -22,6 +24,7 @@ robot = wipcas.Params(m_p=0.35, m_c=0.1, m_w=0.025, J_w=1.45e-5, J_phi=6.2e-4, J
                       r=0.034, l=0.06, d=0.11, g=9.81)
 start = wipcas.Scenario.paper(
     vehicle=robot, gains="defaults", name="desktop",
+    actuation="body",          # the motors' stators sit on the chassis, as on any real robot
     trajectory=wipcas.make_trajectory("line", speed=0.3, heading=0.0),
     sim=SimOptions(t_end=10.0))
 print("Section 6 gains on this robot:", wipcas.simulate(start).metrics["outcome"])

@@ -21,6 +21,7 @@ import numpy as np
 HOLDS, FAILS = "holds", "does not hold"
 NA_SHORT = "not applicable (run too short)"
 NA_NOT_CIRCLE = "not applicable (the reference is not a circle)"
+NA_NOT_DECLARED = "not applicable (not claimed for this variant)"
 
 # criteria parameters
 A_T, A_POS, A_ANG = 15.0, 0.02, 0.02
@@ -33,8 +34,14 @@ D_T, D_F_BAND, D_G_BAND = 5.0, 0.5, 0.05
 E_T, E_DISAGREE, E_GROWTH = 5.0, 0.05, 1.1
 #: ghat_omega(0) within this relative distance of g_omega(0) makes (e)'s "bounded" nearly trivial
 E_TRIVIAL = 0.05
-#: Fig. 7: after F7_T, |v - v_c| < F7_V and |omega - omega_c| < F7_W
+#: Fig. 7: after F7_T, |v - v_c| < F7_V and |omega - omega_c| < F7_W.  The bands have no source
+#: in the paper: its text does not state them, and the printed Fig. 7 is not available to read
+#: them off (only the text of the paper is).  They are wipcas's reading of "tracks".  A measured
+#: value within F7_READ (relative) of its band is therefore "not decidable from the paper": a
+#: band read off a printed plot is not known better than that.
 F7_T, F7_V, F7_W = 10.0, 0.015, 1e-3
+F7_READ = 0.10
+NOT_DECIDABLE = "not decidable from the paper"
 #: Fig. 5: after F5_T, the distance of the axle midpoint from the reference circle < F5_POS
 F5_T, F5_POS = 15.0, 0.02
 
@@ -89,34 +96,65 @@ def _maxabs(x) -> float:
     return float(np.max(np.abs(x))) if np.size(x) else float("nan")
 
 
-def evaluate(columns: dict, info: dict) -> list[Claim]:
+class _Run:
+    """One run's columns and fall for the claim functions."""
+
+    def __init__(self, columns: dict, info: dict, applicable=None):
+        self.applicable = applicable
+        self.info = info
+        self.c = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+        self.t = self.c["t"]
+        self.t_last = float(self.t[-1])
+        self.fell = bool(info.get("fell"))
+        self.t_fall = info.get("t_fall")
+        if self.fell and self.t_fall is None:
+            self.t_fall = self.t_last
+
+    def begin(self):
+        """(columns, t, t_last, a new list of claims, early): ``early(key, crit, need_t,
+        detail)`` records the verdict of a run that fell or is too short in that list and
+        returns True if it did."""
+        out: list[Claim] = []
+        fell, t_fall, t_last = self.fell, self.t_fall, self.t_last
+
+        def early(key, crit, need_t, detail=""):
+            """Record the verdict of a run that fell or is too short; True if recorded."""
+            if fell:
+                verdict = fails_fell(t_fall) if key in REFUTED_BY_FALL else na_fell(t_fall)
+                why = ("a fall refutes a claim of convergence" if key in REFUTED_BY_FALL
+                       else "the claim needs the data after the fall")
+                out.append(Claim(key, STATEMENTS[key], crit,
+                                 f"the vehicle fell at t = {t_fall:.3f} s ({why})" + detail, verdict))
+                return True
+            if t_last < need_t:
+                out.append(Claim(key, STATEMENTS[key], crit,
+                                 f"run ends at t = {t_last:g} s < {need_t:g} s", NA_SHORT))
+                return True
+            return False
+
+        return self.c, self.t, self.t_last, out, early
+
+
+def evaluate(columns: dict, info: dict, applicable=None) -> list[Claim]:
     """The claims for one run.  ``columns`` as in SimResult.columns (or read back from
-    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json)."""
-    c = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
-    t = c["t"]
-    t_last = float(t[-1])
-    fell = bool(info.get("fell"))
-    t_fall = info.get("t_fall")
-    if fell and t_fall is None:
-        t_fall = t_last
-    out = []
+    trajectory.csv); ``info`` needs ``fell`` and ``t_fall`` (metrics.json).  ``applicable``:
+    the claim keys the controller's family declares (``ControllerFamily.claims``); the
+    others are 'not applicable'.  None: every claim whose columns the run has.  One
+    function per claim (:data:`CLAIMS`), in the order of the report."""
+    run = _Run(columns, info, applicable)
+    out = [claim for check in CLAIMS for claim in check(run)]
+    if applicable is not None:         # the family does not make the claim at all
+        out = [cl if cl.key in applicable or cl.verdict.startswith("not applicable")
+               else Claim(cl.key, cl.statement, cl.criterion,
+                          f"the {info.get('variant')} controller family does not declare this claim",
+                          NA_NOT_DECLARED) for cl in out]
+    return out
 
-    def early(key, crit, need_t, detail=""):
-        """Record the verdict of a run that fell or is too short; True if recorded."""
-        if fell:
-            verdict = fails_fell(t_fall) if key in REFUTED_BY_FALL else na_fell(t_fall)
-            why = ("a fall refutes a claim of convergence" if key in REFUTED_BY_FALL
-                   else "the claim needs the data after the fall")
-            out.append(Claim(key, STATEMENTS[key], crit,
-                             f"the vehicle fell at t = {t_fall:.3f} s ({why})" + detail, verdict))
-            return True
-        if t_last < need_t:
-            out.append(Claim(key, STATEMENTS[key], crit,
-                             f"run ends at t = {t_last:g} s < {need_t:g} s", NA_SHORT))
-            return True
-        return False
 
-    # (a) ------------------------------------------------------------------
+# (a) ------------------------------------------------------------------
+def claim_a(run: "_Run") -> list[Claim]:
+    """(a) posture errors converge."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"max over {A_T:g} s <= t <= t_end of |x_e|, |y_e| < {A_POS} m and of "
             f"|phi_e| < {A_ANG} rad (the run must reach t >= {A_T:g} s without falling)")
     if not early("a", crit, A_T):
@@ -125,8 +163,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         meas = (f"for t >= {A_T:g} s: max|x_e| = {m['x_e']:.2e} m, max|y_e| = {m['y_e']:.2e} m, "
                 f"max|phi_e| = {m['phi_e']:.2e} rad")
         out.append(Claim("a", STATEMENTS["a"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (b) ------------------------------------------------------------------
+
+# (b) ------------------------------------------------------------------
+def claim_b(run: "_Run") -> list[Claim]:
+    """(b) the kink in v."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"with a = |dv/dt| (central differences of v on the output grid): "
             f"max a over {B_WIN[0]:g}-{B_WIN[1]:g} s > {B_RATIO:g} x max a over the "
             f"neighbouring windows {B_NEIGH[0][0]:g}-{B_NEIGH[0][1]:g} s and "
@@ -146,8 +189,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                 f"{a_out:.3f} m/s^2 in the neighbouring windows (ratio {a_in / a_out if a_out > 0 else float('inf'):.2f}); "
                 f"largest |dv/dt| for t >= 1 s is at t = {t_glob:.2f} s")
         out.append(Claim("b", STATEMENTS["b"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (c) ------------------------------------------------------------------
+
+# (c) ------------------------------------------------------------------
+def claim_c(run: "_Run") -> list[Claim]:
+    """(c) the tilt settles."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"there is a time <= {C_T:g} s from which |theta| < {C_TH} rad and "
             f"|theta_dot| < {C_THD} rad/s hold to the end of the run")
     if not early("c", crit, C_T, f"; max|theta| before it = {_maxabs(c['theta']):.3f} rad"):
@@ -160,8 +208,14 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                 f"max|theta_dot| = {_maxabs(c['theta_dot']):.3f} rad/s, "
                 f"final |theta| = {abs(c['theta'][-1]):.1e} rad")
         out.append(Claim("c", STATEMENTS["c"], crit, meas, HOLDS if ok else FAILS))
+    return out
 
-    # (d), (d_s) --------------------------------------------------------------
+
+# (d), (d_s) --------------------------------------------------------------
+def claim_d(run: "_Run") -> list[Claim]:
+    """(d), (d_s): the f and g estimates converge."""
+    c, t, t_last, out, early = run.begin()
+    applicable = run.applicable
     crit = (f"over t >= {D_T:g} s: for each f estimate, max|fhat - f| <= {D_F_BAND:g} x max|f| "
             f"over the same window (fhat = 0 would meet a band of 1); for each g estimate, "
             f"max |ghat - g|/|g| <= {D_G_BAND:.0%}")
@@ -170,6 +224,8 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                        ("d_s", (("fhat_s", "f_s", "f"), ("ghat_s", "g_s", "g"),
                                 ("fhat_omega", "f_omega", "f")))):
         missing = [e for e, _, _ in pairs if e not in c]
+        if applicable is not None and key not in applicable and not missing:
+            missing = [e for e, _, _ in pairs]
         if missing:
             out.append(Claim(key, STATEMENTS[key], crit,
                              f"this controller does not estimate {', '.join(missing)}",
@@ -193,14 +249,20 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
                              f"({'in' if good else 'OUT'})")
             ok &= good
         out.append(Claim(key, STATEMENTS[key], crit, "; ".join(parts), HOLDS if ok else FAILS))
+    return out
 
-    # (e) ------------------------------------------------------------------
+
+# (e) ------------------------------------------------------------------
+def claim_e(run: "_Run") -> list[Claim]:
+    """(e) ghat_omega disagrees but stays bounded."""
+    c, t, t_last, out, early = run.begin()
+    applicable = run.applicable
     crit = (f"e = ghat_omega - g_omega. 'Does not agree well': mean |e|/|g_omega| over the last "
             f"quarter of the run > {E_DISAGREE:.0%}.  'Bounded': e finite throughout and max|e| "
             f"over the last quarter <= {E_GROWTH:g} x max|e| over [{E_T:g} s, start of the last "
             "quarter] (not growing).  Holds if both.  When ghat_omega(0) starts within "
             f"{E_TRIVIAL:.0%} of g_omega(0), 'bounded' is nearly trivial and the table says so")
-    if "ghat_omega" not in c:
+    if "ghat_omega" not in c or (applicable is not None and "e" not in applicable):
         out.append(Claim("e", STATEMENTS["e"], crit, "this controller does not estimate ghat_omega",
                          "not applicable (not estimated by this variant)"))
     elif not early("e", crit, 2 * E_T):
@@ -222,8 +284,13 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         if trivial and verdict == HOLDS:
             verdict = "holds (trivially: ghat_omega starts at the true value)"
         out.append(Claim("e", STATEMENTS["e"], crit, meas, verdict))
+    return out
 
-    # Fig. 5 ---------------------------------------------------------------
+
+# Fig. 5 ---------------------------------------------------------------
+def claim_fig5(run: "_Run") -> list[Claim]:
+    """Fig. 5: the path converges to the circle."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"the reference is a circle of radius R about the origin (|(x_d, y_d)| constant); "
             f"over t >= {F5_T:g} s, max | |(x, y)| - R | < {F5_POS} m")
     rad_d = np.hypot(c["x_d"], c["y_d"])
@@ -237,21 +304,52 @@ def evaluate(columns: dict, info: dict) -> list[Claim]:
         meas = (f"R = {R:g} m; max distance from the circle: {_maxabs(dist):.3g} m over the run, "
                 f"{late:.3g} m for t >= {F5_T:g} s, {dist[-1]:.2g} m at the end")
         out.append(Claim("fig5", STATEMENTS["fig5"], crit, meas, HOLDS if late < F5_POS else FAILS))
+    return out
 
-    # Fig. 7 ---------------------------------------------------------------
+
+# Fig. 7 ---------------------------------------------------------------
+def claim_fig7(run: "_Run") -> list[Claim]:
+    """Fig. 7: v and omega track v_c and omega_c."""
+    c, t, t_last, out, early = run.begin()
     crit = (f"over t >= {F7_T:g} s, max|v - v_c| < {F7_V} m/s and max|omega - omega_c| < "
-            f"{F7_W:g} rad/s")
+            f"{F7_W:g} rad/s; the bands are wipcas's (the paper states none and its Fig. 7 is not "
+            f"available to read them off), so a value within {F7_READ:.0%} of its band is "
+            f"'{NOT_DECIDABLE}'")
     if not early("fig7", crit, F7_T + 1.0):
         ev = np.abs(c["v"] - c["v_c"])
         ew = np.abs(c["omega"] - c["omega_c"])
         wv, ww = _window(t, ev, F7_T), _window(t, ew, F7_T)
         tt = _window(t, t, F7_T)
         mv, mw = float(np.max(wv)), float(np.max(ww))
-        meas = (f"for t >= {F7_T:g} s: max|v - v_c| = {mv:.4f} m/s (at t = {tt[np.argmax(wv)]:.2f} s), "
-                f"max|omega - omega_c| = {mw:.2e} rad/s (at t = {tt[np.argmax(ww)]:.2f} s)")
-        out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas,
-                         HOLDS if (mv < F7_V and mw < F7_W) else FAILS))
+        rv, rw = mv / F7_V - 1.0, mw / F7_W - 1.0            # relative margins (> 0: outside)
+        meas = (f"for t >= {F7_T:g} s: max|v - v_c| = {mv:.4f} m/s (at t = {tt[np.argmax(wv)]:.2f} s, "
+                f"{rv:+.1%} of the band), max|omega - omega_c| = {mw:.2e} rad/s (at t = "
+                f"{tt[np.argmax(ww)]:.2f} s, {rw:+.1%} of the band)")
+        out.append(Claim("fig7", STATEMENTS["fig7"], crit, meas, fig7_verdict(rv, rw)))
     return out
+
+
+#: The claim functions in report order: each takes a :class:`_Run` and returns its claims
+#: ((d) gives two: d and d_s)
+CLAIMS = (claim_a, claim_b, claim_c, claim_d, claim_e, claim_fig5, claim_fig7)
+
+
+def fig7_verdict(*margins: float) -> str:
+    """Verdict from the relative margins measured/band - 1 of Fig. 7's bands: ``does not hold``
+    if one is clearly outside (> F7_READ), ``holds`` if all are clearly inside (< -F7_READ),
+    else ``not decidable from the paper`` (the bands are not known better than F7_READ)."""
+    if any(m > F7_READ for m in margins):
+        return FAILS
+    if all(m < -F7_READ for m in margins):
+        return HOLDS
+    return NOT_DECIDABLE
+
+
+def is_paper_scenario(scenario) -> bool:
+    """True for a run of the paper's vehicle (Section 6's parameters): only such a run is graded
+    against Section 6's claims and titled with the paper's figure numbers."""
+    from wipcas.model.params import Params
+    return scenario.vehicle == Params.paper()
 
 
 # --------------------------------------------------------------------------- deviations
@@ -259,37 +357,15 @@ def deviations(scenario) -> list[str]:
     """Every deviation from the paper (or choice where it is silent) that a run of
     ``scenario`` depends on, one sentence each (README, "Parameter and design choices"
     and "The corrected controller")."""
-    from wipcas.control.controllers import Gains
     ctrl = scenario.controller
-    variant = ctrl.variant.value
-    k = ctrl.gains
-    paper = Gains.paper()
     out = []
     if scenario.vehicle_model.value == "derived":
         out.append("plant: the derived model (our Lagrange-d'Alembert derivation), not the printed "
                    "V-bar_m and B-bar (sign errors, missing gyroscopic terms, d/r for d/(2r))")
     out.append("J_c = m_c r^2/2 and g = 9.81 m/s^2 (not given in the paper)")
-    if variant == "corrected":
-        out.append(f"c = {k.c:g} (paper: {paper.c:g}); with c = lambda3 = 2 the loop settles only "
-                   "after about 18 s")
-        out.append(f"a single sliding surface s = theta' + c theta + c_v e_v with c_v = {k.c_v:g} "
-                   "driving tau_v alone, in place of (38)+(54) and the composite (60), which is "
-                   "unstable for every positive gain; the fuzzy systems estimate f_s, g_s")
-        out.append("certainty-equivalence signs: -f-hat - c theta' in (43) (printed: +c theta') and "
-                   "-f-hat + omega_c' in (66) (printed: +f-hat)")
-        out.append("normalised g-hat adaptation: gamma2, gamma6 and rho scaled by the nominal "
-                   "g at rest squared in (45), (68), (72)")
-        out.append("feed-forwards c_v v_c' and omega_c' (v_c', omega_c' from (21) along (20))")
-    elif variant == "printed":
-        out.append("tanh in place of sgn (Section 6)")
-    else:
-        out.append(f"variant {variant!r} is not the paper's controller")
-    if variant in ("printed", "corrected"):
-        out.append(f"gamma5, gamma6 = {k.gamma5:g}, {k.gamma6:g} (not given); the fuzzy inputs "
-                   "are (theta, theta'), 25 rules; Theta-hat_f(0) = 0 and Theta-hat_g(0) = the "
-                   "nominal g at rest (not given)"
-                   + (f", with g-hat_omega(0) scaled by ghat_omega0_scale = {k.ghat_omega0_scale:g}"
-                      if k.ghat_omega0_scale != 1.0 else ""))
+    family = ctrl.family                  # the controller's own deviations (its module)
+    out += (family.deviations(ctrl) if family.deviations is not None
+            else [f"variant {ctrl.variant!r} is not the paper's controller"])
     tr = scenario.trajectory
     if tr.kind.value == "circle":
         R, w = tr.keys["radius"], tr.keys["omega"]

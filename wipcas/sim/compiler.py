@@ -61,6 +61,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from wipcas.base.hashing import sha256_file
+
 FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden",
          "-DGCC_HASCLASSVISIBILITY")
 ENV_CACHE = "WIPCAS_CACHE_DIR"
@@ -85,7 +87,7 @@ class BuildError(RuntimeError):
 
 _warned = False
 _timeout_warned = False
-_loaded: dict[str, _Loaded] = {}
+_loaded: dict[tuple, _Loaded] = {}   # (key, loader) -> what was loaded
 _opened: set[str] = set()       # cache paths this process has dlopened at least once
 _aliases = itertools.count()
 _lock = threading.RLock()       # one compiled() at a time in a process
@@ -184,22 +186,35 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
 
     A damaged cache entry is removed and rebuilt (one line); a failed, garbled or timed-out
     compilation and any operating-system error on the cache give None (one line, once)."""
+    return _compiled(functions, name, "", [f.name() for f in functions], _load)
+
+
+def compiled_native(functions: list[ca.Function], name: str, extra_source: str,
+                    symbols: list[str]):
+    """A ``ctypes.CDLL`` of ``functions`` (CasADi C) followed by ``extra_source`` (hand
+    written C calling them, e.g. the dopri5 driver), exporting ``symbols``; or None.
+
+    The same cache, key, checksum sidecar, child load test, timeout and fallback rules
+    as :func:`compiled` apply (the key hashes the whole C text)."""
+    return _compiled(functions, name, extra_source, list(symbols), _load_native)
+
+
+def _compiled(functions, name, extra_source, names, load):
     cc = compiler()
     if cc is None:
         _note("no C compiler found")
         return None
-    names = [f.name() for f in functions]
     lib = None
     with _lock:
         try:
-            source = generate(functions, name)
+            source = generate(functions, name) + extra_source
             key = library_key(source, cc)
             try:
                 lib = cache_dir() / f"{name}_{key}.so"
             except RuntimeError as err:             # Path.home() without a home directory
                 _note(f"no compile cache directory ({err}); set {ENV_CACHE}")
                 return None
-            return _cached(source, name, key, names, cc, lib)
+            return _cached(source, name, key, names, cc, lib, load)
         except BuildError as err:
             _note(str(err))
         except OSError as err:
@@ -222,12 +237,12 @@ def _identity(path: Path) -> tuple | None:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
-def _cached(source, name, key, names, cc, lib: Path) -> dict[str, ca.Function] | None:
-    hit = _loaded.get(key)
+def _cached(source, name, key, names, cc, lib: Path, load):
+    hit = _loaded.get((key, load))
     if hit is not None:
         if hit.ident is not None and _identity(lib) == hit.ident:
             return hit.functions
-        del _loaded[key]        # the file changed (removed, rebuilt, damaged): check it again
+        del _loaded[(key, load)]        # the file changed (removed, rebuilt, damaged): check it again
     with _entry_lock(lib):
         problem = check_entry(lib, key)
         if problem is not None:
@@ -237,11 +252,11 @@ def _cached(source, name, key, names, cc, lib: Path) -> dict[str, ca.Function] |
             _build(source, name, cc, lib, names, key)
         ident = _identity(lib)
         try:
-            out = _load(lib, names)
-        except RuntimeError as err:
+            out = load(lib, names)
+        except (RuntimeError, OSError) as err:
             _remove_entry(lib)
             raise BuildError(f"loading {lib} failed ({_first_line(err)}); removed it") from None
-    _loaded[key] = _Loaded(out, ident)
+    _loaded[(key, load)] = _Loaded(out, ident)
     return out
 
 
@@ -275,12 +290,7 @@ def check_entry(lib: Path, key: str) -> str | None:
     return None
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+_sha256 = sha256_file
 
 
 def _remove_entry(lib: Path) -> None:
@@ -430,3 +440,101 @@ def _load(lib: Path, names: list[str]) -> dict[str, ca.Function]:
         return {n: ca.external(n, str(alias)) for n in names}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _load_native(lib: Path, names: list[str]):
+    """``ctypes.CDLL`` of ``lib`` (through a fresh copy if this process opened the path
+    before: ``dlopen`` of the same name would return the old mapping)."""
+    import ctypes
+    if str(lib) not in _opened:
+        out = ctypes.CDLL(str(lib))
+        _opened.add(str(lib))
+    else:
+        tmp = tempfile.mkdtemp(prefix="wipcas-load-")
+        try:
+            alias = Path(tmp) / f"{next(_aliases)}_{lib.name}"
+            shutil.copyfile(lib, alias)
+            out = ctypes.CDLL(str(alias))
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    missing = [n for n in names if not hasattr(out, n)]
+    if missing:
+        raise RuntimeError(f"missing symbols {' '.join(missing)}")
+    return out
+
+
+def reset() -> None:
+    """Forget this process's compiler state (the once-only notes and the loaded libraries;
+    the paths already dlopened stay known, so a reload goes through a fresh copy).  For
+    tests, instead of patching the module's globals."""
+    global _warned, _timeout_warned
+    with _lock:
+        _warned = _timeout_warned = False
+        _loaded.clear()
+
+
+# --------------------------------------------------------------------------- C sources
+def compiled_library(sources, name: str, flags: tuple[str, ...], symbols) -> Path:
+    """Compile the C files ``sources`` (``(file name, text)`` pairs; the headers among them
+    are found with ``-I``) with ``flags`` into one shared library in the cache and return
+    its path (for ``ctypes``); issue 17's firmware library.
+
+    The same machinery as :func:`compiled`: the key hashes every file, the flags, the
+    compiler and the versions; the entry has a checksum sidecar checked before use (a
+    damaged entry is removed and rebuilt, one line); a fresh build runs under the compiler
+    timeout in its own process group and is load-tested (every name of ``symbols``) in a
+    child process before it enters the cache; writes are atomic under the entry lock.
+    Unlike :func:`compiled` there is no virtual machine to fall back on: every failure is a
+    :class:`BuildError` with one line (no compiler, compiler error or timeout, a library
+    that does not load, an operating-system error on the cache)."""
+    cc = compiler()
+    if cc is None:
+        raise BuildError("no C compiler found (install gcc, or name one in $WIPCAS_CC)")
+    sources = tuple(sorted((str(n), str(t)) for n, t in sources))
+    flags = tuple(flags)
+    blob = "\0".join(f"{n}\0{t}" for n, t in sources)
+    key = library_key(blob, cc + "\0" + " ".join(flags))
+    lib = None
+    with _lock:
+        try:
+            lib = cache_dir() / f"{name}_{key}.so"
+            with _entry_lock(lib):
+                problem = check_entry(lib, key)
+                if problem is not None:
+                    if problem != "missing":
+                        _say(f"compile cache entry {lib}: {problem}; removed, rebuilding it")
+                    _remove_entry(lib)
+                    _build_sources(sources, name, cc, flags, lib, list(symbols), key)
+        except RuntimeError as err:            # Path.home() without a home directory
+            if isinstance(err, BuildError):
+                raise
+            raise BuildError(f"no compile cache directory ({err}); set {ENV_CACHE}") from None
+        except OSError as err:
+            where = err.filename or (lib.parent if lib is not None else tempfile.gettempdir())
+            raise BuildError(f"compile cache {where}: {_os_error(err)}") from None
+    return lib
+
+
+def _build_sources(sources, name, cc, flags, lib: Path, symbols: list[str], key: str) -> None:
+    """:func:`_build` for several files: compile and link them in a temporary directory
+    beside ``lib``, load-test, rename into place, write the sidecar."""
+    with tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-") as tmp:
+        srcs = []
+        for fname, text in sources:
+            path = Path(tmp) / fname
+            path.write_text(text)
+            if fname.endswith(".c"):
+                srcs.append(str(path))
+        so = Path(tmp) / lib.name
+        _run_compiler([cc, *flags, "-fPIC", "-shared", "-I", tmp, *srcs, "-o", str(so), "-lm"],
+                      cc, lib)
+        _load_test(so, symbols, cc)
+        meta = {"sha256": _sha256(so), "size": so.stat().st_size, "key": key}
+        car = Path(tmp) / sidecar(lib).name
+        car.write_text(json.dumps(meta) + "\n")
+        os.replace(so, lib)
+        try:
+            os.replace(car, sidecar(lib))
+        except OSError:
+            _remove_entry(lib)
+            raise

@@ -55,8 +55,16 @@ def _maxabs(a) -> float | None:
 
 
 def first_nonfinite(t: np.ndarray, columns: dict) -> float | None:
-    """Time of the first sample at which any column is NaN or infinite (None if none)."""
+    """Time of the first sample at which any column is NaN or infinite (None if none).
+
+    Fast path: a column whose sum is finite holds no NaN or inf (either makes the sum NaN or
+    inf); only when some sum is not finite (a bad value, or finite values overflowing the
+    sum) are the columns scanned sample by sample, so the answer is the scan's."""
     t = np.asarray(t, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if all(math.isfinite(float(np.add.reduce(np.asarray(v, dtype=float), axis=None)))
+               for v in columns.values()):
+            return None
     first = None
     for name, v in columns.items():
         v = np.asarray(v, dtype=float)
@@ -93,9 +101,9 @@ def compute_metrics(result) -> dict:
     verdict_, message = outcome_of(result, settle, t_bad)
     outcome = verdict_.value
     t_fall = _f(result.t_fall) if verdict_ is Outcome.FELL else None
-    return {
+    out = {
         "scenario": sc.name,
-        "variant": sc.controller.variant.value,
+        "variant": sc.controller.variant,
         "vehicle_model": sc.vehicle_model.value,
         "trajectory": sc.trajectory.kind.value,
         "integrator": sc.sim.integrator.value,
@@ -117,3 +125,7 @@ def compute_metrics(result) -> dict:
         "torque_limit_Nm": _f(getattr(sc.controller, "torque_limit", math.inf)),
         "wall_time_s": _f(result.wall_time_s),
     }
+    # the sampled-data loop's record (wipcas.sim.sampled.SampledResult.firmware): the
+    # implementation, precision, saturation count and firmware statuses (issue 17)
+    out.update(getattr(result, "firmware", None) or {})
+    return out

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
+from wipcas.base.errors import UsageError
 from wipcas.studies.backends import WorkersLost, chunks
 from wipcas.studies.batch import Batch, run_chunk
 from wipcas.studies.spec import MonteCarloSpec
@@ -24,15 +25,15 @@ from wipcas.sim.scenario import Scenario
 
 def study_spec(scenario: Scenario, n: int | None = None, seed: int | None = None) -> MonteCarloSpec:
     """The scenario's ``[montecarlo]`` spec (defaults if it has none), with the
-    command line's ``n`` and ``seed`` (validated: ValueError naming --n / --seed)."""
+    command line's ``n`` and ``seed`` (validated: UsageError naming --n / --seed)."""
     spec = scenario.montecarlo or MonteCarloSpec()
     for flag, v in (("--n", n), ("--seed", seed)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < (1 if flag == "--n" else 0)):
-            raise ValueError(f"{flag} = {v!r}: must be an integer >= {1 if flag == '--n' else 0}")
+            raise UsageError(f"{flag} = {v!r}: must be an integer >= {1 if flag == '--n' else 0}")
     try:
         return spec.with_run_count(n, seed)
     except ValueError as err:
-        raise ValueError(str(err).replace("montecarlo.n", "--n").replace("montecarlo.seed", "--seed")) from None
+        raise UsageError(str(err).replace("montecarlo.n", "--n").replace("montecarlo.seed", "--seed")) from None
 
 
 def make_batch(scenario: Scenario, spec: MonteCarloSpec) -> Batch:
@@ -48,15 +49,16 @@ def plan(scenario: Scenario, spec: MonteCarloSpec) -> tuple[Batch, list[RunPoint
     try:
         batch.scenario(points[0])
     except ValueError as err:
-        raise ValueError(f"[montecarlo] with this scenario: {err}") from None
+        raise UsageError(f"[montecarlo] with this scenario: {err}") from None
     return batch, points
 
 
 def export_scenario(scenario: Scenario, spec: MonteCarloSpec, k: int) -> Scenario:
     """Run ``k`` of the study as a plain scenario (sampled values, noise seed, the batch's
-    integrator settings); ``wipcas sim`` on it reproduces row ``k`` of runs.csv."""
+    integrator settings); ``wipcas sim`` on it reproduces row ``k`` of runs.csv.  A ``k``
+    outside the study is a UsageError naming --export-run."""
     if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < spec.n:
-        raise ValueError(f"--export-run = {k!r}: must be a run index with 0 <= K < n = {spec.n}")
+        raise UsageError(f"--export-run = {k!r}: must be a run index with 0 <= K < n = {spec.n}")
     sc = make_batch(scenario, spec).scenario(sample_point(spec, scenario, k))
     return replace(sc, name=f"{scenario.name}_run{k}")
 
@@ -111,11 +113,11 @@ def run_points(batch: Batch, points: list[RunPoint], backend, progress=None) -> 
     return [r for part in results for r in part]
 
 
-def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = True):
-    """(rows, wall_time_s) of the whole study."""
-    t0 = time.perf_counter()
-    batch, points = plan(scenario, spec)
-    bar = Progress(len(points), quiet, "wipcas mc")
+def timed_points(batch: Batch, points: list[RunPoint], backend, quiet: bool, label: str,
+                 t0: float) -> tuple[list[dict], float]:
+    """(rows, wall time since ``t0``) of :func:`run_points` with a progress bar labelled
+    ``label``; a :class:`PartialStudy` carries the wall time up to the loss."""
+    bar = Progress(len(points), quiet, label)
     try:
         rows = run_points(batch, points, backend, bar)
     except PartialStudy as partial:
@@ -124,3 +126,60 @@ def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = T
     finally:
         bar.close()
     return rows, time.perf_counter() - t0
+
+
+def run_study(scenario: Scenario, spec: MonteCarloSpec, backend, quiet: bool = True):
+    """(rows, wall_time_s) of the whole study (planning included)."""
+    t0 = time.perf_counter()
+    batch, points = plan(scenario, spec)
+    return timed_points(batch, points, backend, quiet, "wipcas mc", t0)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A finished Monte Carlo study (:func:`study`): ``runs``, one row per sampled run (a table:
+    tuple of dicts with the varied quantities and RESULT_COLUMNS, as runs.csv), ``summary``
+    (as summary.json: success rate with its 95 % interval, settle-time percentiles, ...)."""
+    scenario: Scenario
+    spec: MonteCarloSpec
+    runs: tuple
+    summary: dict
+
+    @property
+    def columns(self) -> dict:
+        """The runs as columns {name: list}, in runs.csv order."""
+        names = list(self.runs[0]) if self.runs else []
+        return {k: [r[k] for r in self.runs] for k in names}
+
+    def to_pandas(self):
+        """``runs`` as a pandas DataFrame (pandas optional), ``summary`` in ``df.attrs``."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Study.to_pandas() needs pandas, which is optional: "
+                              "pip install 'wipcas[pandas]' (or pip install pandas)") from None
+        df = pd.DataFrame(list(self.runs))
+        df.attrs["summary"] = self.summary
+        return df
+
+
+def study(scenario: Scenario, n: int | None = None, seed: int | None = None,
+          workers: int | None = 1) -> Study:
+    """Run the scenario's ``[montecarlo]`` study (or a default one, as ``wipcas mc``;
+    ``n``, ``seed`` override it) on ``workers`` local processes; returns a :class:`Study`.
+
+        import wipcas, wipcas.montecarlo
+        st = wipcas.montecarlo.study(wipcas.load_scenario("robust"), n=20)
+        st.summary["success_rate"], st.runs[0]
+    """
+    from wipcas.studies.backends import make_backend
+    from wipcas.studies.stats import summarise
+    spec = study_spec(scenario, n, seed)
+    backend = make_backend(workers=workers)
+    try:
+        rows, wall = run_study(scenario, spec, backend, quiet=True)
+    finally:
+        backend.close()
+    summary = summarise(rows, wall, backend.name)
+    summary.update(scenario=scenario.name, seed=spec.seed, distribution=spec.distribution.value)
+    return Study(scenario, spec, tuple(rows), summary)

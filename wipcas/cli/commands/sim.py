@@ -42,6 +42,8 @@ def run(args) -> int:
     from wipcas.base.interrupt import held_c_stderr, raise_if_interrupted
     from wipcas.io.rundir import check_out_dir, summary_line, write_run
 
+    import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+
     formats = parse_formats(args.format)
     scenario = load_scenario(args.config)
     check_out_dir(args.out)            # before the run, not after it
@@ -49,5 +51,8 @@ def run(args) -> int:
         result = simulate(scenario)
     raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
     metrics = write_run(result, args.out, formats=formats)
-    print(summary_line(metrics))
+    act, believed = scenario.actuation.value, scenario.controller.actuation.value
+    # one line (the CLI contract): the summary, then the actuation assumed (issue 20, B2)
+    print(summary_line(metrics) + f"; actuation {act}, controller assumes {believed}"
+          + ("" if act == believed else " (a mismatch, as the scenario asks)"))
     return for_outcome(metrics["outcome"])
