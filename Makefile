@@ -10,10 +10,10 @@ SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 all: derive
 
-$(STAMP): pyproject.toml setup.py constraints.txt
+$(STAMP): pyproject.toml setup.py constraints.txt Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[test,bench,cluster]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[test,bench,cluster,pandas]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -21,7 +21,7 @@ setup: $(STAMP)
 # the docs extra (Sphinx, MyST, sphinx-gallery, furo), installed into .venv only for `make docs`
 DOCS_STAMP := $(VENV)/.docs-installed
 $(DOCS_STAMP): $(STAMP) pyproject.toml constraints.txt
-	$(PY) -m pip install -q -c constraints.txt -e '.[test,bench,cluster,docs]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[test,bench,cluster,pandas,docs]'
 	touch $(DOCS_STAMP)
 
 ## derive: SymPy derivation, checks against the paper, report, CasADi export into generated/
