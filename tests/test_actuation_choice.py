@@ -73,6 +73,7 @@ def test_every_shipped_vehicle_states_its_actuation(path):
     assert data["vehicle"].get("actuation") in ("wheel", "body"), path.name
 
 
+@pytest.mark.slow
 def test_sim_and_tune_print_the_assumed_actuation(tmp_path):
     r = subprocess.run([sys.executable, "-m", "wipcas", "tune", "--config",
                         str(ROOT / "scenarios" / "vehicles" / "desktop.toml"), "--out",

@@ -305,7 +305,8 @@ class _CFunction:
 
 @pytest.mark.skipif(not HAVE_GCC, reason="gcc not available")
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)   # ~10-25 s each
-                                  if n in ("wip_plant", "wip_plant_body") else n for n in NAMES])
+                                  if n in ("wip_plant", "wip_plant_body", "wip_subsystems",
+                                           "wip_subsystems_body") else n for n in NAMES])
 def test_c_matches_casadi_and_sympy(c_build, name):
     lib = c_build["libs"][name]
     assert lib is not None, f"{name}.c does not compile even with -Wno-unused-parameter"

@@ -117,6 +117,7 @@ def test_d_bands_reject_an_estimate_that_only_follows_a_vanishing_signal():
     assert "fhat_s: max err" in d.measured and d.measured.count("OUT") == 2
 
 
+@pytest.mark.slow
 def test_claim_e_from_a_wrong_initial_ghat_omega():
     """scenarios/paper_ghat0.toml starts ghat_omega at half the nominal g_omega: (e) is then
     evaluated from a wrong estimate, not trivially."""

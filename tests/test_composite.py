@@ -38,6 +38,7 @@ def test_single_surface_is_hurwitz_for_the_corrected_gains():
     assert np.max(np.roots(num).real) < 0
 
 
+@pytest.mark.slow
 def test_single_surface_loses_stability_when_c_v_exceeds_the_pendulum_ratio():
     p = Params.paper()
     too_big = 1.2 * p.m_p * p.l / p.J_theta

@@ -64,6 +64,7 @@ def scenarios(draw):
                    push=push, name=draw(st.from_regex(r"[a-z][a-z0-9_]{0,12}", fullmatch=True)))
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(sc=scenarios())
 def test_random_scenarios_round_trip(sc, tmp_path):

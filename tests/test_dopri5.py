@@ -99,7 +99,7 @@ def test_batch_equals_single_runs_bit_for_bit(threads):
     assert len({b.columns["theta"][100] for b in batch[:5]}) == 5
 
 
-@pytest.mark.parametrize("case", ["noise_and_push", "fall"])
+@pytest.mark.parametrize("case", ["noise_and_push", pytest.param("fall", marks=pytest.mark.slow)])  # fall: ~50 s
 def test_vm_twin_equals_compiled(case):
     if case == "fall":       # a push that topples it: the fall row and time of both drivers
         sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), push=Push(t=0.5, theta_dot=8.0))

@@ -229,6 +229,7 @@ def test_mujoco_logged_vehicle_is_recovered_within_3_percent_and_its_interval():
 
 
 # --------------------------------------------------------------------------- fast path vs slow
+@pytest.mark.slow
 def test_compiled_segment_and_its_sensitivities_match_the_vm_and_finite_differences():
     from wipcas.model.exported import Actuation, PlantVariant
     from wipcas.model.params import Params

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import wipcas
 from wipcas.io.config import load_scenario, scenario_to_toml
 from wipcas.io.rundir import write_run
@@ -21,6 +23,7 @@ def _titles(res):
     return [f._suptitle.get_text() for f in res.plot().values() if f._suptitle is not None]
 
 
+@pytest.mark.slow
 def test_another_robot_gets_no_claims_and_content_titles(tmp_path):
     sc = _short(load_scenario(ROOT / "scenarios" / "vehicles" / "heavy_short_tuned.toml"))
     res = simulate(sc)
