@@ -41,8 +41,12 @@ fuzzy_systems = st.tuples(st.integers(1, 5), st.integers(1, 5)).flatmap(
     lambda rows: FuzzySystem(centres=(rows[0][0], rows[1][0]), widths=(rows[0][1], rows[1][1])))
 
 positive = st.floats(0.05, 20.0)
-vehicles = st.lists(positive, min_size=len(PARAM_NAMES), max_size=len(PARAM_NAMES)).map(
-    lambda v: Params(**dict(zip(PARAM_NAMES, v))))
+#: lengths of a plausible vehicle (r, l, d in metres: a 6 m track reads as millimetres and is
+#: refused by wipcas.model.plausibility)
+LENGTHS = ("r", "l", "d")
+vehicles = st.fixed_dictionaries(
+    {k: (st.floats(0.05, 2.0) if k in LENGTHS else positive) for k in PARAM_NAMES}).map(
+    lambda v: Params(**v))
 
 
 @st.composite

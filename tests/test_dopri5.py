@@ -4,6 +4,7 @@ cache's integrity path."""
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -159,7 +160,11 @@ def test_corrupted_dopri5_library_is_rebuilt(monkeypatch, tmp_path, capsys):
     fresh = dopri5.build_engine(cl)
     libs = list(tmp_path.glob("*_dp5_*.so"))
     assert fresh is not None and len(libs) == 1
-    libs[0].write_bytes(b"\0" * 100)             # a damaged entry
+    # a damaged entry, put in place by a rename: this process still maps the old file, and
+    # writing into a mapped library's pages would crash it (SIGBUS) on its next use
+    bad = tmp_path / "damaged.tmp"
+    bad.write_bytes(b"\0" * 100)
+    os.replace(bad, libs[0])
     monkeypatch.setattr(compiler, "_loaded", {})
     again = dopri5.build_engine(cl)
     assert "removed, rebuilding it" in capsys.readouterr().err

@@ -55,7 +55,7 @@ def test_pack_layout_round_trip():
 
 def test_same_structure_for_different_numbers():
     a = paper()
-    b = paper(vehicle=a.vehicle.replace(l=0.8), gains="defaults", trajectory=dataclasses.replace(a.trajectory,
+    b = paper(vehicle=a.vehicle.replace(l=0.8), gains="defaults", actuation="wheel", trajectory=dataclasses.replace(a.trajectory,
                                                                                keys={"radius": 3.0, "omega": -0.4}))
     assert structure_of(a) == structure_of(b)
     assert structure_of(Scenario.paper("printed")) != structure_of(a)

@@ -86,7 +86,7 @@ def test_lqr_config_keys_are_checked_against_the_variant():
     with pytest.raises(ConfigError, match=r"\[controller\]\.q_v"):
         scenario_from_dict({**base, "controller": {"variant": "corrected", "q_v": 3.0}})
     # K is designed from the nominal model: the weights carry over to another vehicle
-    other = {**base, "vehicle": {"preset": "paper", "m_p": 5.0}}
+    other = {**base, "vehicle": {"preset": "paper", "m_p": 5.0, "actuation": "wheel"}}
     assert scenario_from_dict({**other, "controller": {"variant": "lqr"}}).vehicle.m_p == 5.0
     with pytest.raises(ConfigError, match="wipcas tune"):
         scenario_from_dict({**other, "controller": {"variant": "corrected"}})

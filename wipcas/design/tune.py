@@ -51,6 +51,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from wipcas.base.errors import UsageError
+
 from wipcas.model import exported as model
 from wipcas.control import registry
 from wipcas.control.controllers import Controller, Gains
@@ -69,8 +71,9 @@ K1_SHARE = 2.0 / 3.0
 RHO = 1e-3
 
 
-class TuneError(ValueError):
-    """The model admits no gains of the requested kind (the message says why)."""
+class TuneError(UsageError):
+    """The model admits no gains of the requested kind (the message says why): a usage
+    error of `wipcas tune` (exit 2), not a bug."""
 
 
 # --------------------------------------------------------------------------- linearisation
