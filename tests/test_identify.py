@@ -179,7 +179,7 @@ def test_perturbed_vehicle_is_recovered_within_its_interval_and_intervals_shrink
 def test_chain_experiment_log_identify_tune_mc_codegen(tmp_path, capsys):
     base = ('[trajectory]\nkind = "circle"\nradius = 2.0\nomega = 0.5\n')
     guess = tmp_path / "vehicle.toml"
-    guess.write_text('name = "mine"\n[vehicle]\npreset = "paper"\nl = 0.8\nJ_c = 0.75\n'
+    guess.write_text('name = "mine"\n[vehicle]\npreset = "paper"\nactuation = "wheel"\nl = 0.8\nJ_c = 0.75\n'
                      'J_phi = 1.8\n[controller]\ngains = "defaults"\n' + base +
                      '[identify]\nfree = ["l", "J_c", "J_phi"]\n')
     truth = tmp_path / "truth.toml"                  # hidden from the fit: only the log sees it
@@ -214,7 +214,8 @@ def test_mujoco_logged_vehicle_is_recovered_within_3_percent_and_its_interval():
     veh = va.RigidVehicle()                          # an independent engine's rigid vehicle
     true = veh.params()
     guess = true.replace(l=true.l * 0.8, J_c=true.J_c * 1.2, J_phi=true.J_phi * 1.2)
-    esc = ex.experiment_scenario(Scenario.paper("corrected", vehicle=guess, gains="defaults"))
+    esc = ex.experiment_scenario(Scenario.paper("corrected", vehicle=guess, gains="defaults",
+                                                 actuation="wheel"))
     spec = ex.default_spec(guess, tune.linearise(guess).omega0, duration_s=8.0)
     spec, _ = ex.safe_amplitudes(esc, spec, guess)
     cols = va.identification_log(veh, esc, spec, noise=NOISE, seed=3)
