@@ -237,6 +237,17 @@ def _identity(path: Path) -> tuple | None:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
+def _refresh_entry(lib: Path, key: str, build) -> None:
+    """With the entry's lock held: check the cached library ``lib`` against its sidecar and,
+    if it is missing or damaged (one line for a damaged one), remove it and ``build()`` it."""
+    problem = check_entry(lib, key)
+    if problem is not None:
+        if problem != "missing":
+            _say(f"compile cache entry {lib}: {problem}; removed, rebuilding it")
+        _remove_entry(lib)
+        build()
+
+
 def _cached(source, name, key, names, cc, lib: Path, load):
     hit = _loaded.get((key, load))
     if hit is not None:
@@ -244,12 +255,7 @@ def _cached(source, name, key, names, cc, lib: Path, load):
             return hit.functions
         del _loaded[(key, load)]        # the file changed (removed, rebuilt, damaged): check it again
     with _entry_lock(lib):
-        problem = check_entry(lib, key)
-        if problem is not None:
-            if problem != "missing":
-                _say(f"compile cache entry {lib}: {problem}; removed, rebuilding it")
-            _remove_entry(lib)
-            _build(source, name, cc, lib, names, key)
+        _refresh_entry(lib, key, lambda: _build(source, name, cc, lib, names, key))
         ident = _identity(lib)
         try:
             out = load(lib, names)
@@ -499,12 +505,8 @@ def compiled_library(sources, name: str, flags: tuple[str, ...], symbols) -> Pat
         try:
             lib = cache_dir() / f"{name}_{key}.so"
             with _entry_lock(lib):
-                problem = check_entry(lib, key)
-                if problem is not None:
-                    if problem != "missing":
-                        _say(f"compile cache entry {lib}: {problem}; removed, rebuilding it")
-                    _remove_entry(lib)
-                    _build_sources(sources, name, cc, flags, lib, list(symbols), key)
+                _refresh_entry(lib, key, lambda: _build_sources(sources, name, cc, flags, lib,
+                                                                list(symbols), key))
         except RuntimeError as err:            # Path.home() without a home directory
             if isinstance(err, BuildError):
                 raise
