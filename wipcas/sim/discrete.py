@@ -41,6 +41,7 @@ from wipcas.control.controllers import Controller, ControllerStructure, initial_
 from wipcas.model.exported import STATE_NAMES, Actuation
 from wipcas.model.params import PARAM_NAMES
 from wipcas.sim.integration import noise_samples
+from wipcas.sim.scenario import FIRMWARE_DT
 
 __all__ = [
     "DT", "FALL_LIMIT", "paper_scenario", "firmware_controller", "controller_step_function",
@@ -48,9 +49,9 @@ __all__ = [
     "functions", "simulate_discrete", "DiscreteResult",
 ]
 
-#: sample time of the firmware (1 ms), s: the one definition (wip_controller_dims.h's
-#: WIP_DT_DEFAULT, cgen.config.DT_DEFAULT and simulate_discrete's default are this)
-DT = 1e-3
+#: sample time of the firmware, s (= sim.scenario.FIRMWARE_DT, its one definition): the
+#: generated WIP_DT_DEFAULT, cgen.config.DT_DEFAULT and simulate_discrete's default
+DT = FIRMWARE_DT
 #: |theta| at which the vehicle has fallen (the continuous loop's)
 FALL_LIMIT = FALL_ANGLE
 

@@ -72,7 +72,6 @@ __all__ = ["FirmwareKit", "ModelImplementation", "FirmwareImplementation", "Samp
            "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
            "STOPPING", "INPUT_LIMIT", "FLAGS"]
 
-assert FIRMWARE_DT == discrete.DT
 #: wip_config.input_limit of the loop (= wipcas.cgen.config.INPUT_LIMIT_DEFAULT)
 INPUT_LIMIT = 1e6
 #: how a user compiles the firmware (issue 17); -DWIP_SINGLE=1|0 is added by precision

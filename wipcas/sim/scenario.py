@@ -33,7 +33,8 @@ class Precision(Option):
     DOUBLE = "double"
 
 
-#: sample time of the firmware loop, s (= wipcas.sim.discrete.DT, the generated default)
+#: sample time of the firmware, s: the one definition (wipcas.sim.discrete.DT, the generated
+#: default of `wipcas codegen` and the firmware-in-the-loop sample time)
 FIRMWARE_DT = 1e-3
 
 
