@@ -100,16 +100,12 @@ static int adaptive_init(wip_ctx *ctx, const wip_config *cfg)
     return WIP_OK;
 }
 
-/* the controller at y = dev in every state, ref = 0, a = ctx->a; results to the scratch
- * arrays only (ctx->a is not changed).  WIP_OK if tau and a_next are finite. */
-static int trial_step(const wip_ctx *ctx, wip_real dev)
+/* one controller step from ctx->a with ctx's configuration into the scratch arrays s_tau and
+ * s_a_next (ctx->a is not changed); 1 if it ran and both are finite, else 0 */
+static int controller_step(const wip_ctx *ctx, const wip_real *y, const wip_real *ref)
 {
     int i;
-    wip_real y[WIP_N_STATE], ref[WIP_N_REF], dt = ctx->cfg.dt;
-    for (i = 0; i < WIP_N_STATE; i++)
-        y[i] = dev;
-    for (i = 0; i < WIP_N_REF; i++)
-        ref[i] = WR(0.0);
+    wip_real dt = ctx->cfg.dt;
     s_arg[0] = y;
     s_arg[1] = ref;
     s_arg[2] = ctx->a;
@@ -118,13 +114,26 @@ static int trial_step(const wip_ctx *ctx, wip_real dev)
     s_res[0] = s_tau;
     s_res[1] = s_a_next;
     if (CTRL_STEP(s_arg, s_res, s_iw, s_w, 0) != 0)
-        return WIP_ERR_INIT_NUMERIC;
+        return 0;
     if (!isfinite(s_tau[0]) || !isfinite(s_tau[1]))
-        return WIP_ERR_INIT_NUMERIC;
+        return 0;
     for (i = 0; i < WIP_N_ADAPTIVE; i++)
         if (!isfinite(s_a_next[i]))
-            return WIP_ERR_INIT_NUMERIC;
-    return WIP_OK;
+            return 0;
+    return 1;
+}
+
+/* the controller at y = dev in every state, ref = 0, a = ctx->a; results to the scratch
+ * arrays only (ctx->a is not changed).  WIP_OK if tau and a_next are finite. */
+static int trial_step(const wip_ctx *ctx, wip_real dev)
+{
+    int i;
+    wip_real y[WIP_N_STATE], ref[WIP_N_REF];
+    for (i = 0; i < WIP_N_STATE; i++)
+        y[i] = dev;
+    for (i = 0; i < WIP_N_REF; i++)
+        ref[i] = WR(0.0);
+    return controller_step(ctx, y, ref) ? WIP_OK : WIP_ERR_INIT_NUMERIC;
 }
 
 /* a configuration in range can still overflow the controller in float (e.g. large gains
@@ -210,7 +219,7 @@ int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP
              wip_real tau[WIP_N_TAU])
 {
     int i, sat = 0;
-    wip_real lim, dt;
+    wip_real lim;
     if (!ctx || !y || !ref || !tau)
         return reject(ctx, tau, WIP_ERR_NULL);
     if (ctx->magic != WIP_MAGIC)
@@ -241,21 +250,8 @@ int wip_step(wip_ctx *ctx, const wip_real y[WIP_N_STATE], const wip_real ref[WIP
             return reject(ctx, tau, st == WIP_OK ? WIP_ERR_ADAPTIVE_RESET : st);
         }
 
-    dt = ctx->cfg.dt;
-    s_arg[0] = y;
-    s_arg[1] = ref;
-    s_arg[2] = ctx->a;
-    s_arg[3] = &dt;
-    s_arg[4] = ctx->cfg.c;
-    s_res[0] = s_tau;
-    s_res[1] = s_a_next;
-    if (CTRL_STEP(s_arg, s_res, s_iw, s_w, 0) != 0)
+    if (!controller_step(ctx, y, ref))
         return reject(ctx, tau, WIP_ERR_NUMERIC);
-    if (!isfinite(s_tau[0]) || !isfinite(s_tau[1]))
-        return reject(ctx, tau, WIP_ERR_NUMERIC);
-    for (i = 0; i < WIP_N_ADAPTIVE; i++)
-        if (!isfinite(s_a_next[i]))
-            return reject(ctx, tau, WIP_ERR_NUMERIC);
 
     for (i = 0; i < WIP_N_ADAPTIVE; i++)
         ctx->a[i] = s_a_next[i];
