@@ -130,6 +130,29 @@ def test_rejected_samples_are_recorded_and_the_physics_ends_the_run(paper):
     assert r.t_fall == pytest.approx(r.t[-1]) and abs(r.columns["theta"][-1]) >= np.pi / 2
 
 
+def test_wall_clock_budget_ends_a_firmware_run_as_budget(paper):
+    # [sim] max_wall_s inside the C loop and its Python twin: both read the clock every
+    # CLOCK_EVERY samples, so a budget no run can meet ends both at the first check
+    from wipcas.sim.outcome import Stop
+    sc = replace(paper, sim=replace(paper.sim, max_wall_s=1e-6))
+    full = sampled.simulate_sampled(paper)
+    runs = []
+    for python_loop in (False, True):
+        r = sampled.simulate_sampled(sc, python_loop=python_loop)
+        runs.append(r)
+        assert r.stop is Stop.BUDGET and r.diverged and not r.fell, r.message
+        assert r.metrics["outcome"] == "diverged"
+        assert "wall-clock budget sim.max_wall_s = 1e-06 s exceeded" in r.message
+        k = sampled.CLOCK_EVERY                  # the sample it stopped after
+        assert r.t[-1] == pytest.approx(k * 1e-3) and len(r.t) < len(full.t)
+        grid = k // 10 + 1                       # the output-grid rows before it
+        assert np.array_equal(r.states[:grid], full.states[:grid])   # the same run, cut short
+    for k_ in runs[0].columns:                   # the C loop and its twin stop alike
+        assert np.array_equal(runs[0].columns[k_], runs[1].columns[k_]), k_
+    model = sampled.simulate_sampled(sc, sampled.ModelImplementation(sc))
+    assert model.stop is Stop.BUDGET and model.t[-1] == pytest.approx(k * 1e-3)
+
+
 def test_stopping_statuses_match_the_driver(paper):
     lib = sampled.FirmwareImplementation(paper).lib
     assert [s for s in range(12) if lib.wip_sil_stopping(s)] == list(sampled.STOPPING)

@@ -28,6 +28,10 @@ Implementations (``reset()``, ``reference(t)``, ``step(t, y, ref) -> (tau, statu
   released) per run; :func:`run_python` is its slow twin (same numbers, checked in
   tests/test_sil.py).
 
+Budget: ``[sim] max_wall_s`` is checked every ``CLOCK_EVERY`` samples (in the C loop and in
+:func:`run_python`): a run over it stops after that sample with ``Stop.BUDGET`` (outcome
+``diverged``, as in the continuous loops).
+
 Statuses: every non-OK status is recorded with its time; its sample gets the torque the
 firmware wrote (zero).  ``WIP_ERR_NULL``, ``WIP_ERR_NOT_INIT``, ``WIP_ERR_CONFIG`` (and any
 status of ``wip_init`` other than WIP_OK) stop the controller: the run ends there as
@@ -79,7 +83,10 @@ FLAGS = ("-std=c99", "-O2")
 #: statuses after which wip_step computes nothing any more (wip_sil_stopping in wip_sil.c)
 STOPPING = (1, 2, 8)       # WIP_ERR_NULL, WIP_ERR_NOT_INIT, WIP_ERR_CONFIG
 #: the stop codes of wip_sil_run
-SIL_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 3: Stop.FIRMWARE_FAULT}
+SIL_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 3: Stop.FIRMWARE_FAULT,
+             4: Stop.BUDGET}
+#: the loops read the wall clock every CLOCK_EVERY samples (SIL_CLOCK_EVERY in wip_sil.c)
+CLOCK_EVERY = 256
 #: statuses kept per run in the result (all are counted)
 MAX_EVENTS = 1000
 _SYMBOLS = ("wip_sil_init", "wip_sil_step", "wip_sil_run", "wip_sil_reference",
@@ -183,7 +190,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.wip_sil_adaptive.restype = None
     lib.wip_sil_run.argtypes = [ctypes.c_long, ctypes.c_double, ctypes.c_long, D, D,
                                 D, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_double,
-                                ctypes.c_double, ctypes.c_double,
+                                ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                 D, D, D, D, I, D, D, D, D, I, L, I, ctypes.c_long, L, L]
     return lib
 
@@ -310,14 +317,15 @@ class FirmwareImplementation:
         stop = self.lib.wip_sil_run(
             loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p),
             None if noise is None else _ptr(noise), 0 if noise is None else len(noise),
-            loop.noise_per, loop.kick_k, loop.kick, FALL_ANGLE, DIVERGENCE_LIMIT,
+            loop.noise_per, loop.kick_k, loop.kick, FALL_ANGLE, DIVERGENCE_LIMIT, loop.max_wall_s,
             _ptr(X), _ptr(A), _ptr(TAU), _ptr(REF), _ptr(ST, ctypes.c_int),
             _ptr(x_end), _ptr(tau_end), _ptr(ref_end), _ptr(a_end), ctypes.byref(st_end),
             _ptr(ev_k, ctypes.c_long), _ptr(ev_st, ctypes.c_int), MAX_EVENTS,
             ctypes.byref(n_ev), ctypes.byref(k_end))
         k = int(k_end.value)
         # samples up to k are recorded, but not the one a fall or a divergence stopped at
-        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT)
+        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT,
+                                                        Stop.BUDGET)
                 else (k - 1) // loop.m + 1)
         kept = min(int(n_ev.value), MAX_EVENTS)
         return _Raw(SIL_STOPS[stop], k, X[:rows], A[:rows], TAU[:rows], REF[:rows],
@@ -339,6 +347,7 @@ class _Loop:
     kick_k: int
     kick: float
     a0: np.ndarray             # the model's initial adaptive state (diagnostics only)
+    max_wall_s: float = math.inf   # [sim] max_wall_s: the wall-clock budget of the loop
 
 
 @dataclass
@@ -370,13 +379,16 @@ def _loop(scenario: Scenario) -> _Loop:
     kick_k = -1 if push is None else int(round(push.t / FIRMWARE_DT))
     kick = 0.0 if push is None else float(push.theta_dot)
     X0 = np.asarray(initial_state(scenario), dtype=float)
-    return _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:])
+    return _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:],
+                 float(o.max_wall_s))
 
 
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
-    """The loop in Python (any implementation; the twin of ``wip_sil_run``).  ``impl.reset()``
-    must have returned 0."""
+    """The loop in Python (any implementation; the twin of ``wip_sil_run``, the wall-clock
+    budget included: checked every ``CLOCK_EVERY`` samples).  ``impl.reset()`` must have
+    returned 0."""
     lp = _loop(scenario) if loop is None else loop
+    deadline = time.perf_counter() + lp.max_wall_s
     _, F_p = discrete._step_functions(discrete.firmware_controller(scenario).structure,
                                       scenario.actuation)
     x = lp.x0.copy()
@@ -401,6 +413,9 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
                 stop = Stop.FIRMWARE_FAULT
                 break
         if k == lp.n:
+            break
+        if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
+            stop = Stop.BUDGET
             break
         x = np.asarray(F_p(x, tau, lp.p, FIRMWARE_DT)).ravel()
         k += 1
@@ -490,7 +505,8 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
     t = np.arange(len(raw.X)) * sc.sim.dt_out
     K = list(range(0, len(raw.X) * m, m))
     X, A, TAU, REF, ST = raw.X, raw.A, raw.TAU, raw.REF, raw.ST
-    if raw.stop is Stop.FELL or (raw.stop is Stop.FIRMWARE_FAULT and raw.k_end % m != 0):
+    if raw.stop is Stop.FELL or (raw.stop in (Stop.FIRMWARE_FAULT, Stop.BUDGET)
+                                 and raw.k_end % m != 0):
         x, tau, ref, st, a = raw.end       # the last sample (for a fall: the fallen state,
         t = np.append(t, raw.k_end * dt)   # the torque held over the last step)
         K.append(raw.k_end)
@@ -511,9 +527,12 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
     k_end_t = raw.k_end * dt
     fell = raw.stop is Stop.FELL
     t_fall = k_end_t if fell else None
-    diverged = raw.stop is Stop.DIVERGED
+    diverged = raw.stop in (Stop.DIVERGED, Stop.BUDGET)    # as the continuous loop's budget
     if fell:
         message = f"fell at t = {k_end_t:.3f} s (|theta| reached pi/2)"
+    elif raw.stop is Stop.BUDGET:
+        message = (f"stopped at t = {k_end_t:.3f} s: wall-clock budget sim.max_wall_s = "
+                   f"{sc.sim.max_wall_s} s exceeded")
     elif diverged:
         message = (f"diverged at t = {k_end_t:.3f} s (state not finite or above "
                    f"{DIVERGENCE_LIMIT:g})")

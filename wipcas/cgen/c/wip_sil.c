@@ -9,6 +9,7 @@
  *   y    = (wip_real)(x + noise[min(k / noise_per, n_noise - 1)])  (noise may be NULL)
  *   st   = wip_step(&ctx, y, ref, tau)                        (tau = 0 unless WIP_OK)
  *   k == n: stop (completed); a stopping status: stop (firmware fault)
+ *   every SIL_CLOCK_EVERY samples: wall time since the call > max_wall_s: stop (budget)
  *   x    = wip_plant_step(x, (double)tau, p, dt)              (double RK4, ZOH)
  *   x not finite or |x_i| > div_limit: stop (diverged); |theta| >= fall_limit: stop (fell)
  * Python's twin of this loop is wipcas.sim.sampled.run_python: same order, same numbers.
@@ -16,8 +17,10 @@
  * One controller per library instance: the firmware keeps its CasADi work arrays in
  * file-scope statics and this driver keeps the context in one, so wipcas loads one copy
  * of the library per thread. */
+#define _POSIX_C_SOURCE 199309L      /* clock_gettime under -std=c99 */
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 #include "wip_firmware.h"
 /* no generated double header here: casadi_real is the firmware's (see wip_sil_plant.c) */
@@ -32,7 +35,16 @@ int wip_sil_plant(const double x[7], const double u[2], const double p[10], doub
 #endif
 
 /* the stops of wip_sil_run (wipcas.sim.sampled.SIL_STOPS) */
-enum { SIL_COMPLETED = 0, SIL_FELL = 1, SIL_DIVERGED = 2, SIL_FAULT = 3 };
+enum { SIL_COMPLETED = 0, SIL_FELL = 1, SIL_DIVERGED = 2, SIL_FAULT = 3, SIL_BUDGET = 4 };
+/* the wall clock is read every SIL_CLOCK_EVERY samples (wipcas.sim.sampled.CLOCK_EVERY) */
+#define SIL_CLOCK_EVERY 256
+
+static double sil_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static wip_ctx s_ctx;
 
@@ -119,10 +131,12 @@ int wip_sil_stopping(int st)
  * the last sample reached (k_end, not necessarily on the grid) into x_end, tau_end,
  * ref_end, a_end, *st_end (for a fall or divergence: the state after the step, the torque
  * held over it); non-OK statuses into ev_k / ev_st (the first max_ev; *n_ev counts all).
+ * After sample k (k > 0, k a multiple of SIL_CLOCK_EVERY, k < n) the wall time since the
+ * call is compared with max_wall_s ([sim] max_wall_s): over it, the run stops there (budget).
  * Returns the stop (SIL_*); *k_end the sample index it refers to. */
 int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10],
                 const double *noise, long n_noise, long noise_per, long kick_k, double kick,
-                double fall_limit, double div_limit,
+                double fall_limit, double div_limit, double max_wall_s,
                 double *X, double *A, double *TAU, double *REF, int *ST,
                 double x_end[7], double tau_end[2], double ref_end[7], double *a_end, int *st_end,
                 long *ev_k, int *ev_st, long max_ev, long *n_ev, long *k_end)
@@ -130,6 +144,7 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
     double x[7], xn[7], y[7], ref[7], tau[2];
     long k, j, idx;
     int i, st = WIP_OK, stop = SIL_COMPLETED;
+    const double deadline = sil_now() + max_wall_s;
     memcpy(x, x0, sizeof x);
     *n_ev = 0;
     for (k = 0; ; k++) {
@@ -168,6 +183,10 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
         }
         if (k == n)
             break;
+        if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline) {
+            stop = SIL_BUDGET;
+            break;
+        }
         if (wip_sil_plant(x, tau, p, dt, xn) != 0) {
             stop = SIL_DIVERGED;
             k++;
