@@ -15,6 +15,11 @@ Sections (see the table printed at the end, ``results.json`` and ``benchmarks/RE
   5 batch         N paper scenarios with +-20 % mismatch of the true vehicle, states and
                   metrics, simulate_batch(workers=2); each sampled batch run == its single run
   6 mc            `wipcas mc --n 1000` on scenarios/robust.toml as a whole process
+  7 sil           the firmware in the loop (issue 17; benchmarks/sil.py has the longer
+                  measurements): cost per run against `model` in this run (warm, compile
+                  excluded; one cold run in a new process, compile included), with the
+                  accuracy: float32 vs double firmware max |dtheta|, double firmware vs
+                  simulate_discrete max |dx| (0 = bit for bit)
 Every warm item: warm-up, then >= --repeats runs; min / median / max; ratios are baseline
 median / item median from this same run.  ``summary`` holds the headline figures.
 """
@@ -667,6 +672,119 @@ def section_c(sc, cl, X0, args, res, build):
     return out
 
 
+# ----------------------------------------------------------------------------- 7 sil
+SIL_TAU_MAX = 50.0   # N*m: the firmware needs a finite torque limit; the paper run stays below it
+
+SIL_COLD_CODE = """
+import sys, time, json, dataclasses
+t0 = time.perf_counter()
+import wipcas.cgen.sil  # registers the firmware writer
+from wipcas.sim import sampled
+from wipcas.sim.scenario import Scenario, SimOptions
+sc = Scenario.paper("corrected")
+sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, t_end=float(sys.argv[1])),
+                         controller=dataclasses.replace(sc.controller, torque_limit=float(sys.argv[2])),
+                         implementation="firmware", precision="single")
+t1 = time.perf_counter()
+kit = sampled.kit_for(sc)
+t2 = time.perf_counter()
+impl = sampled.FirmwareImplementation(sc, kit)      # compiles the kit (empty cache) and loads it
+t3 = time.perf_counter()
+m = sampled.simulate_sampled(sc, impl).metrics
+t4 = time.perf_counter()
+print(json.dumps({"total_s": t4 - t0, "import_s": t1 - t0, "kit_s": t2 - t1,
+                  "compile_and_load_s": t3 - t2, "first_run_s": t4 - t3, "outcome": m["outcome"]}))
+"""
+
+
+def section_sil(sc, args, res):
+    """The firmware in the loop against the model in this run (docs/firmware-in-the-loop.md)."""
+    from benchmarks.sil import fw
+    from wipcas.sim import discrete, sampled
+    th_ref = res["_th_ref"]
+    base_s = res["items"]["baseline"]["time"]["median"]
+    model = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller,
+                                                                   torque_limit=SIL_TAU_MAX))
+    f32, f64 = fw(sc, SIL_TAU_MAX, "single"), fw(sc, SIL_TAU_MAX, "double")
+    n_samples = int(round(sc.sim.t_end / sampled.FIRMWARE_DT))
+    what = (f"one {sc.sim.t_end:g} s paper run (tau_max {SIL_TAU_MAX:g} N m), warm: the "
+            "library compiled and loaded, graphs built (compile excluded)")
+    out = {"what": what, "tau_max": SIL_TAU_MAX, "samples": n_samples, "items": {}}
+    its = out["items"]
+    log("[7] firmware in the loop: warm-up (writes and compiles the kits unless cached) ...")
+    t0 = time.perf_counter()
+    simulate(f32), simulate(f64), simulate(model)
+    out["warmup_s"] = time.perf_counter() - t0
+
+    def row(key, label, fn, n=args.repeats):
+        st, r = timed(fn, n)
+        its[key] = {"label": label, "time": st}
+        return r
+
+    r_model = row("model", f"model: simulate(), the continuous loop ({sc.sim.integrator.value} "
+                  f"{sc.sim.rk_step * 1e3:g} ms compiled), outputs + 33 diagnostic columns + "
+                  "metrics: the baseline of this section", lambda: simulate(model))
+    r32 = row("firmware_single", "firmware float32: simulate(), sampled loop in C (wip_sil_run), "
+              "outputs + diagnostic columns + metrics", lambda: simulate(f32))
+    r64 = row("firmware_double", "firmware double: simulate(), as above", lambda: simulate(f64))
+    row("firmware_single_study_row", "firmware float32 as a study runs it: "
+        "simulate_sampled(diagnostics=False) + metrics",
+        lambda: sampled.simulate_sampled(f32, diagnostics=False).metrics)
+    impl, loop = sampled.FirmwareImplementation(f32), sampled._loop(f32)
+
+    def c_only():
+        impl.reset()
+        return impl.run(loop)
+    row("wip_sil_run_only_single", f"firmware float32: wip_sil_run alone ({n_samples:,} samples, "
+        "no outputs, no metrics)", c_only)
+    for key in ("model", "firmware_single", "firmware_double"):
+        r = {"model": r_model, "firmware_single": r32, "firmware_double": r64}[key]
+        m = r.metrics
+        its[key].update(theta_err=theta_err(r.columns["theta"], th_ref), outcome=m["outcome"],
+                        n_saturated=m.get("n_saturated"), n_status=m.get("n_status"))
+    model_s = its["model"]["time"]["median"]
+    for v in its.values():
+        v["x_model"] = v["time"]["median"] / model_s
+        v["speedup_vs_baseline"] = base_s / v["time"]["median"]
+    # accuracy, from the runs timed above
+    n = min(len(r32.t), len(r64.t))
+    out["float_vs_double"] = {
+        "max_abs_dtheta_rad": float(np.abs(r32.columns["theta"][:n] - r64.columns["theta"][:n]).max()),
+        "max_abs_dtau_Nm": float(max(np.abs(r32.columns[k][:n] - r64.columns[k][:n]).max()
+                                     for k in ("tau_l", "tau_r")))}
+    log("[7b] double firmware vs simulate_discrete (the Python sampled loop on CasADi's VM) ...")
+    t0 = time.perf_counter()
+    d = discrete.simulate_discrete(f64, t_end=sc.sim.t_end, tau_max=SIL_TAU_MAX)
+    m = int(round(sc.sim.dt_out / discrete.DT))
+    tau = np.column_stack([r64.columns["tau_l"], r64.columns["tau_r"]])[:-1]
+    same_shape = r64.states.shape == d.x[::m].shape
+    out["double_vs_simulate_discrete"] = {
+        "max_abs_dx": float(np.abs(r64.states - d.x[::m]).max()) if same_shape else None,
+        "max_abs_dtau": float(np.abs(tau - d.tau[::m]).max()) if same_shape else None,
+        "bit_for_bit": bool(same_shape and np.array_equal(r64.states, d.x[::m])
+                            and np.array_equal(tau, d.tau[::m])),
+        "simulate_discrete_s": time.perf_counter() - t0}
+    if args.quick:
+        out["cold"] = {"skipped": "--quick"}
+    else:
+        log("[7c] firmware float32, cold: new process, empty cache (compile included) ...")
+        cache = Path(__file__).resolve().parent / "build" / "sil_cold_cache"
+        shutil.rmtree(cache, ignore_errors=True)
+        env = dict(os.environ, WIPCAS_CACHE_DIR=str(cache))
+        try:
+            p = subprocess.run([sys.executable, "-c", SIL_COLD_CODE, f"{sc.sim.t_end:g}",
+                                f"{SIL_TAU_MAX:g}"], cwd=ROOT, env=env, capture_output=True,
+                               text=True, timeout=900)
+            out["cold"] = (json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0
+                           else {"status": "failed", "error": p.stderr[-800:]})
+        finally:
+            shutil.rmtree(cache, ignore_errors=True)
+        out["cold"]["label"] = ("firmware float32, cold: new process, empty cache: import + "
+                                "write the kit (wipcas codegen's C) + gcc -O2 + load + first run "
+                                "(building the diagnostic maps included) + metrics (compile included)")
+    return out
+
+
 # ----------------------------------------------------------------------------- report
 def ratio(base, item):
     try:
@@ -700,6 +818,8 @@ def summarise(res):
     fair = dp["theta_err"] <= base["theta_err"]
     bd = res["batch_dopri5"]["runs_per_s"]["median"]
     pf = res.get("printed_fall", {})
+    sil = res.get("sil", {})
+    sil_it = sil.get("items", {})
     res["summary"] = {
         "single_run_speedup": dp["speedup_vs_baseline"] if fair else None,
         "single_run_ms": dp["time"]["median"] * 1e3,
@@ -724,6 +844,12 @@ def summarise(res):
         "wipcas_theta_err": dp["theta_err"],
         "rk_theta_err": rk["theta_err"],
         "numba_peer_theta_err": peer.get("theta_err"),
+        "firmware_run_x_model": sil_it.get("firmware_single_study_row", {}).get("x_model"),
+        "firmware_run_ms": (sil_it["firmware_single_study_row"]["time"]["median"] * 1e3
+                            if "firmware_single_study_row" in sil_it else None),
+        "firmware_full_x_model": sil_it.get("firmware_single", {}).get("x_model"),
+        "firmware_float_vs_double_max_dtheta": sil.get("float_vs_double", {}).get("max_abs_dtheta_rad"),
+        "firmware_double_vs_discrete_max_dx": sil.get("double_vs_simulate_discrete", {}).get("max_abs_dx"),
         "note": ("speed-ups count only when the wipcas error (max |theta - theta_ref|, reference "
                  "cvodes rtol 1e-10) is no larger than the baseline's; the headline figures are "
                  "dopri5's (rk: rk_*); shared 2-core machine"),
@@ -818,6 +944,24 @@ def table_rows(res):
     if pf.get("err_ms") is not None:
         rows.append((pf["label"], f"{pf['err_ms']:.3f} ms", "", "",
                      f"t_fall dopri5 {pf['t_fall_dopri5']:.5f} s, cvodes 1e-10 {pf['t_fall_ref']:.5f} s"))
+    sil = res.get("sil", {})
+    fd, dd = sil.get("float_vs_double", {}), sil.get("double_vs_simulate_discrete", {})
+    for k, v in sil.get("items", {}).items():
+        note = f"× model {v['x_model']:.2f}"
+        if k == "firmware_single" and fd:
+            note += f"; max |θ_f32 − θ_f64| {fd['max_abs_dtheta_rad']:.1e} rad"
+        elif k == "firmware_double" and dd:
+            note += (f"; max |x − x_simulate_discrete| {dd['max_abs_dx']:.1e}"
+                     + (" (bit for bit)" if dd.get("bit_for_bit") else ""))
+        te = v.get("theta_err")
+        r = v.get("speedup_vs_baseline")
+        rows.append((v["label"], f"{v['time']['median'] * 1e3:.2f} ms", f"{r:.1f}" if r else "",
+                     f"{te:.1e}" if te is not None else "", note))
+    cold = sil.get("cold", {})
+    if "total_s" in cold:
+        rows.append((cold["label"], f"{cold['total_s']:.2f} s", "", "",
+                     f"compile + load {cold['compile_and_load_s']:.2f} s, kit {cold['kit_s']:.2f} s, "
+                     f"import {cold['import_s']:.2f} s, first run {cold['first_run_s']:.2f} s"))
     for k, v in res["c"].items():
         if v.get("time"):
             st = v["time"]
@@ -885,6 +1029,8 @@ def main(argv=None):
     ap.add_argument("--no-peer", action="store_true",
                     help="skip the numba peer (benchmarks/peers/numba_dp5.py)")
     ap.add_argument("--peer", action="store_true", help="run the numba peer with --quick too")
+    ap.add_argument("--no-sil", action="store_true",
+                    help="skip section 7, the firmware in the loop (needs a C compiler)")
     ap.add_argument("--readme", default=None,
                     help="README to update between the bench-table markers (default: "
                          "benchmarks/README.md unless --quick)")
@@ -923,6 +1069,10 @@ def main(argv=None):
     log("[6] wipcas mc --n 1000 (rk, dopri5) ...")
     res["mc"] = section_mc(args, "rk")
     res["mc_dopri5"] = section_mc(args, "dopri5")
+    if args.no_sil:
+        res["sil"] = {"skipped": "--no-sil"}
+    else:
+        res["sil"] = section_sil(sc, args, res)
     for key in [k for k in res if k.startswith("_")]:
         del res[key]
     for key in ("batch", "batch_dopri5"):

@@ -137,3 +137,28 @@ def test_bench_harness_quick(tmp_path):
         assert "status" in res["targets"][k]
     assert s["wipcas_theta_err"] == dp["theta_err"] and s["rk_theta_err"] == items["wipcas_rk"]["theta_err"]
     assert "baseline" in p.stdout and "targets:" in p.stdout
+    check_sil_section(res)
+
+
+def check_sil_section(res):
+    """Section 7: the firmware in the loop against the model of the same run, with accuracy."""
+    sil = res["sil"]
+    its = sil["items"]
+    for key in ("model", "firmware_single", "firmware_double", "firmware_single_study_row",
+                "wip_sil_run_only_single"):
+        st = its[key]["time"]
+        assert 0 < st["min"] <= st["median"] <= st["max"], key
+        assert its[key]["x_model"] == pytest.approx(st["median"] / its["model"]["time"]["median"])
+    assert its["model"]["x_model"] == pytest.approx(1.0)
+    assert "compile excluded" in sil["what"] and sil["samples"] == round(res["config"]["t_end"] / 1e-3)
+    for key in ("model", "firmware_single", "firmware_double"):
+        assert its[key]["outcome"] in ("settled", "completed"), key
+    assert its["firmware_single"]["n_status"] == its["firmware_double"]["n_status"] == 0
+    # float32 is not the double build but close; the double build is simulate_discrete exactly
+    assert 0 < sil["float_vs_double"]["max_abs_dtheta_rad"] < 1e-4
+    dd = sil["double_vs_simulate_discrete"]
+    assert dd["bit_for_bit"] is True and dd["max_abs_dx"] == 0 and dd["max_abs_dtau"] == 0
+    assert 0 < its["firmware_single"]["theta_err"] < 1e-3     # the sampled loop vs the continuous one
+    s = res["summary"]
+    assert s["firmware_run_x_model"] == its["firmware_single_study_row"]["x_model"]
+    assert s["firmware_double_vs_discrete_max_dx"] == 0
