@@ -12,6 +12,7 @@
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
 #   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0;
 #                            check_instr.py: every instruction count > 0, float wip_step <= 20,000
+#   make -C embedded hil     implementation = "qemu" (lock-step with the host plant) vs the host firmware
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
@@ -54,8 +55,8 @@ PY_SRC   := $(wildcard $(ROOT)/wipcas/*.py $(ROOT)/wipcas/cgen/*.py $(ROOT)/wipc
             $(wildcard $(ROOT)/generated/*.casadi)
 FW_DEPS  := $(FW_STAMP) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
-.PHONY: all gen host arm qemu size clean
-all: host arm qemu
+.PHONY: all gen host arm qemu hil size clean
+all: host arm qemu hil
 	@echo "embedded: all checks passed"
 
 gen: $(FW_STAMP) $(GEN_H)
@@ -178,6 +179,13 @@ endef
 qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
 	$(call qemu_run,f32,float,120)
 	$(call qemu_run,f64,double soft-float,300)
+
+# implementation = "qemu": the float32 firmware under QEMU in lock-step with the host plant
+# (wipcas.cgen.hil builds its own ELF in the compile cache), against the host firmware
+HIL_T_END ?= 0.5
+hil:
+	@echo "== hardware-in-the-loop rehearsal: implementation = \"qemu\", $(HIL_T_END) s"
+	$(PY) hil_check.py $(SCENARIO) --tau-max $(TAU_MAX) --t-end $(HIL_T_END) --budget $(INSTR_BUDGET)
 
 size: arm
 

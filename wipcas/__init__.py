@@ -75,6 +75,7 @@ def __getattr__(name: str):
     mod = importlib.import_module(f"{__name__}.{module}")
     if name in ("simulate", "simulate_batch"):   # implementation = "firmware" needs the C writer
         importlib.import_module(f"{__name__}.cgen.sil")
+        importlib.import_module(f"{__name__}.cgen.hil")      # and "qemu" its QEMU driver
     value = mod if attr is None else getattr(mod, attr)
     globals()[name] = value
     return value

@@ -1,5 +1,10 @@
+#include <string.h>
 #include "semihost.h"
 
+#define SYS_OPEN          0x01
+#define SYS_CLOSE         0x02
+#define SYS_WRITE         0x05
+#define SYS_READ          0x06
 #define SYS_WRITE0        0x04
 #define SYS_EXIT          0x18
 #define SYS_EXIT_EXTENDED 0x20
@@ -120,6 +125,52 @@ void sh_put_fixed(float v, int decimals)
         for (i = decimals - 1; i >= 0; i--) { tmp[i] = (char)('0' + fp % 10u); fp /= 10u; }
         for (i = 0; i < decimals; i++) sh_putc(tmp[i]);
     }
+}
+
+/* ---- host files (SYS_OPEN / SYS_READ / SYS_WRITE / SYS_CLOSE) ---- */
+int sh_open(const char *path, int mode)
+{
+    volatile uint32_t block[3];
+    block[0] = (uint32_t)path;
+    block[1] = (uint32_t)mode;
+    block[2] = (uint32_t)strlen(path);
+    return sh_call(SYS_OPEN, (void *)block);
+}
+
+int sh_close(int fd)
+{
+    volatile uint32_t block[1];
+    block[0] = (uint32_t)fd;
+    return sh_call(SYS_CLOSE, (void *)block);
+}
+
+/* SYS_READ returns the number of bytes NOT read: loop until all n arrived (a pipe may
+ * deliver less); -1 at end of file or on an error. */
+int sh_read_all(int fd, void *buf, unsigned n)
+{
+    volatile uint32_t block[3];
+    unsigned char *p = (unsigned char *)buf;
+    while (n) {
+        int left;
+        block[0] = (uint32_t)fd;
+        block[1] = (uint32_t)p;
+        block[2] = n;
+        left = sh_call(SYS_READ, (void *)block);
+        if (left < 0 || (unsigned)left >= n)
+            return -1;
+        p += n - (unsigned)left;
+        n = (unsigned)left;
+    }
+    return 0;
+}
+
+int sh_write_all(int fd, const void *buf, unsigned n)
+{
+    volatile uint32_t block[3];
+    block[0] = (uint32_t)fd;
+    block[1] = (uint32_t)buf;
+    block[2] = n;
+    return sh_call(SYS_WRITE, (void *)block) == 0 ? 0 : -1;
 }
 
 void sh_exit(int code)

@@ -20,7 +20,8 @@ Layout (every section optional except where stated)::
     torque_limit = 30.0               # N*m per wheel (default: none)
     actuation = "wheel"               # what the controller believes (default: [vehicle] actuation)
     implementation = "model"          # "model" (default) | "firmware": the generated C in the
-    precision = "single"              # sampled loop, "single" (default) | "double" (docs/firmware-in-the-loop.md)
+    precision = "single"              # sampled loop, "single" (default) | "double" (docs/firmware-in-the-loop.md);
+                                      # "qemu": its Cortex-M4F build under QEMU (wipcas sim only)
 
     [controller.nominal]              # what the controller believes; each key defaults
     m_p = 3.6                         # to the [vehicle] value (this is parameter mismatch)

@@ -74,7 +74,7 @@ from wipcas.sim.scenario import FIRMWARE_DT, Implementation, Precision, Scenario
 
 __all__ = ["FirmwareKit", "ModelImplementation", "FirmwareImplementation", "SampledResult",
            "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
-           "STOPPING", "INPUT_LIMIT", "FLAGS"]
+           "STOPPING", "INPUT_LIMIT", "FLAGS", "set_qemu_factory", "qemu_for", "CLOCK_EVERY"]
 
 #: wip_config.input_limit of the loop (= wipcas.cgen.config.INPUT_LIMIT_DEFAULT)
 INPUT_LIMIT = 1e6
@@ -117,6 +117,24 @@ def set_kit_writer(fn) -> None:
     the C writers live above this layer)."""
     global _kit_writer
     _kit_writer = fn
+
+
+_qemu_factory = None
+
+
+def set_qemu_factory(fn) -> None:
+    """Register the function scenario -> implementation for ``implementation = "qemu"``
+    (``wipcas.cgen.hil`` does, on import)."""
+    global _qemu_factory
+    _qemu_factory = fn
+
+
+def qemu_for(scenario: Scenario):
+    """The registered QEMU implementation of ``scenario`` (``wipcas.cgen.hil``)."""
+    if _qemu_factory is None:
+        raise UsageError("controller.implementation = 'qemu': the QEMU driver is not "
+                         "registered; import wipcas.cgen.hil (wipcas sim and wipcas.simulate do)")
+    return _qemu_factory(scenario)
 
 
 def kit_for(scenario: Scenario) -> FirmwareKit:
@@ -573,11 +591,26 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
     firmware fault (they are the outcome)."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"simulate_sampled(scenario={scenario!r}): expected a Scenario")
+    own = implementation is None
     if implementation is None:
-        implementation = (FirmwareImplementation(scenario, kit)
-                          if scenario.implementation is Implementation.FIRMWARE
-                          else ModelImplementation(scenario))
+        if scenario.implementation is Implementation.QEMU:
+            implementation = qemu_for(scenario)
+        elif scenario.implementation is Implementation.FIRMWARE:
+            implementation = FirmwareImplementation(scenario, kit)
+        else:
+            implementation = ModelImplementation(scenario)
     impl = implementation
+    try:
+        res = _simulate(scenario, impl, python_loop, diagnostics)
+    finally:
+        if own and hasattr(impl, "close"):
+            impl.close()                     # QEMU: end the emulator
+    if hasattr(impl, "instruction_summary"):
+        res.firmware["qemu_instructions_per_step"] = impl.instruction_summary()
+    return res
+
+
+def _simulate(scenario: Scenario, impl, python_loop: bool, diagnostics: bool) -> SampledResult:
     loop = _loop(scenario)
     from wipcas.sim.closedloop import structure_of
     if diagnostics:                                   # built before the clock starts
@@ -590,7 +623,7 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
         a0 = loop.a0      # no firmware state: the model's initial adaptive state, for the diagnostics
         raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], a0[None, :], np.zeros((1, 2)),
                    r0[None, :], np.array([init]), (loop.x0, np.zeros(2), r0, init, a0), [], 0)
-    elif isinstance(impl, FirmwareImplementation) and not python_loop:
+    elif isinstance(impl, FirmwareImplementation) and not python_loop:   # else: QEMU, model
         raw = impl.run(loop)
     else:
         raw = run_python(scenario, impl, loop)

@@ -24,6 +24,12 @@ class Implementation(Option):
 
     MODEL = "model"         # the CasADi law inside the continuous loop (the default)
     FIRMWARE = "firmware"   # the generated C of `wipcas codegen`, sampled at FIRMWARE_DT (SIL)
+    QEMU = "qemu"           # its Cortex-M4F build under QEMU, lock-step with the host plant (HIL rehearsal)
+
+    @property
+    def is_firmware(self) -> bool:
+        """True for the implementations that run the generated C (firmware, qemu)."""
+        return self is not Implementation.MODEL
 
 
 class Precision(Option):
@@ -246,18 +252,19 @@ class Scenario:
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
                                  f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
                                  f"of sim.dt_out = {sim.dt_out} s")
-        if self.implementation is Implementation.FIRMWARE:
+        if self.implementation.is_firmware:
             self._check_firmware()
 
     def _check_firmware(self):
         """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
         if self.controller.family.firmware is None:
-            raise ValueError(f"controller.implementation = 'firmware': controller.variant = "
+            raise ValueError(f"controller.implementation = {self.implementation.value!r}: "
+                             f"controller.variant = "
                              f"{self.controller.variant!r} declares no firmware support; only "
                              "the corrected controller is generated as firmware")
         if self.vehicle_model is not PlantVariant.DERIVED:
-            raise ValueError("controller.implementation = 'firmware': vehicle.model = "
-                             f"{self.vehicle_model.value!r}; the firmware loop's plant step is "
+            raise ValueError(f"controller.implementation = {self.implementation.value!r}: "
+                             f"vehicle.model = {self.vehicle_model.value!r}; the firmware loop's plant step is "
                              "generated from the derived model only")
         dt = FIRMWARE_DT
         if not _on_grid(self.sim.dt_out, dt):

@@ -41,9 +41,13 @@ def run(args) -> int:
     import dataclasses
 
     import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+    from wipcas.io.config import ConfigError
     from wipcas.sim.scenario import Implementation
 
     scenario = load_scenario(args.config)
+    if scenario.implementation is Implementation.QEMU:
+        raise ConfigError(f"{args.config}: [controller] implementation = \"qemu\" runs one short "
+                          "scenario under QEMU (wipcas sim); wipcas compare takes \"model\" or \"firmware\"")
     check_out_dir(args.out)            # before the runs, not after them
     # implementation = "firmware": the families with firmware support (corrected) run as the
     # firmware, the others on the model (comparison.json says which ran how)

@@ -55,6 +55,9 @@ def run(args) -> int:
     from wipcas.sim.scenario import Implementation
 
     scenario = load_scenario(args.config)
+    if scenario.implementation is Implementation.QEMU:
+        raise ConfigError(f"{args.config}: [controller] implementation = \"qemu\" runs one short "
+                          "scenario under QEMU (wipcas sim); wipcas mc takes \"model\" or \"firmware\"")
     spec = study_spec(scenario, args.n, args.seed)
     if (scenario.implementation is Implementation.FIRMWARE and spec.torque_limit is None
             and not math.isfinite(scenario.controller.torque_limit)):

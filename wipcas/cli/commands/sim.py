@@ -43,6 +43,7 @@ def run(args) -> int:
     from wipcas.io.rundir import check_out_dir, summary_line, write_run
 
     import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
+    import wipcas.cgen.hil  # noqa: F401  (implementation = "qemu": registers the QEMU driver)
 
     formats = parse_formats(args.format)
     scenario = load_scenario(args.config)
