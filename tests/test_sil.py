@@ -186,8 +186,10 @@ def test_toml_keys_validate_and_round_trip():
     import tomllib
     again = scenario_from_dict(tomllib.loads(scenario_to_toml(replace(sc, precision="double"))))
     assert again.implementation is Implementation.FIRMWARE and again.precision is Precision.DOUBLE
-    with pytest.raises(ConfigError, match=r'\[controller\]\.implementation = "qemu": must be one of'):
-        scenario_from_dict({**base, "controller": {"implementation": "qemu"}})
+    with pytest.raises(ConfigError, match=r'\[controller\]\.implementation = "hil": must be one of'):
+        scenario_from_dict({**base, "controller": {"implementation": "hil"}})
+    assert scenario_from_dict({**base, "controller": {"torque_limit": 30.0, "implementation": "qemu"}}
+                              ).implementation is Implementation.QEMU
     with pytest.raises(ConfigError, match=r"\[controller\]\.precision"):
         scenario_from_dict({**base, "controller": {"precision": "half"}})
     with pytest.raises(ConfigError, match="only the corrected controller"):
