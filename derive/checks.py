@@ -265,7 +265,7 @@ def run_all():
     # subsystems (16)-(18) and (37)
     der = sub.derived_subsystems()
     bef = sub.split_affine(sub.solve_dynamics(Mb, red.christoffel_V(Mb), Gb, Bb))
-    own = sub.split_affine(sub.solve_dynamics(pr.M, pr.V, pr.G, pr.B))
+    own = sub.printed_subsystems()
     for key, eq in (("f_omega", "(16)"), ("g_omega", "(16)"), ("f_v", "(17)"), ("g_v", "(17)"),
                     ("f_theta", "(18)"), ("g_theta", "(18)")):
         printed_form = getattr(pr, key)

@@ -10,6 +10,8 @@ The energies are built from the velocities of ``kinematics`` and keep the
 lateral velocity v_lat; ``constrained`` sets v_lat = 0 (the nonholonomic
 constraint (2)), which is the form the paper prints.
 """
+from functools import lru_cache
+
 import sympy as sp
 
 from . import kinematics as k
@@ -37,11 +39,13 @@ T = T_w + T_c + T_p
 L = T - U
 
 
+@lru_cache(maxsize=None)
 def constrained(expr):
     """Body-velocity form of an energy with the constraint v_lat = 0 applied."""
     return sp.simplify(k.in_body_velocities(expr).subs(s.v_lat, 0))
 
 
+@lru_cache(maxsize=None)
 def lagrangian_constrained_in_qd():
     """L with v_lat = 0 substituted *before* differentiation, written in q' the
     way (11) prints it: every translational speed becomes x' cos(phi) + y' sin(phi)."""

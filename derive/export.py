@@ -94,8 +94,7 @@ def _models():
         out[actuation] = {"M": M, "V": V, "G": G, "B": B,
                           "sub": sub.derived_subsystems(actuation)}
     printed = {"M": pr.M, "V": pr.V, "G": pr.G, "B": pr.B,
-               "sub": sub.split_affine(sub.solve_dynamics(pr.M, pr.V, pr.G, pr.B))}
-    printed["sub"].pop("_cross")
+               "sub": sub.printed_subsystems()}
     out["printed"] = printed
     return out
 

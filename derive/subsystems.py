@@ -15,6 +15,7 @@ from functools import lru_cache
 
 import sympy as sp
 
+from . import printed as pr
 from . import reduction as red
 from . import symbols as s
 
@@ -49,13 +50,30 @@ def split_affine(zdot):
     }
 
 
-@lru_cache(maxsize=None)
 def derived_subsystems(actuation="wheel"):
+    """(16)-(18) of the derived model for ``actuation`` (cached: ``derived_subsystems()`` and
+    ``derived_subsystems("wheel")`` are one computation)."""
+    return _derived_subsystems(actuation)
+
+
+@lru_cache(maxsize=None)
+def _derived_subsystems(actuation):
     M, V, G, B, _, _ = red.reduced_matrices(actuation)
     out = split_affine(solve_dynamics(M, V, G, B))
     if any(c != 0 for c in out.pop("_cross")):
         raise ArithmeticError("tau_v and tau_omega do not decouple as (16)-(18) assume")
     return out
+
+
+@lru_cache(maxsize=None)
+def _printed_split():
+    return split_affine(solve_dynamics(pr.M, pr.V, pr.G, pr.B))
+
+
+def printed_subsystems():
+    """(16)-(18) solved from the paper's own printed M-bar, V_m, G-bar, B-bar (a new dict
+    each call, computed once)."""
+    return {k: v for k, v in _printed_split().items() if k != "_cross"}
 
 
 @lru_cache(maxsize=None)
