@@ -29,6 +29,9 @@ Kinds and keys (all values must be finite real numbers; ``bool`` is rejected):
 ``paper_printed`` ``radius`` [m] > 0, ``omega`` [rad/s] != 0.  The Section 6
                   reference exactly as printed (see :func:`_paper_printed`);
                   it is *not* consistent with the unicycle kinematics.
+``sequence``      ``blend`` [s] > 0, ``heading`` [rad] (start heading, from the origin)
+                  and ``segments`` (1 to 16 of line, arc, turn, stop), driven one after
+                  the other with blended joins: :mod:`wipcas.control.sequence`.
 
 All symbolic work is done with CasADi ``SX`` so that :meth:`Trajectory.function`
 can be code-generated to C.
@@ -46,6 +49,8 @@ import casadi as ca
 import numpy as np
 
 from wipcas.base import validation
+from wipcas.control import sequence as _seq
+from wipcas.control.sequence import Segment, SegmentError
 
 __all__ = [
     "REF_NAMES",
@@ -55,6 +60,8 @@ __all__ = [
     "initial_posture",
     "key_names",
     "trajectory_function",
+    "Segment",
+    "SegmentError",
 ]
 
 #: Order of the entries of the reference vector returned by :meth:`Trajectory.function`.
@@ -71,6 +78,7 @@ class TrajectoryKind(str, Enum):
     LINE = "line"
     FIGURE8 = "figure8"
     PAPER_PRINTED = "paper_printed"
+    SEQUENCE = "sequence"
 
 
 # --------------------------------------------------------------------------- keys
@@ -105,6 +113,11 @@ _KEYS: dict[TrajectoryKind, tuple[_KeySpec, ...]] = {
     TrajectoryKind.PAPER_PRINTED: (
         _KeySpec("radius", "m", "positive"),
         _KeySpec("omega", "rad/s", "nonzero"),
+    ),
+    # plus ``segments`` (Trajectory.segments), which is not a number
+    TrajectoryKind.SEQUENCE: (
+        _KeySpec("blend", "s", "positive"),
+        _KeySpec("heading", "rad", "any"),
     ),
 }
 
@@ -305,10 +318,14 @@ class Trajectory:
     converted); ``keys`` is a read-only mapping of the kind's keys to floats.
     Construct with :func:`make_trajectory` or directly, e.g.
     ``Trajectory("circle", {"radius": 2.0, "omega": 0.5})``; both validate.
+    A ``sequence`` also has ``segments`` (a tuple of :class:`Segment`; given as
+    ``segments=`` or as the key ``"segments"``, a list of mappings such as
+    ``{"kind": "line", "length": 2.0, "speed": 0.5}``); every other kind has none.
     """
 
     kind: TrajectoryKind
     keys: Mapping[str, float] = field(hash=False)
+    segments: tuple[Segment, ...] = ()
 
     def __post_init__(self) -> None:
         kind = _coerce_kind(self.kind)
@@ -317,11 +334,37 @@ class Trajectory:
                 f"keys = {self.keys!r} (type {type(self.keys).__name__}); "
                 "allowed: a mapping of key names to real numbers"
             )
+        keys = dict(self.keys)
+        segments = keys.pop("segments", self.segments)
+        if kind is TrajectoryKind.SEQUENCE:
+            if "segments" not in self.keys and not self.segments:
+                raise ValueError("sequence trajectory: missing key 'segments'; required: an "
+                                 "array of 1 to 16 segments (line, arc, turn, stop)")
+            checked = _check_keys(kind, keys)
+            segments = _seq.parse_segments(segments, checked["blend"])
+        else:
+            if segments:
+                raise ValueError(f"{kind.value} trajectory: unknown key 'segments'; only a "
+                                 "sequence trajectory has segments")
+            checked = _check_keys(kind, keys)
         object.__setattr__(self, "kind", kind)
-        object.__setattr__(self, "keys", MappingProxyType(_check_keys(kind, self.keys)))
+        object.__setattr__(self, "keys", MappingProxyType(checked))
+        object.__setattr__(self, "segments", tuple(segments))
 
     def __reduce__(self):  # mappingproxy is not picklable; rebuild (and revalidate)
-        return (Trajectory, (self.kind, dict(self.keys)))
+        return (Trajectory, (self.kind, dict(self.keys), self.segments))
+
+    def duration(self) -> float:
+        """When a sequence's last segment ends (s); ``inf`` for the periodic and endless kinds."""
+        if self.kind is TrajectoryKind.SEQUENCE:
+            return _seq.total_duration(self.segments)
+        return math.inf
+
+    def end_pose(self) -> tuple[float, float, float]:
+        """(x_d, y_d, phi_d) when a sequence's last segment ends (m, m, rad)."""
+        if self.kind is not TrajectoryKind.SEQUENCE:
+            raise ValueError(f"{self.kind.value} trajectory has no end; only a sequence has one")
+        return _seq.end_pose(self.segments, self.keys["blend"], self.keys["heading"])
 
     # -- symbolic core --------------------------------------------------------------
     @cached_property
@@ -335,7 +378,10 @@ class Trajectory:
         return key_names(self.kind)
 
     def param_vector(self) -> np.ndarray:
-        """The numeric key vector k of :func:`trajectory_function`."""
+        """The numeric key vector k of :func:`trajectory_function` (a sequence: its piece
+        table, :func:`wipcas.control.sequence.piece_table`)."""
+        if self.kind is TrajectoryKind.SEQUENCE:
+            return _seq.piece_table(self.segments, self.keys["blend"], self.keys["heading"])
         return np.array([self.keys[name] for name in self.key_names()], dtype=float)
 
     def function(self) -> ca.Function:
@@ -386,8 +432,12 @@ class Trajectory:
 
 
 def key_names(kind: TrajectoryKind | str) -> tuple[str, ...]:
-    """The keys of ``kind`` in the order of the input k of :func:`trajectory_function`."""
-    return tuple(s.name for s in _KEYS[_coerce_kind(kind)])
+    """The keys of ``kind`` in the order of the input k of :func:`trajectory_function`
+    (a sequence: blend, heading and its piece table, fixed size)."""
+    kind = _coerce_kind(kind)
+    if kind is TrajectoryKind.SEQUENCE:
+        return _seq.sequence_key_names()
+    return tuple(s.name for s in _KEYS[kind])
 
 
 _KIND_FUNCTIONS: dict[TrajectoryKind, ca.Function] = {}
@@ -402,7 +452,10 @@ def trajectory_function(kind: TrajectoryKind | str) -> ca.Function:
         names = key_names(kind)
         t = ca.SX.sym("t")
         k = ca.SX.sym("k", len(names))
-        ref = _BUILDERS[kind](t, {name: k[i] for i, name in enumerate(names)})
+        if kind is TrajectoryKind.SEQUENCE:
+            ref = _with_rates(t, _seq.reference_expr(t, k))
+        else:
+            ref = _BUILDERS[kind](t, {name: k[i] for i, name in enumerate(names)})
         vec = ca.densify(ca.vertcat(*[ca.SX(ref[name]) for name in REF_NAMES]))
         _KIND_FUNCTIONS[kind] = ca.Function(f"wip_reference_{kind.value}", [t, k], [vec],
                                             ["t", "k"], ["ref"])

@@ -33,6 +33,9 @@ Layout (every section optional except where stated)::
     kind = "circle"                   # and that kind's keys (see wipcas.control.trajectory)
     radius = 2.0
     omega = 0.5
+                                      # kind = "sequence": blend, heading and segments =
+                                      # [{kind = "line", length = 2.0, speed = 0.5}, ...]
+                                      # (wipcas.control.sequence, docs/trajectories-sequence.md)
 
     [initial]                         # Initial fields (default: Section 6)
     [sim]                             # SimOptions fields
@@ -75,7 +78,7 @@ from wipcas.model.params import PARAM_NAMES, Params
 from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
 from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Implementation, Initial,
                                  IntegratorKind, Noise, Precision, Push, Scenario, SimOptions)
-from wipcas.control.trajectory import TrajectoryKind, make_trajectory
+from wipcas.control.trajectory import SegmentError, TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
            "scenario_to_toml"]
@@ -534,6 +537,10 @@ def _trajectory(cx: _Ctx, t: dict):
     keys = {k: v for k, v in t.items() if k != "kind"}
     try:
         return make_trajectory(kind, **keys)
+    except SegmentError as err:      # e.g. [trajectory].segments[2].radius = -1.0: must be ...
+        shown = "(missing)" if err.missing else _show(err.value)
+        raise ConfigError(f"{cx.source}: [trajectory].{err.where} = {shown}: "
+                          f"{err.allowed}") from None
     except ValueError as err:
         m = _TRAJ_KEY.search(str(err))
         key = m.group(1) if m else None
@@ -616,7 +623,9 @@ def scenario_to_dict(sc: Scenario) -> dict:
                        **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict(),
                        "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
                                  "widths": [list(r) for r in ctrl.fuzzy.widths]}},
-        "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
+        "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys),
+                       **({"segments": [seg.as_dict() for seg in sc.trajectory.segments]}
+                          if sc.trajectory.segments else {})},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
                 for f in fields(SimOptions)},
@@ -637,6 +646,8 @@ def _toml_value(v: Any) -> str:
         return json.dumps(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):       # an inline table (trajectory segments); keys are bare names
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
