@@ -127,6 +127,10 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
         ]
     tr = sc.trajectory
     keys = ", ".join(f"{k}={v:g}" for k, v in tr.keys.items())
+    if tr.segments:          # a sequence: its segments are baked into wip_reference
+        keys += ", segments=" + " / ".join(
+            seg.kind.value + "(" + ", ".join(f"{k}={v:g}" for k, v in seg.as_dict().items()
+                                             if k != "kind") + ")" for seg in tr.segments)
     return [
         f"wip_reference{suf}: reference trajectory '{tr.kind.value}' ({keys}) of scenario '{sc.name}'",
         "(wipcas.trajectory.Trajectory.function()).",

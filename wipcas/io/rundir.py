@@ -116,9 +116,11 @@ def _json_safe(x):
     return x
 
 
-def write_run(result, out_dir, formats=("png",)) -> dict:
+def write_run(result, out_dir, formats=("png",), animation: str | None = None) -> dict:
     """Write every output of ``result`` into ``out_dir`` atomically; returns the metrics.
-    An earlier run directory at ``out_dir`` is replaced only once everything is written."""
+    An earlier run directory at ``out_dir`` is replaced only once everything is written.
+    ``animation``: a file name (``.gif`` or ``.mp4``, see :mod:`wipcas.plots.animation`)
+    to write the run's animation into the directory (listed in its manifest); None: none."""
     from wipcas.analysis import claims as claims_mod
     from wipcas.io.config import scenario_to_toml
     from wipcas.plots.figures import write_figures
@@ -142,6 +144,12 @@ def write_run(result, out_dir, formats=("png",)) -> dict:
         if formats:                      # () = no figures (batch runs)
             write_figures(result.columns, {**metrics, "paper_vehicle": paper}, staging,
                           formats=formats, figures=family.figures)
+        if animation is not None:
+            from wipcas.plots.animation import write_animation
+            veh = result.scenario.vehicle
+            with _naming(staging / animation):
+                write_animation(result.columns, {"r": veh.r, "l": veh.l, "d": veh.d},
+                                metrics, staging / animation)
     return metrics
 
 

@@ -16,6 +16,29 @@ def add_arguments(p) -> None:
     p.add_argument("--format", default="png", metavar="|".join(FORMATS + ("none",)),
                    help="figure format(s), comma-separated (default png, at 200 dpi); "
                         "none: no figures")
+    p.add_argument("--animate", nargs="?", const="animation.gif", default=None, metavar="NAME",
+                   help="also write an animation (top and side view) into the run directory: "
+                        "NAME.gif, or NAME.mp4 if ffmpeg is installed (default name "
+                        "animation.gif; off unless given)")
+
+
+def check_animation(name):
+    """The ``--animate`` file name, checked before the run: a bare name (no directory) ending
+    in .gif or .mp4 (mp4 only with ffmpeg); UsageError otherwise.  None stays None."""
+    from pathlib import PurePath
+    from wipcas.base.errors import UsageError
+    from wipcas.plots.animation import writer_for
+    if name is None:
+        return None
+    text = str(name)
+    if not text or PurePath(text).name != text or text in (".", ".."):
+        raise UsageError(f"--animate = {text!r}: must be a file name inside the run directory "
+                         "(no directory part), e.g. animation.gif")
+    try:
+        writer_for(PurePath(text))
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    return text
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -45,12 +68,13 @@ def run(args) -> int:
     import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
 
     formats = parse_formats(args.format)
+    animation = check_animation(getattr(args, "animate", None))
     scenario = load_scenario(args.config)
     check_out_dir(args.out)            # before the run, not after it
     with held_c_stderr():
         result = simulate(scenario)
     raise_if_interrupted()             # a SIGINT inside CasADi must not become a result
-    metrics = write_run(result, args.out, formats=formats)
+    metrics = write_run(result, args.out, formats=formats, animation=animation)
     act, believed = scenario.actuation.value, scenario.controller.actuation.value
     # one line (the CLI contract): the summary, then the actuation assumed (issue 20, B2)
     print(summary_line(metrics) + f"; actuation {act}, controller assumes {believed}"
