@@ -89,6 +89,19 @@ def test_keys_are_runtime_inputs_of_fixed_size():
         np.testing.assert_allclose(got[0], want["x_d"], atol=1e-12)
 
 
+def test_any_sequence_shares_one_closed_loop_structure():
+    """The compile cache is keyed by the structure: another sequence (other segments, other
+    count) has the same structure and P layout, only P's values differ; pickling keeps it."""
+    import pickle
+    from wipcas.sim.closedloop import layout, pack, structure_of
+    a = load_scenario(ROOT / "scenarios" / "sequence.toml")
+    b = dataclasses.replace(a, trajectory=_traj(SEGS[:3], blend=0.3, heading=1.0))
+    assert structure_of(a) == structure_of(b)
+    assert pack(a).shape == pack(b).shape == (layout(structure_of(a)).size,)
+    assert not np.array_equal(pack(a), pack(b))
+    assert pickle.loads(pickle.dumps(b.trajectory)) == b.trajectory
+
+
 @pytest.mark.parametrize("segs, blend, match", [
     ([{"kind": "line", "length": -1.0, "speed": 0.5}], 0.1,
      r"^trajectory\.segments\[0\]\.length = -1\.0: must be a finite number > 0"),
@@ -149,3 +162,37 @@ def test_shipped_scenario_is_tracked():
     x_end, y_end, _ = sc.trajectory.end_pose()
     assert math.hypot(c["x"][-1] - x_end, c["y"][-1] - y_end) < 0.15   # measured 0.046 m
     assert sc.sim.t_end > sc.trajectory.duration()
+
+
+@pytest.mark.slow          # codegen + gcc: about 10 s
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc")
+def test_generated_wip_reference_equals_the_trajectory(tmp_path):
+    """`wipcas codegen` of the shipped sequence writes wip_reference (double and float32)
+    that evaluates to Trajectory.evaluate (double: to round-off; float32: to 1e-5)."""
+    import contextlib
+    import ctypes
+    import io
+    import subprocess
+    from wipcas.cli.app import main
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["codegen", "--config", "sequence", "--out", str(tmp_path / "fw"),
+                     "--tau-max", "30"]) == 0
+    sc = load_scenario(ROOT / "scenarios" / "sequence.toml")
+    t = np.linspace(0.0, 30.0, 601)
+    want = sc.trajectory.evaluate(t)
+    for suf, real, tol in (("", ctypes.c_double, 1e-12), ("_f32", ctypes.c_float, 1e-5)):
+        so = tmp_path / f"ref{suf}.so"
+        subprocess.run(["gcc", "-O2", "-shared", "-fPIC", str(tmp_path / "fw" / f"wip_reference{suf}.c"),
+                        "-o", str(so), "-lm"], check=True, timeout=120)
+        fn = getattr(ctypes.CDLL(str(so)), f"wip_reference{suf}")
+        tin, out = (real * 1)(), (real * 7)()
+        arg = (ctypes.POINTER(real) * 1)(ctypes.cast(tin, ctypes.POINTER(real)))
+        res = (ctypes.POINTER(real) * 1)(ctypes.cast(out, ctypes.POINTER(real)))
+        got = []
+        for ti in t:
+            tin[0] = ti
+            assert fn(arg, res, None, None, 0) == 0
+            got.append(list(out))
+        got = np.array(got).T
+        for i, name in enumerate(want):
+            np.testing.assert_allclose(got[i], want[name], atol=tol, err_msg=f"{name}{suf}")

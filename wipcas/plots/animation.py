@@ -8,8 +8,8 @@ heading) beside a side view (wheel and tilting body, to scale), issue 20 B12.
 geometry ``{"r": wheel radius, "l": axle to body centre of gravity, "d": track width}`` in
 metres (numbers, so this layer needs no model).  The side view draws the wheel (radius r)
 and the body as a rod from the axle to its centre of gravity (length l), tilted by theta
-(theta > 0 leans forward, in the direction of positive v); its horizontal position is the
-distance travelled, int v dt.
+(theta > 0 leans forward, in the direction of positive v), in coordinates that follow the axle
+(the axle is at x = 0); ground marks every 0.5 m scroll by the distance travelled, int v dt.
 
 Frames: the run is sampled at :data:`FPS` frames per second of simulated time, but at most
 :data:`MAX_FRAMES` frames (a longer run plays faster than real time; the title says how
@@ -109,16 +109,18 @@ def build_animation(columns: dict, vehicle: dict, info: dict) -> Animation:
     top.legend(loc="upper left", fontsize=7)
 
     side.axhline(0.0, color="0.3", lw=1.0)
-    ticks, = side.plot([], [], "|", color="0.4", ms=8)
+    ticks, = side.plot([], [], "|", color="0.4", ms=8)     # ground marks every 0.5 m, scrolling
     theta_c = np.linspace(0.0, 2.0 * math.pi, 60)
-    wheel, = side.plot([], [], "k-", lw=1.5)
+    wheel, = side.plot(r * np.cos(theta_c), r + r * np.sin(theta_c), "k-", lw=1.5)
     spoke, = side.plot([], [], "k-", lw=1.0)
     body, = side.plot([], [], "-", color="tab:orange", lw=4.0, solid_capstyle="round")
     cg, = side.plot([], [], "o", color="tab:red", ms=6)
     span = 1.5 * (l + r)
+    # fixed limits (the view follows the axle): the axes are drawn alike in every frame
+    side.set_xlim(-span, span)
     side.set_ylim(-0.2 * (l + r), r + 1.3 * l)
     side.set_aspect("equal", adjustable="box")
-    side.set_xlabel("distance travelled [m]")
+    side.set_xlabel("position relative to the axle [m]")
     side.set_ylabel("height [m]")
     side.set_title("side view (to scale)")
     label = side.text(0.02, 0.96, "", transform=side.transAxes, va="top", fontsize=8)
@@ -137,15 +139,15 @@ def build_animation(columns: dict, vehicle: dict, info: dict) -> Animation:
         head.set_data([x, x + r * math.cos(phi)], [y, y + r * math.sin(phi)])
         sj = s[j]
         roll = -sj / r if r > 0 else 0.0       # the wheel turns with the distance travelled
-        wheel.set_data(sj + r * np.cos(theta_c), r + r * np.sin(theta_c))
-        spoke.set_data([sj, sj + r * math.sin(roll)], [r, r + r * math.cos(roll)])
-        tip = (sj + l * math.sin(th), r + l * math.cos(th))
-        body.set_data([sj, tip[0]], [r, tip[1]])
+        spoke.set_data([0.0, r * math.sin(roll)], [r, r + r * math.cos(roll)])
+        tip = (l * math.sin(th), r + l * math.cos(th))
+        body.set_data([0.0, tip[0]], [r, tip[1]])
         cg.set_data([tip[0]], [tip[1]])
-        marks = np.arange(math.floor(sj - span), math.ceil(sj + span) + 1, 0.5)
+        first = math.ceil((sj - span) / 0.5) * 0.5
+        marks = np.arange(first, sj + span, 0.5) - sj
         ticks.set_data(marks, np.zeros_like(marks))
-        side.set_xlim(sj - span, sj + span)
-        label.set_text(f"t = {t[j]:.2f} s   theta = {th:+.3f} rad   v = {c['v'][j]:+.2f} m/s")
+        label.set_text(f"t = {t[j]:.2f} s   theta = {th:+.3f} rad   v = {c['v'][j]:+.2f} m/s   "
+                       f"travelled {sj:+.2f} m")
         return [trail, ref_dot, foot, head, wheel, spoke, body, cg, ticks, label]
 
     return Animation(fig, frames, update, body, fast)
@@ -171,12 +173,12 @@ def writer_for(path: Path, what: str = "--animate"):
 def write_animation(columns: dict, vehicle: dict, info: dict, path) -> int:
     """Write the animation to ``path`` (.gif, or .mp4 with ffmpeg); returns the frame count.
     The caller provides atomicity (wipcas sim writes it into the staged run directory)."""
-    from matplotlib import animation as mpl_animation
-
     path = Path(path)
     writer = writer_for(path)
     anim = build_animation(columns, vehicle, info)
-    ani = mpl_animation.FuncAnimation(anim.fig, anim.update, frames=len(anim.frames),
-                                      blit=False, repeat=False)
-    ani.save(str(path), writer=writer, dpi=ANIM_DPI)
+    # the writer's own loop (one draw per frame; FuncAnimation.save draws each frame twice)
+    with writer.saving(anim.fig, str(path), ANIM_DPI):
+        for i in range(len(anim.frames)):
+            anim.update(i)
+            writer.grab_frame()
     return len(anim.frames)
