@@ -118,7 +118,7 @@ def build_animation(columns: dict, vehicle: dict, info: dict) -> Animation:
     span = 1.5 * (l + r)
     # fixed limits (the view follows the axle): the axes are drawn alike in every frame
     side.set_xlim(-span, span)
-    side.set_ylim(-0.2 * (l + r), r + 1.3 * l)
+    side.set_ylim(-0.2 * (l + r), r + 1.7 * l)
     side.set_aspect("equal", adjustable="box")
     side.set_xlabel("position relative to the axle [m]")
     side.set_ylabel("height [m]")
@@ -146,8 +146,8 @@ def build_animation(columns: dict, vehicle: dict, info: dict) -> Animation:
         first = math.ceil((sj - span) / 0.5) * 0.5
         marks = np.arange(first, sj + span, 0.5) - sj
         ticks.set_data(marks, np.zeros_like(marks))
-        label.set_text(f"t = {t[j]:.2f} s   theta = {th:+.3f} rad   v = {c['v'][j]:+.2f} m/s   "
-                       f"travelled {sj:+.2f} m")
+        label.set_text(f"t = {t[j]:.2f} s   theta = {th:+.3f} rad\n"
+                       f"v = {c['v'][j]:+.2f} m/s   travelled {sj:+.2f} m")
         return [trail, ref_dot, foot, head, wheel, spoke, body, cg, ticks, label]
 
     return Animation(fig, frames, update, body, fast)
