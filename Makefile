@@ -44,14 +44,15 @@ sim: $(STAMP)
 	$(PY) -m wipcas sim --config scenarios/paper_ghat0.toml --out out/paper_ghat0
 	$(PY) -m wipcas claims --runs out/paper_corrected out/paper_printed out/paper_ghat0 --out out/claims.md
 
-## test: the whole suite, then the MuJoCo cross-check
+## test: the whole suite on two pytest-xdist workers (the regeneration check runs beside them),
+## then the MuJoCo cross-check
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2
 	$(MAKE) validate
 
 ## test-fast: the suite without the tests marked slow (pytest -m "not slow"; docs/dev/testing.md)
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n 2 -m "not slow"
 
 ## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations
 validate: $(STAMP)

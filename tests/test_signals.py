@@ -184,29 +184,34 @@ def test_signal_to_mc_leaves_no_worker_and_keeps_the_earlier_study(sig, earlier_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study", "study.toml"]   # no staging left
 
 
+N_KILL = 160
+
+
 @pytest.mark.slow
 def test_a_killed_worker_is_replaced_with_identical_results(tmp_path):
     """kill -9 of one worker mid-study: rc 0, runs.csv byte-identical to the unfaulted run."""
     faulted, clean = tmp_path / "faulted", tmp_path / "clean"
-    proc = _start_mc(tmp_path, faulted, n=24, t_end=10.0)
+    # enough runs that the study outlasts the workers' start-up even with a warm compile cache
+    # (24 runs finish in about 2 s, before a worker has been seen working)
+    proc = _start_mc(tmp_path, faulted, n=N_KILL, t_end=10.0)
     kids = set()
     try:
         kids = _wait_for_workers(proc)
         victim = min(kids)
         os.kill(victim, signal.SIGKILL)
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
         _kill_all(kids)
     assert proc.returncode == 0 and "Traceback" not in err, err
-    proc = _start_mc(tmp_path, clean, n=24, t_end=10.0)
-    out2, err2 = proc.communicate(timeout=120)
+    proc = _start_mc(tmp_path, clean, n=N_KILL, t_end=10.0)
+    out2, err2 = proc.communicate(timeout=300)
     assert proc.returncode == 0, err2
     assert (faulted / "runs.csv").read_bytes() == (clean / "runs.csv").read_bytes()
     summary = json.loads((faulted / "summary.json").read_text())
-    assert summary["partial"] is False and summary["n"] == 24
+    assert summary["partial"] is False and summary["n"] == N_KILL
 
 
 @pytest.mark.slow
