@@ -25,13 +25,9 @@
 #include "semihost.h"
 #include "icount.h"
 #include "wip_firmware.h"
-#if WIP_SINGLE
-#include "wip_reference_f32.h"
-#define REF_FN wip_reference_f32
-#else
-#include "wip_reference.h"
-#define REF_FN wip_reference
-#endif
+
+/* generated wip_reference[_f32] (qemu_reference.c: its own translation unit, casadi_real) */
+void qemu_reference(double t, wip_real ref[WIP_N_REF]);
 
 #define HIL_MAGIC 0x48504957u     /* "WIPH" */
 
@@ -60,16 +56,6 @@ static void put(const void *p, unsigned n)
 static void put_i32(unsigned char **w, int32_t v) { memcpy(*w, &v, 4); *w += 4; }
 static void put_u32(unsigned char **w, uint32_t v) { memcpy(*w, &v, 4); *w += 4; }
 static void put_f64(unsigned char **w, double v) { memcpy(*w, &v, 8); *w += 8; }
-
-static void reference(double t, wip_real ref[WIP_N_REF])
-{
-    const casadi_real *arg[1];
-    casadi_real *res[1];
-    casadi_real tt = (casadi_real)t;
-    arg[0] = &tt;
-    res[0] = ref;
-    (void)REF_FN(arg, res, 0, 0, 0);
-}
 
 int main(void)
 {
@@ -122,7 +108,7 @@ int main(void)
         } else if (cmd == 'R') {
             double t;
             get(&t, 8);
-            reference(t, ref);
+            qemu_reference(t, ref);
             for (i = 0; i < WIP_N_REF; i++)
                 put_f64(&w, (double)ref[i]);
         } else if (cmd == 'S') {

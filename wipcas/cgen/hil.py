@@ -44,7 +44,7 @@ __all__ = ["QemuImplementation", "qemu_implementation", "SUPPORT_DIR", "ARM_FLAG
 #: embedded/qemu/ of the source tree: startup code, semihosting, SysTick counting, linker script
 SUPPORT_DIR = Path(__file__).resolve().parents[2] / "embedded" / "qemu"
 SUPPORT = ("startup.c", "semihost.c", "semihost.h", "icount.c", "icount.h", "wip_hil.c",
-           "mps2_an386.ld")
+           "qemu_reference.c", "mps2_an386.ld")
 ARM_FLAGS = ("-std=c99", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16",
              "-O2", "-ffunction-sections", "-fdata-sections", "-fno-tree-loop-distribute-patterns")
 OPTION = "controller.implementation = 'qemu'"
