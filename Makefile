@@ -53,9 +53,11 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
-## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations
+## validate: the derived plant against MuJoCo (a rigid-body engine), table of deviations;
+## then MuJoCo identification logs of two vehicles written to build/validate/ and identified
 validate: $(STAMP)
 	$(PY) -m wipcas.analysis.validate
+	$(PY) -m wipcas.io.idvalidate --out build/validate
 
 ## docs: the documentation site into build/docs/html (Sphinx, warnings are errors; the
 ## tutorials in docs/tutorials_src/ are executed during the build; offline)

@@ -540,9 +540,6 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
 
 # --------------------------------------------------------------------------- identification logs
 def identification_log(veh: RigidVehicle, scenario, spec, dt: float = 1e-4, noise=None,
@@ -595,3 +592,118 @@ def identification_log(veh: RigidVehicle, scenario, spec, dt: float = 1e-4, nois
         s = float((noise or {}).get(n, 0.0))
         out[n] = xs[:, i] + (rng.normal(0.0, s, N) if s > 0 else 0.0)
     return out
+
+
+# --------------------------------------------------------------------------- identification cases
+#: noise std added to the MuJoCo identification logs (SI units: rad, rad/s, m/s, rad/s); the
+#: logs have exactly these measured columns
+ID_NOISE = {"theta": 0.002, "theta_dot": 0.01, "v": 0.01, "omega": 0.01}
+#: the identification criterion of issue 19: |estimate / truth - 1| below this
+ID_TOLERANCE = 0.03
+
+#: a small consistent rigid vehicle: r 0.1 m, l 0.25 m, 2 kg in all (a fifth of the paper's
+#: size, a seventh of its mass)
+SMALL_VEHICLE = RigidVehicle(m_p=0.8, I_bob=0.0005, m_c=0.8, I_c_pitch=0.01, I_c_yaw=0.008,
+                             m_w=0.2, J_w=0.001, I_d=0.0005, r=0.1, l=0.25, d=0.3)
+
+
+@dataclass(frozen=True)
+class IdCase:
+    """One MuJoCo identification log of ``make validate``: ``vehicle`` balanced by the
+    experiment's lqr controller (designed for the guess) along a circle of ``radius`` m at
+    ``omega`` rad/s, the multisine of :mod:`wipcas.analysis.experiment` added; the guess is
+    the truth (``vehicle.params()``) times ``guess_factors``, and ``free`` is fitted."""
+
+    name: str
+    vehicle: RigidVehicle
+    radius: float
+    """Circle radius of the reference, m."""
+    omega: float
+    """Yaw rate of the reference, rad/s."""
+    free: tuple = ("l", "J_c", "J_phi")
+    guess_factors: tuple = (("l", 0.8), ("J_c", 1.2), ("J_phi", 1.2))
+    seed: int = 3
+    """Seed of the added sensor noise."""
+
+    def truth(self) -> Params:
+        """The rigid vehicle's exact lumped parameters (:meth:`RigidVehicle.params`)."""
+        return self.vehicle.params()
+
+    def guess(self) -> Params:
+        """The starting guess of the fit: the truth with ``guess_factors`` applied."""
+        t = self.truth()
+        return t.replace(**{k: getattr(t, k) * f for k, f in self.guess_factors})
+
+
+#: the two vehicles of different size whose logs ``make validate`` writes and identifies
+#: (the small one needs a slower reference: v_d = 1 m/s from rest tilts it past the limit)
+ID_CASES = (IdCase("rigid_default", RigidVehicle(), radius=2.0, omega=0.5),
+            IdCase("rigid_small", SMALL_VEHICLE, radius=1.0, omega=0.2))
+
+
+def id_experiment(case: IdCase, duration_s: float):
+    """(experiment scenario, ExperimentSpec) of ``case``: what a user would run, designed
+    on the *guess* (the truth is only in MuJoCo): the lqr controller for the guess, the
+    default multisine with amplitudes made safe on the guess (:func:`wipcas.analysis.
+    experiment.safe_amplitudes`)."""
+    from wipcas.analysis import experiment as ex
+    from wipcas.control.trajectory import Trajectory
+    from wipcas.design import tune
+    from wipcas.sim.scenario import Scenario
+    guess = case.guess()
+    sc = Scenario.paper("corrected", vehicle=guess, gains="defaults", actuation="wheel",
+                        trajectory=Trajectory("circle", {"radius": case.radius,
+                                                         "omega": case.omega}))
+    esc = ex.experiment_scenario(sc)
+    spec = ex.default_spec(guess, tune.linearise(guess).omega0, duration_s=duration_s)
+    spec, _ = ex.safe_amplitudes(esc, spec, guess)
+    return esc, spec
+
+
+def id_rows(case: IdCase, table) -> list[dict]:
+    """Per free parameter of ``case``: truth, estimate, interval, error and the verdict,
+    from ``table`` (:meth:`wipcas.analysis.identify.Identified.table`)."""
+    truth = case.truth()
+    rows = []
+    for row in table:
+        t = getattr(truth, row["name"])
+        err = abs(row["value"] / t - 1.0)
+        inside = bool(row["reported"] and row["lo"] <= t <= row["hi"])
+        rows.append({"case": case.name, "name": row["name"], "truth": t, "value": row["value"],
+                     "lo": row["lo"], "hi": row["hi"], "error": err, "inside": inside,
+                     "reported": row["reported"],
+                     "ok": bool(row["reported"] and inside and err <= ID_TOLERANCE)})
+    return rows
+
+
+def id_check(rows) -> list[str]:
+    """Failures of the identification rows (empty when each parameter is reported, within
+    :data:`ID_TOLERANCE` of the truth and inside its 95 % interval)."""
+    fails = []
+    for r in rows:
+        if not r["reported"]:
+            fails.append(f"{r['case']}: {r['name']} reported as not identifiable")
+            continue
+        if not r["error"] <= ID_TOLERANCE:
+            fails.append(f"{r['case']}: {r['name']} = {r['value']:.6g} is {100 * r['error']:.2f} % "
+                         f"from the truth {r['truth']:.6g} (> {100 * ID_TOLERANCE:g} %)")
+        if not r["inside"]:
+            fails.append(f"{r['case']}: the truth {r['name']} = {r['truth']:.6g} is outside the "
+                         f"95 % interval {r['lo']:.6g} .. {r['hi']:.6g}")
+    return fails
+
+
+def id_table(rows) -> str:
+    """Markdown table: vehicle, parameter, truth, estimate, 95 % interval, |error| %, inside."""
+    lines = ["| vehicle | parameter | truth | estimate | 95 % interval | abs. error % | inside |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        est = f"{r['value']:.6g}" if r["reported"] else "not identifiable"
+        lines.append(f"| {r['case']} | {r['name']} | {r['truth']:.6g} | {est} | "
+                     f"{r['lo']:.6g} .. {r['hi']:.6g} | {100 * r['error']:.2f} | "
+                     f"{'yes' if r['inside'] else 'NO'} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
