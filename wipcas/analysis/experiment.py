@@ -154,6 +154,41 @@ class ExperimentRun:
         return out
 
 
+    def raw_columns(self, vehicle: Params, actuation, imu_height: float, encoder_cpr: float,
+                    noise: dict | None = None, seed: int = 0, substeps: int = 5,
+                    bias: dict | None = None) -> dict:
+        """{name: values} of the raw sensors along the run: ``gyro_*``, ``accel_*``
+        (wip_imu at ``imu_height`` m, xdot from wip_plant under the applied torque, Gaussian
+        noise ``noise[name]`` std and a constant ``bias[name]`` added) and ``enc_l``,
+        ``enc_r`` (the integral of wip_encoders over each sample interval, by ``substeps``
+        RK4 steps from the run's own state -- the same scheme as the run -- accumulated and
+        floored to whole counts of ``encoder_cpr`` per revolution).  ``vehicle`` is the
+        vehicle the run was simulated on."""
+        from wipcas.analysis.identify import TORQUE, interval_function
+        from wipcas.model.exported import Actuation, PlantVariant
+        act = Actuation.parse(actuation, "vehicle.actuation")
+        p = vehicle.as_vector()
+        P = np.concatenate([p, [imu_height], np.zeros(3)])      # no bias: added below
+        f, imu = exported.plant("derived", act), exported.imu()
+        N = self.t.size
+        xd = np.asarray(f.map(N)(self.x.T, self.tau.T, p))
+        gyro, accel = (np.asarray(v) for v in imu.map(N)(self.x.T, xd, p, imu_height))
+        F = interval_function(PlantVariant.DERIVED, act, substeps, TORQUE, 2)
+        Z = np.vstack([self.x[:-1].T, np.zeros((2, N - 1))])
+        U = np.vstack([self.tau[:-1].T, np.diff(self.t)[None, :]])
+        inc = np.asarray(F.map(N - 1)(Z, U, P))[7:]
+        ang = np.hstack([np.zeros((2, 1)), np.cumsum(inc, axis=1)])
+        rng = np.random.default_rng(seed)
+        out = {"t": self.t, "tau_l": self.tau[:, 0], "tau_r": self.tau[:, 1]}
+        for i, n in enumerate(("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")):
+            y = (gyro if i < 3 else accel)[i % 3].copy()
+            s = float((noise or {}).get(n, 0.0))
+            out[n] = y + float((bias or {}).get(n, 0.0)) + (rng.normal(0.0, s, N) if s > 0 else 0.0)
+        for i, n in enumerate(("enc_l", "enc_r")):
+            out[n] = np.floor(ang[i] * encoder_cpr / (2 * math.pi))
+        return out
+
+
 def _loop(scenario, substeps: int) -> ca.Function:
     ctrl = scenario.controller
     Fc = controller_step_function(ctrl.structure)

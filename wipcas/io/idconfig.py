@@ -6,6 +6,11 @@
     segment_s = 1.0                   # shooting segment, s (default 1.0)
     substeps = 2                      # RK4 steps per log sample interval (default 2)
     max_iter = 100                    # IPOPT iterations per fit (default 100)
+    imu_height = 0.3                  # m, IMU above the axle (logs with gyro_* / accel_*)
+    encoder_cpr = 4096                # counts per wheel revolution (logs with enc_l / enc_r)
+    [identify.motors]                 # the DC motors (logs with duty_l / duty_r):
+    R = 1.2                           #   every MotorParams field but L (wipcas.model.motors)
+    ...
 
     [experiment]                      # written by `wipcas experiment`; every field explicit
     duration_s = 30.0                 # ... the fields of wipcas.analysis.experiment.ExperimentSpec
@@ -20,12 +25,15 @@ from __future__ import annotations
 from dataclasses import fields
 
 from wipcas.analysis.experiment import ExperimentSpec
-from wipcas.analysis.identify import IdentifySpec
+from wipcas.analysis.identify import BIAS_NAMES, FREE_MOTOR_NAMES, IdentifySpec
 from wipcas.io.config import ConfigError, _Ctx, load_toml
 from wipcas.model.exported import STATE_NAMES
+from wipcas.model.motors import MotorParams
 from wipcas.model.params import PARAM_NAMES
 
-IDENTIFY_KEYS = ("free", "guess", "segment_s", "substeps", "max_iter")
+IDENTIFY_KEYS = ("free", "guess", "segment_s", "substeps", "max_iter", "imu_height",
+                 "encoder_cpr", "motors")
+MOTOR_KEYS = tuple(f.name for f in fields(MotorParams))
 EXPERIMENT_FIELDS = tuple(f.name for f in fields(ExperimentSpec))
 EXPERIMENT_KEYS = EXPERIMENT_FIELDS + ("noise", "seed", "columns")
 
@@ -41,10 +49,13 @@ def identify_spec(path, scenario) -> IdentifySpec:
     t = cx.table("[identify]", data["identify"])
     cx.known("[identify]", t, IDENTIFY_KEYS)
     free = t.get("free")
-    if (not isinstance(free, list) or not free or any(k not in PARAM_NAMES for k in free)
+    allowed = PARAM_NAMES + BIAS_NAMES + (FREE_MOTOR_NAMES if "motors" in t else ())
+    if (not isinstance(free, list) or not free or any(k not in allowed for k in free)
             or len(set(free)) != len(free)):
         raise cx.fail("[identify].free", "(missing)" if free is None else free,
-                      f"must be a non-empty list of distinct parameter names from {list(PARAM_NAMES)}")
+                      f"must be a non-empty list of distinct parameter names from {list(PARAM_NAMES)}"
+                      f", gyro biases {list(BIAS_NAMES)} (or motor constants "
+                      f"{list(FREE_MOTOR_NAMES)} with [identify.motors])")
     guess = cx.table("[identify].guess", t.get("guess", {}))
     cx.known("[identify].guess", guess, PARAM_NAMES)
     for k in guess:
@@ -58,6 +69,24 @@ def identify_spec(path, scenario) -> IdentifySpec:
     for k in ("substeps", "max_iter"):
         if k in t:
             kw[k] = cx.integer(f"[identify].{k}", t[k], minimum=1, maximum=10_000)
+    if "imu_height" in t:
+        kw["imu_height"] = cx.number("[identify].imu_height", t["imu_height"], "finite")
+    if "encoder_cpr" in t:
+        kw["encoder_cpr"] = cx.number("[identify].encoder_cpr", t["encoder_cpr"], "positive")
+    if "motors" in t:
+        m = cx.table("[identify.motors]", t["motors"])
+        cx.known("[identify.motors]", m, MOTOR_KEYS)
+        missing = [k for k in MOTOR_KEYS if k != "L" and k not in m]
+        if missing:
+            raise cx.fail(f"[identify.motors].{missing[0]}", "(missing)",
+                          f"required: [identify.motors] gives every field of "
+                          f"{[k for k in MOTOR_KEYS if k != 'L']} (L optional)")
+        try:
+            kw["motors"] = MotorParams(**{k: cx.number(f"[identify.motors].{k}", v, "nonnegative")
+                                          for k, v in m.items()})
+        except ValueError as err:
+            raise ConfigError(f"{path}: [identify.motors].{str(err).removeprefix('motors.')}") \
+                from None
     try:
         return IdentifySpec(guess=scenario.vehicle.replace(**values), free=tuple(free),
                             variant=scenario.vehicle_model, actuation=scenario.actuation, **kw)

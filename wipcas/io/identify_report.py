@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from wipcas.analysis import identify as idf
+from wipcas.model.motors import MOTOR_PARAM_NAMES
 from wipcas.io.outdir import header
 from wipcas.plots.figures import DPI
 from wipcas.plots.identify import residual_figure
@@ -29,6 +30,21 @@ def _g(x) -> str:
     return "inf" if not math.isfinite(x) else f"{x:.4g}"
 
 
+def _sensors(spec, prob) -> str:
+    """The sensor and motor models the fit used (raw columns), as a sentence."""
+    parts = []
+    if any(c in idf.IMU_COLUMNS for c in prob.columns):
+        parts.append(f"IMU outputs through `wip_imu` at h = {spec.imu_height:g} m")
+    if any(c in idf.ENCODER_COLUMNS for c in prob.columns):
+        parts.append(f"encoder counts as angles (integrated `wip_encoders`, {spec.encoder_cpr:g} "
+                     "counts per revolution, quantisation noise as the floor)")
+    if prob.drive == idf.DUTY:
+        parts.append("torques from the DC motor model at the logged duty ("
+                     + ", ".join(f"{k} = {v:g}" for k, v in zip(MOTOR_PARAM_NAMES,
+                                                                 spec.motors.as_vector())) + ")")
+    return ("  Raw columns: " + "; ".join(parts) + ".") if parts else ""
+
+
 def identify_markdown(scenario, result, logs, args) -> str:
     """identify.md: logs, identifiability (singular values, directions), the fit, the values
     with standard errors and intervals, the noise, and what to do about what is missing."""
@@ -43,7 +59,8 @@ def identify_markdown(scenario, result, logs, args) -> str:
               f"{spec.substeps} RK4 steps per sample interval, logged torques held.  Multiple "
               f"shooting: {prob.S} segments of {prob.L} samples ({spec.segment_s:g} s), each from "
               f"an estimated start ({', '.join(prob.starts)}); {prob.unused} trailing samples "
-              "unused.  Free parameters on a log scale, p = guess * exp(q).", "",
+              "unused.  Free parameters on a log scale, p = guess * exp(q)." + _sensors(spec, prob),
+              "",
               "## Identifiability", "",
               "Fisher information of q (segment starts eliminated) at the guess and at the optimum; "
               f"a direction with a standard deviation above {idf.REL_STD_LIMIT:g} (log units, "
@@ -70,11 +87,13 @@ def identify_markdown(scenario, result, logs, args) -> str:
               "|---|---|---|---|---|---|"]
     vary = result.vary()
     for row in result.table():
+        w = (f"{vary[row['name']]:.3g}" if row["name"] in vary
+             else "— (a sensor or motor constant, not in [vehicle])")
         if row["reported"]:
             lines.append(f"| {row['name']} | {row['guess']:.6g} | {row['value']:.6g} | "
-                         f"{row['se']:.3g} | {row['lo']:.6g} .. {row['hi']:.6g} | {vary[row['name']]:.3g} |")
+                         f"{row['se']:.3g} | {row['lo']:.6g} .. {row['hi']:.6g} | {w} |")
         else:
             lines.append(f"| {row['name']} | {row['guess']:.6g} | not identifiable | — | — | "
-                         f"{vary[row['name']]:.3g} (guess kept) |")
+                         f"{w} (guess kept) |")
     lines += ["", "Residual figures: " + ", ".join(f"`residual_{c}.png`" for c in prob.columns), ""]
     return "\n".join(lines)

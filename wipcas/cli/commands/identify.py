@@ -7,12 +7,13 @@ shooting with IPOPT, then standard errors and 95 % intervals.  Writes IDENTIFIED
 scenario with the identified [vehicle] and a [montecarlo] vary from the intervals, for
 ``wipcas tune`` and ``wipcas mc``) and a report directory (``--report``, default
 IDENTIFIED.report/) with identify.md and one residual figure per logged column, each
-written atomically.  Raw sensor columns are not fitted yet (a later step).
+written atomically.  Raw sensor columns (gyro_*, accel_*, enc_*, duty_*, v_bat) are fitted
+through wip_imu, wip_encoders and the DC motor model.
 """
 from __future__ import annotations
 
 NAME = "identify"
-HELP = "identify the vehicle's free parameters from measured-state logs (with uncertainty)"
+HELP = "identify the vehicle's free parameters from logs (with uncertainty)"
 ORDER = 12
 
 
@@ -22,7 +23,8 @@ def add_arguments(p) -> None:
     p.add_argument("--config", required=True,
                    help="scenario TOML with [vehicle] (measured values and guesses) and [identify]")
     p.add_argument("--log", required=True, action="append",
-                   help="CSV log (t, tau_l, tau_r, measured states); repeat for several logs")
+                   help="CSV log (t, tau_l, tau_r or duty_l, duty_r, measured states or raw sensor "
+                        "columns); repeat for several logs")
     p.add_argument("--out", required=True,
                    help="identified scenario TOML to write (new, or a file an earlier wipcas wrote)")
     p.add_argument("--report", default=None,
@@ -58,7 +60,7 @@ def run(args) -> int:
     spec = identify_spec(args.config, scenario)
     logs = [read_log(p) for p in args.log]
     try:
-        idf.check_logs(logs)
+        idf.check_logs(logs, spec)
     except ValueError as err:
         raise UsageError(f"--log: {err}") from None
     print(f"wipcas identify: {scenario.name}: free {list(spec.free)} from {len(logs)} log(s), "
