@@ -386,7 +386,7 @@ def test_raw_imu_and_encoder_log_without_states_is_recovered_within_the_interval
         assert data["vehicle"][row["name"]] == pytest.approx(row["value"], rel=1e-9)
     assert "gyro_bias_y" not in data["vehicle"] and "gyro_bias_y" not in data["montecarlo"]["vary"]
     assert (tmp_path / "id.report" / "residual_enc_l.png").is_file()
-    assert "wip_imu at h = 0.3 m" in (tmp_path / "id.report" / "identify.md").read_text()
+    assert "`wip_imu` at h = 0.3 m" in (tmp_path / "id.report" / "identify.md").read_text()
     # a wrong IMU height is a wrong model: the fit gets visibly worse
     bad = idf.identify(idf.IdentifySpec(guess=guess, free=free, imu_height=0.6,
                                         encoder_cpr=CPR), [lg])

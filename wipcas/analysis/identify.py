@@ -4,6 +4,14 @@ The model is the derived plant ``wip_plant(x, u, p)`` (:func:`wipcas.model.expor
 integrated between log samples with the logged torques held (zero-order hold), by
 ``substeps`` classical RK4 steps per sample interval, all inside one CasADi graph.
 
+Raw sensor columns (logs with ``gyro_*``, ``accel_*``, ``enc_*``, ``duty_*``): the outputs
+are ``wip_imu(x, xdot, p, h)`` at every sample (xdot from the model under the sample's input;
+h, the IMU height, is an entry of the parameter vector, not a constant; optional constant gyro
+biases added), and the encoder angles, two more states integrating ``wip_encoders``, fitted
+against the counts times 2 pi / cpr with the quantisation noise (2 pi / cpr) / sqrt(12) as
+their floor.  A duty-driven log's torque is :func:`wipcas.model.motors.torque` of the held
+duty and the encoder rate at every RK4 stage (back-EMF), with the logged battery voltage.
+
 Unknowns::
 
     q       the free parameters on a log scale, p_i = guess_i * exp(q_i) (so q = 0 is the
