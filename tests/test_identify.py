@@ -283,27 +283,7 @@ def test_chain_experiment_log_identify_tune_mc_codegen(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- MuJoCo logs
-@pytest.mark.slow
-def test_mujoco_logged_vehicle_is_recovered_within_3_percent_and_its_interval():
-    pytest.importorskip("mujoco")
-    from wipcas.analysis import validate as va
-    from wipcas.design import tune
-    veh = va.RigidVehicle()                          # an independent engine's rigid vehicle
-    true = veh.params()
-    guess = true.replace(l=true.l * 0.8, J_c=true.J_c * 1.2, J_phi=true.J_phi * 1.2)
-    esc = ex.experiment_scenario(Scenario.paper("corrected", vehicle=guess, gains="defaults",
-                                                 actuation="wheel"))
-    spec = ex.default_spec(guess, tune.linearise(guess).omega0, duration_s=8.0)
-    spec, _ = ex.safe_amplitudes(esc, spec, guess)
-    cols = va.identification_log(veh, esc, spec, noise=NOISE, seed=3)
-    lg = idf.Log(cols["t"], np.column_stack([cols["tau_l"], cols["tau_r"]]),
-                 {k: cols[k] for k in NOISE}, "mujoco")
-    r = idf.identify(idf.IdentifySpec(guess=guess, free=FREE), [lg])
-    assert not r.not_reported
-    for row in r.table():
-        t = getattr(true, row["name"])
-        assert abs(row["value"] / t - 1) < 0.03, row
-        assert row["lo"] <= t <= row["hi"], (row, t)
+# tests/test_idvalidate.py: the MuJoCo logs of two vehicles, written and identified (make validate)
 
 
 # --------------------------------------------------------------------------- fast path vs slow
