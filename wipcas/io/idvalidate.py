@@ -40,7 +40,7 @@ from wipcas.io.outdir import header, staged_dir
 
 #: where ``make validate`` writes the logs
 DEFAULT_OUT = "build/validate"
-#: length of each MuJoCo log, s (8 s: about a minute of `make validate` on a shared machine;
+#: length of each MuJoCo log, s (8 s make about a minute of make validate on a shared machine;
 #: docs/identify.md gives a 20 s run and the calibration of the intervals over noise seeds)
 DEFAULT_DURATION = 8.0
 
