@@ -123,11 +123,20 @@ def _load_plugins() -> None:
         load_plugins()
 
 
+def _agg_backend() -> None:
+    """The CLI only writes files: matplotlib's Agg backend (the library never switches
+    backends).  Without importing matplotlib (about 1 s) unless it is imported already:
+    ``MPLBACKEND`` is read when it is first imported, by a figure-writing command only."""
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
+
+
 def _main(argv) -> int:
     try:
         with guard():
-            import matplotlib
-            matplotlib.use("Agg")  # the CLI only writes files; the library never switches backends
+            _agg_backend()
             try:
                 args = build_parser().parse_args(argv)
             except SystemExit as stop:   # --help, --version, usage errors (argparse printed them)

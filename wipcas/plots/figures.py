@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-DPI = 200
-FORMATS = ("png", "svg", "pdf")
+from wipcas.plots.formats import DPI, FORMATS  # noqa: F401  (re-exported)
 #: File names of the paper's figures, in order (file = name + "." + format).
 FIGURE_NAMES = ("fig5_xy", "fig6_errors", "fig7_velocities", "fig8_tilt", "fig9_fv_gv",
                 "fig10_fw_gw", "fig_torques")

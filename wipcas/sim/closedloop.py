@@ -95,10 +95,11 @@ def layout(structure: Structure) -> Layout:
     return Layout(tuple(names), slices)
 
 
-def pack(scenario) -> np.ndarray:
-    """P of a scenario (see :func:`layout` for the names)."""
+def pack(scenario, c=None) -> np.ndarray:
+    """P of a scenario (see :func:`layout` for the names); ``c``: the controller's
+    ``param_vector()`` if the caller has it already (a batch of one controller)."""
     ctrl = scenario.controller
-    return np.concatenate([scenario.vehicle.as_vector(), ctrl.param_vector(),
+    return np.concatenate([scenario.vehicle.as_vector(), ctrl.param_vector() if c is None else c,
                            scenario.trajectory.param_vector(),
                            [ctrl.torque_limit, scenario.sim.rk_step]])
 
@@ -112,13 +113,14 @@ def unpack(structure: Structure, P) -> dict[str, np.ndarray]:
     return {part: P[s] for part, s in lay.slices.items()}
 
 
-def initial_state(scenario) -> np.ndarray:
+def initial_state(scenario, a0=None) -> np.ndarray:
     """X(0) = [x(0), a(0)]: posture from the posture error (19) at t = 0, tilt and rates from
-    ``scenario.initial``, adaptive parameters from ``Controller.initial_adaptive``."""
+    ``scenario.initial``, adaptive parameters from ``Controller.initial_adaptive`` (or
+    ``a0``, its value, if the caller has it already)."""
     ini = scenario.initial
     X0, Y0, phi0 = initial_posture(scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
     x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
-    return np.concatenate([x0, scenario.controller.initial_adaptive()])
+    return np.concatenate([x0, scenario.controller.initial_adaptive() if a0 is None else a0])
 
 
 # --------------------------------------------------------------------------- the closed loop

@@ -8,6 +8,7 @@ not notice.  Every number is finite or ``null``.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -87,17 +88,82 @@ def outcome_of(result, settle: float | None, t_bad: float | None) -> tuple[Outco
     return out, result.message
 
 
-def compute_metrics(result) -> dict:
-    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`."""
+@dataclass(frozen=True)
+class Reduction:
+    """What the metrics read from a run's recorded rows: everything :func:`metrics_from`
+    needs besides how the run ended.  :func:`reduce_columns` makes it from a result's columns;
+    the dopri5 engine makes the same numbers in its C pass (``wipcas.sim.integrators.dopri5``,
+    checked equal by tests/test_dopri5_fast.py), so a batch needs no columns."""
+
+    t_last: float
+    """Time of the last recorded row (s)."""
+    t_bad: float | None
+    """Time of the first row with a non-finite value (None if none)."""
+    settle_from: float | None
+    """Earliest t with every row from it on inside the settle band (None if the last is not)."""
+    max_abs_theta: float | None
+    """max |theta| over the finite values (rad; None if none)."""
+    peak_tau_l: float | None
+    """max |tau_l| over the finite values (N m)."""
+    peak_tau_r: float | None
+    """max |tau_r| over the finite values (N m)."""
+    final: tuple
+    """(x_e, y_e, phi_e, theta) of the last row (m, m, rad, rad)."""
+    n_saturated: int
+    """Rows with max(|tau_l|, |tau_r|) >= the torque limit (0 without a finite limit)."""
+
+    @property
+    def final_position_error(self) -> float | None:
+        """hypot(x_e, y_e) of the last row (m; None if not finite)."""
+        x = math.hypot(float(self.final[0]), float(self.final[1]))
+        return x if math.isfinite(x) else None
+
+
+def saturated_rows(tau_l, tau_r, limit: float) -> int:
+    """Rows with max(|tau_l|, |tau_r|) >= ``limit`` (NaN counts as not saturated); 0 for an
+    infinite limit."""
+    if not math.isfinite(limit):
+        return 0
+    tau = np.maximum(np.abs(np.asarray(tau_l, dtype=float)), np.abs(np.asarray(tau_r, dtype=float)))
+    return int(np.sum(tau >= limit))
+
+
+def reduce_columns(result) -> Reduction:
+    """The :class:`Reduction` of a result's columns (``t``, ``theta``, ``x_e``, ``y_e``,
+    ``phi_e``, ``tau_l``, ``tau_r``; every column for the non-finite scan)."""
     c, t = result.columns, np.asarray(result.t, dtype=float)
-    sc = result.scenario
-    dwell = sc.sim.settle_dwell_s
     with np.errstate(invalid="ignore"):
         ok = ((np.abs(c["x_e"]) < POS_TOL) & (np.abs(c["y_e"]) < POS_TOL)
               & (np.abs(c["phi_e"]) < ANG_TOL) & (np.abs(c["theta"]) < ANG_TOL))
-    t_bad = first_nonfinite(t, c)
-    settle = (None if (result.fell or result.diverged or t_bad is not None)
-              else settle_time(t, ok, dwell))
+    settle_from = None
+    if ok.size and ok[-1]:
+        bad = np.flatnonzero(~ok)
+        settle_from = float(t[0] if bad.size == 0 else t[bad[-1] + 1])
+    return Reduction(
+        t_last=float(t[-1]), t_bad=first_nonfinite(t, c), settle_from=settle_from,
+        max_abs_theta=_maxabs(c["theta"]), peak_tau_l=_maxabs(c["tau_l"]),
+        peak_tau_r=_maxabs(c["tau_r"]),
+        final=tuple(float(c[k][-1]) for k in ("x_e", "y_e", "phi_e", "theta")),
+        n_saturated=saturated_rows(c["tau_l"], c["tau_r"],
+                                   getattr(result.scenario.controller, "torque_limit", math.inf)))
+
+
+def compute_metrics(result) -> dict:
+    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`."""
+    return metrics_from(result, reduce_columns(result))
+
+
+def metrics_from(result, red: Reduction) -> dict:
+    """metrics.json content of a run from how it ended (``result``: ``scenario``, ``stop``,
+    ``fell``, ``t_fall``, ``diverged``, ``message``, ``wall_time_s``) and its rows'
+    :class:`Reduction`."""
+    sc = result.scenario
+    dwell = sc.sim.settle_dwell_s
+    t_bad = red.t_bad
+    settle = None
+    if not (result.fell or result.diverged or t_bad is not None) and red.settle_from is not None:
+        if red.t_last - red.settle_from >= dwell - 1e-9:
+            settle = red.settle_from
     verdict_, message = outcome_of(result, settle, t_bad)
     outcome = verdict_.value
     t_fall = _f(result.t_fall) if verdict_ is Outcome.FELL else None
@@ -108,20 +174,20 @@ def compute_metrics(result) -> dict:
         "trajectory": sc.trajectory.kind.value,
         "integrator": sc.sim.integrator.value,
         "t_end_requested_s": sc.sim.t_end,
-        "t_last_s": _f(t[-1]),
+        "t_last_s": _f(red.t_last),
         "outcome": outcome,
         "fell": outcome == "fell",
         "t_fall": t_fall,
         "diverged": outcome == "diverged",
-        "t_diverged": (_f(t_bad) if t_bad is not None else _f(t[-1])) if outcome == "diverged" else None,
+        "t_diverged": (_f(t_bad) if t_bad is not None else _f(red.t_last)) if outcome == "diverged" else None,
         "message": message,
-        "final_errors": {k: _f(c[k][-1]) for k in ("x_e", "y_e", "phi_e")},
-        "final_theta": _f(c["theta"][-1]),
+        "final_errors": {k: _f(v) for k, v in zip(("x_e", "y_e", "phi_e"), red.final[:3])},
+        "final_theta": _f(red.final[3]),
         "settle_time_s": settle,
         "settle_dwell_s": dwell,
         "settle_criterion": settle_criterion(dwell),
-        "max_abs_theta": _maxabs(c["theta"]),
-        "peak_torque": {"left": _maxabs(c["tau_l"]), "right": _maxabs(c["tau_r"])},
+        "max_abs_theta": red.max_abs_theta,
+        "peak_torque": {"left": red.peak_tau_l, "right": red.peak_tau_r},
         "torque_limit_Nm": _f(getattr(sc.controller, "torque_limit", math.inf)),
         "wall_time_s": _f(result.wall_time_s),
     }

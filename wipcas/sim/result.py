@@ -83,3 +83,36 @@ class SimResult:
         return plot_all(self.columns, {**self.metrics,
                                        "paper_vehicle": self.scenario.vehicle == Params.paper()},
                         self.scenario.controller.family.figures)
+
+
+@dataclass
+class RunSummary:
+    """A run without its columns (what a Monte Carlo row needs): how it stopped, as in
+    :class:`SimResult`, and the :class:`~wipcas.sim.metrics.Reduction` of its rows.
+    ``metrics`` equals ``compute_metrics`` of the run's SimResult (tests/test_dopri5_fast.py).
+    Made by ``simulate_batch(..., summaries=True)``."""
+
+    fell: bool
+    t_fall: float | None
+    diverged: bool
+    message: str
+    wall_time_s: float
+    scenario: Scenario = field(repr=False)
+    stop: Stop = Stop.COMPLETED
+    reduction: object = None
+    firmware: dict | None = None
+    """The sampled-data loop's record (as ``SampledResult.firmware``), if any."""
+
+    @classmethod
+    def of(cls, result) -> "RunSummary":
+        """The summary of a full result (SimResult or SampledResult): its columns reduced."""
+        from wipcas.sim.metrics import reduce_columns
+        return cls(result.fell, result.t_fall, result.diverged, result.message,
+                   result.wall_time_s, result.scenario, result.stop, reduce_columns(result),
+                   getattr(result, "firmware", None))
+
+    @property
+    def metrics(self) -> dict:
+        """The scalar metrics of the run, as written to metrics.json."""
+        from wipcas.sim.metrics import metrics_from
+        return metrics_from(self, self.reduction)

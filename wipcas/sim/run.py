@@ -26,15 +26,28 @@ def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
     return run([scenario], vm=vm, workers=1)[0]
 
 
-def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[SimResult]:
+def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False,
+                   summaries: bool = False) -> list:
     """Run scenarios of one structure and the same time grid together (CasADi thread map
-    over ``workers`` threads for the fixed-step integrator).  Each result equals the
-    scenario's single run.  Firmware scenarios (``implementation = "firmware"``) run one by
-    one in the sampled-data loop; the results keep the order of ``scenarios``."""
+    over ``workers`` threads for the fixed-step integrator, whole runs on ``workers``
+    threads inside the library for dopri5).  Each result equals the scenario's single run.
+    Firmware scenarios (``implementation = "firmware"``) run one by one in the sampled-data
+    loop; the results keep the order of ``scenarios``.
+
+    ``summaries=True``: a :class:`~wipcas.sim.result.RunSummary` per run instead of a
+    SimResult -- how it ended and its metrics, no columns.  With dopri5 the C pass then
+    writes no grid columns and reduces the rows for the metrics itself (the metrics equal
+    ``compute_metrics`` of the full result); what a Monte Carlo study uses."""
+    from wipcas.sim.result import RunSummary
     scenarios = list(scenarios)
     fw = [getattr(sc, "implementation", None) is Implementation.FIRMWARE for sc in scenarios]
     if not any(fw):
-        return run(scenarios, vm=vm, workers=workers)
+        return run(scenarios, vm=vm, workers=workers, summaries=summaries)
     from wipcas.sim.sampled import simulate_sampled
-    rest = iter(run([sc for sc, f in zip(scenarios, fw) if not f], vm=vm, workers=workers))
-    return [simulate_sampled(sc) if f else next(rest) for sc, f in zip(scenarios, fw)]
+
+    def one(sc):
+        r = simulate_sampled(sc)
+        return RunSummary.of(r) if summaries else r
+    rest = iter(run([sc for sc, f in zip(scenarios, fw) if not f], vm=vm, workers=workers,
+                    summaries=summaries))
+    return [one(sc) if f else next(rest) for sc, f in zip(scenarios, fw)]

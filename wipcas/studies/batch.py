@@ -12,9 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from wipcas.sim import sampled
+from wipcas.sim.metrics import metrics_from, reduce_columns
 from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
 from wipcas.sim.scenario import Implementation, Scenario
@@ -48,14 +47,15 @@ class Batch:
         return apply_point(self.base, point, self.torque_limit, self.noise)
 
 
-def _number(x) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
 def row(point: RunPoint, result) -> dict:
-    """The row of one run: ``run``, the varied quantities, then RESULT_COLUMNS."""
-    m = result.metrics
-    c = result.columns
+    """The row of one run (a SimResult, a SampledResult or a RunSummary): ``run``, the
+    varied quantities, then RESULT_COLUMNS."""
+    red = getattr(result, "reduction", None)
+    if red is None:
+        red = reduce_columns(result)
+        m = metrics_from(result, red)
+    else:
+        m = result.metrics
     peaks = [v for v in m["peak_torque"].values() if v is not None]
     return {
         "run": point.index,
@@ -65,21 +65,10 @@ def row(point: RunPoint, result) -> dict:
         "t_fall_s": m["t_fall"],
         "max_abs_theta": m["max_abs_theta"],
         "peak_torque": max(peaks) if peaks else None,
-        "final_position_error": _number(math.hypot(float(c["x_e"][-1]), float(c["y_e"][-1]))),
-        "n_saturated": m.get("n_saturated", _saturated(result)),
+        "final_position_error": red.final_position_error,
+        "n_saturated": m.get("n_saturated", red.n_saturated),
         "n_status": m.get("n_status", 0),
     }
-
-
-def _saturated(result) -> int:
-    """Output-grid samples of a continuous run with a torque at the limit."""
-    limit = result.scenario.controller.torque_limit
-    if not math.isfinite(limit):
-        return 0
-    c = result.columns
-    tau = np.maximum(np.abs(np.asarray(c["tau_l"], dtype=float)),
-                     np.abs(np.asarray(c["tau_r"], dtype=float)))
-    return int(np.sum(tau >= limit))
 
 
 def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
@@ -91,5 +80,5 @@ def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
         results = [sampled.simulate_sampled(sc, kit=batch.kit, diagnostics=False)
                    for sc in scenarios]
     else:
-        results = simulate_batch(scenarios)
+        results = simulate_batch(scenarios, summaries=True)
     return [row(p, r) for p, r in zip(points, results)]

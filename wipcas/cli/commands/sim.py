@@ -8,7 +8,7 @@ ORDER = 10
 
 def add_arguments(p) -> None:
     """The options of ``wipcas sim``: ``--config``, ``--out`` and ``--format``."""
-    from wipcas.plots.figures import FORMATS
+    from wipcas.plots.formats import FORMATS
     p.add_argument("--config", required=True,
                    help="scenario TOML file, or the name of a shipped one (`wipcas scenarios`)")
     p.add_argument("--out", required=True,
@@ -22,7 +22,7 @@ def parse_formats(text: str) -> tuple[str, ...]:
     """The figure formats of ``--format`` (comma-separated, case-insensitive, duplicates
     dropped; ``none``: no figures); UsageError naming any unknown format."""
     from wipcas.base.errors import UsageError
-    from wipcas.plots.figures import FORMATS
+    from wipcas.plots.formats import FORMATS
     fmts = tuple(f.strip().lower() for f in str(text).split(","))
     if fmts == ("none",):
         return ()

@@ -38,6 +38,16 @@ class RawRun:
     t_start: float
     t_fall: float | None = None
     stats: dict = field(default_factory=dict)
+    reduction: object = None
+    """The metrics' :class:`~wipcas.sim.metrics.Reduction` of the kept rows, if the driver
+    made it (dopri5's C pass); then ``X`` and ``D`` may be None (a batch without columns)."""
+
+
+def kept_rows(ending: Ending) -> int:
+    """How many grid rows (0, 1, ...) a run that ended with ``ending`` keeps: through the
+    fall row, the last row written (completed, failed, budget), or the rows before the
+    divergence."""
+    return ending.k if ending.stop is Stop.DIVERGED else ending.k + 1
 
 
 #: held while CasADi Functions are built (closed loops, compiled libraries, integrators, maps)

@@ -43,18 +43,18 @@ import numpy as np
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.sim.closedloop import ClosedLoop, initial_state, pack
 from wipcas.sim.integrators import dopri5_c
-from wipcas.sim.integrators.common import RawRun, noise_samples
+from wipcas.sim.integrators.common import RawRun, kept_rows, noise_samples
+from wipcas.sim.metrics import ANG_TOL, POS_TOL, Reduction
 from wipcas.sim.integrators.cvodes import check_max_steps, check_tolerances
 from wipcas.sim.outcome import Ending, Stop
 
 NAME = "dopri5"
-#: settle band (the metrics' POS_TOL, ANG_TOL) for the metrics the C pass keeps
-POS_TOL = 0.02
-ANG_TOL = 0.02
+#: ``run(..., outputs=False)`` gives the metrics' reduction without grid columns
+SUMMARIES = True
 METRIC_COLUMNS = ("x_e", "y_e", "phi_e", "tau_l", "tau_r")
 #: info[] layout of the C driver
 (I_STOP, I_K, I_TFALL, I_NSTEP, I_NRHS, I_NREJ, I_FAIL, I_TFAIL, I_MAXTH, I_PEAKL, I_PEAKR,
- I_NONFIN, I_LASTBAD, I_LASTOK, I_N) = range(15)
+ I_NONFIN, I_LASTBAD, I_LASTOK, I_XE, I_YE, I_PHIE, I_THETA, I_THPREV, I_NSAT, I_N) = range(21)
 _STOPS = (Stop.COMPLETED, Stop.FELL, Stop.DIVERGED, Stop.FAILED, Stop.BUDGET)
 
 
@@ -90,41 +90,51 @@ class Segments:
     noise: np.ndarray
 
 
-def segments(sc, tgrid: np.ndarray) -> Segments:
-    """The integration segments of scenario ``sc`` on the output grid ``tgrid``: boundaries
-    at the noise samples and the push, snapped onto the grid where they fall on it."""
+def breakpoints(sc, tgrid: np.ndarray) -> np.ndarray:
+    """The noise-sample times ``i / rate_hz`` (i >= 1) before the grid's end, each snapped
+    onto the output grid where it falls on it (within 1e-9 of a grid step, relative);
+    empty without noise.  Vectorised; equal to the loop ``snap(i / rate)`` for i = 1, 2, ...
+    until the first at or after t_end (tests/test_dopri5_fast.py keeps that loop)."""
+    if not sc.noise.active:
+        return np.empty(0)
     o = sc.sim
     n_out = len(tgrid) - 1
     dt = o.dt_out
     t_end = float(tgrid[-1])
+    rate = sc.noise.rate_hz
+    i = np.arange(1, int(math.ceil(t_end * rate)) + 2)
+    tb = i / rate
+    k = np.rint(tb / dt)                    # Python's round(): half to even, as numpy.rint
+    ok = ((k >= 0) & (k <= n_out)
+          & (np.abs(tb - k * dt) <= 1e-9 * np.maximum(1.0, k) * dt))
+    tb = np.where(ok, tgrid[np.clip(k, 0, n_out).astype(np.int64)], tb)
+    late = np.flatnonzero(tb >= t_end)
+    return tb[:late[0]] if late.size else tb
 
-    def snap(tb: float) -> float:
-        k = int(round(tb / dt))
-        return float(tgrid[k]) if 0 <= k <= n_out and abs(tb - k * dt) <= 1e-9 * max(1.0, k) * dt else tb
 
-    ends = {t_end: 0.0}
-    samples = None
-    if sc.noise.active:
-        rate = sc.noise.rate_hz
-        samples = noise_samples(sc, int(math.floor(o.t_end * rate + 1e-9)) + 2)
-        i = 1
-        while True:
-            tb = snap(i / rate)
-            if tb >= t_end:
-                break
-            ends.setdefault(tb, 0.0)
-            i += 1
+def segments(sc, tgrid: np.ndarray) -> Segments:
+    """The integration segments of scenario ``sc`` on the output grid ``tgrid``: boundaries
+    at the noise samples (:func:`breakpoints`) and the push, snapped onto the grid where
+    they fall on it."""
+    o = sc.sim
+    dt = o.dt_out
+    t_end = float(tgrid[-1])
+    parts = [breakpoints(sc, tgrid), [t_end]]
+    tp = None
     if sc.push is not None:
         tp = float(tgrid[int(round(sc.push.t / dt))])
-        ends[tp] = ends.get(tp, 0.0) + sc.push.theta_dot
-    end = np.array(sorted(ends))
-    kick = np.array([ends[t] for t in end])
-    starts = np.concatenate([[0.0], end])
-    if samples is None:
+        parts.append([tp])
+    end = np.unique(np.concatenate(parts))
+    kick = np.zeros(len(end))
+    if tp is not None:
+        kick[int(np.searchsorted(end, tp))] += sc.push.theta_dot
+    if not sc.noise.active:
         noise = np.zeros((len(end) + 1, 7))
     else:
-        idx = np.minimum(np.floor(starts * sc.noise.rate_hz + 1e-9).astype(np.int64),
-                         len(samples) - 1)
+        rate = sc.noise.rate_hz
+        samples = noise_samples(sc, int(math.floor(o.t_end * rate + 1e-9)) + 2)
+        starts = np.concatenate([[0.0], end])
+        idx = np.minimum(np.floor(starts * rate + 1e-9).astype(np.int64), len(samples) - 1)
         noise = np.ascontiguousarray(samples[idx])
     return Segments(end, kick, noise)
 
@@ -140,7 +150,8 @@ class _Run(ctypes.Structure):
                 ("max_wall_s", ctypes.c_double), ("fall_angle", ctypes.c_double),
                 ("div_limit", ctypes.c_double), ("max_steps", ctypes.c_longlong),
                 ("Xout", _dp), ("Dout", _dp), ("mcol", ctypes.POINTER(ctypes.c_int)),
-                ("pos_tol", ctypes.c_double), ("ang_tol", ctypes.c_double), ("info", _dp)]
+                ("pos_tol", ctypes.c_double), ("ang_tol", ctypes.c_double),
+                ("torque_limit", ctypes.c_double), ("info", _dp)]
 
 
 SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
@@ -188,34 +199,82 @@ def _ptr(a: np.ndarray):
     return a.ctypes.data_as(_dp)
 
 
-class _Job:
-    """One run's inputs and output buffers, kept alive while C reads and writes them."""
+class _Inputs:
+    """The per-run inputs that depend only on the controller (its parameter vector c and
+    Theta-hat(0)), computed once per distinct controller of a batch (a Monte Carlo study
+    varies the true vehicle, not the controller), then handed to :func:`pack` and
+    :func:`initial_state`."""
 
-    def __init__(self, cl: ClosedLoop, sc, eng: Engine):
+    def __init__(self):
+        self._memo = {}
+
+    def controller(self, ctrl):
+        try:
+            hit = self._memo.get(ctrl)
+        except TypeError:                   # an unhashable controller: no memo
+            return ctrl.param_vector(), ctrl.initial_adaptive()
+        if hit is None:
+            hit = self._memo[ctrl] = (ctrl.param_vector(), ctrl.initial_adaptive())
+        return hit
+
+    def P_X0(self, sc):
+        """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
+        c, a0 = self.controller(sc.controller)
+        return (np.ascontiguousarray(pack(sc, c), dtype=float),
+                np.ascontiguousarray(initial_state(sc, a0), dtype=float))
+
+
+class _Job:
+    """One run's inputs and output buffers, kept alive while C reads and writes them;
+    ``outputs=False``: no states or diagnostics are written (the C pass keeps the
+    metrics' reduction in ``info``)."""
+
+    def __init__(self, cl: ClosedLoop, sc, eng: Engine, inputs: _Inputs, outputs: bool = True):
         o = sc.sim
         opt = Options.from_sim(o)
         n_out = int(round(o.t_end / o.dt_out))
         self.sc = sc
         self.t = np.arange(n_out + 1) * o.dt_out
-        self.P = np.ascontiguousarray(pack(sc), dtype=float)
-        self.X0 = np.ascontiguousarray(initial_state(sc), dtype=float)
+        self.P, self.X0 = inputs.P_X0(sc)
         self.seg = segments(sc, self.t)
-        self.X = np.empty((n_out + 1, 7))
-        self.D = np.empty((n_out + 1, cl.n_diag))
+        self.X = np.empty((n_out + 1, 7)) if outputs else None
+        self.D = np.empty((n_out + 1, cl.n_diag)) if outputs else None
+        null = ctypes.cast(None, _dp)
         self.info = np.zeros(I_N)
         self.s = _Run(_ptr(self.P), _ptr(self.X0), n_out, _ptr(self.t), len(self.seg.end),
                       _ptr(self.seg.end), _ptr(self.seg.noise), _ptr(self.seg.kick),
                       opt.rtol, opt.atol, o.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT,
-                      opt.max_steps, _ptr(self.X), _ptr(self.D), eng.mcol, POS_TOL, ANG_TOL,
-                      _ptr(self.info))
+                      opt.max_steps, _ptr(self.X) if outputs else null,
+                      _ptr(self.D) if outputs else null, eng.mcol, POS_TOL, ANG_TOL,
+                      sc.controller.torque_limit, _ptr(self.info))
 
     def raw(self, cl: ClosedLoop, t_start: float) -> RawRun:
         return raw_run(cl, self.sc, self.t, self.X, self.D, self.info, t_start)
 
 
+def _opt(x: float) -> float | None:
+    """A maximum of the C pass (-1: no finite value seen)."""
+    return None if x < 0 else float(x)
+
+
+def reduction(t: np.ndarray, info: np.ndarray, ending: Ending) -> Reduction:
+    """The metrics' :class:`~wipcas.sim.metrics.Reduction` of the rows the C pass emitted
+    (those a result keeps, :func:`~wipcas.sim.integrators.common.kept_rows`)."""
+    keep = kept_rows(ending)
+    nonfin, lastbad = int(info[I_NONFIN]), int(info[I_LASTBAD])
+    settle_from = (float(t[0] if lastbad < 0 else t[lastbad + 1]) if info[I_LASTOK] else None)
+    return Reduction(
+        t_last=float(t[keep - 1]), t_bad=float(t[nonfin]) if nonfin >= 0 else None,
+        settle_from=settle_from, max_abs_theta=_opt(info[I_MAXTH]),
+        peak_tau_l=_opt(info[I_PEAKL]), peak_tau_r=_opt(info[I_PEAKR]),
+        final=(float(info[I_XE]), float(info[I_YE]), float(info[I_PHIE]), float(info[I_THETA])),
+        n_saturated=int(info[I_NSAT]))
+
+
 def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
     """The RawRun of one dopri5 run from the engine's output arrays (grid ``t``, states
-    ``X``, diagnostics ``D``) and its ``info`` vector (why and when it stopped)."""
+    ``X``, diagnostics ``D``; None when not written) and its ``info`` vector (why and when
+    it stopped, and the metrics' reduction)."""
     stop = _STOPS[int(info[I_STOP])]
     k = int(info[I_K])
     message = None
@@ -225,19 +284,24 @@ def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
         message = f"integrator dopri5 failed at t = {info[I_TFAIL]:.3f} s: {why}"
     t_fall = float(info[I_TFALL]) if stop is Stop.FELL and math.isfinite(info[I_TFALL]) else None
     stats = {"n_steps": int(info[I_NSTEP]), "n_rhs": int(info[I_NRHS]),
-             "n_rejected": int(info[I_NREJ]), "max_abs_theta": float(info[I_MAXTH]),
-             "peak_tau_l": float(info[I_PEAKL]), "peak_tau_r": float(info[I_PEAKR]),
-             "first_nonfinite_row": int(info[I_NONFIN]), "last_unsettled_row": int(info[I_LASTBAD])}
-    return RawRun(t, X, D, cl.diag_names, Ending(stop, k, message), t_start, t_fall, stats)
+             "n_rejected": int(info[I_NREJ]), "max_abs_theta": _opt(info[I_MAXTH]),
+             "peak_tau_l": _opt(info[I_PEAKL]), "peak_tau_r": _opt(info[I_PEAKR]),
+             "first_nonfinite_row": int(info[I_NONFIN]), "last_unsettled_row": int(info[I_LASTBAD]),
+             "theta_last_rows": (float(info[I_THPREV]), float(info[I_THETA]))}
+    ending = Ending(stop, k, message)
+    return RawRun(t, X, D, cl.diag_names, ending, t_start, t_fall, stats,
+                  reduction(t, info, ending))
 
 
-def run(cl: ClosedLoop, scs: list, vm: bool, workers: int) -> list[RawRun]:
-    """Runs of one structure; ``workers`` threads inside the library for a batch."""
+def run(cl: ClosedLoop, scs: list, vm: bool, workers: int, outputs: bool = True) -> list[RawRun]:
+    """Runs of one structure; ``workers`` threads inside the library for a batch;
+    ``outputs=False``: no grid columns (X and D are None), the reduction only."""
     eng = None if vm else engine(cl)
     if eng is None:
         return [run_vm(cl, sc) for sc in scs]
     t_start = time.perf_counter()
-    jobs = [_Job(cl, sc, eng) for sc in scs]
+    inputs = _Inputs()
+    jobs = [_Job(cl, sc, eng, inputs, outputs) for sc in scs]
     if len(jobs) == 1:
         eng.lib.wip_dp5_run(ctypes.byref(jobs[0].s))
     else:
@@ -288,6 +352,8 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
     Do = np.empty((n_out + 1, cl.n_diag))
     info = np.zeros(I_N)
     info[I_NONFIN] = info[I_LASTBAD] = -1
+    info[I_MAXTH] = info[I_PEAKL] = info[I_PEAKR] = -1
+    limit = sc.controller.torque_limit
     info[I_TFALL] = math.nan
     mcol = [cl.diag_names.index(c) for c in METRIC_COLUMNS]
     nrhs = 0
@@ -308,10 +374,18 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
         for slot, c in ((I_PEAKL, mcol[3]), (I_PEAKR, mcol[4])):
             if math.isfinite(Dk[c]):
                 info[slot] = max(info[slot], abs(Dk[c]))
+        al, ar = abs(Dk[mcol[3]]), abs(Dk[mcol[4]])
+        if (math.isfinite(limit) and not (math.isnan(al) or math.isnan(ar))
+                and max(al, ar) >= limit):
+            info[I_NSAT] += 1
+        info[I_XE], info[I_YE], info[I_PHIE] = Dk[mcol[0]], Dk[mcol[1]], Dk[mcol[2]]
+        info[I_THPREV] = info[I_THETA] if k > 0 else y[3]
+        info[I_THETA] = y[3]
         ok = (abs(Dk[mcol[0]]) < POS_TOL and abs(Dk[mcol[1]]) < POS_TOL
               and abs(Dk[mcol[2]]) < ANG_TOL and abs(y[3]) < ANG_TOL)
         if not ok:
             info[I_LASTBAD] = k
+        info[I_LASTOK] = ok
 
     def emit_rows(until, strict, state_at):
         """Emit the grid rows from k_next on with tg <= until (< until if ``strict``), the

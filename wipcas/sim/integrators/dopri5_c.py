@@ -27,7 +27,7 @@ enum { ST_COMPLETED = 0, ST_FELL = 1, ST_DIVERGED = 2, ST_FAILED = 3, ST_BUDGET 
 enum { FAIL_NONE = 0, FAIL_MIN_STEP = 1, FAIL_MAX_STEPS = 2 };
 /* info[] entries */
 enum { I_STOP, I_K, I_TFALL, I_NSTEP, I_NRHS, I_NREJ, I_FAIL, I_TFAIL, I_MAXTH, I_PEAKL,
-       I_PEAKR, I_NONFIN, I_LASTBAD, I_LASTOK, I_N };
+       I_PEAKR, I_NONFIN, I_LASTBAD, I_LASTOK, I_XE, I_YE, I_PHIE, I_THETA, I_THPREV, I_NSAT, I_N };
 
 static const double C2 = 1.0/5, C3 = 3.0/10, C4 = 4.0/5, C5 = 8.0/9;
 static const double A21 = 1.0/5;
@@ -64,6 +64,7 @@ typedef struct {
   double *Dout;              /* (n_out + 1) x WIP_ND, or NULL */
   const int *mcol;           /* D columns x_e, y_e, phi_e, tau_l, tau_r (for the metrics) */
   double pos_tol, ang_tol;
+  double torque_limit;       /* N m: rows with max(|tau_l|, |tau_r|) >= it are counted (I_NSAT) */
   double *info;              /* I_N */
 } wip_run_t;
 
@@ -96,6 +97,16 @@ static double wip_rms(const double *v, const double *scale) {
   return sqrt(s / WIP_NX);
 }
 
+/* Q = K^T PD: the coefficients of the step's dense output */
+static void wip_dense_coeffs(const double K[][WIP_NX], double Q[][4]) {
+  for (int i = 0; i < WIP_NX; i++)
+    for (int j = 0; j < 4; j++) {
+      double s = 0.0;
+      for (int q = 0; q < 7; q++) s += K[q][i] * PD[q][j];
+      Q[i][j] = s;
+    }
+}
+
 static void wip_dense(double x, double h, const double *y_old, const double Q[][4], double *y) {
   double x2 = x * x, x3 = x2 * x, x4 = x3 * x;
   for (int i = 0; i < WIP_NX; i++)
@@ -114,10 +125,18 @@ static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const
   for (int i = 0; i < WIP_ND; i++) if (!isfinite(D[i])) finite = 0;
   double *info = r->info;
   if (!finite && info[I_NONFIN] < 0) info[I_NONFIN] = k;
+  /* maxima over the finite values (-1: none yet) */
   if (isfinite(X[3]) && fabs(X[3]) > info[I_MAXTH]) info[I_MAXTH] = fabs(X[3]);
   double tl = D[r->mcol[3]], tr = D[r->mcol[4]];
   if (isfinite(tl) && fabs(tl) > info[I_PEAKL]) info[I_PEAKL] = fabs(tl);
   if (isfinite(tr) && fabs(tr) > info[I_PEAKR]) info[I_PEAKR] = fabs(tr);
+  /* a saturated row: max(|tau_l|, |tau_r|) >= limit, NaN propagating (as numpy.maximum) */
+  double al = fabs(tl), ar = fabs(tr);
+  if (isfinite(r->torque_limit) && !isnan(al) && !isnan(ar) && (al > ar ? al : ar) >= r->torque_limit)
+    info[I_NSAT] += 1.0;
+  /* the last row's values (the final errors of the metrics) */
+  info[I_XE] = D[r->mcol[0]]; info[I_YE] = D[r->mcol[1]]; info[I_PHIE] = D[r->mcol[2]];
+  info[I_THPREV] = k > 0 ? info[I_THETA] : X[3]; info[I_THETA] = X[3];
   int ok = fabs(D[r->mcol[0]]) < r->pos_tol && fabs(D[r->mcol[1]]) < r->pos_tol
         && fabs(D[r->mcol[2]]) < r->ang_tol && fabs(X[3]) < r->ang_tol;
   if (!ok) info[I_LASTBAD] = k;
@@ -153,6 +172,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
   double *info = r->info;
   for (int i = 0; i < I_N; i++) info[i] = 0.0;
   info[I_NONFIN] = -1; info[I_LASTBAD] = -1; info[I_TFALL] = NAN;
+  info[I_MAXTH] = -1; info[I_PEAKL] = -1; info[I_PEAKR] = -1;
   if (!wk.arg || !wk.res || !wk.iw || !wk.w) {
     free(wk.arg); free(wk.res); free(wk.iw); free(wk.w);
     return -1;
@@ -255,13 +275,15 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
     }
     if (!accepted) { info[I_TFAIL] = t; break; }
     nstep++; steps_here++;
-    /* dense output of this step */
-    for (int i = 0; i < WIP_NX; i++)
-      for (int j = 0; j < 4; j++) {
-        double s = 0.0;
-        for (int q = 0; q < 7; q++) s += K[q][i] * PD[q][j];
-        Q[i][j] = s;
-      }
+    /* the dense output's coefficients, made only when this step needs them: a grid row
+       strictly inside (t, t_new) or a fall crossing (a step that ends on a breakpoint with
+       no row inside -- every step of a run with noise held on the grid -- skips them) */
+    int have_q = 0;
+    if ((k_next <= r->n_out && r->tgrid[k_next] < t_new)
+        || (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall)) {
+      wip_dense_coeffs((const double (*)[WIP_NX]) K, Q);
+      have_q = 1;
+    }
     if (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall) {
       info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[4]) Q, fall) * h;
       fell_pending = 1;
@@ -270,7 +292,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
     }
     /* grid rows strictly inside (t, t_new): dense output; a row at t_new waits for the
        segment end's kick and noise switch, if t_new is one */
-    while (k_next <= r->n_out && r->tgrid[k_next] < t_new) {
+    while (have_q && k_next <= r->n_out && r->tgrid[k_next] < t_new) {
       double x = (r->tgrid[k_next] - t) / h;
       wip_dense(x, h, y, (const double (*)[4]) Q, ytmp);
       wip_emit(r, &wk, k_next, ytmp, n, D);
