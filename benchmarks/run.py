@@ -55,6 +55,7 @@ TARGETS = {
     "cold_start_s": (10.0, None, "lower"),             # dopri5: new process, empty cache
     "batch_runs_per_s": (1500.0, None, "higher"),      # dopri5, 2 threads, with metrics
     "batch_vs_numba_peer": (1.0, None, "higher"),      # wipcas runs/s / numba prange runs/s
+    "batch_metrics_only_runs_per_s": (1500.0, None, "higher"),   # dopri5, 2 threads, summaries=True
     "mc_1000_wall_s": (2.0, None, "lower"),            # wipcas mc --n 1000, robust.toml on dopri5
     "printed_fall_time_err_ms": (1.0, None, "lower"),  # dopri5 vs cvodes rtol 1e-10
     "c_loop_ms": (20.0, None, "lower"),                # 20 s at 1 kHz, embedded C (issue 8)
@@ -398,6 +399,26 @@ def section_batch(sc, args, res, integrator="rk"):
     if not same:
         raise AssertionError(f"a {integrator} batch run differs from its single run")
     out["distinct_theta_at_2s"] = len({float(x.columns["theta"][min(200, len(x.t) - 1)]) for x in rs[:8]})
+    if integrator == "dopri5":
+        # the same batch without columns: simulate_batch(summaries=True), the C pass reduces
+        # the rows for the metrics (what wipcas mc runs); checked against the full batch
+        simulate_batch(scs[:4], workers=2, summaries=True)
+        lsamples = []
+        for _ in range(max(1, min(3, args.repeats))):
+            t0 = time.perf_counter()
+            ss = simulate_batch(scs, workers=2, summaries=True)
+            mls = [x.metrics for x in ss]
+            lsamples.append(N / (time.perf_counter() - t0))
+        strip = lambda m: {k: v for k, v in m.items() if k != "wall_time_s"}   # noqa: E731
+        same_m = all(strip(a) == strip(b) for a, b in zip(mls, ms))
+        if not same_m:
+            raise AssertionError("a dopri5 summaries-batch run's metrics differ from its full run's")
+        out["metrics_only"] = {
+            "label": (f"batch: the same {N} runs, dopri5, metrics only (simulate_batch(workers=2, "
+                      "summaries=True): no grid columns written, the C pass reduces the rows for "
+                      "the metrics; what wipcas mc runs)"),
+            "runs_per_s": stats(lsamples, "runs/s"),
+            "metrics_equal_full_batch": {"runs": N, "equal": bool(same_m)}}
     # accuracy of one batch run (the first sampled) against its own tight reference
     s0 = scs[idx[0]]
     ref = simulate(dataclasses.replace(s0, sim=dataclasses.replace(s0.sim, integrator="cvodes", **REF_TOL)))
@@ -683,6 +704,8 @@ def summarise(res):
         if v.get("time"):
             v["speedup_vs_baseline"] = ratio(base, v)
     batches = [res[k] for k in ("batch", "batch_dopri5", "batch_numba_peer") if res.get(k, {}).get("runs_per_s")]
+    if res.get("batch_dopri5", {}).get("metrics_only"):
+        batches.append(res["batch_dopri5"]["metrics_only"])
     for v in batches:                  # runs/s x the baseline's seconds per run
         v["x_baseline"] = v["runs_per_s"]["median"] * base_s
     c = res["c"]
@@ -714,6 +737,8 @@ def summarise(res):
         "rk_cold_start_s": res.get("cold", {}).get("cold", {}).get("total_s"),
         "batch_runs_per_s": bd,
         "batch_x_baseline": res["batch_dopri5"]["x_baseline"],
+        "batch_metrics_only_runs_per_s": (res["batch_dopri5"].get("metrics_only") or {}).get(
+            "runs_per_s", {}).get("median"),
         "rk_batch_runs_per_s": res["batch"]["runs_per_s"]["median"],
         "numba_peer_batch_runs_per_s": pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
         "batch_vs_numba_peer": bd / pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
@@ -739,6 +764,8 @@ def summarise(res):
         "cold_start_s": target("cold_start_s", s["cold_start_s"], "not measured (--quick)"),
         "batch_runs_per_s": target("batch_runs_per_s", s["batch_runs_per_s"]),
         "batch_vs_numba_peer": target("batch_vs_numba_peer", s["batch_vs_numba_peer"], peer_reason),
+        "batch_metrics_only_runs_per_s": target("batch_metrics_only_runs_per_s",
+                                                s["batch_metrics_only_runs_per_s"]),
         "mc_1000_wall_s": target("mc_1000_wall_s", s["mc_1000_wall_s"], s.get("mc_1000_wall_s_reason")),
         "printed_fall_time_err_ms": target("printed_fall_time_err_ms", s["printed_fall_time_err_ms"],
                                            pf.get("status") or pf.get("skipped") or "no fall time"),
@@ -804,6 +831,12 @@ def table_rows(res):
                      f"{b['x_baseline']:.1f}" if b.get("x_baseline") else "",
                      f"{te:.1e}" if te is not None else "", note + (
                          f" (θ err of run {b['theta_err_run']})" if te is not None else "")))
+        lo = b.get("metrics_only")
+        if lo and lo.get("runs_per_s"):
+            rows.append((lo["label"], f"{lo['runs_per_s']['median']:.0f} runs/s",
+                         f"{lo['x_baseline']:.1f}" if lo.get("x_baseline") else "", "",
+                         f"metrics == the full batch's (all {lo['metrics_equal_full_batch']['runs']} "
+                         f"runs): {lo['metrics_equal_full_batch']['equal']}"))
     for mk in ("mc", "mc_dopri5"):
         mc = res.get(mk, {})
         if mc.get("wall_s") is not None:
@@ -896,9 +929,10 @@ def main(argv=None):
         args.batch = min(args.batch, 4)
     if args.repeats < 1 or args.batch < 1:
         ap.error("--repeats and --batch must be >= 1")
-    sc = Scenario.paper("corrected")
+    # rk explicitly: the rows named rk stay rk whatever [sim] integrator defaults to
+    sc = Scenario.paper("corrected", sim=SimOptions(integrator="rk"))
     if args.quick:
-        sc = dataclasses.replace(sc, sim=SimOptions(t_end=0.5))
+        sc = dataclasses.replace(sc, sim=SimOptions(t_end=0.5, integrator="rk"))
     res = {"machine": machine_info(), "config": {"repeats": args.repeats, "batch": args.batch,
                                                  "quick": args.quick, "t_end": sc.sim.t_end,
                                                  "dt_out": sc.sim.dt_out, "rk_step": sc.sim.rk_step,
