@@ -39,6 +39,14 @@ Layout (every section optional except where stated)::
     [noise]                           # sensor noise: std per state (theta = 0.002, ...),
                                       # seed, rate_hz (default: none)
     [push]                            # t (s, on the output grid), theta_dot (rad/s)
+    [sensors]                         # IMU + encoders (wipcas.model.sensors.Sensors; all
+                                      # fields required, one of each noise pair)
+    [estimator]                       # kind = "complementary", crossover_hz (required with
+                                      # [sensors], refused without)
+    [motors]                          # the TRUE DC motors (MotorParams fields, L optional)
+    delay_samples = 0                 # and the computation delay, 0 or 1 (required)
+    [controller.motors]               # what the inverse motor model believes (each key
+                                      # defaults to the [motors] value)
     [montecarlo]                      # only read by `wipcas mc`: n, seed, distribution, vary,
                                       # initial, sensor_noise, torque_limit (wipcas.studies.spec)
 
@@ -72,6 +80,10 @@ from wipcas.studies.spec import montecarlo_to_dict, parse_montecarlo
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model import plausibility
 from wipcas.model.params import PARAM_NAMES, Params
+from wipcas.model.motors import MotorParams
+from wipcas.model.sensors import NOISE_PAIRS, SENSOR_FIELDS, Sensors
+from wipcas.control import estimator as estimator_module
+from wipcas.control.estimator import EstimatorKind
 from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
 from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Implementation, Initial,
                                  IntegratorKind, Noise, Precision, Push, Scenario, SimOptions)
@@ -81,7 +93,7 @@ __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_di
            "scenario_to_toml"]
 
 SECTIONS = ("name", "vehicle", "controller", "trajectory", "initial", "sim", "noise", "push",
-            "montecarlo", "identify", "experiment")
+            "sensors", "estimator", "motors", "montecarlo", "identify", "experiment")
 #: sections read by one command only, and not part of the Scenario (wipcas.io.idconfig)
 COMMAND_SECTIONS = ("identify", "experiment")
 NOISE_NAMES = STATE_NAMES + ("seed", "rate_hz")
@@ -385,6 +397,8 @@ def scenario_from_dict(data: dict, source: str = "<config>",
     montecarlo = (parse_montecarlo(cx, data["montecarlo"], lambda sec, t: _noise(cx, t, sec))
                   if "montecarlo" in data else None)
     code = {k: extra.pop(k) for k in ("implementation", "precision") if k in extra}
+    ctrl_motors = extra.pop("motors", None)
+    code.update(_sensor_sections(cx, data, ctrl_motors))
     try:
         scenario = Scenario(vehicle=vehicle, vehicle_model=model, **code,
                             controller=Controller.build(variant, nominal, gains, **extra),
@@ -468,7 +482,7 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
     cls = family.gains
     names = family.gain_names
     cx.known("[controller]", t, ("variant", "nominal", "fuzzy", "actuation", "torque_limit", "gains",
-                                 "implementation", "precision") + names)
+                                 "implementation", "precision", "motors") + names)
     defaults_ok = "gains" in t and cx.choice("[controller].gains", t["gains"], GAIN_SOURCES) == "defaults"
     # portable gains (lqr: K is designed from the nominal model of whatever vehicle) carry over
     missing = [k for k in family.required_gains() if k not in t]
@@ -496,6 +510,8 @@ def _controller(cx: _Ctx, t: dict, vehicle: Params, actuation: Actuation, requir
             extra[key] = opt(cx.choice(f"[controller].{key}", t[key], tuple(v.value for v in opt)))
     if "fuzzy" in t:
         extra["fuzzy"] = _fuzzy(cx, cx.table("[controller.fuzzy]", t["fuzzy"]))
+    if "motors" in t:        # [controller.motors]: resolved against [motors] by the caller
+        extra["motors"] = cx.table("[controller.motors]", t["motors"])
     return variant, gains, _params(cx, "[controller.nominal]", nom, vehicle), extra
 
 
@@ -586,6 +602,134 @@ def _noise(cx: _Ctx, t: dict, section: str = "[noise]") -> Noise:
     return Noise(**values)
 
 
+MOTOR_NAMES = tuple(f.name for f in fields(MotorParams))
+#: [motors] keys: MotorParams fields and the loop's computation delay
+MOTORS_KEYS = MOTOR_NAMES + ("delay_samples",)
+
+
+def _motor_params(cx: _Ctx, section: str, t: dict, base: dict | None) -> MotorParams:
+    """MotorParams from a table: every field required (L optional) unless ``base`` gives it."""
+    values = {} if base is None else dict(base)
+    for k in MOTOR_NAMES:
+        if k in t:
+            values[k] = cx.number(f"{section}.{k}", t[k], "nonnegative" if k in
+                                  ("b", "tau_c", "L") else "positive")
+        elif base is None and k != "L":
+            raise cx.fail(f"{section}.{k}", _MISSING,
+                          f"required ({section} needs {[n for n in MOTOR_NAMES if n != 'L']}, "
+                          "L (H) optional)")
+    try:
+        return MotorParams(**values)
+    except ValueError as err:
+        raise ConfigError(f"{cx.source}: {str(err).replace('motors.', section + '.', 1)}") from None
+
+
+def _estimator(cx: _Ctx, t: dict):
+    """[estimator]: ``kind`` and that kind's dataclass fields (all required)."""
+    classes = estimator_classes()
+    kinds = tuple(k.value for k in classes)
+    if "kind" not in t:
+        raise cx.fail("[estimator].kind", _MISSING, f"required; one of {list(kinds)}")
+    kind = EstimatorKind(cx.choice("[estimator].kind", t["kind"], kinds))
+    cls = classes[kind]
+    names = tuple(f.name for f in fields(cls))
+    cx.known("[estimator]", t, ("kind",) + names)
+    values = {}
+    for f in fields(cls):
+        if f.name not in t:
+            raise cx.fail(f"[estimator].{f.name}", _MISSING,
+                          f"required for kind = {kind.value!r} (its fields: {list(names)})")
+        v = t[f.name]
+        values[f.name] = (cx.number(f"[estimator].{f.name}", v, "finite")
+                          if not isinstance(v, (list, dict, str)) else v)
+    try:
+        return cls(**values)
+    except (ValueError, TypeError) as err:
+        raise ConfigError(f"{cx.source}: [estimator]: {err}") from None
+
+
+def estimator_classes() -> dict:
+    """{EstimatorKind: its frozen config dataclass}: every dataclass of
+    :mod:`wipcas.control.estimator` (and of modules it registers) with a ``kind``."""
+    import dataclasses
+    import sys
+    out = {}
+    mods = {estimator_module}
+    for builders in estimator_module._KINDS.values():
+        mods.add(sys.modules[builders[0].__module__])
+    for mod in mods:
+        for obj in vars(mod).values():
+            if (isinstance(obj, type) and dataclasses.is_dataclass(obj)
+                    and isinstance(getattr(obj, "kind", None), EstimatorKind)):
+                out[obj.kind] = obj
+    return out
+
+
+def _sensors(cx: _Ctx, t: dict) -> Sensors:
+    cx.known("[sensors]", t, SENSOR_FIELDS)
+    values: dict[str, Any] = {}
+    pairs = dict(NOISE_PAIRS)
+    alt = {**pairs, **{v: k for k, v in pairs.items()}}
+    for k in SENSOR_FIELDS:
+        key = f"[sensors].{k}"
+        if k not in t:
+            if k in alt:
+                if alt[k] not in t:
+                    raise cx.fail(key, _MISSING, f"give {k} or {alt[k]} (exactly one)")
+                values[k] = None
+                continue
+            raise cx.fail(key, _MISSING, f"required ([sensors] needs all of "
+                          f"{[n for n in SENSOR_FIELDS if n not in pairs.values()]}, and one "
+                          "of each noise pair: gyro_noise or gyro_noise_density, accel_noise "
+                          "or accel_noise_density)")
+        v = t[k]
+        if k in ("gyro_bias", "accel_bias"):
+            if not isinstance(v, list) or len(v) != 3:
+                raise cx.fail(key, v, "must be 3 numbers [x, y, z] in the body frame")
+            values[k] = tuple(cx.number(key, x, "finite") for x in v)
+        elif k == "encoder_cpr":
+            values[k] = cx.integer(key, v, minimum=1, maximum=2**31 - 1)
+        elif k == "seed":
+            values[k] = cx.integer(key, v, minimum=0)
+        elif k == "imu_height":
+            values[k] = cx.number(key, v, "finite")
+        elif k in ("gyro_bias_walk",) or k in alt:
+            values[k] = cx.number(key, v, "nonnegative")
+        else:
+            values[k] = cx.number(key, v)
+    try:
+        return Sensors(**values)
+    except ValueError as err:
+        raise ConfigError(f"{cx.source}: {str(err).replace('sensors.', '[sensors].')}") from None
+
+
+def _sensor_sections(cx: _Ctx, data: dict, ctrl_motors: dict | None) -> dict:
+    """The Scenario fields of [sensors], [estimator], [motors] and [controller.motors]."""
+    out: dict[str, Any] = {}
+    if "sensors" in data:
+        out["sensors"] = _sensors(cx, cx.table("[sensors]", data["sensors"]))
+    if "estimator" in data:
+        out["estimator"] = _estimator(cx, cx.table("[estimator]", data["estimator"]))
+    if "motors" in data:
+        t = cx.table("[motors]", data["motors"])
+        cx.known("[motors]", t, MOTORS_KEYS)
+        if "delay_samples" not in t:
+            raise cx.fail("[motors].delay_samples", _MISSING,
+                          "required: 0, or 1 (a one-sample computation delay)")
+        out["delay_samples"] = cx.integer("[motors].delay_samples", t["delay_samples"], 0, 1)
+        true = _motor_params(cx, "[motors]", t, None)
+        out["motors"] = true
+        if ctrl_motors is not None:
+            cx.known("[controller.motors]", ctrl_motors, MOTOR_NAMES)
+            base = {f.name: getattr(true, f.name) for f in fields(MotorParams)}
+            believed = _motor_params(cx, "[controller.motors]", ctrl_motors, base)
+            if believed != true:
+                out["controller_motors"] = believed
+    elif ctrl_motors is not None:
+        raise cx.fail("[controller.motors]", "{...}", "not allowed without [motors]")
+    return out
+
+
 def _push(cx: _Ctx, t: dict) -> Push:
     cx.known("[push]", t, PUSH_NAMES)
     for k in PUSH_NAMES:
@@ -606,6 +750,16 @@ def scenario_to_dict(sc: Scenario) -> dict:
     extra = {"noise": {f.name: getattr(sc.noise, f.name) for f in fields(Noise)}}
     if sc.push is not None:
         extra["push"] = {"t": sc.push.t, "theta_dot": sc.push.theta_dot}
+    if sc.sensors is not None:
+        extra["sensors"] = sc.sensors.as_dict()
+        extra["estimator"] = {"kind": sc.estimator.kind.value,
+                              **{f.name: getattr(sc.estimator, f.name)
+                                 for f in fields(sc.estimator)}}
+    ctrl_extra = {}
+    if sc.motors is not None:
+        extra["motors"] = {**_motor_dict(sc.motors), "delay_samples": sc.delay_samples}
+        if sc.controller_motors is not None:
+            ctrl_extra["motors"] = _motor_dict(sc.controller_motors)
     if sc.montecarlo is not None:
         extra["montecarlo"] = montecarlo_to_dict(sc.montecarlo)
     return {
@@ -615,13 +769,17 @@ def scenario_to_dict(sc: Scenario) -> dict:
         "controller": {"variant": ctrl.variant, "actuation": ctrl.actuation.value,
                        **limit, **registry.gains_dict(ctrl.gains), "nominal": ctrl.nominal.as_dict(),
                        "fuzzy": {"centres": [list(r) for r in ctrl.fuzzy.centres],
-                                 "widths": [list(r) for r in ctrl.fuzzy.widths]}},
+                                 "widths": [list(r) for r in ctrl.fuzzy.widths]}, **ctrl_extra},
         "trajectory": {"kind": sc.trajectory.kind.value, **dict(sc.trajectory.keys)},
         "initial": {f.name: getattr(sc.initial, f.name) for f in fields(Initial)},
         "sim": {f.name: (v.value if isinstance(v := getattr(sc.sim, f.name), Enum) else v)
                 for f in fields(SimOptions)},
         **extra,
     }
+
+
+def _motor_dict(mp: MotorParams) -> dict:
+    return {f.name: getattr(mp, f.name) for f in fields(MotorParams) if getattr(mp, f.name) is not None}
 
 
 def _toml_value(v: Any) -> str:

@@ -13,14 +13,15 @@ def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
     A SIGINT raises KeyboardInterrupt (never a result).
 
     ``vm=True`` runs CasADi's virtual machine instead of the compiled code (to check it).
-    ``[controller] implementation = "firmware"``: the generated C in the sampled-data loop
-    (:func:`wipcas.sim.sampled.simulate_sampled`; ``vm`` does not apply)."""
+    ``[controller] implementation = "firmware"``, or ``[sensors]`` / ``[motors]`` (issue 16):
+    the sampled-data loop (:func:`wipcas.sim.sampled.simulate_sampled`; ``vm`` does not
+    apply)."""
     if not isinstance(scenario, Scenario):
         hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
                 if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
         raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
                         f"got {type(scenario).__name__}{hint}")
-    if scenario.implementation is Implementation.FIRMWARE:
+    if scenario.implementation is Implementation.FIRMWARE or scenario.sampled:
         from wipcas.sim.sampled import simulate_sampled
         return simulate_sampled(scenario)
     return run([scenario], vm=vm, workers=1)[0]
@@ -32,7 +33,8 @@ def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[Sim
     scenario's single run.  Firmware scenarios (``implementation = "firmware"``) run one by
     one in the sampled-data loop; the results keep the order of ``scenarios``."""
     scenarios = list(scenarios)
-    fw = [getattr(sc, "implementation", None) is Implementation.FIRMWARE for sc in scenarios]
+    fw = [getattr(sc, "implementation", None) is Implementation.FIRMWARE
+          or getattr(sc, "sampled", False) for sc in scenarios]
     if not any(fw):
         return run(scenarios, vm=vm, workers=workers)
     from wipcas.sim.sampled import simulate_sampled

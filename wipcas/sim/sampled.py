@@ -59,17 +59,20 @@ import casadi as ca
 import numpy as np
 
 from wipcas.base.errors import UsageError
+from wipcas.control import estimator as estimators
 from wipcas.control.planner import posture_error
 from wipcas.control.trajectory import REF_NAMES
+from wipcas.model import exported as model
+from wipcas.model import motors as motor_model
 from wipcas.model.exported import STATE_NAMES
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
-from wipcas.sim import compiler, discrete
+from wipcas.sim import actuators, compiler, discrete, sensing
 from wipcas.sim.outcome import Stop
 from wipcas.sim.result import SimResult
 from wipcas.sim.scenario import FIRMWARE_DT, Implementation, Precision, Scenario
 
 __all__ = ["FirmwareKit", "ModelImplementation", "FirmwareImplementation", "SampledResult",
-           "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
+           "RawSensors", "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
            "STOPPING", "INPUT_LIMIT", "FLAGS"]
 
 #: wip_config.input_limit of the loop (= wipcas.cgen.config.INPUT_LIMIT_DEFAULT)
@@ -205,14 +208,80 @@ class ModelImplementation:
         self.c = ctrl.param_vector()
         self.tau_max = ctrl.torque_limit
         from wipcas.sim.closedloop import initial_state
-        self.a0 = np.asarray(initial_state(scenario), dtype=float)[7:]
+        X0 = np.asarray(initial_state(scenario), dtype=float)
+        self.a0 = X0[7:]
+        # issue 16: the estimator (through its kind's interface only) and the inverse motor model
+        self.sensors, self.motors = scenario.sensors, scenario.believed_motors
+        act = ctrl.actuation                   # what the controller believes
+        if self.sensors is not None:
+            kind = scenario.estimator.kind
+            self.F_est = estimators.function(kind, act)
+            self.F_init = estimators.init_function(kind, act)
+            self.q = np.asarray(scenario.estimator_params(), dtype=float)
+            self.pose0 = X0[:3].copy()         # the odometry frame is the reference's ground frame
+            self.cpr = self.sensors.encoder_cpr
+        if self.motors is not None:
+            self.F_duty = _duty_function()
+            self.mp = self.motors.as_vector()
+            if self.sensors is None:           # the encoder rate of the measured state
+                self.F_enc = model.encoders(act)
+                self.p_nom = ctrl.nominal.as_vector()
         self.reset()
 
     def reset(self) -> int:
-        """Back to the initial adaptive state, counters cleared; returns status 0 (OK)."""
+        """Back to the initial adaptive state, counters cleared, the estimator uninitialised;
+        returns status 0 (OK)."""
         self.a = self.a0.copy()
         self.n_saturated = 0
+        self.z = None
+        self.counts_prev = None
+        self.tau_prev = np.zeros(2)
+        self.y_hat = np.full(7, np.nan)
         return 0
+
+    def estimate(self) -> np.ndarray:
+        """A copy of the last estimate y_hat (NaN before the first sample)."""
+        return self.y_hat.copy()
+
+    def last_torque(self) -> np.ndarray:
+        """The torques (N*m) the controller commanded at the last sample (before the motor
+        model)."""
+        return self.tau_prev.copy()
+
+    def _duty(self, tau: np.ndarray, rate, v_bat: float) -> np.ndarray:
+        mp = self.mp.copy()
+        mp[4] = v_bat
+        return np.asarray(self.F_duty(tau, rate, mp)).ravel()
+
+    def step_sensors(self, t: float, raw: "RawSensors", ref: np.ndarray):
+        """One sample from raw sensors (docs/sensors-in-the-loop.md): count differences ->
+        the estimator (initialised at the first sample) -> the controller step on y_hat ->
+        torques clipped to tau_max -> with [motors] the inverse motor model's duties at the
+        encoder rate and the measured V_bat.  Returns (command, status 0)."""
+        counts = np.asarray(raw.enc, dtype=np.int64)
+        dcount = (np.zeros(2) if self.counts_prev is None
+                  else (counts - self.counts_prev).astype(float))
+        self.counts_prev = counts.copy()
+        meas = np.concatenate([raw.gyro, raw.accel, dcount])
+        if self.z is None:
+            self.z = np.asarray(self.F_init(meas, self.pose0, self.q)).ravel()
+        z, y_hat = self.F_est(self.z, meas, self.tau_prev, self.q)
+        self.z, self.y_hat = np.asarray(z).ravel(), np.asarray(y_hat).ravel()
+        tau, _ = self.step(t, self.y_hat, ref)
+        self.tau_prev = tau
+        if self.motors is None:
+            return tau, 0
+        rate = 2 * math.pi * dcount / (self.cpr * FIRMWARE_DT)
+        return self._duty(tau, rate, float(raw.v_bat)), 0
+
+    def step_motor(self, t: float, y: np.ndarray, ref: np.ndarray):
+        """[motors] without [sensors]: the controller step on the measured state y, then the
+        inverse motor model at the encoder rate of y (``wip_encoders(y, p_nominal)``).
+        Returns (duties, status 0)."""
+        tau, _ = self.step(t, y, ref)
+        self.tau_prev = tau
+        rate = np.asarray(self.F_enc(y, self.p_nom)).ravel()
+        return self._duty(tau, rate, float(self.mp[4])), 0
 
     def adaptive(self) -> np.ndarray:
         """A copy of the adaptive state a."""
@@ -325,6 +394,26 @@ class FirmwareImplementation:
                     list(zip(ev_k[:kept].tolist(), ev_st[:kept].tolist())), int(n_ev.value))
 
 
+@lru_cache(maxsize=1)
+def _duty_function() -> ca.Function:
+    """(tau[2], rate[2], mp[9]) -> duty[2]: ``wip_motor_duty`` per wheel."""
+    tau, rate = ca.SX.sym("tau", 2), ca.SX.sym("rate", 2)
+    mp = ca.SX.sym("mp", len(motor_model.MOTOR_PARAM_NAMES))
+    duty = ca.vertcat(*(motor_model.duty_for(tau[i], rate[i], mp) for i in range(2)))
+    return ca.Function("wip_motor_duty2", [tau, rate, mp], [duty])
+
+
+@dataclass(frozen=True)
+class RawSensors:
+    """One sample of raw sensors, as the firmware's ``wip_sensors``: gyro[3] (rad/s),
+    accel[3] (m/s^2), enc[2] (int64 counters, counts per wheel revolution), v_bat (V)."""
+
+    gyro: np.ndarray
+    accel: np.ndarray
+    enc: np.ndarray
+    v_bat: float
+
+
 # --------------------------------------------------------------------------- the loop
 @dataclass
 class _Loop:
@@ -339,6 +428,11 @@ class _Loop:
     kick_k: int
     kick: float
     a0: np.ndarray             # the model's initial adaptive state (diagnostics only)
+    streams: sensing.SensorStreams | None = None   # [sensors]: the drawn error streams
+    mp: np.ndarray | None = None                   # [motors]: the TRUE motor vector
+    delay: int = 0                                 # [motors] delay_samples
+    h: float = 0.0                                 # [sensors] imu_height
+    sensor_loop: bool = False                      # [sensors] or [motors]: the loop of issue 16
 
 
 @dataclass
@@ -353,6 +447,7 @@ class _Raw:
     end: tuple                 # (x, tau, ref, status, a) at k_end
     events: list               # [(k, status)], the first MAX_EVENTS
     n_events: int
+    extra: dict = field(default_factory=dict)   # the sensor loop's columns (_SENSOR_COLUMNS)
 
 
 def _loop(scenario: Scenario) -> _Loop:
@@ -370,13 +465,24 @@ def _loop(scenario: Scenario) -> _Loop:
     kick_k = -1 if push is None else int(round(push.t / FIRMWARE_DT))
     kick = 0.0 if push is None else float(push.theta_dot)
     X0 = np.asarray(initial_state(scenario), dtype=float)
-    return _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:])
+    lp = _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:])
+    if scenario.sensors is not None or scenario.motors is not None:
+        lp.sensor_loop = True
+        if scenario.sensors is not None:
+            lp.streams = sensing.streams(scenario.sensors, n, FIRMWARE_DT)
+            lp.h = scenario.sensors.imu_height
+        if scenario.motors is not None:
+            lp.mp = scenario.motors.as_vector()
+            lp.delay = scenario.delay_samples
+    return lp
 
 
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
     """The loop in Python (any implementation; the twin of ``wip_sil_run``).  ``impl.reset()``
     must have returned 0."""
     lp = _loop(scenario) if loop is None else loop
+    if lp.sensor_loop:
+        return _run_sensor_loop(scenario, impl, lp)
     _, F_p = discrete._step_functions(discrete.firmware_controller(scenario).structure,
                                       scenario.actuation)
     x = lp.x0.copy()
@@ -416,6 +522,95 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
                 np.array(STs, dtype=int), (x, tau, ref, st, impl.adaptive()), events, n_ev)
 
 
+#: the sensor loop's recorded arrays (columns per output row) and their widths
+_SENSOR_COLUMNS = {"SENS": 8, "YHAT": 7, "TAUCMD": 2, "TAUM": 2, "CUR": 2}
+
+
+def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
+    """The loop of issue 16 (docs/sensors-in-the-loop.md; notes core16): the plant with
+    encoder angles and motors between samples, the sensors sampled at t_k-, the
+    implementation's ``step_sensors`` (or ``step_motor`` without [sensors])."""
+    with_motors = lp.mp is not None
+    F_rates = actuators.rates_function(with_motors, scenario.actuation)
+    F_step = actuators.step_function(with_motors, scenario.actuation)
+    F_imu = model.imu()
+    mp = lp.mp if with_motors else np.zeros(len(motor_model.MOTOR_PARAM_NAMES))
+    v_bat = float(mp[4])
+    ss = lp.streams
+    xa = np.concatenate([lp.x0, [0.0, 0.0]])
+    u_applied, cmd_prev = np.zeros(2), np.zeros(2)
+    gyro, accel, counts = np.zeros(3), np.zeros(3), np.zeros(2, dtype=np.int64)
+    rec = {k: [] for k in ("X", "A", "CMD", "REF", "ST") + tuple(_SENSOR_COLUMNS)}
+    events, n_ev, stop, k = [], 0, Stop.COMPLETED, 0
+    cmd, ref, st = np.zeros(2), np.zeros(7), 0
+    peak_i = 0.0
+    last = {}
+    while True:
+        t = k * FIRMWARE_DT
+        if k == lp.kick_k:
+            xa[6] += lp.kick
+        xa_dot, _, cur = F_rates(xa, u_applied, lp.p, mp)          # at t_k-
+        peak_i = max(peak_i, float(np.max(np.abs(np.asarray(cur)))))
+        ref = impl.reference(t)
+        grid = k % lp.m == 0
+        if grid:
+            rec["A"].append(impl.adaptive())
+        if ss is not None:
+            if k % ss.imu_per == 0:
+                g_true, a_true = F_imu(xa[:7], np.asarray(xa_dot).ravel()[:7], lp.p, lp.h)
+                gyro, accel = sensing.imu_reading(ss, k // ss.imu_per, g_true, a_true)
+            if k % ss.enc_per == 0:
+                counts = sensing.encoder_counts(xa[7:9], ss.cpr)
+            cmd, st = impl.step_sensors(t, RawSensors(gyro, accel, counts, v_bat), ref)
+        else:
+            y = xa[:7] if lp.noise is None else \
+                xa[:7] + lp.noise[min(k // lp.noise_per, len(lp.noise) - 1)]
+            cmd, st = impl.step_motor(t, y, ref)
+        cmd = np.asarray(cmd, dtype=float).ravel()
+        u_applied = cmd if lp.delay == 0 else cmd_prev
+        cmd_prev = cmd
+        if grid or k == lp.n:
+            _, tau_m, cur_p = F_rates(xa, u_applied, lp.p, mp)      # at t_k+ (what is applied)
+            cur_p = np.asarray(cur_p).ravel()
+            peak_i = max(peak_i, float(np.max(np.abs(cur_p))))
+            last = {"SENS": np.concatenate([gyro, accel, counts.astype(float)]),
+                    "YHAT": (impl.estimate() if ss is not None else np.full(7, np.nan)),
+                    "TAUCMD": impl.last_torque(), "TAUM": np.asarray(tau_m).ravel(),
+                    "CUR": cur_p}
+        if grid:
+            rec["X"].append(xa[:7].copy()), rec["CMD"].append(cmd), rec["REF"].append(ref)
+            rec["ST"].append(st)
+            for key in _SENSOR_COLUMNS:
+                rec[key].append(last[key])
+        if st != 0:
+            if n_ev < MAX_EVENTS:
+                events.append((k, st))
+            n_ev += 1
+            if st in STOPPING:
+                stop = Stop.FIRMWARE_FAULT
+                break
+        if k == lp.n:
+            break
+        xa = np.asarray(F_step(xa, u_applied, lp.p, mp, FIRMWARE_DT)).ravel()
+        k += 1
+        x = xa[:7]
+        if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
+            stop = Stop.DIVERGED
+            break
+        if abs(x[3]) >= FALL_ANGLE:
+            stop = Stop.FELL
+            break
+    n_a = len(impl.adaptive())
+    extra = {key: np.array(rec[key], dtype=float).reshape(-1, w)
+             for key, w in _SENSOR_COLUMNS.items()}
+    extra["end"] = last
+    extra["peak_current"] = peak_i
+    return _Raw(stop, k, np.array(rec["X"]).reshape(-1, 7), np.array(rec["A"]).reshape(-1, n_a),
+                np.array(rec["CMD"]).reshape(-1, 2), np.array(rec["REF"]).reshape(-1, 7),
+                np.array(rec["ST"], dtype=int), (xa[:7].copy(), cmd, ref, st, impl.adaptive()),
+                events, n_ev, extra)
+
+
 # --------------------------------------------------------------------------- result
 @dataclass
 class SampledResult(SimResult):
@@ -452,11 +647,11 @@ def _noise_rows(K, loop: _Loop, N: int) -> np.ndarray:
     return loop.noise[np.minimum(np.asarray(K) // loop.noise_per, len(loop.noise) - 1)]
 
 
-def _errors(sc: Scenario, t, X, K, loop: _Loop) -> dict:
+def _errors(sc: Scenario, t, X, K, loop: _Loop, nz=None) -> dict:
     """x_e, y_e, phi_e at the recorded samples, of the measured state (as the continuous
-    loop records them)."""
+    loop records them; with [sensors] the estimate: ``nz`` = y_hat - x)."""
     N, n_max = len(t), loop.n // loop.m + 2
-    Y = X[:, :3] + _noise_rows(K, loop, N)[:, :3]
+    Y = X[:, :3] + (_noise_rows(K, loop, N) if nz is None else nz)[:, :3]
     pad = n_max - N
     T = np.concatenate([t, np.repeat(t[:1], pad)])
     Y = np.vstack([Y, np.repeat(Y[:1], pad, axis=0)])
@@ -464,7 +659,7 @@ def _errors(sc: Scenario, t, X, K, loop: _Loop) -> dict:
     return {"x_e": E[0].copy(), "y_e": E[1].copy(), "phi_e": E[2].copy()}
 
 
-def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
+def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop, nz=None) -> dict:
     """The continuous loop's diagnostic columns (``ClosedLoop.diag``: references, planner and
     controller signals, estimates, true f and g) at the recorded samples: the model's law
     evaluated at the recorded state, adaptive state and noise (the firmware's adaptive state
@@ -473,7 +668,7 @@ def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
     st = structure_of(sc)
     cl = closed_loop(st)
     N, n_max = len(t), loop.n // loop.m + 2
-    nz = _noise_rows(K, loop, N)
+    nz = _noise_rows(K, loop, N) if nz is None else nz
     pad = n_max - N
     T = np.concatenate([t, np.repeat(t[:1], pad)])
     XA = np.vstack([np.hstack([X, A]), np.repeat(np.hstack([X, A])[:1], pad, axis=0)])
@@ -490,23 +685,36 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
     t = np.arange(len(raw.X)) * sc.sim.dt_out
     K = list(range(0, len(raw.X) * m, m))
     X, A, TAU, REF, ST = raw.X, raw.A, raw.TAU, raw.REF, raw.ST
-    if raw.stop is Stop.FELL or (raw.stop is Stop.FIRMWARE_FAULT and raw.k_end % m != 0):
+    ex = {k: raw.extra[k] for k in _SENSOR_COLUMNS if k in raw.extra}
+    end_row = raw.stop is Stop.FELL or (raw.stop is Stop.FIRMWARE_FAULT and raw.k_end % m != 0)
+    if end_row:
         x, tau, ref, st, a = raw.end       # the last sample (for a fall: the fallen state,
         t = np.append(t, raw.k_end * dt)   # the torque held over the last step)
         K.append(raw.k_end)
         X, A, TAU = np.vstack([X, x]), np.vstack([A, a]), np.vstack([TAU, tau])
         REF, ST = np.vstack([REF, ref]), np.append(ST, st)
+        last = raw.extra.get("end") or {}
+        for k_ in ex:                      # the sensor loop's last recorded values, held
+            row = last.get(k_, ex[k_][-1] if len(ex[k_]) else np.full(_SENSOR_COLUMNS[k_], np.nan))
+            ex[k_] = np.vstack([ex[k_], np.asarray(row, dtype=float)[None, :]])
+    has_est = sc.sensors is not None and "YHAT" in ex
+    nz = (ex["YHAT"] - X) if has_est else None       # the controller saw the estimate
     cols = {"t": t}
     for i, name in enumerate(STATE_NAMES):
         cols[name] = X[:, i].copy()
     if len(t):
         if diagnostics:
-            cols.update(_diagnostics(sc, t, X, A, K, loop))
-        cols.update(_errors(sc, t, X, K, loop))    # one formula in both cases
+            cols.update(_diagnostics(sc, t, X, A, K, loop, nz))
+        cols.update(_errors(sc, t, X, K, loop, nz))    # one formula in both cases
     for i, name in enumerate(REF_NAMES):      # what the controller was given
         cols[name] = REF[:, i].copy()
-    cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
+    if sc.motors is None:
+        cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
     cols["status"] = ST.astype(float)
+    sensor_metrics = {}
+    if ex:
+        cols.update(_sensor_columns(sc, X, TAU, ex))
+        sensor_metrics = _sensor_metrics(sc, cols, raw.extra.get("peak_current"))
     name = getattr(impl, "status_name", lambda s: f"status {s}")
     k_end_t = raw.k_end * dt
     fell = raw.stop is Stop.FELL
@@ -535,9 +743,56 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
           "n_saturated": counters.get("n_saturated", 0),
           "n_status": raw.n_events + (1 if init_status != 0 else 0),
           "firmware_init": name(init_status) if impl.name == "firmware" else None,
-          "status_events": [{"t": k * dt, "status": name(s)} for k, s in raw.events[:20]]}
+          "status_events": [{"t": k * dt, "status": name(s)} for k, s in raw.events[:20]],
+          **sensor_metrics}
     return SampledResult(t, cols, fell, t_fall, diverged, message, wall, sc, stop=raw.stop,
                          firmware=fw)
+
+
+#: the raw sensor columns, in the order of RawSensors
+SENSOR_COLUMN_NAMES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z",
+                       "enc_l", "enc_r")
+
+
+def _sensor_columns(sc: Scenario, X, CMD, ex: dict) -> dict:
+    """The columns of the sensor loop (issue 16): raw sensors, estimate and its error, and
+    with [motors] duties, currents, the motors' torques and the commanded torques."""
+    cols = {}
+    if sc.sensors is not None:
+        for i, name in enumerate(SENSOR_COLUMN_NAMES):
+            cols[name] = ex["SENS"][:, i].copy()
+        for i, name in enumerate(STATE_NAMES):
+            cols[f"{name}_hat"] = ex["YHAT"][:, i].copy()
+            cols[f"err_{name}"] = ex["YHAT"][:, i] - X[:, i]
+    if sc.motors is not None:
+        cols["duty_l"], cols["duty_r"] = CMD[:, 0].copy(), CMD[:, 1].copy()
+        cols["i_l"], cols["i_r"] = ex["CUR"][:, 0].copy(), ex["CUR"][:, 1].copy()
+        cols["tau_l"], cols["tau_r"] = ex["TAUM"][:, 0].copy(), ex["TAUM"][:, 1].copy()
+        cols["tau_cmd_l"], cols["tau_cmd_r"] = ex["TAUCMD"][:, 0].copy(), ex["TAUCMD"][:, 1].copy()
+    return cols
+
+
+def _finite_max(a) -> float | None:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.max(np.abs(a))) if a.size else None
+
+
+def _sensor_metrics(sc: Scenario, cols: dict, peak_current) -> dict:
+    """Peak current (every sample, A), max |theta error| of the estimate and the RMS
+    estimate errors (output grid, rows with an estimate)."""
+    out = {}
+    if sc.motors is not None:
+        out["peak_current_A"] = None if peak_current is None else float(peak_current)
+    if sc.sensors is not None:
+        out["max_abs_err_theta"] = _finite_max(cols["err_theta"])
+        rms = {}
+        for name in STATE_NAMES:
+            e = np.asarray(cols[f"err_{name}"], dtype=float)
+            e = e[np.isfinite(e)]
+            rms[name] = float(np.sqrt(np.mean(e ** 2))) if e.size else None
+        out["rms_estimate_error"] = rms
+    return out
 
 
 def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKit | None = None,
@@ -571,6 +826,12 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
         a0 = loop.a0      # no firmware state: the model's initial adaptive state, for the diagnostics
         raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], a0[None, :], np.zeros((1, 2)),
                    r0[None, :], np.array([init]), (loop.x0, np.zeros(2), r0, init, a0), [], 0)
+    elif isinstance(impl, FirmwareImplementation) and not python_loop and loop.sensor_loop:
+        if not hasattr(impl, "run_sensors"):
+            raise UsageError(f"scenario {scenario.name!r}: controller.implementation = "
+                             "'firmware' with [sensors]/[motors]: this firmware kit has no "
+                             "sensor loop (wip_step_sensors); use implementation = 'model'")
+        raw = impl.run_sensors(loop)
     elif isinstance(impl, FirmwareImplementation) and not python_loop:
         raw = impl.run(loop)
     else:

@@ -11,6 +11,9 @@ from wipcas.control.controllers import Controller
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.base import validation
 from wipcas.model.params import Params
+from wipcas.model.motors import MotorParams
+from wipcas.model.sensors import Sensors
+from wipcas.control.estimator import EstimatorKind
 from wipcas.control.trajectory import Trajectory, make_trajectory
 from wipcas.base.options import Option
 from wipcas.sim import integrators
@@ -210,6 +213,21 @@ class Scenario:
     (the generated C in the sampled-data loop, :mod:`wipcas.sim.sampled`)."""
     precision: Precision = Precision.SINGLE
     """``[controller] precision`` of the firmware (only with ``implementation = "firmware"``)."""
+    sensors: Sensors | None = None
+    """``[sensors]`` (issue 16): the controller is fed from the IMU and encoders through the
+    ``estimator`` instead of the state (a sampled-data run, :mod:`wipcas.sim.sampled`)."""
+    estimator: object | None = None
+    """``[estimator]``: a kind's dataclass of :mod:`wipcas.control.estimator` (e.g.
+    ``Complementary``); required with ``sensors``, refused without."""
+    motors: MotorParams | None = None
+    """``[motors]``: the TRUE DC motor of each wheel; the controller's torques pass through
+    the inverse motor model to duties (a sampled-data run)."""
+    controller_motors: MotorParams | None = None
+    """``[controller.motors]``: the motor the controller's inverse model believes (None:
+    the true ``motors``, like ``[controller.nominal]``)."""
+    delay_samples: int = 0
+    """``[motors] delay_samples``: 0, or 1 (the duty computed at sample k is applied at
+    k + 1: a one-sample computation delay).  Only with ``motors``."""
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle_model", PlantVariant.parse(self.vehicle_model, "vehicle.model"))
@@ -246,26 +264,91 @@ class Scenario:
                 raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with sim.integrator = "
                                  f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
                                  f"of sim.dt_out = {sim.dt_out} s")
-        if self.implementation is Implementation.FIRMWARE:
+        self._check_sensor_sections()
+        if self.implementation is Implementation.FIRMWARE or self.sampled:
             self._check_firmware()
+
+    @property
+    def sampled(self) -> bool:
+        """True if the run is a sampled-data run (firmware, ``[sensors]`` or ``[motors]``)."""
+        return (self.implementation is Implementation.FIRMWARE or self.sensors is not None
+                or self.motors is not None)
+
+    @property
+    def believed_motors(self) -> MotorParams | None:
+        """The motor of the controller's inverse model: ``controller_motors`` or ``motors``."""
+        return self.motors if self.controller_motors is None else self.controller_motors
+
+    def _check_sensor_sections(self):
+        """[sensors], [estimator], [motors] (issue 16)."""
+        if self.sensors is not None and not isinstance(self.sensors, Sensors):
+            raise ValueError(f"scenario.sensors = {_short(self.sensors)}: expected a Sensors or None")
+        for name in ("motors", "controller_motors"):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, MotorParams):
+                raise ValueError(f"scenario.{name} = {_short(v)}: expected a MotorParams or None")
+        if self.sensors is not None and self.estimator is None:
+            raise ValueError("[estimator]: required with [sensors] (the controller is fed "
+                             f"the estimate); kind is one of {[k.value for k in EstimatorKind]}")
+        if self.sensors is None and self.estimator is not None:
+            raise ValueError("[estimator]: not allowed without [sensors] (nothing to estimate "
+                             "from; the controller is fed the state)")
+        if self.estimator is not None:
+            kind = getattr(self.estimator, "kind", None)
+            if not isinstance(kind, EstimatorKind) or not hasattr(self.estimator, "param_vector"):
+                raise ValueError(f"scenario.estimator = {_short(self.estimator)}: expected an "
+                                 "estimator kind's dataclass (wipcas.control.estimator)")
+        if self.controller_motors is not None and self.motors is None:
+            raise ValueError("[controller.motors]: not allowed without [motors]")
+        if isinstance(self.delay_samples, bool) or self.delay_samples not in (0, 1):
+            raise ValueError(f"motors.delay_samples = {_short(self.delay_samples)}: must be 0 or 1")
+        if self.delay_samples and self.motors is None:
+            raise ValueError("motors.delay_samples = 1: only with [motors]")
+        if self.sensors is not None:
+            for name in ("imu_rate_hz", "encoder_rate_hz"):
+                rate = getattr(self.sensors, name)
+                if not _on_grid(1.0 / rate, FIRMWARE_DT):
+                    raise ValueError(f"sensors.{name} = {rate:g}: its period must be a whole "
+                                     f"multiple of the {FIRMWARE_DT * 1e3:g} ms loop sample "
+                                     "(e.g. 1000, 500, 200 Hz)")
+            if self.noise.active:
+                raise ValueError("[noise]: not allowed with [sensors] (the sensors' own noise "
+                                 "is in [sensors]; [noise] perturbs an exactly measured state)")
+            try:
+                self.estimator_params()
+            except ValueError as err:
+                raise ValueError(str(err)) from None
+
+    def estimator_params(self) -> list[float]:
+        """The estimator's parameter vector q (its kind's ``param_vector``): a kind may take
+        the whole scenario (``param_vector_for(scenario)``), else ``param_vector(dt, cpr,
+        r, d)`` with the controller's nominal r and d."""
+        est = self.estimator
+        if hasattr(est, "param_vector_for"):
+            return list(est.param_vector_for(self))
+        nom = self.controller.nominal
+        return list(est.param_vector(FIRMWARE_DT, self.sensors.encoder_cpr, nom.r, nom.d))
 
     def _check_firmware(self):
         """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
+        why = ("controller.implementation = 'firmware'"
+               if self.implementation is Implementation.FIRMWARE else
+               "[sensors]/[motors] (a sampled-data run)")
         if self.controller.family.firmware is None:
-            raise ValueError(f"controller.implementation = 'firmware': controller.variant = "
+            raise ValueError(f"{why}: controller.variant = "
                              f"{self.controller.variant!r} declares no firmware support; only "
                              "the corrected controller is generated as firmware")
         if self.vehicle_model is not PlantVariant.DERIVED:
-            raise ValueError("controller.implementation = 'firmware': vehicle.model = "
+            raise ValueError(f"{why}: vehicle.model = "
                              f"{self.vehicle_model.value!r}; the firmware loop's plant step is "
                              "generated from the derived model only")
         dt = FIRMWARE_DT
         if not _on_grid(self.sim.dt_out, dt):
-            raise ValueError(f"sim.dt_out = {self.sim.dt_out}: with controller.implementation = "
-                             f"'firmware' it must be a multiple of the sample time {dt:g} s")
+            raise ValueError(f"sim.dt_out = {self.sim.dt_out}: with {why}"
+                             f" it must be a multiple of the sample time {dt:g} s")
         if self.noise.active and not _on_grid(1.0 / self.noise.rate_hz, dt):
-            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with controller.implementation"
-                             f" = 'firmware' its period must be a multiple of {dt:g} s")
+            raise ValueError(f"noise.rate_hz = {self.noise.rate_hz}: with {why}"
+                             f" its period must be a multiple of {dt:g} s")
 
     @classmethod
     def paper(cls, variant="corrected", gains=None, **changes) -> "Scenario":

@@ -87,7 +87,7 @@ def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
     equals the run's own ``simulate``) and return their rows, in the order of ``points``.
     Parallelism is the backend's: one chunk runs on one thread."""
     scenarios = [batch.scenario(p) for p in points]
-    if batch.base.implementation is Implementation.FIRMWARE:
+    if batch.base.implementation is Implementation.FIRMWARE or batch.base.sampled:
         results = [sampled.simulate_sampled(sc, kit=batch.kit, diagnostics=False)
                    for sc in scenarios]
     else:

@@ -5,7 +5,7 @@ spawn_key=(i,)))`` (the i-th child of ``SeedSequence(seed).spawn``), so a chunk 
 runs computed on any worker, in any order, gives the same values as the whole batch
 on one machine.  In that generator, the varied quantities are drawn in the order of
 :attr:`MonteCarloSpec.names` (vehicle parameters in PARAM_NAMES order, then initial
-state fields), then the run's noise seed.  The distributions are described in
+state fields), then the run's noise seed (also the run's ``[sensors] seed``).  The distributions are described in
 :mod:`wipcas.studies.spec`.
 """
 from __future__ import annotations
@@ -45,10 +45,35 @@ def intervals(spec: MonteCarloSpec, base: Scenario) -> dict[str, tuple[float, fl
     """name -> (lo, hi) of every varied quantity: nominal x (1 +- w), or the initial range."""
     out = {}
     for k, w in spec.vary:
-        nom = getattr(base.vehicle, k)
-        out[k] = (nom * (1.0 - w), nom * (1.0 + w))
+        if isinstance(w, tuple):
+            out[k] = w
+            continue
+        nom = _nominal(base, k)
+        lo, hi = nom * (1.0 - w), nom * (1.0 + w)
+        out[k] = (min(lo, hi), max(lo, hi))
     out.update(dict(spec.initial))
     return out
+
+
+_COMPONENTS = {"x": 0, "y": 1, "z": 2}
+
+
+def _split(name: str):
+    """'motors.R' -> ('motors', 'R', None); 'sensors.gyro_bias_y' -> ('sensors', 'gyro_bias', 1)."""
+    sec, field_ = name.split(".", 1)
+    for vec in ("gyro_bias", "accel_bias"):
+        if field_.startswith(vec + "_"):
+            return sec, vec, _COMPONENTS[field_[-1]]
+    return sec, field_, None
+
+
+def _nominal(base: Scenario, name: str) -> float:
+    """The base scenario's value of a varied quantity (vehicle, motors.*, sensors.*)."""
+    if "." not in name:
+        return getattr(base.vehicle, name)
+    sec, field_, i = _split(name)
+    v = getattr(getattr(base, sec), field_)
+    return v if i is None else v[i]
 
 
 def _draw(rng: np.random.Generator, dist: Distribution, lo: float, hi: float) -> float:
@@ -89,7 +114,25 @@ def apply_point(base: Scenario, point: RunPoint, torque_limit: float | None = No
     veh = {k: v for k, v in vals.items() if k in PARAM_NAMES}
     if veh:
         changes["vehicle"] = replace(base.vehicle, **veh)
-    ini = {k: v for k, v in vals.items() if k not in PARAM_NAMES}
+    for sec in ("motors", "sensors"):          # issue 16: the TRUE motors, the sensors
+        obj = getattr(base, sec)
+        mine = {k: v for k, v in vals.items() if k.startswith(sec + ".")}
+        upd: dict = {}
+        for k, v in mine.items():
+            _, field_, i = _split(k)
+            if i is None:
+                upd[field_] = v
+            else:
+                vec = list(upd.get(field_, getattr(obj, field_)))
+                vec[i] = v
+                upd[field_] = tuple(vec)
+        if sec == "sensors" and obj is not None and point.noise_seed is not None:
+            upd["seed"] = point.noise_seed        # each run's sensor seed, as [noise] seed
+        if upd:
+            changes[sec] = replace(obj, **upd)
+            if sec == "motors" and base.controller_motors is None:
+                changes["controller_motors"] = base.motors   # the inverse model keeps its own
+    ini = {k: v for k, v in vals.items() if k not in PARAM_NAMES and "." not in k}
     if ini:
         changes["initial"] = replace(base.initial, **ini)
     if torque_limit is not None:

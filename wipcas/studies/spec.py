@@ -5,13 +5,20 @@
     seed = 0                                  # master seed (default 0; --seed overrides)
     distribution = "uniform"                  # "uniform" (default) | "normal"
     vary = { m_p = 0.2, l = 0.2, J_c = 0.2 }  # relative half-widths w of the TRUE vehicle
+    # and of the TRUE motors / the sensors (issue 16): w, or an absolute range [lo, hi]
+    # vary = { m_p = 0.2, motors = { R = 0.2, k_t = 0.2 }, sensors = { gyro_bias_y = [-0.01, 0.01] } }
     initial = { theta = [-0.3, 0.3] }         # [lo, hi] ranges of Initial fields
     sensor_noise = { theta = 0.002, theta_dot = 0.01, rate_hz = 100.0 }   # as [noise], no seed
     torque_limit = 30.0                       # N*m per wheel, as [controller] torque_limit
 
 Every varied quantity has an interval: nominal x (1 - w, 1 + w) for ``vary`` (the
 nominal is the ``[vehicle]`` value; the controller keeps its own nominal), [lo, hi]
-for ``initial``.  ``uniform`` draws uniformly on it; ``normal`` draws from a normal
+for ``initial`` and for a ``vary`` entry given as a range.  ``vary`` also addresses
+``motors.<field>`` (a numeric MotorParams field of the true ``[motors]``; the
+controller's inverse model keeps its own) and ``sensors.<field>`` (a numeric
+``[sensors]`` field, or one bias component ``gyro_bias_x``..``accel_bias_z``); in a
+TOML inline table these are nested tables (``motors = { R = 0.2 }``) or dotted keys
+(``motors.R = 0.2``).  A run's sensor seed is drawn per run, like its noise seed.  ``uniform`` draws uniformly on it; ``normal`` draws from a normal
 distribution centred on the interval with sigma = half-width / 2 (so w = 2 sigma),
 truncated to the interval (redrawn until inside), so that both distributions have
 the same support and a physical parameter stays positive.  The sampling rule is in
@@ -24,8 +31,18 @@ from dataclasses import dataclass, fields, replace
 from wipcas.base.options import Option
 from wipcas.base import validation
 from wipcas.base.validation import show_value
+from wipcas.model.motors import MOTOR_PARAM_NAMES
 from wipcas.model.params import PARAM_NAMES
+from wipcas.model.sensors import SENSOR_FIELDS
 from wipcas.sim.scenario import Initial, Noise
+
+#: the sensors.* quantities vary may address (scalars, then the bias components)
+SENSOR_VARY = tuple(n for n in SENSOR_FIELDS if n not in (
+    "gyro_bias", "accel_bias", "encoder_cpr", "seed", "imu_rate_hz", "encoder_rate_hz")) + tuple(
+    f"{b}_{c}" for b in ("gyro_bias", "accel_bias") for c in "xyz")
+#: every name vary may address, in draw order
+VARY_NAMES = (PARAM_NAMES + tuple(f"motors.{n}" for n in MOTOR_PARAM_NAMES)
+              + tuple(f"sensors.{n}" for n in SENSOR_VARY))
 
 KEYS = ("n", "seed", "distribution", "vary", "initial", "sensor_noise", "torque_limit")
 INITIAL_NAMES = tuple(f.name for f in fields(Initial))
@@ -52,8 +69,9 @@ class MonteCarloSpec:
     seed: int = DEFAULT_SEED
     """Master seed, 0 <= seed < 2**63; run i's draws depend on (seed, i) only."""
     distribution: Distribution = Distribution.UNIFORM
-    vary: tuple[tuple[str, float], ...] = ()
-    """(Params field, relative half-width w), 0 < w < 1, in PARAM_NAMES order."""
+    vary: tuple[tuple[str, object], ...] = ()
+    """(name, relative half-width w with 0 < w < 1, or an absolute range (lo, hi)), in
+    VARY_NAMES order: Params fields, ``motors.<field>``, ``sensors.<field>``."""
     initial: tuple[tuple[str, tuple[float, float]], ...] = ()
     """(Initial field, (lo, hi)), lo <= hi, in Initial field order; theta within (-pi/2, pi/2)."""
     sensor_noise: Noise | None = None
@@ -69,11 +87,17 @@ class MonteCarloSpec:
                            Distribution.parse(self.distribution, "montecarlo.distribution"))
         vary = dict(self.vary)
         for k, w in vary.items():
-            if k not in PARAM_NAMES:
-                raise ValueError(f"montecarlo.vary.{k}: unknown parameter; allowed: {list(PARAM_NAMES)}")
-            if problem := width_problem(w):
+            if k not in VARY_NAMES:
+                raise ValueError(f"montecarlo.vary.{k}: unknown parameter; allowed: {list(VARY_NAMES)}")
+            if isinstance(w, (tuple, list)):
+                if problem := range_problem(k, w):
+                    raise ValueError(f"montecarlo.vary.{k} = {show_value(w)}: {problem}")
+                vary[k] = (float(w[0]), float(w[1]))
+            elif problem := width_problem(w):
                 raise ValueError(f"montecarlo.vary.{k} = {show_value(w)}: {problem}")
-        object.__setattr__(self, "vary", tuple((k, float(vary[k])) for k in PARAM_NAMES if k in vary))
+            else:
+                vary[k] = float(w)
+        object.__setattr__(self, "vary", tuple((k, vary[k]) for k in VARY_NAMES if k in vary))
         ini = dict(self.initial)
         for k, rng in ini.items():
             if k not in INITIAL_NAMES:
@@ -97,7 +121,12 @@ class MonteCarloSpec:
 
     def check_with(self, scenario) -> None:
         """ValueError if the study-wide sensor noise cannot run with ``scenario`` (its
-        rate against the rk step); the message names ``[montecarlo].sensor_noise``."""
+        rate against the rk step; the message names ``[montecarlo].sensor_noise``), or if
+        ``vary`` names motors.* / sensors.* without [motors] / [sensors]."""
+        for k, _ in self.vary:
+            sec = k.split(".", 1)[0] if "." in k else None
+            if sec is not None and getattr(scenario, sec) is None:
+                raise ValueError(f"[montecarlo].vary.{k}: the scenario has no [{sec}] section")
         if self.sensor_noise is None:
             return
         try:
@@ -143,7 +172,15 @@ def montecarlo_to_dict(spec: MonteCarloSpec) -> dict:
     if spec.torque_limit is not None:
         out["torque_limit"] = spec.torque_limit
     if spec.vary:
-        out["vary"] = dict(spec.vary)
+        vary: dict = {}
+        for k, w in spec.vary:
+            val = list(w) if isinstance(w, tuple) else w
+            if "." in k:
+                sec, name = k.split(".", 1)
+                vary.setdefault(sec, {})[name] = val
+            else:
+                vary[k] = val
+        out["vary"] = vary
     if spec.initial:
         out["initial"] = {k: list(v) for k, v in spec.initial}
     if spec.sensor_noise is not None:
@@ -168,13 +205,28 @@ def parse_montecarlo(cx, table, noise_parser) -> MonteCarloSpec:
         kw["distribution"] = cx.choice("[montecarlo].distribution", t["distribution"],
                                        tuple(d.value for d in Distribution))
     if "vary" in t:
-        vary = cx.table("[montecarlo].vary", t["vary"])
-        cx.known("[montecarlo].vary", vary, PARAM_NAMES)
+        vary = dict(cx.table("[montecarlo].vary", t["vary"]))
+        subs = {"motors": MOTOR_PARAM_NAMES, "sensors": SENSOR_VARY}
+        for sec, allowed in subs.items():        # nested tables / dotted keys
+            if sec in vary:
+                sub = cx.table(f"[montecarlo].vary.{sec}", vary.pop(sec))
+                cx.known(f"[montecarlo].vary.{sec}", sub, allowed)
+                vary.update({f"{sec}.{k}": v for k, v in sub.items()})
+        cx.known("[montecarlo].vary", vary, VARY_NAMES)
         out = {}
         for k, w in vary.items():
-            out[k] = cx.number(f"[montecarlo].vary.{k}", w)
+            key = f"[montecarlo].vary.{k}"
+            if isinstance(w, list):
+                if len(w) != 2:
+                    raise cx.fail(key, w, "must be a relative half-width w (0 < w < 1) or a "
+                                  "range [lo, hi] of two numbers")
+                out[k] = tuple(cx.number(key, v, "finite") for v in w)
+                if problem := range_problem(k, out[k]):
+                    raise cx.fail(key, w, problem)
+                continue
+            out[k] = cx.number(key, w)
             if problem := width_problem(out[k]):
-                raise cx.fail(f"[montecarlo].vary.{k}", w, problem)
+                raise cx.fail(key, w, problem)
         kw["vary"] = tuple(out.items())
     if "initial" in t:
         ini = cx.table("[montecarlo].initial", t["initial"])
