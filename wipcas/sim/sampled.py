@@ -274,14 +274,14 @@ class ModelImplementation:
         rate = 2 * math.pi * dcount / (self.cpr * FIRMWARE_DT)
         return self._duty(tau, rate, float(raw.v_bat)), 0
 
-    def step_motor(self, t: float, y: np.ndarray, ref: np.ndarray):
+    def step_motor(self, t: float, y: np.ndarray, ref: np.ndarray, v_bat: float):
         """[motors] without [sensors]: the controller step on the measured state y, then the
-        inverse motor model at the encoder rate of y (``wip_encoders(y, p_nominal)``).
-        Returns (duties, status 0)."""
+        inverse motor model at the encoder rate of y (``wip_encoders(y, p_nominal)``) and the
+        measured battery voltage ``v_bat``.  Returns (duties, status 0)."""
         tau, _ = self.step(t, y, ref)
         self.tau_prev = tau
         rate = np.asarray(self.F_enc(y, self.p_nom)).ravel()
-        return self._duty(tau, rate, float(self.mp[4])), 0
+        return self._duty(tau, rate, float(v_bat)), 0
 
     def adaptive(self) -> np.ndarray:
         """A copy of the adaptive state a."""
@@ -565,14 +565,14 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
         else:
             y = xa[:7] if lp.noise is None else \
                 xa[:7] + lp.noise[min(k // lp.noise_per, len(lp.noise) - 1)]
-            cmd, st = impl.step_motor(t, y, ref)
+            cmd, st = impl.step_motor(t, y, ref, v_bat)
         cmd = np.asarray(cmd, dtype=float).ravel()
         u_applied = cmd if lp.delay == 0 else cmd_prev
         cmd_prev = cmd
+        _, tau_m, cur_p = F_rates(xa, u_applied, lp.p, mp)          # at t_k+ (what is applied)
+        cur_p = np.asarray(cur_p).ravel()
+        peak_i = max(peak_i, float(np.max(np.abs(cur_p))))
         if grid or k == lp.n:
-            _, tau_m, cur_p = F_rates(xa, u_applied, lp.p, mp)      # at t_k+ (what is applied)
-            cur_p = np.asarray(cur_p).ravel()
-            peak_i = max(peak_i, float(np.max(np.abs(cur_p))))
             last = {"SENS": np.concatenate([gyro, accel, counts.astype(float)]),
                     "YHAT": (impl.estimate() if ss is not None else np.full(7, np.nan)),
                     "TAUCMD": impl.last_torque(), "TAUM": np.asarray(tau_m).ravel(),
@@ -609,6 +609,195 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
                 np.array(rec["CMD"]).reshape(-1, 2), np.array(rec["REF"]).reshape(-1, 7),
                 np.array(rec["ST"], dtype=int), (xa[:7].copy(), cmd, ref, st, impl.adaptive()),
                 events, n_ev, extra)
+
+
+# --------------------------------------------------------------------------- fast twin
+#: samples per call of the compiled sensor loop (the fall test runs between calls)
+FAST_CHUNK = 1000
+
+
+@lru_cache(maxsize=8)
+def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_motors: bool,
+               delay: int) -> ca.Function:
+    """One sample of :func:`_run_sensor_loop` with :class:`ModelImplementation`, as one
+    CasADi Function (the same Functions composed; the held values in the state S):
+    ``(S, P, U) -> (S_next, P, R)`` with S = [xa(9), a, z, gyro(3), accel(3), counts(2),
+    counts_prev(2), tau_prev(2), cmd_prev(2), u_applied(2), started], P the run's
+    parameters, U = [ref(7), gyro_err(3), accel_err(3), imu_flag, enc_flag, kick, noise(7)],
+    R the recorded values of the sample (``_FAST_R``)."""
+    F_c = discrete._step_functions(structure, actuation)[0]
+    F_rates = actuators.rates_function(with_motors, actuation)
+    F_step = actuators.step_function(with_motors, actuation)
+    n_a, n_c = structure.n_adaptive, structure.n_c
+    if with_sensors:
+        F_est, F_init = estimators.function(kind, believed), estimators.init_function(kind, believed)
+        nz, nq = F_est.size1_in(0), F_est.size1_in(3)
+    else:
+        nz, nq = 0, 0
+    nmp = len(motor_model.MOTOR_PARAM_NAMES)
+    sizes = dict(xa=9, a=n_a, z=nz, gyro=3, accel=3, counts=2, counts_prev=2, tau_prev=2,
+                 cmd_prev=2, u_applied=2, started=1)
+    S = ca.SX.sym("S", sum(sizes.values()))
+    v, i = {}, 0
+    for name, w in sizes.items():
+        v[name], i = S[i:i + w], i + w
+    psz = dict(p=10, mp=nmp, mp_nom=nmp, c=n_c, q=nq, h=1, cpr=1, ranges=2, tau_max=1, pose0=3,
+               p_nom=10)
+    P = ca.SX.sym("P", sum(psz.values()))
+    pv, i = {}, 0
+    for name, w in psz.items():
+        pv[name], i = P[i:i + w], i + w
+    U = ca.SX.sym("U", 25)
+    ref, gerr, aerr = U[0:7], U[7:10], U[10:13]
+    imu_flag, enc_flag, kick, noise = U[13], U[14], U[15], U[16:23]
+    dt = FIRMWARE_DT
+    xa = ca.vertcat(v["xa"][:6], v["xa"][6] + kick, v["xa"][7:])
+    xa_dot, _, cur_m = F_rates(xa, v["u_applied"], pv["p"], pv["mp"])
+    started = v["started"]
+    if with_sensors:
+        g_true, a_true = model.imu()(xa[:7], xa_dot[:7], pv["p"], pv["h"])
+        gr, ar = pv["ranges"][0], pv["ranges"][1]
+        gyro = ca.if_else(imu_flag, ca.fmin(ca.fmax(g_true + gerr, -gr), gr), v["gyro"])
+        accel = ca.if_else(imu_flag, ca.fmin(ca.fmax(a_true + aerr, -ar), ar), v["accel"])
+        counts = ca.if_else(enc_flag, ca.floor(xa[7:9] * pv["cpr"] / (2 * math.pi)), v["counts"])
+        dcount = ca.if_else(started, counts - v["counts_prev"], ca.DM.zeros(2))
+        meas = ca.vertcat(gyro, accel, dcount)
+        z0 = ca.if_else(started, v["z"], F_init(meas, pv["pose0"], pv["q"]))
+        z_next, y = F_est(z0, meas, v["tau_prev"], pv["q"])
+        rate = 2 * math.pi * dcount / (pv["cpr"] * dt)
+    else:
+        gyro, accel, counts, z_next = v["gyro"], v["accel"], v["counts"], v["z"]
+        y = xa[:7] + noise
+        rate = model.encoders(believed)(y, pv["p_nom"])
+    tau_law, a_next = F_c(y, ref, v["a"], dt, pv["c"])
+    tau = ca.fmin(ca.fmax(tau_law, -pv["tau_max"]), pv["tau_max"])
+    if with_motors:
+        mp_nom = ca.vertcat(pv["mp_nom"][:4], pv["mp"][4], pv["mp_nom"][5:])   # measured V_bat
+        cmd = ca.vertcat(*(motor_model.duty_for(tau[j], rate[j], mp_nom) for j in range(2)))
+    else:
+        cmd = tau
+    u_applied = v["cmd_prev"] if delay else cmd
+    _, tau_m, cur_p = F_rates(xa, u_applied, pv["p"], pv["mp"])
+    xa_next = F_step(xa, u_applied, pv["p"], pv["mp"], dt)
+    S_next = ca.vertcat(xa_next, a_next, z_next, gyro, accel, counts, counts, tau, cmd,
+                        u_applied, 1)
+    n_sat = ca.logic_or(tau[0] != tau_law[0], tau[1] != tau_law[1])
+    R = ca.vertcat(xa[:7], v["a"], cmd, ref, gyro, accel, counts,
+                   y if with_sensors else ca.DM.nan(7, 1), tau, tau_m, cur_p, cur_m, n_sat)
+    name = f"wip_sensor_loop_{abs(hash((structure, actuation, believed, kind, with_sensors, with_motors, delay))):x}"
+    return ca.Function(name, [S, P, U], [S_next, P, R], ["S", "P", "U"],
+                       ["S_next", "P_next", "R"], {"cse": True})
+
+
+@lru_cache(maxsize=8)
+def _fast_chunk(step: ca.Function):
+    """FAST_CHUNK samples of ``step``: (S0, P, U[25 x C]) -> (S after each, R at each);
+    compiled (the compile cache), else the virtual machine."""
+    acc = step.mapaccum(step.name() + "_acc", FAST_CHUNK, [0, 1], [0, 1])
+    S0 = ca.MX.sym("S0", step.size1_in(0))
+    P = ca.MX.sym("P", step.size1_in(1))
+    U = ca.MX.sym("U", step.size1_in(2), FAST_CHUNK)
+    Ss, _, Rs = acc(S0, P, U)
+    f = ca.Function(step.name() + "_chunk", [S0, P, U], [Ss, Rs])
+    lib = compiler.compiled([f], f.name())
+    return f if lib is None else lib[f.name()]
+
+
+def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Raw:
+    """:func:`_run_sensor_loop` with :class:`ModelImplementation`, compiled (one call per
+    FAST_CHUNK samples; the same numbers to rounding, checked in tests/test_sensor_loop.py)."""
+    sc = scenario
+    ctrl = discrete.firmware_controller(sc)
+    with_s, with_m = sc.sensors is not None, sc.motors is not None
+    kind = sc.estimator.kind if with_s else None
+    step = _fast_step(ctrl.structure, sc.actuation, ctrl.actuation, kind, with_s, with_m, lp.delay)
+    f = _fast_chunk(step)
+    n = lp.n
+    N = n + 1
+    n_chunks = -(-N // FAST_CHUNK)
+    U = np.zeros((25, n_chunks * FAST_CHUNK))
+    ks = np.arange(N)
+    U[0:7, :N] = _refs(sc, N)
+    if with_s:
+        ss = lp.streams
+        U[7:10, :N] = ss.gyro_err[ks // ss.imu_per].T
+        U[10:13, :N] = ss.accel_err[ks // ss.imu_per].T
+        U[13, :N] = (ks % ss.imu_per == 0)
+        U[14, :N] = (ks % ss.enc_per == 0)
+    if lp.kick_k >= 0 and lp.kick_k < N:
+        U[15, lp.kick_k] = lp.kick
+    if lp.noise is not None:
+        U[16:23, :N] = lp.noise[np.minimum(ks // lp.noise_per, len(lp.noise) - 1)].T
+    nmp = len(motor_model.MOTOR_PARAM_NAMES)
+    mp = lp.mp if with_m else np.zeros(nmp)
+    mp_nom = sc.believed_motors.as_vector() if with_m else np.zeros(nmp)
+    q = np.asarray(sc.estimator_params(), dtype=float) if with_s else np.zeros(0)
+    P = np.concatenate([lp.p, mp, mp_nom, ctrl.param_vector(), q, [lp.h],
+                        [sc.sensors.encoder_cpr if with_s else 1.0],
+                        [sc.sensors.gyro_range, sc.sensors.accel_range] if with_s else [1.0, 1.0],
+                        [ctrl.torque_limit], lp.x0[:3], ctrl.nominal.as_vector()])
+    nS = step.size1_in(0)
+    S = np.zeros(nS)
+    S[:7] = lp.x0
+    S[9:9 + len(lp.a0)] = impl.a0
+    Rs, stop, k_end, S_end = [], Stop.COMPLETED, n, None
+    Sc = None
+    buf, trigger = f.buffer()                 # NumPy buffers (column-major), no DM round trips
+    nR = step.size1_out(2)
+    S_in, P_in = np.array(S), np.ascontiguousarray(P, dtype=float)
+    buf.set_arg(0, memoryview(S_in))
+    buf.set_arg(1, memoryview(P_in))
+    for c in range(n_chunks):
+        Uc = np.ascontiguousarray(U[:, c * FAST_CHUNK:(c + 1) * FAST_CHUNK].T)
+        Sc_T, Rc_T = np.zeros((FAST_CHUNK, nS)), np.zeros((FAST_CHUNK, nR))
+        buf.set_arg(2, memoryview(Uc))
+        buf.set_res(0, memoryview(Sc_T))
+        buf.set_res(1, memoryview(Rc_T))
+        trigger()
+        Sc, Rc = Sc_T.T, Rc_T.T
+        Rs.append(Rc)
+        X = Sc[:7]
+        k0 = c * FAST_CHUNK
+        last = min(FAST_CHUNK, n - k0)             # steps whose result is a sample 1..n
+        if last > 0:
+            bad_div = ~np.all(np.abs(X[:, :last]) <= DIVERGENCE_LIMIT, axis=0)
+            bad_fall = np.abs(X[3, :last]) >= FALL_ANGLE
+            bad = np.flatnonzero(bad_div | bad_fall)
+            if bad.size:
+                j = int(bad[0])
+                stop = Stop.DIVERGED if bad_div[j] else Stop.FELL
+                k_end, S_end = k0 + j + 1, Sc[:, j]
+                break
+        S_in[:] = Sc[:, -1]
+    if stop is Stop.COMPLETED:           # the state after sample n (the Python loop's end)
+        S_end = Sc[:, n - (n_chunks - 1) * FAST_CHUNK]
+    R = np.hstack(Rs)
+    n_a = len(impl.a0)
+    last_k = k_end if stop is Stop.COMPLETED else k_end - 1
+    R = R[:, :last_k + 1]
+    grid = R[:, ::lp.m]
+    o = np.cumsum([0, 7, n_a, 2, 7, 3, 3, 2, 7, 2, 2, 2, 2, 1])
+    col = lambda i, A=grid: A[o[i]:o[i + 1]].T                 # noqa: E731
+    extra = {"SENS": np.hstack([col(4), col(5), col(6)]), "YHAT": col(7), "TAUCMD": col(8),
+             "TAUM": col(9), "CUR": col(10)}
+    allc = np.abs(np.vstack([R[o[10]:o[11]], R[o[11]:o[12]]]))
+    extra["peak_current"] = float(np.max(allc)) if allc.size else 0.0
+    impl.n_saturated = int(np.sum(R[o[12]]))
+    lastR = R[:, -1]
+    extra["end"] = {"SENS": np.concatenate([lastR[o[4]:o[7]]]), "YHAT": lastR[o[7]:o[8]],
+                    "TAUCMD": lastR[o[8]:o[9]], "TAUM": lastR[o[9]:o[10]], "CUR": lastR[o[10]:o[11]]}
+    x_end = lastR[:7] if stop is Stop.COMPLETED else S_end[:7]
+    a_end = S_end[9:9 + n_a]
+    cmd_end, ref_end = lastR[o[2]:o[3]], lastR[o[3]:o[4]]
+    return _Raw(stop, k_end, col(0), col(1), col(2), col(3), np.zeros(grid.shape[1], dtype=int),
+                (x_end, cmd_end, ref_end, 0, a_end), [], 0, extra)
+
+
+def _refs(sc: Scenario, N: int) -> np.ndarray:
+    """The reference ref[7] at the N samples k dt (the model implementation's)."""
+    t = ca.SX.sym("t")
+    F = ca.Function("wip_ref_map", [t], [sc.trajectory.function()(t)]).map(N)
+    return np.asarray(F(np.arange(N)[None, :] * FIRMWARE_DT))
 
 
 # --------------------------------------------------------------------------- result
@@ -802,7 +991,8 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
     ``implementation``: None (from ``scenario.implementation``: ``firmware`` ->
     :class:`FirmwareImplementation`, else :class:`ModelImplementation`), or an
     implementation object.  ``kit``: the firmware's C (default: :func:`kit_for`).
-    ``python_loop``: run the firmware through the Python loop (one ctypes call per sample;
+    ``python_loop``: run the firmware (or, with [sensors]/[motors], the model) through the
+    Python loop :func:`run_python` (one call per sample;
     the slow twin) instead of ``wip_sil_run``.  ``diagnostics=False`` records the states,
     references, posture errors, torques and statuses only (what a study's row needs: the
     same metrics, at about a third of the cost).  Never raises for a fall, a divergence or a
@@ -834,6 +1024,8 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
         raw = impl.run_sensors(loop)
     elif isinstance(impl, FirmwareImplementation) and not python_loop:
         raw = impl.run(loop)
+    elif isinstance(impl, ModelImplementation) and loop.sensor_loop and not python_loop:
+        raw = _run_fast(scenario, impl, loop)
     else:
         raw = run_python(scenario, impl, loop)
     return _result(scenario, raw, impl, init, time.perf_counter() - t0, loop, diagnostics)
