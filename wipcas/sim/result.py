@@ -25,6 +25,14 @@ COLUMN_UNITS = {
     "ghat_v": "m/(N m s^2)", "f_theta": "rad/s^2", "fhat_theta": "rad/s^2",
     "g_theta": "rad/(N m s^2)", "ghat_theta": "rad/(N m s^2)", "f_s": "1/s^2", "fhat_s": "1/s^2",
     "g_s": "1/(N m s^2)", "ghat_s": "1/(N m s^2)",
+    # the sensor loop (issue 16): raw sensors, duties, currents, commanded torques
+    "gyro_x": "rad/s", "gyro_y": "rad/s", "gyro_z": "rad/s", "accel_x": "m/s^2",
+    "accel_y": "m/s^2", "accel_z": "m/s^2", "enc_l": "counts", "enc_r": "counts",
+    "duty_l": "1", "duty_r": "1", "i_l": "A", "i_r": "A", "tau_cmd_l": "N m", "tau_cmd_r": "N m",
+    **{f"{n}_hat": u for n, u in zip(("x", "y", "phi", "theta", "v", "omega", "theta_dot"),
+                                     ("m", "m", "rad", "rad", "m/s", "rad/s", "rad/s"))},
+    **{f"err_{n}": u for n, u in zip(("x", "y", "phi", "theta", "v", "omega", "theta_dot"),
+                                     ("m", "m", "rad", "rad", "m/s", "rad/s", "rad/s"))},
 }
 
 PANDAS_MISSING = ("SimResult.to_pandas() needs pandas, which is optional: "

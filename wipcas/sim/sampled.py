@@ -740,25 +740,25 @@ def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Ra
     S = np.zeros(nS)
     S[:7] = lp.x0
     S[9:9 + len(lp.a0)] = impl.a0
-    Rs, stop, k_end, S_end = [], Stop.COMPLETED, n, None
-    Sc = None
+    stop, k_end, S_end = Stop.COMPLETED, n, None
     buf, trigger = f.buffer()                 # NumPy buffers (column-major), no DM round trips
     nR = step.size1_out(2)
     S_in, P_in = np.array(S), np.ascontiguousarray(P, dtype=float)
     buf.set_arg(0, memoryview(S_in))
     buf.set_arg(1, memoryview(P_in))
+    UT = np.ascontiguousarray(U.T)            # (samples, 25): one chunk is a contiguous block
+    RT = np.zeros((n_chunks * FAST_CHUNK, nR))
+    Sc_T = np.zeros((FAST_CHUNK, nS))
+    buf.set_res(0, memoryview(Sc_T))
+    done = 0
     for c in range(n_chunks):
-        Uc = np.ascontiguousarray(U[:, c * FAST_CHUNK:(c + 1) * FAST_CHUNK].T)
-        Sc_T, Rc_T = np.zeros((FAST_CHUNK, nS)), np.zeros((FAST_CHUNK, nR))
-        buf.set_arg(2, memoryview(Uc))
-        buf.set_res(0, memoryview(Sc_T))
-        buf.set_res(1, memoryview(Rc_T))
+        lo, hi = c * FAST_CHUNK, (c + 1) * FAST_CHUNK
+        buf.set_arg(2, memoryview(UT[lo:hi]))
+        buf.set_res(1, memoryview(RT[lo:hi]))
         trigger()
-        Sc, Rc = Sc_T.T, Rc_T.T
-        Rs.append(Rc)
-        X = Sc[:7]
-        k0 = c * FAST_CHUNK
-        last = min(FAST_CHUNK, n - k0)             # steps whose result is a sample 1..n
+        done = hi
+        X = Sc_T[:, :7].T
+        last = min(FAST_CHUNK, n - lo)             # steps whose result is a sample 1..n
         if last > 0:
             bad_div = ~np.all(np.abs(X[:, :last]) <= DIVERGENCE_LIMIT, axis=0)
             bad_fall = np.abs(X[3, :last]) >= FALL_ANGLE
@@ -766,12 +766,12 @@ def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Ra
             if bad.size:
                 j = int(bad[0])
                 stop = Stop.DIVERGED if bad_div[j] else Stop.FELL
-                k_end, S_end = k0 + j + 1, Sc[:, j]
+                k_end, S_end = lo + j + 1, Sc_T[j].copy()
                 break
-        S_in[:] = Sc[:, -1]
-    if stop is Stop.COMPLETED:           # the state after sample n (the Python loop's end)
-        S_end = Sc[:, n - (n_chunks - 1) * FAST_CHUNK]
-    R = np.hstack(Rs)
+        if stop is Stop.COMPLETED and lo <= n < hi:  # the state after sample n (the Python loop's end)
+            S_end = Sc_T[n - lo].copy()
+        S_in[:] = Sc_T[-1]
+    R = RT[:done].T
     n_a = len(impl.a0)
     last_k = k_end if stop is Stop.COMPLETED else k_end - 1
     R = R[:, :last_k + 1]
@@ -795,9 +795,13 @@ def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Ra
 
 def _refs(sc: Scenario, N: int) -> np.ndarray:
     """The reference ref[7] at the N samples k dt (the model implementation's)."""
+    return np.asarray(_ref_map(sc.trajectory, N)(np.arange(N)[None, :] * FIRMWARE_DT))
+
+
+@lru_cache(maxsize=8)
+def _ref_map(trajectory, N: int) -> ca.Function:
     t = ca.SX.sym("t")
-    F = ca.Function("wip_ref_map", [t], [sc.trajectory.function()(t)]).map(N)
-    return np.asarray(F(np.arange(N)[None, :] * FIRMWARE_DT))
+    return ca.Function("wip_ref_map", [t], [trajectory.function()(t)]).map(N)
 
 
 # --------------------------------------------------------------------------- result

@@ -23,8 +23,11 @@ from wipcas.sim.scenario import Implementation, Scenario
 #: ``n_saturated``: controller samples with a clipped torque (firmware: its own counter,
 #: ``wip_ctx.n_saturated``, over the 1 kHz samples; model: output-grid samples with a torque
 #: at the limit); ``n_status``: non-OK firmware statuses (model: 0) -- issue 17.
+#: ``peak_current_A`` ([motors]) and ``max_abs_err_theta`` ([sensors]: the estimate's
+#: largest tilt error, rad) are empty for runs without them (issue 16).
 RESULT_COLUMNS = ("outcome", "settle_time_s", "t_fall_s", "max_abs_theta", "peak_torque",
-                  "final_position_error", "n_saturated", "n_status")
+                  "final_position_error", "peak_current_A", "max_abs_err_theta",
+                  "n_saturated", "n_status")
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,8 @@ def row(point: RunPoint, result) -> dict:
         "max_abs_theta": m["max_abs_theta"],
         "peak_torque": max(peaks) if peaks else None,
         "final_position_error": _number(math.hypot(float(c["x_e"][-1]), float(c["y_e"][-1]))),
+        "peak_current_A": m.get("peak_current_A"),
+        "max_abs_err_theta": m.get("max_abs_err_theta"),
         "n_saturated": m.get("n_saturated", _saturated(result)),
         "n_status": m.get("n_status", 0),
     }

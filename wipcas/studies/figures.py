@@ -18,7 +18,16 @@ from wipcas.plots.figures import DPI  # noqa: E402  (200 dpi, as the run figures
 UNITS = {"m_p": "kg", "m_c": "kg", "m_w": "kg", "J_w": "kg m^2", "J_phi": "kg m^2",
          "J_c": "kg m^2", "r": "m", "l": "m", "d": "m", "g": "m/s^2",
          "x_e": "m", "y_e": "m", "phi_e": "rad", "theta": "rad", "v": "m/s", "omega": "rad/s",
-         "theta_dot": "rad/s"}
+         "theta_dot": "rad/s",
+         # issue 16: the true motors and the sensors
+         "motors.R": "ohm", "motors.k_t": "N m/A", "motors.N": "1", "motors.eta": "1",
+         "motors.V_bat": "V", "motors.i_max": "A", "motors.b": "N m s/rad", "motors.tau_c": "N m",
+         "motors.w_c": "rad/s", "sensors.imu_height": "m", "sensors.gyro_noise": "rad/s",
+         "sensors.gyro_noise_density": "rad/s/sqrt(Hz)", "sensors.accel_noise": "m/s^2",
+         "sensors.accel_noise_density": "m/s^2/sqrt(Hz)", "sensors.gyro_bias_walk": "rad/s/sqrt(s)",
+         "sensors.gyro_range": "rad/s", "sensors.accel_range": "m/s^2",
+         **{f"sensors.gyro_bias_{c}": "rad/s" for c in "xyz"},
+         **{f"sensors.accel_bias_{c}": "m/s^2" for c in "xyz"}}
 
 
 def axis_label(name: str) -> str:
