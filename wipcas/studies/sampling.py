@@ -116,6 +116,8 @@ def apply_point(base: Scenario, point: RunPoint, torque_limit: float | None = No
         changes["vehicle"] = replace(base.vehicle, **veh)
     for sec in ("motors", "sensors"):          # issue 16: the TRUE motors, the sensors
         obj = getattr(base, sec)
+        if obj is None:       # (wipcas compare's exact-state variants: nothing of it to vary)
+            continue
         mine = {k: v for k, v in vals.items() if k.startswith(sec + ".")}
         upd: dict = {}
         for k, v in mine.items():

@@ -48,21 +48,30 @@ def run(args) -> int:
     # implementation = "firmware": the families with firmware support (corrected) run as the
     # firmware, the others on the model (comparison.json says which ran how)
     fw = scenario.implementation is Implementation.FIRMWARE
-    scenarios = compare.variant_scenarios(
-        dataclasses.replace(scenario, implementation=Implementation.MODEL) if fw else scenario)
-    if fw:
+    # [sensors]/[motors] (issue 16): likewise, the families with a discrete controller step
+    # (corrected) run in the sensor loop, the others on the exact state with ideal torques
+    loop16 = {k: getattr(scenario, k) for k in ("sensors", "estimator", "motors",
+                                                 "controller_motors", "delay_samples")}
+    sensor_loop = scenario.sensors is not None or scenario.motors is not None
+    plain = dataclasses.replace(scenario, implementation=Implementation.MODEL, sensors=None,
+                                estimator=None, motors=None, controller_motors=None,
+                                delay_samples=0)
+    scenarios = compare.variant_scenarios(plain if (fw or sensor_loop) else scenario)
+    if fw or sensor_loop:
         for v, sc in list(scenarios.items()):
             if sc.controller.family.firmware is not None:
-                scenarios[v] = dataclasses.replace(sc, implementation=Implementation.FIRMWARE,
-                                                   precision=scenario.precision)
+                scenarios[v] = dataclasses.replace(sc, implementation=scenario.implementation,
+                                                   precision=scenario.precision, **loop16)
     results = {}
     for v, sc in scenarios.items():
         results[v] = simulate(sc)
         raise_if_interrupted()
     rows = {v: compare.row(r) for v, r in results.items()}
     for v, sc in scenarios.items():
-        rows[v]["implementation"] = (f"firmware ({sc.precision.value})"
-                                     if sc.implementation is Implementation.FIRMWARE else "model")
+        rows[v]["implementation"] = ((f"firmware ({sc.precision.value})"
+                                      if sc.implementation is Implementation.FIRMWARE else "model")
+                                     + (" + sensors/estimator/motors" if sc.sampled and (
+                                         sc.sensors is not None or sc.motors is not None) else ""))
     mc = _montecarlo(scenarios, args) if getattr(scenario, "montecarlo", None) else None
     if mc:
         for v, s in mc.items():
