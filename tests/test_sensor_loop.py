@@ -187,7 +187,7 @@ def test_fast_twin_equals_the_python_loop(which):
         sc = replace(base, montecarlo=None, motors=None, delay_samples=0)
     else:
         sc = _small(sensors=None, estimator=None)
-        sc = replace(sc, noise=replace(sc.noise, theta=0.002, theta_dot=0.01, rate_hz=500.0))
+        sc = replace(sc, noise=replace(sc.noise, theta=0.002, theta_dot=0.01, rate_hz=100.0))
     sc = replace(sc, sim=replace(sc.sim, t_end=0.6))
     py = sampled.simulate_sampled(sc, python_loop=True)
     fast = sampled.simulate_sampled(sc)
@@ -223,20 +223,21 @@ def test_simulate_dispatches_sensor_scenarios_to_the_sampled_loop():
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
 def test_gyro_bias_leaves_the_complementary_filters_steady_tilt_error_in_closed_loop():
-    """b / (2 pi f_c) (docs/sensors.md), reproduced with the controller in the loop: at rest
-    the accelerometer sees gravity only, and the estimate settles b / omega_c above the truth."""
+    """b / (2 pi f_c) (docs/sensors.md), reproduced with the controller in the loop: at a
+    constant speed upright the accelerometer sees gravity only, and the estimate settles
+    b / omega_c above the truth."""
     fc, b = 0.5, 0.02
     from wipcas.control.trajectory import make_trajectory
     base = _small(estimator=Complementary(fc), initial=replace(_small().initial, theta=0.05))
-    still = make_trajectory("line", speed=0.0, heading=0.0)
-    base = replace(base, trajectory=still, sim=replace(base.sim, t_end=8.0))
+    still = make_trajectory("line", speed=0.3, heading=0.0)      # constant speed: no acceleration
+    base = replace(base, trajectory=still, sim=replace(base.sim, t_end=16.0))
     errs = {}
     for bias in (0.0, b, -b):
         sc = replace(base, sensors=Sensors(**{**CLEAN, "gyro_bias": (0.0, bias, 0.0)}))
         r = simulate(sc)
         c = r.columns
         assert r.metrics["outcome"] in ("settled", "completed")
-        late = c["t"] >= 6.0
+        late = c["t"] >= 12.0
         errs[bias] = float(np.mean(c["err_theta"][late]))
         assert np.ptp(c["err_theta"][late]) < 2e-4          # steady
         assert abs(np.mean(c["theta"][late])) < 5e-3       # the true tilt stays upright

@@ -145,6 +145,15 @@ def _api_pages() -> dict[str, str]:
 _BASE = {"vehicle": {"preset": "paper"},
          "trajectory": {"kind": "circle", "radius": 2.0, "omega": 0.5}}
 _PROBES = ("?", -1, 0, 0.5, 1.5, 1e300, True, [1.0], {"a": 1})
+#: a complete [sensors], [estimator], [motors] (scenarios/small_robot_sensors.toml's)
+_SENSOR_SECTIONS = {
+    "sensors": {"imu_rate_hz": 1000.0, "imu_height": 0.15, "gyro_noise_density": 8.7e-05,
+                "accel_noise_density": 0.0039, "gyro_bias": [0.0, 0.0, 0.0],
+                "gyro_bias_walk": 0.0, "accel_bias": [0.0, 0.0, 0.0], "gyro_range": 8.73,
+                "accel_range": 39.2, "encoder_cpr": 1920, "encoder_rate_hz": 1000.0, "seed": 1},
+    "estimator": {"kind": "complementary", "crossover_hz": 0.5},
+    "motors": {"R": 2.2, "k_t": 0.0104, "N": 30.0, "eta": 0.8, "V_bat": 12.0, "i_max": 3.0,
+               "b": 0.0001, "tau_c": 0.01, "w_c": 0.5, "delay_samples": 1}}
 _HINT = re.compile(r" \((?:got |nan and inf|this integer|true/false)[^)]*\)")
 
 
@@ -363,6 +372,22 @@ def scenario_reference() -> str:
     pbase = {**copy.deepcopy(_BASE), "push": {"t": 1.0, "theta_dot": 0.1}}
     L += _table([(f"`{k}`", "required", "; ".join(_rules("push", k, pbase)), "")
                  for k in keys], head)
+    # [sensors], [estimator], [motors] (issue 16): every key required (the one of each noise
+    # pair, L optional), so the probes run against a complete set of the three sections
+    from wipcas.control.estimator import Complementary
+    from wipcas.model.motors import MotorParams
+    from wipcas.model.sensors import Sensors
+    sbase = {**copy.deepcopy(_BASE), **copy.deepcopy(_SENSOR_SECTIONS)}
+    for section, cls in (("sensors", Sensors), ("estimator", Complementary),
+                         ("motors", MotorParams)):
+        keys = _allowed_keys(section, sbase)
+        docs = {**_field_docs(cls), "kind": "the estimator kind (wipcas.control.estimator)",
+                "delay_samples": "0, or 1: the duty computed at sample k is applied at k + 1"}
+        L += [f"## `[{section}]`", "", (comments.get((section, ""), "") + ".").strip(), ""]
+        L += _table([(f"`{k}`", "optional" if k == "L" else "required",
+                      "; ".join(_rules(section, k, sbase)), docs.get(k, "")) for k in keys], head)
+    L += ["## `[controller.motors]`", "", (comments.get(("controller.motors", ""), "")
+                                          + ". Keys: those of `[motors]` but `delay_samples`."), ""]
     # montecarlo
     mbase = {**copy.deepcopy(_BASE), "montecarlo": {}}
     msc, mres = _resolved(mbase)
