@@ -293,3 +293,11 @@ def test_montecarlo_vary_errors_name_the_key():
     d["montecarlo"]["vary"]["sensors"].pop("gyro_bias_x")
     with pytest.raises(ConfigError, match=r"vary.sensors.gyro_bias_y: the scenario has no \[sensors\]"):
         scenario_from_dict(d, source="x.toml")
+
+
+def test_montecarlo_vary_interval_must_stay_valid():
+    d = tomllib.loads(SMALL.read_text())
+    d["montecarlo"]["vary"]["motors"]["eta"] = 0.3          # 0.8 * 1.3 > 1
+    with pytest.raises(ConfigError, match=r"\[montecarlo\].vary.motors.eta = 0.3: the interval "
+                                          r"\[0.56, 1.04\] leaves the valid range \(motors.eta"):
+        scenario_from_dict(d, source="x.toml")

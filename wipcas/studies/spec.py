@@ -123,10 +123,30 @@ class MonteCarloSpec:
         """ValueError if the study-wide sensor noise cannot run with ``scenario`` (its
         rate against the rk step; the message names ``[montecarlo].sensor_noise``), or if
         ``vary`` names motors.* / sensors.* without [motors] / [sensors]."""
-        for k, _ in self.vary:
+        for k, w in self.vary:
             sec = k.split(".", 1)[0] if "." in k else None
-            if sec is not None and getattr(scenario, sec) is None:
+            if sec is None:
+                continue
+            obj = getattr(scenario, sec)
+            if obj is None:
                 raise ValueError(f"[montecarlo].vary.{k}: the scenario has no [{sec}] section")
+            name = k.split(".", 1)[1]
+            i = "xyz".index(name[-1]) if name[:-2] in ("gyro_bias", "accel_bias") else None
+            field_ = name[:-2] if i is not None else name
+            nom = getattr(obj, field_) if i is None else getattr(obj, field_)[i]
+            ends = w if isinstance(w, tuple) else (nom * (1 - w), nom * (1 + w))
+            for v in ends:                   # both ends of the interval must be valid
+                value = v
+                if i is not None:
+                    vec = list(getattr(obj, field_))
+                    vec[i] = v
+                    value = tuple(vec)
+                try:
+                    replace(obj, **{field_: value})
+                except ValueError as err:
+                    raise ValueError(f"[montecarlo].vary.{k} = {show_value(list(w) if isinstance(w, tuple) else w)}: "
+                                     f"the interval [{min(ends):g}, {max(ends):g}] leaves the "
+                                     f"valid range ({err})") from None
         if self.sensor_noise is None:
             return
         try:
