@@ -115,8 +115,8 @@ def test_mc_outputs(study):
     rows = read_rows(out / "runs.csv")
     header = (out / "runs.csv").read_text().splitlines()[0].split(",")
     assert header == ["run", "m_p", "J_c", "l", "theta", "theta_dot", "outcome", "settle_time_s",
-                      "t_fall_s", "max_abs_theta", "peak_torque", "final_position_error", "n_saturated",
-                       "n_status"]
+                      "t_fall_s", "max_abs_theta", "peak_torque", "final_position_error",
+                      "peak_current_A", "max_abs_err_theta", "n_saturated", "n_status"]
     assert [x["run"] for x in rows] == list(range(6))
     # the study's torque limit holds in every run, and binds in some (theta(0) up to 0.3 rad)
     assert all(x["peak_torque"] <= 20.0 for x in rows)

@@ -160,8 +160,9 @@ def test_rows_carry_the_run_and_its_results(base):
     batch, points = plan(base, spec)
     r = run_chunk(batch, points[1:])[0]
     assert list(r) == ["run", "m_p", "J_c", "l", "outcome", "settle_time_s", "t_fall_s",
-                       "max_abs_theta", "peak_torque", "final_position_error", "n_saturated",
-                       "n_status"]
+                       "max_abs_theta", "peak_torque", "final_position_error", "peak_current_A",
+                       "max_abs_err_theta", "n_saturated", "n_status"]
+    assert r["peak_current_A"] is None and r["max_abs_err_theta"] is None   # no [motors]/[sensors]
     assert r["run"] == 1 and r["outcome"] in ("settled", "completed")
     assert r["max_abs_theta"] >= abs(base.initial.theta) and r["peak_torque"] > 0
 
