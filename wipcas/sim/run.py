@@ -13,15 +13,16 @@ def simulate(scenario: Scenario, *, vm: bool = False) -> SimResult:
     A SIGINT raises KeyboardInterrupt (never a result).
 
     ``vm=True`` runs CasADi's virtual machine instead of the compiled code (to check it).
-    ``[controller] implementation = "firmware"``, or ``[sensors]`` / ``[motors]`` (issue 16):
-    the sampled-data loop (:func:`wipcas.sim.sampled.simulate_sampled`; ``vm`` does not
-    apply)."""
+    ``[controller] implementation = "firmware"``: the generated C in the sampled-data loop
+    (:func:`wipcas.sim.sampled.simulate_sampled`; ``vm`` does not apply); ``"qemu"``: its
+    Cortex-M4F build under QEMU in that loop (``wipcas.cgen.hil``); ``[sensors]`` /
+    ``[motors]`` (issue 16): the sampled-data loop with sensors, estimator and motors."""
     if not isinstance(scenario, Scenario):
         hint = (" (load a TOML file with wipcas.load_scenario(path) first)"
                 if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__") else "")
         raise TypeError(f"simulate(scenario={scenario!r}): expected a wipcas.Scenario, "
                         f"got {type(scenario).__name__}{hint}")
-    if scenario.implementation is Implementation.FIRMWARE or scenario.sampled:
+    if scenario.implementation.is_firmware or scenario.sampled:    # firmware, qemu, issue 16
         from wipcas.sim.sampled import simulate_sampled
         return simulate_sampled(scenario)
     return run([scenario], vm=vm, workers=1)[0]
@@ -33,7 +34,7 @@ def simulate_batch(scenarios, workers: int = 1, *, vm: bool = False) -> list[Sim
     scenario's single run.  Firmware scenarios (``implementation = "firmware"``) run one by
     one in the sampled-data loop; the results keep the order of ``scenarios``."""
     scenarios = list(scenarios)
-    fw = [getattr(sc, "implementation", None) is Implementation.FIRMWARE
+    fw = [getattr(sc, "implementation", Implementation.MODEL).is_firmware
           or getattr(sc, "sampled", False) for sc in scenarios]
     if not any(fw):
         return run(scenarios, vm=vm, workers=workers)

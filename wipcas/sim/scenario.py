@@ -27,6 +27,12 @@ class Implementation(Option):
 
     MODEL = "model"         # the CasADi law inside the continuous loop (the default)
     FIRMWARE = "firmware"   # the generated C of `wipcas codegen`, sampled at FIRMWARE_DT (SIL)
+    QEMU = "qemu"           # its Cortex-M4F build under QEMU, lock-step with the host plant (HIL rehearsal)
+
+    @property
+    def is_firmware(self) -> bool:
+        """True for the implementations that run the generated C (firmware, qemu)."""
+        return self is not Implementation.MODEL
 
 
 class Precision(Option):
@@ -265,13 +271,13 @@ class Scenario:
                                  f"'cvodes' its period 1/rate_hz must be a multiple or a divisor "
                                  f"of sim.dt_out = {sim.dt_out} s")
         self._check_sensor_sections()
-        if self.implementation is Implementation.FIRMWARE or self.sampled:
+        if self.implementation.is_firmware or self.sampled:
             self._check_firmware()
 
     @property
     def sampled(self) -> bool:
         """True if the run is a sampled-data run (firmware, ``[sensors]`` or ``[motors]``)."""
-        return (self.implementation is Implementation.FIRMWARE or self.sensors is not None
+        return (self.implementation.is_firmware or self.sensors is not None
                 or self.motors is not None)
 
     @property
@@ -331,8 +337,8 @@ class Scenario:
 
     def _check_firmware(self):
         """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""
-        why = ("controller.implementation = 'firmware'"
-               if self.implementation is Implementation.FIRMWARE else
+        why = (f"controller.implementation = {self.implementation.value!r}"
+               if self.implementation.is_firmware else
                "[sensors]/[motors] (a sampled-data run)")
         if self.controller.family.firmware is None:
             raise ValueError(f"{why}: controller.variant = "
