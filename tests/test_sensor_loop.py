@@ -301,3 +301,9 @@ def test_montecarlo_vary_interval_must_stay_valid():
     with pytest.raises(ConfigError, match=r"\[montecarlo\].vary.motors.eta = 0.3: the interval "
                                           r"\[0.56, 1.04\] leaves the valid range \(motors.eta"):
         scenario_from_dict(d, source="x.toml")
+
+
+def test_the_sensor_loop_honours_the_wall_clock_budget():
+    sc = _small(sim=replace(_small().sim, t_end=1.0, max_wall_s=1e-9))
+    r = sampled.simulate_sampled(sc, python_loop=True, diagnostics=False)
+    assert r.stop is sampled.Stop.BUDGET and r.t[-1] == pytest.approx(0.256)
