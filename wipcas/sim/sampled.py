@@ -63,18 +63,22 @@ import casadi as ca
 import numpy as np
 
 from wipcas.base.errors import UsageError
+from wipcas.control import estimator as estimators
 from wipcas.control.planner import posture_error
 from wipcas.control.trajectory import REF_NAMES
+from wipcas.model import exported as model
+from wipcas.model import motors as motor_model
 from wipcas.model.exported import STATE_NAMES
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
-from wipcas.sim import compiler, discrete
+from wipcas.sim import actuators, compiler, discrete, sensing
 from wipcas.sim.outcome import Stop
 from wipcas.sim.result import SimResult
 from wipcas.sim.scenario import FIRMWARE_DT, Implementation, Precision, Scenario
 
 __all__ = ["FirmwareKit", "ModelImplementation", "FirmwareImplementation", "SampledResult",
-           "simulate_sampled", "run_python", "set_kit_writer", "kit_for", "config_values",
-           "STOPPING", "INPUT_LIMIT", "FLAGS", "set_qemu_factory", "qemu_for", "CLOCK_EVERY"]
+           "RawSensors", "simulate_sampled", "run_python", "set_kit_writer", "kit_for",
+           "config_values", "STOPPING", "INPUT_LIMIT", "FLAGS", "set_qemu_factory", "qemu_for",
+           "CLOCK_EVERY"]
 
 #: wip_config.input_limit of the loop (= wipcas.cgen.config.INPUT_LIMIT_DEFAULT)
 INPUT_LIMIT = 1e6
@@ -230,14 +234,80 @@ class ModelImplementation:
         self.c = ctrl.param_vector()
         self.tau_max = ctrl.torque_limit
         from wipcas.sim.closedloop import initial_state
-        self.a0 = np.asarray(initial_state(scenario), dtype=float)[7:]
+        X0 = np.asarray(initial_state(scenario), dtype=float)
+        self.a0 = X0[7:]
+        # issue 16: the estimator (through its kind's interface only) and the inverse motor model
+        self.sensors, self.motors = scenario.sensors, scenario.believed_motors
+        act = ctrl.actuation                   # what the controller believes
+        if self.sensors is not None:
+            kind = scenario.estimator.kind
+            self.F_est = estimators.function(kind, act)
+            self.F_init = estimators.init_function(kind, act)
+            self.q = np.asarray(scenario.estimator_params(), dtype=float)
+            self.pose0 = X0[:3].copy()         # the odometry frame is the reference's ground frame
+            self.cpr = self.sensors.encoder_cpr
+        if self.motors is not None:
+            self.F_duty = _duty_function()
+            self.mp = self.motors.as_vector()
+            if self.sensors is None:           # the encoder rate of the measured state
+                self.F_enc = model.encoders(act)
+                self.p_nom = ctrl.nominal.as_vector()
         self.reset()
 
     def reset(self) -> int:
-        """Back to the initial adaptive state, counters cleared; returns status 0 (OK)."""
+        """Back to the initial adaptive state, counters cleared, the estimator uninitialised;
+        returns status 0 (OK)."""
         self.a = self.a0.copy()
         self.n_saturated = 0
+        self.z = None
+        self.counts_prev = None
+        self.tau_prev = np.zeros(2)
+        self.y_hat = np.full(7, np.nan)
         return 0
+
+    def estimate(self) -> np.ndarray:
+        """A copy of the last estimate y_hat (NaN before the first sample)."""
+        return self.y_hat.copy()
+
+    def last_torque(self) -> np.ndarray:
+        """The torques (N*m) the controller commanded at the last sample (before the motor
+        model)."""
+        return self.tau_prev.copy()
+
+    def _duty(self, tau: np.ndarray, rate, v_bat: float) -> np.ndarray:
+        mp = self.mp.copy()
+        mp[4] = v_bat
+        return np.asarray(self.F_duty(tau, rate, mp)).ravel()
+
+    def step_sensors(self, t: float, raw: "RawSensors", ref: np.ndarray):
+        """One sample from raw sensors (docs/sensors-in-the-loop.md): count differences ->
+        the estimator (initialised at the first sample) -> the controller step on y_hat ->
+        torques clipped to tau_max -> with [motors] the inverse motor model's duties at the
+        encoder rate and the measured V_bat.  Returns (command, status 0)."""
+        counts = np.asarray(raw.enc, dtype=np.int64)
+        dcount = (np.zeros(2) if self.counts_prev is None
+                  else (counts - self.counts_prev).astype(float))
+        self.counts_prev = counts.copy()
+        meas = np.concatenate([raw.gyro, raw.accel, dcount])
+        if self.z is None:
+            self.z = np.asarray(self.F_init(meas, self.pose0, self.q)).ravel()
+        z, y_hat = self.F_est(self.z, meas, self.tau_prev, self.q)
+        self.z, self.y_hat = np.asarray(z).ravel(), np.asarray(y_hat).ravel()
+        tau, _ = self.step(t, self.y_hat, ref)
+        self.tau_prev = tau
+        if self.motors is None:
+            return tau, 0
+        rate = 2 * math.pi * dcount / (self.cpr * FIRMWARE_DT)
+        return self._duty(tau, rate, float(raw.v_bat)), 0
+
+    def step_motor(self, t: float, y: np.ndarray, ref: np.ndarray, v_bat: float):
+        """[motors] without [sensors]: the controller step on the measured state y, then the
+        inverse motor model at the encoder rate of y (``wip_encoders(y, p_nominal)``) and the
+        measured battery voltage ``v_bat``.  Returns (duties, status 0)."""
+        tau, _ = self.step(t, y, ref)
+        self.tau_prev = tau
+        rate = np.asarray(self.F_enc(y, self.p_nom)).ravel()
+        return self._duty(tau, rate, float(v_bat)), 0
 
     def adaptive(self) -> np.ndarray:
         """A copy of the adaptive state a."""
@@ -351,6 +421,26 @@ class FirmwareImplementation:
                     list(zip(ev_k[:kept].tolist(), ev_st[:kept].tolist())), int(n_ev.value))
 
 
+@lru_cache(maxsize=1)
+def _duty_function() -> ca.Function:
+    """(tau[2], rate[2], mp[9]) -> duty[2]: ``wip_motor_duty`` per wheel."""
+    tau, rate = ca.SX.sym("tau", 2), ca.SX.sym("rate", 2)
+    mp = ca.SX.sym("mp", len(motor_model.MOTOR_PARAM_NAMES))
+    duty = ca.vertcat(*(motor_model.duty_for(tau[i], rate[i], mp) for i in range(2)))
+    return ca.Function("wip_motor_duty2", [tau, rate, mp], [duty])
+
+
+@dataclass(frozen=True)
+class RawSensors:
+    """One sample of raw sensors, as the firmware's ``wip_sensors``: gyro[3] (rad/s),
+    accel[3] (m/s^2), enc[2] (int64 counters, counts per wheel revolution), v_bat (V)."""
+
+    gyro: np.ndarray
+    accel: np.ndarray
+    enc: np.ndarray
+    v_bat: float
+
+
 # --------------------------------------------------------------------------- the loop
 @dataclass
 class _Loop:
@@ -366,6 +456,11 @@ class _Loop:
     kick: float
     a0: np.ndarray             # the model's initial adaptive state (diagnostics only)
     max_wall_s: float = math.inf   # [sim] max_wall_s: the wall-clock budget of the loop
+    streams: sensing.SensorStreams | None = None   # [sensors]: the drawn error streams
+    mp: np.ndarray | None = None                   # [motors]: the TRUE motor vector
+    delay: int = 0                                 # [motors] delay_samples
+    h: float = 0.0                                 # [sensors] imu_height
+    sensor_loop: bool = False                      # [sensors] or [motors]: the loop of issue 16
 
 
 @dataclass
@@ -380,6 +475,7 @@ class _Raw:
     end: tuple                 # (x, tau, ref, status, a) at k_end
     events: list               # [(k, status)], the first MAX_EVENTS
     n_events: int
+    extra: dict = field(default_factory=dict)   # the sensor loop's columns (_SENSOR_COLUMNS)
 
 
 def _loop(scenario: Scenario) -> _Loop:
@@ -397,8 +493,17 @@ def _loop(scenario: Scenario) -> _Loop:
     kick_k = -1 if push is None else int(round(push.t / FIRMWARE_DT))
     kick = 0.0 if push is None else float(push.theta_dot)
     X0 = np.asarray(initial_state(scenario), dtype=float)
-    return _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:],
-                 float(o.max_wall_s))
+    lp = _Loop(n, m, X0[:7], scenario.vehicle.as_vector(), noise, per, kick_k, kick, X0[7:],
+               float(o.max_wall_s))
+    if scenario.sensors is not None or scenario.motors is not None:
+        lp.sensor_loop = True
+        if scenario.sensors is not None:
+            lp.streams = sensing.streams(scenario.sensors, n, FIRMWARE_DT)
+            lp.h = scenario.sensors.imu_height
+        if scenario.motors is not None:
+            lp.mp = scenario.motors.as_vector()
+            lp.delay = scenario.delay_samples
+    return lp
 
 
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
@@ -406,6 +511,8 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
     budget included: checked every ``CLOCK_EVERY`` samples).  ``impl.reset()`` must have
     returned 0."""
     lp = _loop(scenario) if loop is None else loop
+    if lp.sensor_loop:
+        return _run_sensor_loop(scenario, impl, lp)
     deadline = time.perf_counter() + lp.max_wall_s
     _, F_p = discrete._step_functions(discrete.firmware_controller(scenario).structure,
                                       scenario.actuation)
@@ -449,6 +556,296 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
                 np.array(STs, dtype=int), (x, tau, ref, st, impl.adaptive()), events, n_ev)
 
 
+#: the sensor loop's recorded arrays (columns per output row) and their widths
+_SENSOR_COLUMNS = {"SENS": 8, "YHAT": 7, "TAUCMD": 2, "TAUM": 2, "CUR": 2}
+
+
+def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
+    """The loop of issue 16 (docs/sensors-in-the-loop.md; notes core16): the plant with
+    encoder angles and motors between samples, the sensors sampled at t_k-, the
+    implementation's ``step_sensors`` (or ``step_motor`` without [sensors])."""
+    deadline = time.perf_counter() + lp.max_wall_s
+    with_motors = lp.mp is not None
+    F_rates = actuators.rates_function(with_motors, scenario.actuation)
+    F_step = actuators.step_function(with_motors, scenario.actuation)
+    F_imu = model.imu()
+    mp = lp.mp if with_motors else np.zeros(len(motor_model.MOTOR_PARAM_NAMES))
+    v_bat = float(mp[4])
+    ss = lp.streams
+    xa = np.concatenate([lp.x0, [0.0, 0.0]])
+    u_applied, cmd_prev = np.zeros(2), np.zeros(2)
+    gyro, accel, counts = np.zeros(3), np.zeros(3), np.zeros(2, dtype=np.int64)
+    rec = {k: [] for k in ("X", "A", "CMD", "REF", "ST") + tuple(_SENSOR_COLUMNS)}
+    events, n_ev, stop, k = [], 0, Stop.COMPLETED, 0
+    cmd, ref, st = np.zeros(2), np.zeros(7), 0
+    peak_i = 0.0
+    last = {}
+    while True:
+        t = k * FIRMWARE_DT
+        if k == lp.kick_k:
+            xa[6] += lp.kick
+        xa_dot, _, cur = F_rates(xa, u_applied, lp.p, mp)          # at t_k-
+        peak_i = max(peak_i, float(np.max(np.abs(np.asarray(cur)))))
+        ref = impl.reference(t)
+        grid = k % lp.m == 0
+        if grid:
+            rec["A"].append(impl.adaptive())
+        if ss is not None:
+            if k % ss.imu_per == 0:
+                g_true, a_true = F_imu(xa[:7], np.asarray(xa_dot).ravel()[:7], lp.p, lp.h)
+                gyro, accel = sensing.imu_reading(ss, k // ss.imu_per, g_true, a_true)
+            if k % ss.enc_per == 0:
+                counts = sensing.encoder_counts(xa[7:9], ss.cpr)
+            cmd, st = impl.step_sensors(t, RawSensors(gyro, accel, counts, v_bat), ref)
+        else:
+            y = xa[:7] if lp.noise is None else \
+                xa[:7] + lp.noise[min(k // lp.noise_per, len(lp.noise) - 1)]
+            cmd, st = impl.step_motor(t, y, ref, v_bat)
+        cmd = np.asarray(cmd, dtype=float).ravel()
+        u_applied = cmd if lp.delay == 0 else cmd_prev
+        cmd_prev = cmd
+        _, tau_m, cur_p = F_rates(xa, u_applied, lp.p, mp)          # at t_k+ (what is applied)
+        cur_p = np.asarray(cur_p).ravel()
+        peak_i = max(peak_i, float(np.max(np.abs(cur_p))))
+        if grid or k == lp.n:
+            last = {"SENS": np.concatenate([gyro, accel, counts.astype(float)]),
+                    "YHAT": (impl.estimate() if ss is not None else np.full(7, np.nan)),
+                    "TAUCMD": impl.last_torque(), "TAUM": np.asarray(tau_m).ravel(),
+                    "CUR": cur_p}
+        if grid:
+            rec["X"].append(xa[:7].copy()), rec["CMD"].append(cmd), rec["REF"].append(ref)
+            rec["ST"].append(st)
+            for key in _SENSOR_COLUMNS:
+                rec[key].append(last[key])
+        if st != 0:
+            if n_ev < MAX_EVENTS:
+                events.append((k, st))
+            n_ev += 1
+            if st in STOPPING:
+                stop = Stop.FIRMWARE_FAULT
+                break
+        if k == lp.n:
+            break
+        if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
+            stop = Stop.BUDGET
+            break
+        xa = np.asarray(F_step(xa, u_applied, lp.p, mp, FIRMWARE_DT)).ravel()
+        k += 1
+        x = xa[:7]
+        if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
+            stop = Stop.DIVERGED
+            break
+        if abs(x[3]) >= FALL_ANGLE:
+            stop = Stop.FELL
+            break
+    n_a = len(impl.adaptive())
+    extra = {key: np.array(rec[key], dtype=float).reshape(-1, w)
+             for key, w in _SENSOR_COLUMNS.items()}
+    extra["end"] = last
+    extra["peak_current"] = peak_i
+    return _Raw(stop, k, np.array(rec["X"]).reshape(-1, 7), np.array(rec["A"]).reshape(-1, n_a),
+                np.array(rec["CMD"]).reshape(-1, 2), np.array(rec["REF"]).reshape(-1, 7),
+                np.array(rec["ST"], dtype=int), (xa[:7].copy(), cmd, ref, st, impl.adaptive()),
+                events, n_ev, extra)
+
+
+# --------------------------------------------------------------------------- fast twin
+#: samples per call of the compiled sensor loop (the fall test runs between calls)
+FAST_CHUNK = 1000
+
+
+@lru_cache(maxsize=8)
+def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_motors: bool,
+               delay: int) -> ca.Function:
+    """One sample of :func:`_run_sensor_loop` with :class:`ModelImplementation`, as one
+    CasADi Function (the same Functions composed; the held values in the state S):
+    ``(S, P, U) -> (S_next, P, R)`` with S = [xa(9), a, z, gyro(3), accel(3), counts(2),
+    counts_prev(2), tau_prev(2), cmd_prev(2), u_applied(2), started], P the run's
+    parameters, U = [ref(7), gyro_err(3), accel_err(3), imu_flag, enc_flag, kick, noise(7)],
+    R the recorded values of the sample (``_FAST_R``)."""
+    F_c = discrete._step_functions(structure, actuation)[0]
+    F_rates = actuators.rates_function(with_motors, actuation)
+    F_step = actuators.step_function(with_motors, actuation)
+    n_a, n_c = structure.n_adaptive, structure.n_c
+    if with_sensors:
+        F_est, F_init = estimators.function(kind, believed), estimators.init_function(kind, believed)
+        nz, nq = F_est.size1_in(0), F_est.size1_in(3)
+    else:
+        nz, nq = 0, 0
+    nmp = len(motor_model.MOTOR_PARAM_NAMES)
+    sizes = dict(xa=9, a=n_a, z=nz, gyro=3, accel=3, counts=2, counts_prev=2, tau_prev=2,
+                 cmd_prev=2, u_applied=2, started=1)
+    S = ca.SX.sym("S", sum(sizes.values()))
+    v, i = {}, 0
+    for name, w in sizes.items():
+        v[name], i = S[i:i + w], i + w
+    psz = dict(p=10, mp=nmp, mp_nom=nmp, c=n_c, q=nq, h=1, cpr=1, ranges=2, tau_max=1, pose0=3,
+               p_nom=10)
+    P = ca.SX.sym("P", sum(psz.values()))
+    pv, i = {}, 0
+    for name, w in psz.items():
+        pv[name], i = P[i:i + w], i + w
+    U = ca.SX.sym("U", 25)
+    ref, gerr, aerr = U[0:7], U[7:10], U[10:13]
+    imu_flag, enc_flag, kick, noise = U[13], U[14], U[15], U[16:23]
+    dt = FIRMWARE_DT
+    xa = ca.vertcat(v["xa"][:6], v["xa"][6] + kick, v["xa"][7:])
+    xa_dot, _, cur_m = F_rates(xa, v["u_applied"], pv["p"], pv["mp"])
+    started = v["started"]
+    if with_sensors:
+        g_true, a_true = model.imu()(xa[:7], xa_dot[:7], pv["p"], pv["h"])
+        gr, ar = pv["ranges"][0], pv["ranges"][1]
+        gyro = ca.if_else(imu_flag, ca.fmin(ca.fmax(g_true + gerr, -gr), gr), v["gyro"])
+        accel = ca.if_else(imu_flag, ca.fmin(ca.fmax(a_true + aerr, -ar), ar), v["accel"])
+        counts = ca.if_else(enc_flag, ca.floor(xa[7:9] * pv["cpr"] / (2 * math.pi)), v["counts"])
+        dcount = ca.if_else(started, counts - v["counts_prev"], ca.DM.zeros(2))
+        meas = ca.vertcat(gyro, accel, dcount)
+        z0 = ca.if_else(started, v["z"], F_init(meas, pv["pose0"], pv["q"]))
+        z_next, y = F_est(z0, meas, v["tau_prev"], pv["q"])
+        rate = 2 * math.pi * dcount / (pv["cpr"] * dt)
+    else:
+        gyro, accel, counts, z_next = v["gyro"], v["accel"], v["counts"], v["z"]
+        y = xa[:7] + noise
+        rate = model.encoders(believed)(y, pv["p_nom"])
+    tau_law, a_next = F_c(y, ref, v["a"], dt, pv["c"])
+    tau = ca.fmin(ca.fmax(tau_law, -pv["tau_max"]), pv["tau_max"])
+    if with_motors:
+        mp_nom = ca.vertcat(pv["mp_nom"][:4], pv["mp"][4], pv["mp_nom"][5:])   # measured V_bat
+        cmd = ca.vertcat(*(motor_model.duty_for(tau[j], rate[j], mp_nom) for j in range(2)))
+    else:
+        cmd = tau
+    u_applied = v["cmd_prev"] if delay else cmd
+    _, tau_m, cur_p = F_rates(xa, u_applied, pv["p"], pv["mp"])
+    xa_next = F_step(xa, u_applied, pv["p"], pv["mp"], dt)
+    S_next = ca.vertcat(xa_next, a_next, z_next, gyro, accel, counts, counts, tau, cmd,
+                        u_applied, 1)
+    n_sat = ca.logic_or(tau[0] != tau_law[0], tau[1] != tau_law[1])
+    R = ca.vertcat(xa[:7], v["a"], cmd, ref, gyro, accel, counts,
+                   y if with_sensors else ca.DM.nan(7, 1), tau, tau_m, cur_p, cur_m, n_sat)
+    name = f"wip_sensor_loop_{abs(hash((structure, actuation, believed, kind, with_sensors, with_motors, delay))):x}"
+    return ca.Function(name, [S, P, U], [S_next, P, R], ["S", "P", "U"],
+                       ["S_next", "P_next", "R"], {"cse": True})
+
+
+@lru_cache(maxsize=8)
+def _fast_chunk(step: ca.Function):
+    """FAST_CHUNK samples of ``step``: (S0, P, U[25 x C]) -> (S after each, R at each);
+    compiled (the compile cache), else the virtual machine."""
+    acc = step.mapaccum(step.name() + "_acc", FAST_CHUNK, [0, 1], [0, 1])
+    S0 = ca.MX.sym("S0", step.size1_in(0))
+    P = ca.MX.sym("P", step.size1_in(1))
+    U = ca.MX.sym("U", step.size1_in(2), FAST_CHUNK)
+    Ss, _, Rs = acc(S0, P, U)
+    f = ca.Function(step.name() + "_chunk", [S0, P, U], [Ss, Rs])
+    lib = compiler.compiled([f], f.name())
+    return f if lib is None else lib[f.name()]
+
+
+def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Raw:
+    """:func:`_run_sensor_loop` with :class:`ModelImplementation`, compiled (one call per
+    FAST_CHUNK samples; the same numbers to rounding, checked in tests/test_sensor_loop.py)."""
+    sc = scenario
+    ctrl = discrete.firmware_controller(sc)
+    with_s, with_m = sc.sensors is not None, sc.motors is not None
+    kind = sc.estimator.kind if with_s else None
+    step = _fast_step(ctrl.structure, sc.actuation, ctrl.actuation, kind, with_s, with_m, lp.delay)
+    f = _fast_chunk(step)
+    n = lp.n
+    N = n + 1
+    n_chunks = -(-N // FAST_CHUNK)
+    U = np.zeros((25, n_chunks * FAST_CHUNK))
+    ks = np.arange(N)
+    U[0:7, :N] = _refs(sc, N)
+    if with_s:
+        ss = lp.streams
+        U[7:10, :N] = ss.gyro_err[ks // ss.imu_per].T
+        U[10:13, :N] = ss.accel_err[ks // ss.imu_per].T
+        U[13, :N] = (ks % ss.imu_per == 0)
+        U[14, :N] = (ks % ss.enc_per == 0)
+    if lp.kick_k >= 0 and lp.kick_k < N:
+        U[15, lp.kick_k] = lp.kick
+    if lp.noise is not None:
+        U[16:23, :N] = lp.noise[np.minimum(ks // lp.noise_per, len(lp.noise) - 1)].T
+    nmp = len(motor_model.MOTOR_PARAM_NAMES)
+    mp = lp.mp if with_m else np.zeros(nmp)
+    mp_nom = sc.believed_motors.as_vector() if with_m else np.zeros(nmp)
+    q = np.asarray(sc.estimator_params(), dtype=float) if with_s else np.zeros(0)
+    P = np.concatenate([lp.p, mp, mp_nom, ctrl.param_vector(), q, [lp.h],
+                        [sc.sensors.encoder_cpr if with_s else 1.0],
+                        [sc.sensors.gyro_range, sc.sensors.accel_range] if with_s else [1.0, 1.0],
+                        [ctrl.torque_limit], lp.x0[:3], ctrl.nominal.as_vector()])
+    nS = step.size1_in(0)
+    S = np.zeros(nS)
+    S[:7] = lp.x0
+    S[9:9 + len(lp.a0)] = impl.a0
+    stop, k_end, S_end = Stop.COMPLETED, n, None
+    deadline = time.perf_counter() + lp.max_wall_s
+    buf, trigger = f.buffer()                 # NumPy buffers (column-major), no DM round trips
+    nR = step.size1_out(2)
+    S_in, P_in = np.array(S), np.ascontiguousarray(P, dtype=float)
+    buf.set_arg(0, memoryview(S_in))
+    buf.set_arg(1, memoryview(P_in))
+    UT = np.ascontiguousarray(U.T)            # (samples, 25): one chunk is a contiguous block
+    RT = np.zeros((n_chunks * FAST_CHUNK, nR))
+    Sc_T = np.zeros((FAST_CHUNK, nS))
+    buf.set_res(0, memoryview(Sc_T))
+    done = 0
+    for c in range(n_chunks):
+        lo, hi = c * FAST_CHUNK, (c + 1) * FAST_CHUNK
+        buf.set_arg(2, memoryview(UT[lo:hi]))
+        buf.set_res(1, memoryview(RT[lo:hi]))
+        trigger()
+        done = hi
+        X = Sc_T[:, :7].T
+        last = min(FAST_CHUNK, n - lo)             # steps whose result is a sample 1..n
+        if last > 0:
+            bad_div = ~np.all(np.abs(X[:, :last]) <= DIVERGENCE_LIMIT, axis=0)
+            bad_fall = np.abs(X[3, :last]) >= FALL_ANGLE
+            bad = np.flatnonzero(bad_div | bad_fall)
+            if bad.size:
+                j = int(bad[0])
+                stop = Stop.DIVERGED if bad_div[j] else Stop.FELL
+                k_end, S_end = lo + j + 1, Sc_T[j].copy()
+                break
+        if stop is Stop.COMPLETED and lo <= n < hi:  # the state after sample n (the Python loop's end)
+            S_end = Sc_T[n - lo].copy()
+        elif time.perf_counter() > deadline:         # [sim] max_wall_s, checked per chunk
+            stop, k_end, S_end = Stop.BUDGET, hi - 1, Sc_T[-1].copy()
+            break
+        S_in[:] = Sc_T[-1]
+    R = RT[:done].T
+    n_a = len(impl.a0)
+    last_k = k_end if stop in (Stop.COMPLETED, Stop.BUDGET) else k_end - 1
+    R = R[:, :last_k + 1]
+    grid = R[:, ::lp.m]
+    o = np.cumsum([0, 7, n_a, 2, 7, 3, 3, 2, 7, 2, 2, 2, 2, 1])
+    col = lambda i, A=grid: A[o[i]:o[i + 1]].T                 # noqa: E731
+    extra = {"SENS": np.hstack([col(4), col(5), col(6)]), "YHAT": col(7), "TAUCMD": col(8),
+             "TAUM": col(9), "CUR": col(10)}
+    allc = np.abs(np.vstack([R[o[10]:o[11]], R[o[11]:o[12]]]))
+    extra["peak_current"] = float(np.max(allc)) if allc.size else 0.0
+    impl.n_saturated = int(np.sum(R[o[12]]))
+    lastR = R[:, -1]
+    extra["end"] = {"SENS": np.concatenate([lastR[o[4]:o[7]]]), "YHAT": lastR[o[7]:o[8]],
+                    "TAUCMD": lastR[o[8]:o[9]], "TAUM": lastR[o[9]:o[10]], "CUR": lastR[o[10]:o[11]]}
+    x_end = lastR[:7] if stop in (Stop.COMPLETED, Stop.BUDGET) else S_end[:7]
+    a_end = S_end[9:9 + n_a]
+    cmd_end, ref_end = lastR[o[2]:o[3]], lastR[o[3]:o[4]]
+    return _Raw(stop, k_end, col(0), col(1), col(2), col(3), np.zeros(grid.shape[1], dtype=int),
+                (x_end, cmd_end, ref_end, 0, a_end), [], 0, extra)
+
+
+def _refs(sc: Scenario, N: int) -> np.ndarray:
+    """The reference ref[7] at the N samples k dt (the model implementation's)."""
+    return np.asarray(_ref_map(sc.trajectory, N)(np.arange(N)[None, :] * FIRMWARE_DT))
+
+
+@lru_cache(maxsize=8)
+def _ref_map(trajectory, N: int) -> ca.Function:
+    t = ca.SX.sym("t")
+    return ca.Function("wip_ref_map", [t], [trajectory.function()(t)]).map(N)
+
+
 # --------------------------------------------------------------------------- result
 @dataclass
 class SampledResult(SimResult):
@@ -485,11 +882,11 @@ def _noise_rows(K, loop: _Loop, N: int) -> np.ndarray:
     return loop.noise[np.minimum(np.asarray(K) // loop.noise_per, len(loop.noise) - 1)]
 
 
-def _errors(sc: Scenario, t, X, K, loop: _Loop) -> dict:
+def _errors(sc: Scenario, t, X, K, loop: _Loop, nz=None) -> dict:
     """x_e, y_e, phi_e at the recorded samples, of the measured state (as the continuous
-    loop records them)."""
+    loop records them; with [sensors] the estimate: ``nz`` = y_hat - x)."""
     N, n_max = len(t), loop.n // loop.m + 2
-    Y = X[:, :3] + _noise_rows(K, loop, N)[:, :3]
+    Y = X[:, :3] + (_noise_rows(K, loop, N) if nz is None else nz)[:, :3]
     pad = n_max - N
     T = np.concatenate([t, np.repeat(t[:1], pad)])
     Y = np.vstack([Y, np.repeat(Y[:1], pad, axis=0)])
@@ -497,7 +894,7 @@ def _errors(sc: Scenario, t, X, K, loop: _Loop) -> dict:
     return {"x_e": E[0].copy(), "y_e": E[1].copy(), "phi_e": E[2].copy()}
 
 
-def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
+def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop, nz=None) -> dict:
     """The continuous loop's diagnostic columns (``ClosedLoop.diag``: references, planner and
     controller signals, estimates, true f and g) at the recorded samples: the model's law
     evaluated at the recorded state, adaptive state and noise (the firmware's adaptive state
@@ -506,7 +903,7 @@ def _diagnostics(sc: Scenario, t, X, A, K, loop: _Loop) -> dict:
     st = structure_of(sc)
     cl = closed_loop(st)
     N, n_max = len(t), loop.n // loop.m + 2
-    nz = _noise_rows(K, loop, N)
+    nz = _noise_rows(K, loop, N) if nz is None else nz
     pad = n_max - N
     T = np.concatenate([t, np.repeat(t[:1], pad)])
     XA = np.vstack([np.hstack([X, A]), np.repeat(np.hstack([X, A])[:1], pad, axis=0)])
@@ -523,24 +920,37 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
     t = np.arange(len(raw.X)) * sc.sim.dt_out
     K = list(range(0, len(raw.X) * m, m))
     X, A, TAU, REF, ST = raw.X, raw.A, raw.TAU, raw.REF, raw.ST
-    if raw.stop is Stop.FELL or (raw.stop in (Stop.FIRMWARE_FAULT, Stop.BUDGET)
-                                 and raw.k_end % m != 0):
+    ex = {k: raw.extra[k] for k in _SENSOR_COLUMNS if k in raw.extra}
+    end_row = raw.stop is Stop.FELL or (raw.stop in (Stop.FIRMWARE_FAULT, Stop.BUDGET)
+                                        and raw.k_end % m != 0)
+    if end_row:
         x, tau, ref, st, a = raw.end       # the last sample (for a fall: the fallen state,
         t = np.append(t, raw.k_end * dt)   # the torque held over the last step)
         K.append(raw.k_end)
         X, A, TAU = np.vstack([X, x]), np.vstack([A, a]), np.vstack([TAU, tau])
         REF, ST = np.vstack([REF, ref]), np.append(ST, st)
+        last = raw.extra.get("end") or {}
+        for k_ in ex:                      # the sensor loop's last recorded values, held
+            row = last.get(k_, ex[k_][-1] if len(ex[k_]) else np.full(_SENSOR_COLUMNS[k_], np.nan))
+            ex[k_] = np.vstack([ex[k_], np.asarray(row, dtype=float)[None, :]])
+    has_est = sc.sensors is not None and "YHAT" in ex
+    nz = (ex["YHAT"] - X) if has_est else None       # the controller saw the estimate
     cols = {"t": t}
     for i, name in enumerate(STATE_NAMES):
         cols[name] = X[:, i].copy()
     if len(t):
         if diagnostics:
-            cols.update(_diagnostics(sc, t, X, A, K, loop))
-        cols.update(_errors(sc, t, X, K, loop))    # one formula in both cases
+            cols.update(_diagnostics(sc, t, X, A, K, loop, nz))
+        cols.update(_errors(sc, t, X, K, loop, nz))    # one formula in both cases
     for i, name in enumerate(REF_NAMES):      # what the controller was given
         cols[name] = REF[:, i].copy()
-    cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
+    if sc.motors is None:
+        cols["tau_l"], cols["tau_r"] = TAU[:, 0].copy(), TAU[:, 1].copy()   # what it applied
     cols["status"] = ST.astype(float)
+    sensor_metrics = {}
+    if ex:
+        cols.update(_sensor_columns(sc, X, TAU, ex))
+        sensor_metrics = _sensor_metrics(sc, cols, raw.extra.get("peak_current"))
     name = getattr(impl, "status_name", lambda s: f"status {s}")
     k_end_t = raw.k_end * dt
     fell = raw.stop is Stop.FELL
@@ -572,9 +982,56 @@ def _result(sc: Scenario, raw: _Raw, impl, init_status: int, wall: float,
           "n_saturated": counters.get("n_saturated", 0),
           "n_status": raw.n_events + (1 if init_status != 0 else 0),
           "firmware_init": name(init_status) if impl.name == "firmware" else None,
-          "status_events": [{"t": k * dt, "status": name(s)} for k, s in raw.events[:20]]}
+          "status_events": [{"t": k * dt, "status": name(s)} for k, s in raw.events[:20]],
+          **sensor_metrics}
     return SampledResult(t, cols, fell, t_fall, diverged, message, wall, sc, stop=raw.stop,
                          firmware=fw)
+
+
+#: the raw sensor columns, in the order of RawSensors
+SENSOR_COLUMN_NAMES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z",
+                       "enc_l", "enc_r")
+
+
+def _sensor_columns(sc: Scenario, X, CMD, ex: dict) -> dict:
+    """The columns of the sensor loop (issue 16): raw sensors, estimate and its error, and
+    with [motors] duties, currents, the motors' torques and the commanded torques."""
+    cols = {}
+    if sc.sensors is not None:
+        for i, name in enumerate(SENSOR_COLUMN_NAMES):
+            cols[name] = ex["SENS"][:, i].copy()
+        for i, name in enumerate(STATE_NAMES):
+            cols[f"{name}_hat"] = ex["YHAT"][:, i].copy()
+            cols[f"err_{name}"] = ex["YHAT"][:, i] - X[:, i]
+    if sc.motors is not None:
+        cols["duty_l"], cols["duty_r"] = CMD[:, 0].copy(), CMD[:, 1].copy()
+        cols["i_l"], cols["i_r"] = ex["CUR"][:, 0].copy(), ex["CUR"][:, 1].copy()
+        cols["tau_l"], cols["tau_r"] = ex["TAUM"][:, 0].copy(), ex["TAUM"][:, 1].copy()
+        cols["tau_cmd_l"], cols["tau_cmd_r"] = ex["TAUCMD"][:, 0].copy(), ex["TAUCMD"][:, 1].copy()
+    return cols
+
+
+def _finite_max(a) -> float | None:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.max(np.abs(a))) if a.size else None
+
+
+def _sensor_metrics(sc: Scenario, cols: dict, peak_current) -> dict:
+    """Peak current (every sample, A), max |theta error| of the estimate and the RMS
+    estimate errors (output grid, rows with an estimate)."""
+    out = {}
+    if sc.motors is not None:
+        out["peak_current_A"] = None if peak_current is None else float(peak_current)
+    if sc.sensors is not None:
+        out["max_abs_err_theta"] = _finite_max(cols["err_theta"])
+        rms = {}
+        for name in STATE_NAMES:
+            e = np.asarray(cols[f"err_{name}"], dtype=float)
+            e = e[np.isfinite(e)]
+            rms[name] = float(np.sqrt(np.mean(e ** 2))) if e.size else None
+        out["rms_estimate_error"] = rms
+    return out
 
 
 def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKit | None = None,
@@ -584,7 +1041,8 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
     ``implementation``: None (from ``scenario.implementation``: ``firmware`` ->
     :class:`FirmwareImplementation`, else :class:`ModelImplementation`), or an
     implementation object.  ``kit``: the firmware's C (default: :func:`kit_for`).
-    ``python_loop``: run the firmware through the Python loop (one ctypes call per sample;
+    ``python_loop``: run the firmware (or, with [sensors]/[motors], the model) through the
+    Python loop :func:`run_python` (one call per sample;
     the slow twin) instead of ``wip_sil_run``.  ``diagnostics=False`` records the states,
     references, posture errors, torques and statuses only (what a study's row needs: the
     same metrics, at about a third of the cost).  Never raises for a fall, a divergence or a
@@ -623,8 +1081,16 @@ def _simulate(scenario: Scenario, impl, python_loop: bool, diagnostics: bool) ->
         a0 = loop.a0      # no firmware state: the model's initial adaptive state, for the diagnostics
         raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], a0[None, :], np.zeros((1, 2)),
                    r0[None, :], np.array([init]), (loop.x0, np.zeros(2), r0, init, a0), [], 0)
+    elif isinstance(impl, FirmwareImplementation) and not python_loop and loop.sensor_loop:
+        if not hasattr(impl, "run_sensors"):
+            raise UsageError(f"scenario {scenario.name!r}: controller.implementation = "
+                             "'firmware' with [sensors]/[motors]: this firmware kit has no "
+                             "sensor loop (wip_step_sensors); use implementation = 'model'")
+        raw = impl.run_sensors(loop)
     elif isinstance(impl, FirmwareImplementation) and not python_loop:   # else: QEMU, model
         raw = impl.run(loop)
+    elif isinstance(impl, ModelImplementation) and loop.sensor_loop and not python_loop:
+        raw = _run_fast(scenario, impl, loop)
     else:
         raw = run_python(scenario, impl, loop)
     return _result(scenario, raw, impl, init, time.perf_counter() - t0, loop, diagnostics)

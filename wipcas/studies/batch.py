@@ -9,11 +9,10 @@ compiles it through its compile cache (:mod:`wipcas.sim.sampled`).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from wipcas.sim import sampled
-from wipcas.sim.metrics import metrics_from, reduce_columns
+from wipcas.sim.metrics import reduce_columns
 from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
 from wipcas.sim.scenario import Implementation, Scenario
@@ -22,8 +21,11 @@ from wipcas.sim.scenario import Implementation, Scenario
 #: ``n_saturated``: controller samples with a clipped torque (firmware: its own counter,
 #: ``wip_ctx.n_saturated``, over the 1 kHz samples; model: output-grid samples with a torque
 #: at the limit); ``n_status``: non-OK firmware statuses (model: 0) -- issue 17.
+#: ``peak_current_A`` ([motors]) and ``max_abs_err_theta`` ([sensors]: the estimate's
+#: largest tilt error, rad) are empty for runs without them (issue 16).
 RESULT_COLUMNS = ("outcome", "settle_time_s", "t_fall_s", "max_abs_theta", "peak_torque",
-                  "final_position_error", "n_saturated", "n_status")
+                  "final_position_error", "peak_current_A", "max_abs_err_theta",
+                  "n_saturated", "n_status")
 
 
 @dataclass(frozen=True)
@@ -51,11 +53,9 @@ def row(point: RunPoint, result) -> dict:
     """The row of one run (a SimResult, a SampledResult or a RunSummary): ``run``, the
     varied quantities, then RESULT_COLUMNS."""
     red = getattr(result, "reduction", None)
+    m = result.metrics          # a SampledResult's include the firmware's own counters
     if red is None:
         red = reduce_columns(result)
-        m = metrics_from(result, red)
-    else:
-        m = result.metrics
     peaks = [v for v in m["peak_torque"].values() if v is not None]
     return {
         "run": point.index,
@@ -66,6 +66,8 @@ def row(point: RunPoint, result) -> dict:
         "max_abs_theta": m["max_abs_theta"],
         "peak_torque": max(peaks) if peaks else None,
         "final_position_error": red.final_position_error,
+        "peak_current_A": m.get("peak_current_A"),
+        "max_abs_err_theta": m.get("max_abs_err_theta"),
         "n_saturated": m.get("n_saturated", red.n_saturated),
         "n_status": m.get("n_status", 0),
     }
@@ -76,7 +78,7 @@ def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
     equals the run's own ``simulate``) and return their rows, in the order of ``points``.
     Parallelism is the backend's: one chunk runs on one thread."""
     scenarios = [batch.scenario(p) for p in points]
-    if batch.base.implementation is Implementation.FIRMWARE:
+    if batch.base.implementation is Implementation.FIRMWARE or batch.base.sampled:
         results = [sampled.simulate_sampled(sc, kit=batch.kit, diagnostics=False)
                    for sc in scenarios]
     else:
