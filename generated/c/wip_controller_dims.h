@@ -24,6 +24,8 @@
 #define WIP_FALL_LIMIT_MAX 1.5707963267948966  /* fall_limit, rad */
 #define WIP_INPUT_LIMIT_MIN 1.0  /* input_limit, (units of y, ref) */
 #define WIP_INPUT_LIMIT_MAX 10000000.0  /* input_limit, (units of y, ref) */
+#define WIP_HAS_SENSORS 0  /* no [sensors]: wip_step only, no wip_step_sensors */
+#define WIP_HAS_MOTORS 0  /* no [motors] */
 #define WIP_N_CONFIG_FIELDS 31  /* dt, tau_max, fall_limit, input_limit, c[0..] */
 /* X(name, lower, upper): the fields of wip_config in order (the bad_field index),
  * with their inclusive ranges.  c[i] is field 4 + i. */

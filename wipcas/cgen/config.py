@@ -73,16 +73,19 @@ assert tuple(_PARAM_RANGE) == PARAM_NAMES
 _GAIN_RANGE = (1e-9, 1e6)
 
 
-def fields(param_names, gain_range=_GAIN_RANGE) -> tuple[Field, ...]:
+def fields(param_names, gain_range=_GAIN_RANGE, spec=None) -> tuple[Field, ...]:
     """The fields of wip_config for a controller whose c has names ``param_names``; every
     entry of c that is not a nominal parameter ranges over ``gain_range`` (the family's
-    ``FirmwareSupport.gain_range``)."""
+    ``FirmwareSupport.gain_range``).  ``spec`` (a :class:`wipcas.cgen.sensing.SensorSpec`
+    or None): the fields of ``sens[]`` follow c (:func:`wipcas.cgen.sensing.sensor_fields`)."""
+    from wipcas.cgen.sensing import sensor_fields
     out = list(SCALARS)
     for name in param_names:
         key = name[len("nominal."):] if name.startswith("nominal.") else None
         lo, hi, unit = (_PARAM_RANGE[key] if key is not None
                         else (float(gain_range[0]), float(gain_range[1]), "(gain)"))
         out.append(Field(name, lo, hi, unit))
+    out += sensor_fields(spec)
     return tuple(out)
 
 
@@ -97,10 +100,14 @@ class FirmwareConfig:
     input_limit: float
     c: tuple[float, ...]
     c_names: tuple[str, ...]
+    sens: tuple[float, ...] = ()
+    """``wip_config.sens[]`` (sensor, estimator and motor fields; empty without [sensors])"""
+    spec: object = None
+    """the scenario's :class:`wipcas.cgen.sensing.SensorSpec` (None without [sensors])"""
 
     def values(self) -> list[float]:
         """The values in ``wip_config`` field order: dt, tau_max, fall_limit, input_limit, then c."""
-        return [self.dt, self.tau_max, self.fall_limit, self.input_limit, *self.c]
+        return [self.dt, self.tau_max, self.fall_limit, self.input_limit, *self.c, *self.sens]
 
 
 def firmware_config(scenario, dt: float = DT_DEFAULT, tau_max: float | None = None,
@@ -116,10 +123,16 @@ def firmware_config(scenario, dt: float = DT_DEFAULT, tau_max: float | None = No
             raise ValueError(f"scenario {scenario.name!r}: the firmware needs a finite torque limit: "
                              "set [controller] torque_limit (N*m per wheel) or pass --tau-max")
         tau_max = ctrl.torque_limit
+    from wipcas.cgen import sensing
+    spec = sensing.spec_of(scenario)
+    sens = sensing.sensor_values(scenario, spec, dt) if spec is not None else ()
     cfg = FirmwareConfig(scenario.name, dt, tau_max, fall_limit, input_limit,
-                         tuple(float(v) for v in ctrl.param_vector()), tuple(ctrl.param_names()))
-    bad = [r for f, v in zip(fields(cfg.c_names, ctrl.family.firmware.gain_range), cfg.values())
-           if (r := f.check(v))]
+                         tuple(float(v) for v in ctrl.param_vector()), tuple(ctrl.param_names()),
+                         sens, spec)
+    bad = [r for f, v in zip(fields(cfg.c_names, ctrl.family.firmware.gain_range, spec),
+                             cfg.values()) if (r := f.check(v))]
+    if (r := sensing.check_crossover(sens, spec, dt)):
+        bad.append(r)
     if bad:
         raise ValueError(f"scenario {scenario.name!r}: firmware configuration out of range: "
                          + "; ".join(bad))

@@ -7,6 +7,9 @@
     ``wip_plant_step[_f32].c/.h``       one RK4 step of the derived plant (HIL/tests)
     ``wip_reference[_f32].c/.h``        the scenario's reference ``(t) -> ref[7]``
     ``wip_controller_dims.h``           sizes, defaults and the wip_config fields with their ranges
+    ``wip_estimator[_f32].c/.h``        with [sensors]: the estimator step and init
+                                        (wipcas.control.estimator, :mod:`wipcas.cgen.sensing`)
+    ``wip_motor[_f32].c/.h``            with [sensors] and [motors]: ``wip_motor_duty``
 
 :func:`write_kit` (``wipcas codegen``) adds ``wip_config_<name>.c/.h`` (the
 scenario's validated configuration) and the hand-written firmware API
@@ -29,6 +32,7 @@ from wipcas.sim import discrete
 from wipcas.control.controllers import Controller
 from wipcas.model.params import PARAM_NAMES
 from wipcas.control.trajectory import REF_NAMES
+from wipcas.cgen import sensing
 from wipcas.cgen.config import SCALARS, FirmwareConfig, fields
 from wipcas.cgen.writer import c_comment, write_c, write_text
 
@@ -125,6 +129,37 @@ def _header(stem: str, suf: str, sc, common: list[str]) -> list[str]:
             f"  {_X_DOC}", f"  {_U_DOC}", f"  {_P_DOC}", "  dt  (s, step)",
             "  -> x_next[7], same order as x",
         ]
+    if stem == "wip_estimator":
+        spec = sensing.spec_of(sc)
+        from wipcas.control import estimator as est
+        return [
+            f"wip_estimator{suf}: the state estimator '{spec.kind.value}' of wip_step_sensors",
+            f"(wipcas.control.estimator, believed actuation {spec.actuation.value}; issue 16).",
+            *common,
+            f"{est.function_name(spec.kind, spec.actuation)}{suf}(z, meas, u, q) -> (z_next, y_hat):",
+            "  z[" + str(len(est.state_names(spec.kind))) + "] = ["
+            + ", ".join(est.state_names(spec.kind)) + "]",
+            "  meas[8] = [" + ", ".join(est.MEAS_NAMES) + "]  (rad/s, m/s^2, counts since the "
+            "previous sample)",
+            "  u[2] = torques commanded at the previous sample (N*m)",
+            "  q = [" + ", ".join(spec.q_names) + "]",
+            f"  -> z_next, y_hat[7] = {_X_DOC}",
+            f"{est.function_name(spec.kind, spec.actuation, init=True)}{suf}(meas, pose, q) -> z0:",
+            "  pose[3] = [x, y, phi] the odometry starts from (m, m, rad)",
+        ]
+    if stem == "wip_motor":
+        from wipcas.model.motors import MOTOR_PARAM_NAMES
+        return [
+            f"wip_motor{suf}: the inverse DC motor model of wip_step_sensors (wipcas.model.motors."
+            "duty_for: friction and back-EMF fed forward, current and duty clipped).",
+            *common,
+            f"wip_motor_duty{suf}(tau, rate, mp) -> duty:",
+            "  tau  (N*m, the commanded wheel torque)",
+            "  rate (rad/s, the encoder rate: wheel relative to the motor's stator)",
+            "  mp[9] = [" + ", ".join(MOTOR_PARAM_NAMES) + "]  (ohm, N*m/A, -, -, V, A, N*m*s/rad, "
+            "N*m, rad/s)",
+            "  -> duty in [-1, 1]",
+        ]
     tr = sc.trajectory
     keys = ", ".join(f"{k}={v:g}" for k, v in tr.keys.items())
     return [
@@ -161,11 +196,17 @@ def _dims_header(sc, command: str, versions: str) -> str:
     for f in SCALARS:
         defs += [(f"WIP_{f.name.upper()}_MIN", repr(f.lo), f"{f.name}, {f.unit}"),
                  (f"WIP_{f.name.upper()}_MAX", repr(f.hi), f"{f.name}, {f.unit}")]
-    flds = fields(names, ctrl.family.firmware.gain_range)
-    defs.append(("WIP_N_CONFIG_FIELDS", str(len(flds)), "dt, tau_max, fall_limit, input_limit, c[0..]"))
+    spec = sensing.spec_of(sc)
+    defs += sensing.dims_defines(spec, len(names))
+    flds = fields(names, ctrl.family.firmware.gain_range, spec)
+    defs.append(("WIP_N_CONFIG_FIELDS", str(len(flds)),
+                 "dt, tau_max, fall_limit, input_limit, c[0..]"
+                 + (", sens[0..]" if spec is not None else "")))
     body = "".join(f"#define {n} {v}  /* {d} */\n" for n, v, d in defs)
     body += ("/* X(name, lower, upper): the fields of wip_config in order (the bad_field index),\n"
-             " * with their inclusive ranges.  c[i] is field 4 + i. */\n#define WIP_CONFIG_FIELDS(X) \\\n"
+             " * with their inclusive ranges.  c[i] is field 4 + i"
+             + (", sens[j] field 4 + WIP_N_C + j" if spec is not None else "")
+             + ". */\n#define WIP_CONFIG_FIELDS(X) \\\n"
              + " \\\n".join(f'    X("{f.name}", {f.lo!r}, {f.hi!r})' for f in flds) + "\n")
     return (c_comment(lines) + "#ifndef WIP_CONTROLLER_DIMS_H\n#define WIP_CONTROLLER_DIMS_H\n"
             + body + "#endif\n")
@@ -184,7 +225,11 @@ def write_firmware(out: Path, scenario=None, command: str = "wipcas codegen",
     written = []
     for precision, suf in PRECISIONS:
         common = _common(command, versions, precision)
-        for stem, fns in discrete.functions(generated, sc, suf).items():
+        fns_of = dict(discrete.functions(generated, sc, suf))
+        spec = sensing.spec_of(sc)
+        if spec is not None:
+            fns_of.update(sensing.functions(spec, suf))
+        for stem, fns in fns_of.items():
             written += write_c(fns, stem + suf, out, precision, _header(stem, suf, sc, common))
     written.append(write_text(out / "wip_controller_dims.h", _dims_header(sc, command, versions)))
     return written
@@ -193,7 +238,7 @@ def write_firmware(out: Path, scenario=None, command: str = "wipcas codegen",
 def write_config(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list[Path]:
     """``wip_config_<name>.c/.h``: the validated configuration ``cfg`` as a const wip_config."""
     ident = c_identifier(cfg.name)
-    flds = fields(cfg.c_names, scenario.controller.family.firmware.gain_range)
+    flds = fields(cfg.c_names, scenario.controller.family.firmware.gain_range, cfg.spec)
     lines = [
         f"wip_config_{ident}: the firmware configuration of scenario '{scenario.name}', validated",
         "against the ranges of wip_controller_dims.h (wip_init checks them again).",
@@ -203,6 +248,8 @@ def write_config(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list
         f"Generated by `{command}` via wipcas/cgen/firmware.py.  Do not edit.",
         "Field order of wip_config: dt (s), tau_max (N*m), fall_limit (rad), input_limit,",
         f"  c[{len(cfg.c)}] = [" + ", ".join(cfg.c_names) + "]",
+        *([f"  sens[{len(cfg.sens)}] = [" + ", ".join(f.name for f in flds[4 + len(cfg.c):]) + "]"]
+          if cfg.sens else []),
         "Use: wip_init(&ctx, &wip_config_" + ident + ");  (or copy it, change a field, wip_init the copy)",
     ]
     head = c_comment(lines)
