@@ -81,29 +81,24 @@ class SensorSpec:
 
 
 def nominal_motor(scenario) -> motors.MotorParams:
-    """The motor the controller's inverse model believes: ``[controller.motors]`` if given,
-    else the true ``[motors]``."""
-    for owner in (scenario.controller, scenario):
-        m = getattr(owner, "motors", None)
-        if m is not None:
-            m = getattr(m, "params", m)
-            if isinstance(m, motors.MotorParams):
-                return m
-            return motors.MotorParams(**{k: getattr(m, k) for k in
-                                         (*motors.MOTOR_PARAM_NAMES, "L")})
-    raise ValueError(f"scenario {scenario.name!r} has no [motors]")
+    """The motor the controller's inverse model believes (``Scenario.believed_motors``:
+    ``[controller.motors]`` if given, else the true ``[motors]``)."""
+    m = scenario.believed_motors
+    if m is None:
+        raise ValueError(f"scenario {scenario.name!r} has no [motors]")
+    return m
 
 
 def spec_of(scenario) -> SensorSpec | None:
     """The scenario's :class:`SensorSpec`, or None without ``[sensors]``."""
-    if getattr(scenario, "sensors", None) is None:
+    if scenario.sensors is None:
         return None
-    e = getattr(scenario, "estimator", None)
+    e = scenario.estimator
     if e is None:
         raise ValueError(f"scenario {scenario.name!r}: [sensors] needs an [estimator]")
     return SensorSpec(est.EstimatorKind.parse(e.kind, "estimator.kind"),
                       Actuation.parse(scenario.controller.actuation, "controller.actuation"),
-                      getattr(scenario, "motors", None) is not None)
+                      scenario.motors is not None)
 
 
 def sensor_fields(spec: SensorSpec | None):
@@ -130,7 +125,9 @@ def sensor_values(scenario, spec: SensorSpec | None, dt: float) -> tuple[float, 
         return ()
     s = scenario.sensors
     nom = scenario.controller.nominal
-    q = scenario.estimator.param_vector(dt, float(s.encoder_cpr), nom.r, nom.d)
+    e = scenario.estimator
+    q = (e.param_vector_for(scenario) if hasattr(e, "param_vector_for")
+         else e.param_vector(dt, s.encoder_cpr, nom.r, nom.d))
     vals = [float(s.gyro_range), float(s.accel_range), float(s.encoder_cpr)]
     vals += [float(q[spec.q_names.index(n)]) for n in spec.own_q]
     if spec.with_motors:

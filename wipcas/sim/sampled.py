@@ -87,7 +87,9 @@ SIL_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 3: Stop.FIRMWARE
 MAX_EVENTS = 1000
 _SYMBOLS = ("wip_sil_init", "wip_sil_step", "wip_sil_run", "wip_sil_reference",
             "wip_sil_counters", "wip_sil_precision_bytes", "wip_status_name",
-            "wip_config_field_name", "wip_sil_plant", "wip_sil_adaptive", "wip_sil_n_adaptive")
+            "wip_config_field_name", "wip_sil_plant", "wip_sil_adaptive", "wip_sil_n_adaptive",
+            "wip_sil_has_sensors", "wip_sil_has_motors", "wip_sil_step_sensors",
+            "wip_sil_estimate", "wip_sil_estimator_reset", "wip_sil_run_sensors")
 
 
 # --------------------------------------------------------------------------- the kit
@@ -106,13 +108,16 @@ class FirmwareKit:
 
 
 _kit_writer = None
+_sensor_config = None
 
 
-def set_kit_writer(fn) -> None:
+def set_kit_writer(fn, sensor_config=None) -> None:
     """Register the function scenario -> FirmwareKit (``wipcas.cgen.sil`` does, on import:
-    the C writers live above this layer)."""
-    global _kit_writer
+    the C writers live above this layer) and scenario -> ``wip_config.sens[]`` values (the
+    sensor, estimator and motor fields, whose order the C writers define)."""
+    global _kit_writer, _sensor_config
     _kit_writer = fn
+    _sensor_config = sensor_config
 
 
 def kit_for(scenario: Scenario) -> FirmwareKit:
@@ -133,8 +138,14 @@ def config_values(scenario: Scenario) -> list[float]:
         raise UsageError(f"scenario {scenario.name!r}: controller.implementation = 'firmware' "
                          "needs a finite [controller] torque_limit (N*m per wheel; the "
                          "firmware saturates to it)")
+    sens = []
+    if scenario.sensors is not None:
+        if _sensor_config is None:
+            raise UsageError("controller.implementation = 'firmware' with [sensors]: no "
+                             "sensor configuration writer is registered; import wipcas.cgen.sil")
+        sens = [float(v) for v in _sensor_config(scenario)]
     return [FIRMWARE_DT, float(ctrl.torque_limit), FALL_ANGLE, INPUT_LIMIT,
-            *(float(v) for v in ctrl.param_vector())]
+            *(float(v) for v in ctrl.param_vector()), *sens]
 
 
 # --------------------------------------------------------------------------- library
@@ -188,6 +199,15 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
                                 D, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_double,
                                 ctypes.c_double, ctypes.c_double,
                                 D, D, D, D, I, D, D, D, D, I, L, I, ctypes.c_long, L, L]
+    LL = ctypes.POINTER(ctypes.c_longlong)
+    lib.wip_sil_step_sensors.argtypes = [D, D, LL, ctypes.c_double, D, D]
+    lib.wip_sil_estimate.argtypes = [D, D]
+    lib.wip_sil_estimate.restype = None
+    lib.wip_sil_estimator_reset.argtypes = [D]
+    c_l, c_d = ctypes.c_long, ctypes.c_double
+    lib.wip_sil_run_sensors.argtypes = [
+        c_l, c_d, c_l, D, D, D, c_l, c_d, D, D, c_l, c_l, c_l, c_d, c_d, c_d, c_l, c_d, c_d, c_d,
+        D, D, D, D, I, D, D, D, D, D, D, D, D, D, I, D, D, L, I, c_l, L, L]
     return lib
 
 
@@ -325,6 +345,19 @@ class FirmwareImplementation:
         self._tau = np.zeros(2)
         self._ref = np.zeros(7)
         self.n_a = int(self.lib.wip_sil_n_adaptive())
+        self.has_sensors = bool(self.lib.wip_sil_has_sensors())
+        if scenario.motors is not None and scenario.sensors is None:
+            raise UsageError(f"scenario {scenario.name!r}: controller.implementation = "
+                             "'firmware' with [motors] needs [sensors] (the firmware's duty "
+                             "path is wip_step_sensors); use implementation = 'model'")
+        if self.has_sensors != (scenario.sensors is not None):
+            raise UsageError(f"scenario {scenario.name!r}: the firmware kit was written "
+                             + ("with" if self.has_sensors else "without")
+                             + " [sensors], the scenario has "
+                             + ("none" if scenario.sensors is None else "them"))
+        from wipcas.sim.closedloop import initial_state
+        self.pose0 = np.ascontiguousarray(np.asarray(initial_state(scenario))[:3], dtype=float)
+        self._cmd = np.zeros(2)
 
     def reset(self) -> int:
         """wip_init with the run's configuration; its status (``self.bad_field`` names the
@@ -332,7 +365,77 @@ class FirmwareImplementation:
         bad = ctypes.c_int(-1)
         st = self.lib.wip_sil_init(_ptr(self.values), len(self.values), ctypes.byref(bad))
         self.bad_field = self.lib.wip_config_field_name(bad.value).decode()
+        if st == 0 and self.has_sensors:     # the odometry starts at the true initial pose
+            st = self.lib.wip_sil_estimator_reset(_ptr(self.pose0))
         return int(st)
+
+    def step_sensors(self, t: float, raw: "RawSensors", ref: np.ndarray):
+        """One ``wip_step_sensors`` of the generated C from a raw sample (rounded to the
+        firmware's precision; the int64 counters wrapped to its int32 registers): (duties
+        with [motors] else torques, status)."""
+        g = np.ascontiguousarray(raw.gyro, dtype=float)
+        a = np.ascontiguousarray(raw.accel, dtype=float)
+        enc = np.ascontiguousarray(raw.enc, dtype=np.int64)
+        ref = np.ascontiguousarray(ref, dtype=float)
+        st = self.lib.wip_sil_step_sensors(_ptr(g), _ptr(a), _ptr(enc, ctypes.c_longlong),
+                                           float(raw.v_bat), _ptr(ref), _ptr(self._cmd))
+        return self._cmd.copy(), int(st)
+
+    def estimate(self) -> np.ndarray:
+        """The firmware's estimate y_hat[7] (``wip_estimate``; NaN before the first accepted
+        sample)."""
+        y, tau = np.zeros(7), np.zeros(2)
+        self.lib.wip_sil_estimate(_ptr(y), _ptr(tau))
+        return y
+
+    def last_torque(self) -> np.ndarray:
+        """The torques the firmware's controller commanded at the last sample (0 after a
+        refused sample)."""
+        y, tau = np.zeros(7), np.zeros(2)
+        self.lib.wip_sil_estimate(_ptr(y), _ptr(tau))
+        return tau
+
+    def run_sensors(self, loop: "_Loop") -> "_Raw":
+        """The sensor loop in C (``wip_sil_run_sensors``, one call); ``reset`` must have
+        returned 0.  The twin of :func:`_run_sensor_loop` with this implementation."""
+        ss = loop.streams
+        n_rows = loop.n // loop.m + 1
+        z = lambda w: np.zeros((n_rows, w))                      # noqa: E731
+        X, CMD, A, REF = z(7), z(2), z(self.n_a), z(7)
+        SENS, YHAT, TAUCMD, TAUM, CUR = z(8), z(7), z(2), z(2), z(2)
+        ST = np.zeros(n_rows, dtype=np.intc)
+        x_end, cmd_end, ref_end, a_end = np.zeros(7), np.zeros(2), np.zeros(7), np.zeros(self.n_a)
+        last, peak = np.zeros(21), ctypes.c_double(0.0)
+        st_end, n_ev, k_end = ctypes.c_int(0), ctypes.c_long(0), ctypes.c_long(0)
+        ev_k, ev_st = np.zeros(MAX_EVENTS, dtype=np.int_), np.zeros(MAX_EVENTS, dtype=np.intc)
+        x0 = np.ascontiguousarray(loop.x0, dtype=float)
+        p = np.ascontiguousarray(loop.p, dtype=float)
+        mp = None if loop.mp is None else np.ascontiguousarray(loop.mp, dtype=float)
+        ge = np.ascontiguousarray(ss.gyro_err, dtype=float)
+        ae = np.ascontiguousarray(ss.accel_err, dtype=float)
+        stop = self.lib.wip_sil_run_sensors(
+            loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p), None if mp is None else _ptr(mp),
+            loop.delay, float(loop.h), _ptr(ge), _ptr(ae), len(ge), ss.imu_per, ss.enc_per,
+            float(ss.gyro_range), float(ss.accel_range), float(ss.cpr), loop.kick_k, loop.kick,
+            FALL_ANGLE, DIVERGENCE_LIMIT, _ptr(X), _ptr(A), _ptr(CMD), _ptr(REF),
+            _ptr(ST, ctypes.c_int), _ptr(SENS), _ptr(YHAT), _ptr(TAUCMD), _ptr(TAUM), _ptr(CUR),
+            _ptr(x_end), _ptr(cmd_end), _ptr(ref_end), _ptr(a_end), ctypes.byref(st_end),
+            _ptr(last), ctypes.byref(peak), _ptr(ev_k, ctypes.c_long), _ptr(ev_st, ctypes.c_int),
+            MAX_EVENTS, ctypes.byref(n_ev), ctypes.byref(k_end))
+        k = int(k_end.value)
+        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT)
+                else (k - 1) // loop.m + 1)
+        kept = min(int(n_ev.value), MAX_EVENTS)
+        extra = {"SENS": SENS[:rows], "YHAT": YHAT[:rows], "TAUCMD": TAUCMD[:rows],
+                 "TAUM": TAUM[:rows], "CUR": CUR[:rows],
+                 "end": {"SENS": last[:8].copy(), "YHAT": last[8:15].copy(),
+                         "TAUCMD": last[15:17].copy(), "TAUM": last[17:19].copy(),
+                         "CUR": last[19:21].copy()},
+                 "peak_current": float(peak.value)}
+        return _Raw(SIL_STOPS[stop], k, X[:rows], A[:rows], CMD[:rows], REF[:rows],
+                    ST[:rows].astype(int), (x_end, cmd_end, ref_end, int(st_end.value), a_end),
+                    list(zip(ev_k[:kept].tolist(), ev_st[:kept].tolist())), int(n_ev.value),
+                    extra)
 
     def reference(self, t: float) -> np.ndarray:
         """The firmware's reference ref[7] at time ``t`` (s)."""

@@ -39,7 +39,7 @@ static wip_ctx s_ctx;
 int wip_sil_precision_bytes(void) { return (int)sizeof(wip_real); }
 
 /* wip_init with the fields of wip_config as doubles (dt, tau_max, fall_limit,
- * input_limit, c[0..WIP_N_C-1]); returns its status, *bad_field its field index. */
+ * input_limit, c[0..WIP_N_C-1], with sensors sens[0..WIP_N_SENS-1]); returns its status, *bad_field its field index. */
 int wip_sil_init(const double *values, int n_values, int *bad_field)
 {
     wip_config cfg;
@@ -54,6 +54,10 @@ int wip_sil_init(const double *values, int n_values, int *bad_field)
     cfg.input_limit = (wip_real)values[3];
     for (i = 0; i < WIP_N_C; i++)
         cfg.c[i] = (wip_real)values[WIP_FIELD_C + i];
+#if WIP_HAS_SENSORS
+    for (i = 0; i < WIP_N_SENS; i++)
+        cfg.sens[i] = (wip_real)values[WIP_FIELD_SENS + i];
+#endif
     st = wip_init(&s_ctx, &cfg);
     *bad_field = s_ctx.bad_field;
     return st;
@@ -191,4 +195,249 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
     *st_end = st;
     *k_end = k;
     return stop;
+}
+
+/* ------------------------------------------------------------------ the sensor loop (issue 16)
+ * With [sensors] (the firmware has wip_step_sensors), at t_k = k*dt, k = 0..n (notes/core16.md,
+ * wipcas.sim.sampled._run_sensor_loop is its Python twin, same order, same numbers):
+ *   push:  if k == kick_k: xa[6] += kick
+ *   xa_dot, -, cur = wip_sensor_plant(xa, u_applied, p, mp)       at t_k- (peak current)
+ *   ref  = wip_reference[_f32](t_k)
+ *   k % imu_per == 0: gyro, accel = clip(wip_imu(xa[:7], xa_dot[:7], p, h) + err[k / imu_per])
+ *   k % enc_per == 0: counts = floor(xa[7:9] * cpr / (2 pi))  (int64; the firmware gets int32)
+ *   cmd, st = wip_step_sensors(gyro, accel, counts, v_bat = mp[4])
+ *   u_applied = delay ? cmd_prev : cmd;  cmd_prev = cmd
+ *   -, tau_m, cur = wip_sensor_plant(xa, u_applied, p, mp)        at t_k+ (recorded)
+ *   k == n: stop; a stopping status: stop (firmware fault)
+ *   xa = wip_sensor_plant_step(xa, u_applied, p, mp, dt)          (double RK4, ZOH)
+ *   divergence and fall tests on xa[:7] */
+#if WIP_HAS_SENSORS
+#include <stdint.h>
+int wip_sil_sensor_rates(const double xa[9], const double u[2], const double p[10],
+                         const double mp[9], double xa_dot[9], double tau[2], double cur[2]);
+int wip_sil_sensor_step(const double xa[9], const double u[2], const double p[10],
+                        const double mp[9], double dt, double xa_next[9]);
+int wip_sil_imu(const double x[7], const double xdot[7], const double p[10], double h,
+                double gyro[3], double accel[3]);
+#endif
+
+int wip_sil_has_sensors(void) { return WIP_HAS_SENSORS; }
+int wip_sil_has_motors(void) { return WIP_HAS_MOTORS; }
+
+/* the encoder counter as the firmware's int32 register holds it (modulo 2^32) */
+static long long wip_sil_wrap32(long long c)
+{
+    unsigned long long u = (unsigned long long)c & 0xFFFFFFFFull;
+    return u <= 0x7FFFFFFFull ? (long long)u : (long long)u - 4294967296ll;
+}
+
+/* wip_estimator_reset(pose) of the context */
+int wip_sil_estimator_reset(const double pose[3])
+{
+#if WIP_HAS_SENSORS
+    wip_real p[3];
+    int i;
+    for (i = 0; i < 3; i++)
+        p[i] = (wip_real)pose[i];
+    return wip_estimator_reset(&s_ctx, p);
+#else
+    (void)pose;
+    return WIP_ERR_NULL;
+#endif
+}
+
+/* one wip_step_sensors on doubles (rounded to wip_real) and int64 counters (wrapped to
+ * int32): out[2] = duties (with motors) or torques */
+int wip_sil_step_sensors(const double gyro[3], const double accel[3], const long long enc[2],
+                         double v_bat, const double ref_in[WIP_N_REF], double out[2])
+{
+#if WIP_HAS_SENSORS
+    wip_sensors s;
+    wip_real ref[WIP_N_REF], o[WIP_N_TAU];
+    int i, st;
+    for (i = 0; i < 3; i++) {
+        s.gyro[i] = (wip_real)gyro[i];
+        s.accel[i] = (wip_real)accel[i];
+    }
+    s.enc[0] = (int32_t)wip_sil_wrap32(enc[0]);
+    s.enc[1] = (int32_t)wip_sil_wrap32(enc[1]);
+    s.v_bat = (wip_real)v_bat;
+    for (i = 0; i < WIP_N_REF; i++)
+        ref[i] = (wip_real)ref_in[i];
+    st = wip_step_sensors(&s_ctx, &s, ref, o);
+    out[0] = (double)o[0];
+    out[1] = (double)o[1];
+    return st;
+#else
+    (void)gyro; (void)accel; (void)enc; (void)v_bat; (void)ref_in;
+    out[0] = out[1] = 0.0;
+    return WIP_ERR_NULL;
+#endif
+}
+
+/* the estimate (NaN before the first accepted sample) and the last commanded torques */
+void wip_sil_estimate(double y_hat[7], double tau_cmd[2])
+{
+    int i;
+#if WIP_HAS_SENSORS
+    const wip_real *e = wip_estimate(&s_ctx);
+    for (i = 0; i < 7; i++)
+        y_hat[i] = e ? (double)e[i] : NAN;
+    tau_cmd[0] = (double)s_ctx.u_prev[0];
+    tau_cmd[1] = (double)s_ctx.u_prev[1];
+#else
+    for (i = 0; i < 7; i++)
+        y_hat[i] = NAN;
+    tau_cmd[0] = tau_cmd[1] = NAN;
+#endif
+}
+
+/* The sensor loop (see above) after wip_sil_init and wip_sil_estimator_reset.  mp: the true
+ * motor (9, or NULL without motors); gyro_err/accel_err: n_imu x 3 error streams; every m-th
+ * sample k = j*m into row j of X (7), A, CMD (2), REF (7), ST, SENS (8: gyro, accel, counts),
+ * YHAT (7), TAUCMD (2), TAUM (2), CUR (2); last[21] = SENS, YHAT, TAUCMD, TAUM, CUR of the
+ * last recorded sample (grid or k == n); *peak the largest |current| at t_k- and t_k+. */
+int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const double p[10],
+                        const double *mp_in, long delay, double h,
+                        const double *gyro_err, const double *accel_err, long n_imu,
+                        long imu_per, long enc_per, double gyro_range, double accel_range,
+                        double cpr, long kick_k, double kick, double fall_limit,
+                        double div_limit, double *X, double *A, double *CMD, double *REF,
+                        int *ST, double *SENS, double *YHAT, double *TAUCMD, double *TAUM,
+                        double *CUR, double x_end[7], double cmd_end[2], double ref_end[7],
+                        double *a_end, int *st_end, double last[21], double *peak,
+                        long *ev_k, int *ev_st, long max_ev, long *n_ev, long *k_end)
+{
+#if WIP_HAS_SENSORS
+    double xa[9], xn[9], xa_dot[9], tau_m[2], cur[2], ref[7], cmd[2] = {0.0, 0.0};
+    double u_applied[2] = {0.0, 0.0}, cmd_prev[2] = {0.0, 0.0}, mp[9];
+    double gyro[3] = {0.0, 0.0, 0.0}, accel[3] = {0.0, 0.0, 0.0}, g_true[3], a_true[3];
+    double y_hat[7], tau_cmd[2], pk = 0.0, v_bat;
+    long long counts[2] = {0, 0};
+    long k, j;
+    int i, st = WIP_OK, stop = SIL_COMPLETED, grid;
+    for (i = 0; i < 9; i++)
+        mp[i] = mp_in ? mp_in[i] : 0.0;
+    v_bat = mp[4];
+    memcpy(xa, x0, 7 * sizeof(double));
+    xa[7] = xa[8] = 0.0;
+    *n_ev = 0;
+    if (n_imu < 1)
+        return SIL_FAULT;
+    for (k = 0; ; k++) {
+        if (k == kick_k)
+            xa[6] += kick;
+        if (wip_sil_sensor_rates(xa, u_applied, p, mp, xa_dot, tau_m, cur) != 0) {
+            stop = SIL_DIVERGED;
+            break;
+        }
+        for (i = 0; i < 2; i++)
+            if (fabs(cur[i]) > pk)
+                pk = fabs(cur[i]);
+        wip_sil_reference((double)k * dt, ref);
+        grid = (k % m == 0);
+        if (grid)
+            wip_sil_adaptive(A + (long)WIP_N_ADAPTIVE * (k / m));
+        if (k % imu_per == 0) {
+            long jj = k / imu_per;
+            if (jj > n_imu - 1)
+                jj = n_imu - 1;
+            (void)wip_sil_imu(xa, xa_dot, p, h, g_true, a_true);
+            for (i = 0; i < 3; i++) {
+                double g = g_true[i] + gyro_err[3 * jj + i], a = a_true[i] + accel_err[3 * jj + i];
+                gyro[i] = g < -gyro_range ? -gyro_range : (g > gyro_range ? gyro_range : g);
+                accel[i] = a < -accel_range ? -accel_range : (a > accel_range ? accel_range : a);
+            }
+        }
+        if (k % enc_per == 0)
+            for (i = 0; i < 2; i++)
+                counts[i] = (long long)floor(xa[7 + i] * cpr / 6.283185307179586);  /* 2 pi */
+        st = wip_sil_step_sensors(gyro, accel, counts, v_bat, ref, cmd);
+        if (delay == 0) {
+            u_applied[0] = cmd[0];
+            u_applied[1] = cmd[1];
+        } else {
+            u_applied[0] = cmd_prev[0];
+            u_applied[1] = cmd_prev[1];
+        }
+        cmd_prev[0] = cmd[0];
+        cmd_prev[1] = cmd[1];
+        (void)wip_sil_sensor_rates(xa, u_applied, p, mp, xn, tau_m, cur);
+        for (i = 0; i < 2; i++)
+            if (fabs(cur[i]) > pk)
+                pk = fabs(cur[i]);
+        if (grid || k == n) {
+            wip_sil_estimate(y_hat, tau_cmd);
+            for (i = 0; i < 3; i++) {
+                last[i] = gyro[i];
+                last[3 + i] = accel[i];
+            }
+            last[6] = (double)counts[0];
+            last[7] = (double)counts[1];
+            memcpy(last + 8, y_hat, sizeof y_hat);
+            memcpy(last + 15, tau_cmd, sizeof tau_cmd);
+            memcpy(last + 17, tau_m, sizeof tau_m);
+            memcpy(last + 19, cur, sizeof cur);
+        }
+        if (grid) {
+            j = k / m;
+            memcpy(X + 7 * j, xa, 7 * sizeof(double));
+            memcpy(CMD + 2 * j, cmd, sizeof cmd);
+            memcpy(REF + 7 * j, ref, sizeof ref);
+            ST[j] = st;
+            memcpy(SENS + 8 * j, last, 8 * sizeof(double));
+            memcpy(YHAT + 7 * j, last + 8, 7 * sizeof(double));
+            memcpy(TAUCMD + 2 * j, last + 15, 2 * sizeof(double));
+            memcpy(TAUM + 2 * j, last + 17, 2 * sizeof(double));
+            memcpy(CUR + 2 * j, last + 19, 2 * sizeof(double));
+        }
+        if (st != WIP_OK) {
+            if (*n_ev < max_ev) {
+                ev_k[*n_ev] = k;
+                ev_st[*n_ev] = st;
+            }
+            (*n_ev)++;
+            if (wip_sil_stopping(st)) {
+                stop = SIL_FAULT;
+                break;
+            }
+        }
+        if (k == n)
+            break;
+        if (wip_sil_sensor_step(xa, u_applied, p, mp, dt, xn) != 0) {
+            stop = SIL_DIVERGED;
+            k++;
+            break;
+        }
+        memcpy(xa, xn, sizeof xa);
+        for (i = 0; i < 7; i++)
+            if (!(fabs(xa[i]) <= div_limit))       /* also NaN */
+                stop = SIL_DIVERGED;
+        if (stop == SIL_COMPLETED && fabs(xa[3]) >= fall_limit)
+            stop = SIL_FELL;
+        if (stop != SIL_COMPLETED) {
+            k++;
+            break;
+        }
+    }
+    memcpy(x_end, xa, 7 * sizeof(double));
+    memcpy(cmd_end, cmd, sizeof cmd);
+    memcpy(ref_end, ref, sizeof ref);
+    wip_sil_adaptive(a_end);
+    *st_end = st;
+    *k_end = k;
+    *peak = pk;
+    return stop;
+#else
+    (void)n; (void)dt; (void)m; (void)x0; (void)p; (void)mp_in; (void)delay; (void)h;
+    (void)gyro_err; (void)accel_err; (void)n_imu; (void)imu_per; (void)enc_per;
+    (void)gyro_range; (void)accel_range; (void)cpr; (void)kick_k; (void)kick;
+    (void)fall_limit; (void)div_limit; (void)X; (void)A; (void)CMD; (void)REF; (void)ST;
+    (void)SENS; (void)YHAT; (void)TAUCMD; (void)TAUM; (void)CUR; (void)x_end; (void)cmd_end;
+    (void)ref_end; (void)a_end; (void)st_end; (void)last; (void)peak; (void)ev_k; (void)ev_st;
+    (void)max_ev;
+    *n_ev = 0;
+    *k_end = 0;
+    return SIL_FAULT;
+#endif
 }
