@@ -76,7 +76,8 @@ def test_double_firmware_loop_equals_model_loop_bit_for_bit(motors, actuation):
     assert np.any(rf.TAU != 0) and np.all(np.isfinite(rf.extra["YHAT"]))
 
 
-#: the float32 bound (docs/firmware-sensors.md: measured 2e-5 rad / 3e-4 over these runs)
+#: the float32 bound (docs/firmware-sensors.md: measured at most 8.2e-6 rad and 0.013 in duty
+#: over 5 s of the wheel and body runs)
 F32_THETA, F32_DUTY = 1e-3, 2e-2
 
 
