@@ -10,7 +10,8 @@
 #   make -C embedded host    host closed loops (float, double) vs wipcas.sim.discrete.simulate_discrete,
 #                            firmware test under ASan/UBSan and valgrind, nm checks
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
-#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
+#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0;
+#                            check_instr.py: every instruction count > 0, float wip_step <= 20,000
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
@@ -157,11 +158,26 @@ arm: $(ARM_OBJ_F32) $(ARM_OBJ_F64) $(BUILD)/arm/f32/wip_reference_f32.o
 	$(PY) check_objects.py --nm $(ARMNM) --double --allow wip_controller_step wip_controller_init -- $(ARM_OBJ_F64)
 	$(PY) arm_size.py --size $(ARMSIZE) $(ARM_OBJ_F32) --double $(ARM_OBJ_F64)
 
+# Instruction budgets checked on the QEMU output (check_instr.py NAME:PRECISION:MAX; every
+# INSTR line is also checked to be a plausible count > 0): 20,000 instructions per step at
+# 1 kHz for the float build (issue 16).  The double build (soft-float) has no budget.
+INSTR_BUDGET ?= 20000
+QEMU_BUDGETS_f32 ?= wip_step:float:$(INSTR_BUDGET)
+QEMU_BUDGETS_f64 ?=
+# instructions per SysTick tick under -icount shift=0 on mps2-an386 (1 ns each, 25 MHz SysTick)
+QEMU_IPT := 40
+# run_qemu.sh's output into $(BUILD)/arm/<v>/qemu.log, shown, then checked
+define qemu_run
+	@echo "== $(BUILD)/arm/$(1)/wip_fw.elf ($(2)) under QEMU mps2-an386, -icount shift=0"
+	@sh $(QEMU_DIR)/run_qemu.sh -i -t $(3) $(BUILD)/arm/$(1)/wip_fw.elf > $(BUILD)/arm/$(1)/qemu.log 2>&1; \
+	    rc=$$?; cat $(BUILD)/arm/$(1)/qemu.log; \
+	    if [ $$rc -ne 0 ]; then echo "run_qemu.sh: exit $$rc" >&2; exit $$rc; fi
+	$(PY) check_instr.py $(BUILD)/arm/$(1)/qemu.log --ipt $(QEMU_IPT) $(foreach b,$(QEMU_BUDGETS_$(1)),--budget $(b))
+endef
+
 qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
-	@echo "== $(BUILD)/arm/f32/wip_fw.elf (float) under QEMU mps2-an386, -icount shift=0"
-	sh $(QEMU_DIR)/run_qemu.sh -i -t 120 $(BUILD)/arm/f32/wip_fw.elf
-	@echo "== $(BUILD)/arm/f64/wip_fw.elf (double, soft-float) under QEMU mps2-an386, -icount shift=0"
-	sh $(QEMU_DIR)/run_qemu.sh -i -t 300 $(BUILD)/arm/f64/wip_fw.elf
+	$(call qemu_run,f32,float,120)
+	$(call qemu_run,f64,double soft-float,300)
 
 size: arm
 

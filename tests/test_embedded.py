@@ -7,12 +7,15 @@ and a user's vehicle (scenarios/vehicles/heavy_short_tuned.toml, gains from `wip
 """
 from __future__ import annotations
 
+import contextlib
 import filecmp
+import io
 import math
 import re
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import importlib.util
@@ -222,15 +225,97 @@ need_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
 @need_gcc
 @need_arm
 def test_cortex_m4f_qemu_budgets(user_build):
-    """The user's vehicle on the Cortex-M4F: QEMU checks pass, float wip_step <= 10,000
-    instructions, controller + plant text <= 64 KiB."""
+    """The user's vehicle on the Cortex-M4F: QEMU checks pass, every instruction count is a
+    plausible count > 0 (check_instr.py), float wip_step <= 10,000 instructions, controller +
+    plant text <= 64 KiB.  Without -icount the firmware's own check fails."""
     out = make(user_build, "gen", "arm", "qemu", timeout=600)
     print(out)
     assert out.count(" 0 failed") == 2, out
+    assert out.count("check_instr: ok") == 2, out
+    assert "icount: 40.000 instructions per SysTick tick" in out, out
+    counts = [int(n) for n in re.findall(r"^INSTR .*: (\d+) instructions/call$", out, re.M)]
+    assert len(counts) >= 6 and all(n > 0 for n in counts), out
     m = re.search(r"INSTR wip_step \(checks \+ controller \+ saturation\) \(float\): (\d+)", out)
-    assert m and int(m.group(1)) <= 10_000, out
+    assert m and 1_000 <= int(m.group(1)) <= 10_000, out
     m = re.search(r"SIZE float: controller \+ plant text = (\d+) B", out)
     assert m and int(m.group(1)) <= 64 * 1024, out
+    # SysTick without -icount reads 0 or counts wall-clock time: the firmware test fails
+    r = subprocess.run(["sh", str(EMB / "qemu" / "run_qemu.sh"), "-t", "120",
+                        str(user_build / "arm" / "f32" / "wip_fw.elf")],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 1, r.stdout
+    assert "FAIL SysTick counts instructions, repeatably" in r.stdout, r.stdout
+
+
+# ------------------------------------------------------------------ check_instr.py
+GOOD_QEMU_LOG = """wip firmware test on mps2-an386 (Cortex-M4F), float
+icount: 40.000 instructions per SysTick tick
+INSTR wip_controller_step (float): 2817 instructions/call
+INSTR wip_step (checks + controller + saturation) (float): 5490 instructions/call
+INSTR plant RK4 step, double (test harness only) (float): 51349 instructions/call
+133 passed, 0 failed
+"""
+
+
+_spec = importlib.util.spec_from_file_location("check_instr", EMB / "check_instr.py")
+check_instr_mod = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(check_instr_mod)
+
+
+@dataclass
+class _Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def check_instr(tmp_path, text, *args):
+    """check_instr.py's main() on a log holding ``text``: (exit status, stdout, stderr)."""
+    log = tmp_path / "qemu.log"
+    log.write_text(text)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = check_instr_mod.main([str(log), *args])
+        except SystemExit as exc:          # argparse: a bad option
+            rc = exc.code
+    return _Ran(rc, out.getvalue(), err.getvalue())
+
+
+def test_check_instr_accepts_plausible_counts_within_budget(tmp_path):
+    r = check_instr(tmp_path, GOOD_QEMU_LOG, "--ipt", "40", "--budget", "wip_step:float:20000")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "wip_step (float) 5,490 <= budget 20,000" in r.stdout
+
+
+@pytest.mark.parametrize("edit, why", [
+    (("INSTR wip_step (checks + controller + saturation) (float): 5490",
+      "INSTR wip_step (checks + controller + saturation) (float): 0"), "0 instructions/call"),
+    (("INSTR wip_controller_step (float): 2817", "INSTR wip_controller_step (float): 0"),
+     "wip_controller_step (float): 0 instructions/call"),          # any INSTR line, not only the budgeted one
+    (("INSTR plant RK4 step, double (test harness only) (float): 51349",
+      "INSTR plant RK4 step, double (test harness only) (float): -3"), "-3 instructions/call"),
+    (("icount: 40.000", "icount: 0.000"), "SysTick did not count"),
+    (("icount: 40.000", "icount: 35.727"), "expected 40"),          # wall-clock ratio
+    (("icount: 40.000 instructions per SysTick tick\n", ""), "found 0"),
+    (("5490 instructions", "20001 instructions"), "over the budget of 20,000"),
+    (("INSTR wip_step (checks", "INSTR wip_stepper (checks"), "no INSTR line for wip_step (float)"),
+    (("(float): 5490", "(double): 5490"), "no INSTR line for wip_step (float)"),
+])
+def test_check_instr_fails_on_a_zero_implausible_or_over_budget_count(tmp_path, edit, why):
+    text = GOOD_QEMU_LOG.replace(*edit)
+    assert text != GOOD_QEMU_LOG
+    r = check_instr(tmp_path, text, "--ipt", "40", "--budget", "wip_step:float:20000")
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert why in r.stderr, r.stderr
+
+
+def test_check_instr_fails_without_any_count(tmp_path):
+    text = "\n".join(l for l in GOOD_QEMU_LOG.splitlines() if not l.startswith("INSTR"))
+    r = check_instr(tmp_path, text)
+    assert r.returncode == 1 and "no INSTR line" in r.stderr, r.stderr
+    r = check_instr(tmp_path, GOOD_QEMU_LOG, "--budget", "wip_step:20000")
+    assert r.returncode == 2 and "NAME:PRECISION:MAX" in r.stderr, r.stderr
 
 
 # ------------------------------------------------------------------ wipcas codegen

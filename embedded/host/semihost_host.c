@@ -1,6 +1,6 @@
 /* Host stand-ins for qemu/semihost.c and qemu/icount.c, so that qemu/wip_main.c
  * also runs on the host (under -fsanitize=address,undefined and valgrind).
- * icount_calibrate() returns 0: instruction counts print as 0 on the host. */
+ * icount_calibrate() returns 0: wip_main.c prints no instruction counts on the host. */
 #include <stdio.h>
 #include <stdlib.h>
 #include "semihost.h"

@@ -6,7 +6,8 @@
  *      adaptive state untouched,
  *   4. API contract: NULL before NOT_INIT, every rejection counted, config
  *      ranges (wip_init and re-checked by wip_step), adaptive-state recovery,
- *   5. instructions per call under -icount shift=0.
+ *   5. instructions per call under -icount shift=0 (Cortex-M4F only; a count of 0
+ *      or an implausible one is a failure).
  * Prints "N passed, M failed"; returns non-zero on failure. */
 #include <stdint.h>
 #include <string.h>
@@ -315,16 +316,34 @@ static uint32_t loop_plant(pfn f, double *x, double *u, double *xn)
     return icount_ticks(t0, t1);
 }
 
+/* Plausible instructions per SysTick tick and per call: -icount shift=0 on mps2-an386 gives
+ * exactly 40 per tick (1 ns per instruction, 25 MHz SysTick), the same in every calibration;
+ * 0 means SysTick did not count, a ratio that changes between two calibrations that it
+ * counted wall-clock time (QEMU without -icount).  embedded/check_instr.py checks the printed
+ * lines again, with the budgets. */
+#define IPT_MIN 1.0f
+#define IPT_MAX 1000.0f
+#define INSTR_MAX 1e7f
+
+/* One INSTR line: instructions per call, the no-op loop's subtracted; under QEMU a count
+ * that is not > 0 and plausible is a failure.  On the host nothing is printed (the stand-in
+ * SysTick reads 0) but the loops still run (sanitizers, valgrind). */
 static void report(const char *name, uint32_t fn, uint32_t nop, float ipt)
 {
+#ifdef __arm__
+    float n = (float)((long)fn - (long)nop) * ipt / (float)NT;
     sh_puts("INSTR "); sh_puts(name); sh_puts(" ("); sh_puts(PREC); sh_puts("): ");
-    sh_put_fixed((float)(fn - nop) * ipt / (float)NT, 0);
+    sh_put_fixed(n, 0);
     sh_puts(" instructions/call\n");
+    check(n >= 1.0f && n < INSTR_MAX, "instruction count > 0 and plausible", 0);
+#else
+    (void)name; (void)fn; (void)nop; (void)ipt;
+#endif
 }
 
 static void timing(void)
 {
-    float ipt;
+    float ipt, ipt2;
     int i;
     double x[7], u[2], xn[7];
     wip_real tau[2];
@@ -338,7 +357,16 @@ static void timing(void)
     (void)wip_init(&ctx, WIP_SCN_CONFIG);
     icount_init();
     ipt = icount_calibrate();
+    ipt2 = icount_calibrate();
+#ifdef __arm__
     sh_puts("icount: "); sh_put_fixed(ipt, 3); sh_puts(" instructions per SysTick tick\n");
+    /* counted instructions repeat exactly; wall-clock time (QEMU without -icount) does not */
+    check(ipt >= IPT_MIN && ipt <= IPT_MAX && ipt2 - ipt <= 1e-3f * ipt && ipt - ipt2 <= 1e-3f * ipt,
+          "SysTick counts instructions, repeatably (run QEMU with -icount shift=0)", 0);
+#else
+    (void)ipt2;
+    sh_puts("instruction counts: not measured on the host (only on the Cortex-M4F under QEMU -icount)\n");
+#endif
     report("wip_controller_step", loop_ctrl(CTRL_STEP), loop_ctrl(noop), ipt);
     report("wip_step (checks + controller + saturation)", loop_step(wip_step, t_y, t_ref, tau),
            loop_step(noop_step, t_y, t_ref, tau), ipt);
