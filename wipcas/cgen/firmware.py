@@ -258,10 +258,17 @@ def write_config(out: Path, scenario, cfg: FirmwareConfig, command: str) -> list
          f"extern const wip_config wip_config_{ident};\n#endif\n")
     vals = cfg.values()
     rows = [f"    (wip_real){v!r},  /* {f.name}, {f.unit} */" for f, v in zip(flds[:4], vals[:4])]
+    nc = 4 + len(cfg.c)
     rows.append("    {")
     rows += [f"        (wip_real){v!r},  /* c[{i}] {f.name} */"
-             for i, (f, v) in enumerate(zip(flds[4:], vals[4:]))]
+             for i, (f, v) in enumerate(zip(flds[4:nc], vals[4:nc]))]
     rows.append("    }")
+    if cfg.sens:
+        rows[-1] += ","
+        rows.append("    {")
+        rows += [f"        (wip_real){v!r},  /* sens[{i}] {f.name}, {f.unit} */"
+                 for i, (f, v) in enumerate(zip(flds[nc:], vals[nc:]))]
+        rows.append("    }")
     c = (head + f"#include \"wip_config_{ident}.h\"\n\nconst wip_config wip_config_{ident} = {{\n"
          + "\n".join(rows) + "\n};\n")
     return [write_text(out / f"wip_config_{ident}.h", h), write_text(out / f"wip_config_{ident}.c", c)]
