@@ -10,7 +10,8 @@
 #   make -C embedded host    host closed loops (float, double) vs wipcas.sim.discrete.simulate_discrete,
 #                            firmware test under ASan/UBSan and valgrind, nm checks
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
-#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0;
+#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
+#   make -C embedded sensors wip_step_sensors (issue 16): host plain + ASan/UBSan, QEMU + instruction count;
 #                            check_instr.py: every instruction count > 0, float wip_step <= 20,000
 #   make -C embedded clean
 ROOT     := $(abspath ..)
@@ -54,8 +55,8 @@ PY_SRC   := $(wildcard $(ROOT)/wipcas/*.py $(ROOT)/wipcas/cgen/*.py $(ROOT)/wipc
             $(wildcard $(ROOT)/generated/*.casadi)
 FW_DEPS  := $(FW_STAMP) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
-.PHONY: all gen host arm qemu size clean
-all: host arm qemu
+.PHONY: all gen host arm qemu sensors size clean
+all: host arm qemu sensors
 	@echo "embedded: all checks passed"
 
 gen: $(FW_STAMP) $(GEN_H)
@@ -178,6 +179,43 @@ endef
 qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
 	$(call qemu_run,f32,float,120)
 	$(call qemu_run,f64,double soft-float,300)
+
+# ---------------------------------------------------------------- sensors (issue 16)
+# wip_step_sensors: the scenario's vehicle with the sensor suite of gen_sensors.py, its
+# firmware (`wipcas codegen` of it) and 300 recorded samples of the Python model's sensor
+# loop; qemu/wip_sensors_main.c on the host (plain, ASan/UBSan; float, double) and on QEMU
+# (float, with the instruction count of wip_step_sensors, budget INSTR_BUDGET)
+SENS      := $(BUILD)/sens
+SENS_REF  := $(SENS)/wip_sensors_ref.h
+SENS_INC  := -I$(SENS)/fw -I$(SENS) -I$(QEMU_DIR) -Ihost
+SENS_GEN  := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c wip_controller_step.c \
+             wip_controller_step_f32.c wip_estimator.c wip_estimator_f32.c wip_motor.c wip_motor_f32.c)
+SENS_GEN_F32 := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c \
+             wip_controller_step_f32.c wip_estimator_f32.c wip_motor_f32.c)
+$(SENS_REF) &: gen_sensors.py $(SCENARIO) $(PY_SRC)
+	$(PY) gen_sensors.py $(SCENARIO) $(SENS) --tau-max $(TAU_MAX)
+define sens_host
+$(SENS)/host_$(1): $(SENS_REF) $(QEMU_DIR)/wip_sensors_main.c host/semihost_host.c
+	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -DWIP_SINGLE=$(2) $$(SENS_INC) $(QEMU_DIR)/wip_sensors_main.c \
+	    host/semihost_host.c $$(SENS_GEN) -lm -o $$@
+endef
+$(eval $(call sens_host,f32,1,))
+$(eval $(call sens_host,f64,0,))
+$(eval $(call sens_host,san_f32,1,$(SANFLAGS)))
+$(eval $(call sens_host,san_f64,0,$(SANFLAGS)))
+$(SENS)/wip_sensors.elf: $(SENS_REF) $(QEMU_DIR)/wip_sensors_main.c $(QEMU_DIR)/mps2_an386.ld
+	$(ARMCC) $(ARMFLAGS) $(GENFLAGS) -DWIP_SINGLE=1 $(SENS_INC) $(QEMU_DIR)/wip_sensors_main.c \
+	    $(QEMU_DIR)/startup.c $(QEMU_DIR)/semihost.c $(QEMU_DIR)/icount.c $(SENS_GEN_F32) \
+	    $(LDFLAGS) $(LDLIBS) -o $@
+
+sensors: $(foreach v,f32 f64 san_f32 san_f64,$(SENS)/host_$(v)) $(SENS)/wip_sensors.elf
+	@echo "== wip_step_sensors on the host, plain and under ASan/UBSan"
+	for v in f32 f64 san_f32 san_f64; do $(SENS)/host_$$v || exit 1; done
+	@echo "== $(SENS)/wip_sensors.elf (float) under QEMU mps2-an386, -icount shift=0"
+	@sh $(QEMU_DIR)/run_qemu.sh -i -t 120 $(SENS)/wip_sensors.elf > $(SENS)/qemu.log 2>&1; \
+	    rc=$$?; cat $(SENS)/qemu.log; \
+	    if [ $$rc -ne 0 ]; then echo "run_qemu.sh: exit $$rc" >&2; exit $$rc; fi
+	$(PY) check_instr.py $(SENS)/qemu.log --ipt $(QEMU_IPT) --budget wip_step_sensors:float:$(INSTR_BUDGET)
 
 size: arm
 

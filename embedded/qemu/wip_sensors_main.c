@@ -184,6 +184,7 @@ static void timing(void)
     (void)wip_step_sensors(&ctx, &s, ref, out);   /* the estimator is initialised */
     icount_init();
     ipt = icount_calibrate();
+    sh_puts("icount: "); sh_put_fixed(ipt, 3); sh_puts(" instructions per SysTick tick\n");
     a = loop_step(wip_step_sensors, &s, ref, out);
     b = loop_step(noop_step, &s, ref, out);
     check(ipt > 0.0f && a > b, "instruction counter runs", 0);
