@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from wipcas.cgen.fields import Field
 from wipcas.model.limits import FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
 from wipcas.sim.discrete import DT
@@ -29,25 +30,6 @@ __all__ = ["Field", "SCALARS", "FirmwareConfig", "fields", "firmware_config",
 DT_DEFAULT = DT
 FALL_LIMIT_DEFAULT = FALL_ANGLE          # the fall of wipcas.closedloop
 INPUT_LIMIT_DEFAULT = 1e6
-
-
-@dataclass(frozen=True)
-class Field:
-    """One field of the firmware's ``wip_config`` with its inclusive range [``lo``, ``hi``]
-    and ``unit``: the ranges ``wip_init`` checks at run time and ``wipcas codegen`` before writing."""
-
-    name: str
-    lo: float
-    hi: float
-    unit: str
-
-    def check(self, value: float) -> str | None:
-        """None if ``lo <= value <= hi`` (inclusive), else the reason."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            return f"{self.name} = {value!r}: must be a finite number in [{self.lo:g}, {self.hi:g}] {self.unit}"
-        if not self.lo <= value <= self.hi:
-            return f"{self.name} = {value!r}: must be in [{self.lo:g}, {self.hi:g}] {self.unit}"
-        return None
 
 
 #: the four scalar fields of wip_config, in struct order
@@ -78,7 +60,7 @@ def fields(param_names, gain_range=_GAIN_RANGE, spec=None) -> tuple[Field, ...]:
     entry of c that is not a nominal parameter ranges over ``gain_range`` (the family's
     ``FirmwareSupport.gain_range``).  ``spec`` (a :class:`wipcas.cgen.sensing.SensorSpec`
     or None): the fields of ``sens[]`` follow c (:func:`wipcas.cgen.sensing.sensor_fields`)."""
-    from wipcas.cgen.sensing import sensor_fields
+    from wipcas.cgen.sensing import sensor_fields      # sensing uses Field (cgen.fields) only
     out = list(SCALARS)
     for name in param_names:
         key = name[len("nominal."):] if name.startswith("nominal.") else None

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from wipcas.cgen.fields import Field
 from wipcas.control import estimator as est
 from wipcas.model import motors
 from wipcas.model.exported import Actuation
@@ -104,7 +105,6 @@ def spec_of(scenario) -> SensorSpec | None:
 def sensor_fields(spec: SensorSpec | None):
     """The fields of ``wip_config.sens[]`` (see the module docstring), as
     :class:`wipcas.cgen.config.Field`; () without sensors."""
-    from wipcas.cgen.config import Field
     if spec is None:
         return ()
     out = [Field("gyro_range", 1e-2, 1e4, "rad/s"), Field("accel_range", 1.0, 1e4, "m/s^2"),
