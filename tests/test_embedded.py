@@ -490,3 +490,22 @@ def test_wip_init_rejects_a_configuration_no_step_can_use(tmp_path, single):
             assert (float(t0), float(t1)) == (0.0, 0.0)
         else:                 # double: finite, so accepted
             assert (init, step) == ("WIP_OK", "WIP_OK"), (label, rows[label])
+
+
+@pytest.mark.slow
+@need_gcc
+@need_arm
+def test_wip_step_sensors_host_sanitizers_and_qemu(user_build):
+    """Issue 16: `make -C embedded sensors` for the user's vehicle: the replay of the Python
+    model's sensor loop (counters wrapping past INT32_MAX) is exact in double and within
+    1e-4 in float, every bad sensor input gives its status and zero duty, on the host plain
+    and under ASan/UBSan and on QEMU; wip_step_sensors <= 20,000 instructions (float)."""
+    out = make(user_build, "sensors", timeout=600)
+    print(out)
+    runs = re.findall(r"(\d+) passed, (\d+) failed", out)
+    assert len(runs) == 5 and all(int(f) == 0 and int(p) > 300 for p, f in runs)   # 4 host + QEMU
+    errs = [float(e) for e in re.findall(r"max \|duty - model\| = ([0-9.e+-]+)", out)]
+    assert len(errs) == 5 and sorted(errs)[:2] == [0.0, 0.0] and max(errs) < 1e-4
+    assert out.count("bad sensor inputs: 12 cases checked") == 5
+    n = int(re.search(r"INSTR wip_step_sensors .*\(float\): (\d+) instructions/call", out).group(1))
+    assert 1000 < n <= 20000
