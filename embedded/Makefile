@@ -10,9 +10,10 @@
 #   make -C embedded host    host closed loops (float, double) vs wipcas.sim.discrete.simulate_discrete,
 #                            firmware test under ASan/UBSan and valgrind, nm checks
 #   make -C embedded arm     Cortex-M4F objects: nm/objdump checks, arm-none-eabi-size
-#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0
-#   make -C embedded sensors wip_step_sensors (issue 16): host plain + ASan/UBSan, QEMU + instruction count;
+#   make -C embedded qemu    firmware test ELFs (float, double) under QEMU -icount shift=0;
 #                            check_instr.py: every instruction count > 0, float wip_step <= 20,000
+#   make -C embedded hil     implementation = "qemu" (lock-step with the host plant) vs the host firmware
+#   make -C embedded sensors wip_step_sensors (issue 16): host plain + ASan/UBSan, QEMU + instruction count
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
@@ -55,8 +56,8 @@ PY_SRC   := $(wildcard $(ROOT)/wipcas/*.py $(ROOT)/wipcas/cgen/*.py $(ROOT)/wipc
             $(wildcard $(ROOT)/generated/*.casadi)
 FW_DEPS  := $(FW_STAMP) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
-.PHONY: all gen host arm qemu sensors size clean
-all: host arm qemu sensors
+.PHONY: all gen host arm qemu hil sensors size clean
+all: host arm qemu hil sensors
 	@echo "embedded: all checks passed"
 
 gen: $(FW_STAMP) $(GEN_H)
@@ -216,6 +217,12 @@ sensors: $(foreach v,f32 f64 san_f32 san_f64,$(SENS)/host_$(v)) $(SENS)/wip_sens
 	    rc=$$?; cat $(SENS)/qemu.log; \
 	    if [ $$rc -ne 0 ]; then echo "run_qemu.sh: exit $$rc" >&2; exit $$rc; fi
 	$(PY) check_instr.py $(SENS)/qemu.log --ipt $(QEMU_IPT) --budget wip_step_sensors:float:$(INSTR_BUDGET)
+# implementation = "qemu": the float32 firmware under QEMU in lock-step with the host plant
+# (wipcas.cgen.hil builds its own ELF in the compile cache), against the host firmware
+HIL_T_END ?= 0.5
+hil:
+	@echo "== hardware-in-the-loop rehearsal: implementation = \"qemu\", $(HIL_T_END) s"
+	$(PY) hil_check.py $(SCENARIO) --tau-max $(TAU_MAX) --t-end $(HIL_T_END) --budget $(INSTR_BUDGET)
 
 size: arm
 
