@@ -161,3 +161,29 @@ def test_sensor_config_fields_named_and_checked():
     assert f.reset() == 0
     with pytest.raises(ValueError, match="estimator.crossover_hz|estimator.f_c"):
         firmware_config(replace(sc, estimator=Complementary(600.0)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("single", [1, 0])
+def test_sensor_kit_compiles_warning_free(tmp_path, single):
+    import subprocess
+    kit = wipcas.cgen.sil.firmware_kit(scenario(motors=True))
+    for name, text in kit.files:
+        (tmp_path / name).write_text(text)
+    srcs = [str(tmp_path / n) for n, _ in kit.files if n.endswith(".c")]
+    r = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                        "-Wdouble-promotion", "-Wfloat-conversion", f"-DWIP_SINGLE={single}",
+                        "-fPIC", "-shared", "-I", str(tmp_path), *srcs, "-o",
+                        str(tmp_path / "lib.so"), "-lm"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_sensor_kit_is_the_same_for_every_run_of_a_study():
+    """Sensor errors, seeds and the true motor are run-time inputs: one library per study."""
+    a = scenario(motors=True)
+    b = replace(a, sensors=replace(a.sensors, seed=7, gyro_bias=(3e-4, 0.0, -1e-4)),
+                motors=replace(MOTOR, R=0.3, k_t=0.09), controller_motors=MOTOR)
+    assert wipcas.cgen.sil.firmware_kit(a) == wipcas.cgen.sil.firmware_kit(b)
+    c = replace(a, motors=None, delay_samples=0)
+    assert wipcas.cgen.sil.firmware_kit(a) != wipcas.cgen.sil.firmware_kit(c)

@@ -243,12 +243,14 @@ int wip_sil_imu(const double x[7], const double xdot[7], const double p[10], dou
 int wip_sil_has_sensors(void) { return WIP_HAS_SENSORS; }
 int wip_sil_has_motors(void) { return WIP_HAS_MOTORS; }
 
+#if WIP_HAS_SENSORS
 /* the encoder counter as the firmware's int32 register holds it (modulo 2^32) */
 static long long wip_sil_wrap32(long long c)
 {
     unsigned long long u = (unsigned long long)c & 0xFFFFFFFFull;
     return u <= 0x7FFFFFFFull ? (long long)u : (long long)u - 4294967296ll;
 }
+#endif
 
 /* wip_estimator_reset(pose) of the context */
 int wip_sil_estimator_reset(const double pose[3])
@@ -301,13 +303,13 @@ void wip_sil_estimate(double y_hat[7], double tau_cmd[2])
 #if WIP_HAS_SENSORS
     const wip_real *e = wip_estimate(&s_ctx);
     for (i = 0; i < 7; i++)
-        y_hat[i] = e ? (double)e[i] : NAN;
+        y_hat[i] = e ? (double)e[i] : (double)NAN;
     tau_cmd[0] = (double)s_ctx.u_prev[0];
     tau_cmd[1] = (double)s_ctx.u_prev[1];
 #else
     for (i = 0; i < 7; i++)
-        y_hat[i] = NAN;
-    tau_cmd[0] = tau_cmd[1] = NAN;
+        y_hat[i] = (double)NAN;
+    tau_cmd[0] = tau_cmd[1] = (double)NAN;
 #endif
 }
 
