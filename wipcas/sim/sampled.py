@@ -1161,6 +1161,11 @@ def simulate_sampled(scenario: Scenario, implementation=None, *, kit: FirmwareKi
 
 def _simulate(scenario: Scenario, impl, python_loop: bool, diagnostics: bool) -> SampledResult:
     loop = _loop(scenario)
+    need = "step_sensors" if loop.streams is not None else "step_motor"
+    if loop.sensor_loop and not hasattr(impl, need):
+        raise UsageError(f"scenario {scenario.name!r}: controller.implementation = "
+                         f"{scenario.implementation.value!r} has no {need} (the sensor loop of "
+                         "[sensors]/[motors]); use implementation = 'model' or 'firmware'")
     from wipcas.sim.closedloop import structure_of
     if diagnostics:                                   # built before the clock starts
         _diag_map(structure_of(scenario), loop.n // loop.m + 2)
@@ -1173,10 +1178,6 @@ def _simulate(scenario: Scenario, impl, python_loop: bool, diagnostics: bool) ->
         raw = _Raw(Stop.FIRMWARE_FAULT, 0, loop.x0[None, :], a0[None, :], np.zeros((1, 2)),
                    r0[None, :], np.array([init]), (loop.x0, np.zeros(2), r0, init, a0), [], 0)
     elif isinstance(impl, FirmwareImplementation) and not python_loop and loop.sensor_loop:
-        if not hasattr(impl, "run_sensors"):
-            raise UsageError(f"scenario {scenario.name!r}: controller.implementation = "
-                             "'firmware' with [sensors]/[motors]: this firmware kit has no "
-                             "sensor loop (wip_step_sensors); use implementation = 'model'")
         raw = impl.run_sensors(loop)
     elif isinstance(impl, FirmwareImplementation) and not python_loop:   # else: QEMU, model
         raw = impl.run(loop)
