@@ -55,6 +55,10 @@ State ``z = [x, y, phi, theta_hat]``; parameters ``q = [dt, f_c, cpr, r, d]``
 (believed) wheel radius and track.  ``init`` starts the tilt at the accelerometer's
 ``atan2(-accel_x, accel_z)`` (exact at rest) and the pose at ``pose``.
 
+``ekf`` (:mod:`wipcas.control.ekf`): an extended Kalman filter of the nominal plant and
+the derived sensors, with the gyro's bias as three more states and the covariance P in z;
+``q`` from :meth:`Ekf.param_vector` (dt, ``[sensors]``, the nominal vehicle).
+
 A new kind is one builder pair and one ``_KINDS`` entry with the same interface.
 """
 from __future__ import annotations
@@ -66,10 +70,11 @@ import casadi as ca
 
 from wipcas.base.options import Option
 from wipcas.base import validation
+from wipcas.control import ekf
 from wipcas.control.complementary import tilt_from_accel
 from wipcas.model.exported import Actuation
 
-__all__ = ["EstimatorKind", "Complementary", "MEAS_NAMES", "N_MEAS", "param_names",
+__all__ = ["EstimatorKind", "Complementary", "Ekf", "MEAS_NAMES", "N_MEAS", "param_names",
            "complementary_function", "complementary_init_function", "function",
            "init_function", "function_name", "state_names"]
 
@@ -88,6 +93,8 @@ class EstimatorKind(Option):
 
     COMPLEMENTARY = "complementary"
     """Complementary filter for theta, gyro yaw rate, wheel odometry (module docstring)."""
+    EKF = "ekf"
+    """Extended Kalman filter from wip_plant, wip_imu, wip_encoders (:mod:`wipcas.control.ekf`)."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +120,65 @@ class Complementary:
             raise ValueError(f"estimator.crossover_hz = {self.crossover_hz:g}: must be below "
                              f"half the sample rate, {0.5 / dt:g} Hz")
         return [float(dt), self.crossover_hz, float(cpr), float(r), float(d)]
+
+
+@dataclass(frozen=True)
+class Ekf:
+    """``[estimator] kind = "ekf"``: the filter's own tuning.  The measurement noise comes
+    from ``[sensors]`` and the model from the controller's nominal vehicle
+    (:meth:`param_vector`); these fields are what the sensor model cannot say."""
+
+    accel_process_std: float
+    """Std of the nominal model's error in the forward acceleration v', m/s^2 (> 0): how
+    much the believed plant may be off (parameter error, unmodelled friction, the motor
+    between commanded and actual torque).  0.1-1 m/s^2 for +-20 % parameters."""
+    yaw_process_std: float
+    """Std of the model error in the yaw acceleration omega', rad/s^2 (> 0)."""
+    pitch_process_std: float
+    """Std of the model error in the pitch acceleration theta_dot'', rad/s^2 (> 0); the
+    larger, the more the tilt follows the sensors instead of the model."""
+    init_tilt_std: float
+    """Std of the initial tilt (the accelerometer's, which the vehicle's own acceleration
+    disturbs), rad (> 0)."""
+    init_speed_std: float
+    """Std of the initial forward speed (taken as 0), m/s (> 0)."""
+    init_rate_std: float
+    """Std of the initial yaw and pitch rates (the gyro's), rad/s (> 0)."""
+    gyro_bias_std: float
+    """Std of each gyro bias component before any data, rad/s (> 0; a MEMS gyro's turn-on
+    bias, typically 0.005-0.05 rad/s)."""
+
+    def __post_init__(self):
+        for name in ("accel_process_std", "yaw_process_std", "pitch_process_std",
+                     "init_tilt_std", "init_speed_std", "init_rate_std", "gyro_bias_std"):
+            object.__setattr__(self, name, validation.positive(f"estimator.{name}",
+                                                               getattr(self, name)))
+
+    kind = EstimatorKind.EKF
+
+    def param_vector_for(self, scenario, dt: float) -> list[float]:
+        """q for a scenario with ``[sensors]``: :meth:`param_vector` with its sensors and the
+        controller's nominal vehicle; ``dt`` the loop's sample period, s."""
+        return self.param_vector(dt, scenario.sensors, scenario.controller.nominal)
+
+    def param_vector(self, dt: float, sensors, nominal) -> list[float]:
+        """q (EKF_PARAMS) from the sample period ``dt`` (s), ``sensors`` (the
+        ``[sensors]`` dataclass: ``imu_height``, ``encoder_cpr``, ``gyro_bias_walk``, the
+        noise as ``gyro_noise``/``accel_noise`` (std per sample) or
+        ``gyro_noise_density``/``accel_noise_density`` with ``imu_rate_hz``) and the
+        controller's nominal :class:`~wipcas.model.params.Params`.  A sensor without noise
+        is refused (the filter would trust it absolutely)."""
+        dt = validation.positive("estimator dt", dt)
+        g_std = ekf.noise_std(sensors, "gyro")
+        a_std = ekf.noise_std(sensors, "accel")
+        walk = validation.nonnegative("sensors.gyro_bias_walk", sensors.gyro_bias_walk)
+        cpr = validation.positive("sensors.encoder_cpr", sensors.encoder_cpr)
+        h = validation.real("sensors.imu_height", sensors.imu_height)
+        return [dt, h, cpr, g_std ** 2, a_std ** 2, ekf.ENC_VAR_COUNTS, walk ** 2,
+                self.accel_process_std ** 2, self.yaw_process_std ** 2,
+                self.pitch_process_std ** 2, self.init_tilt_std ** 2,
+                self.init_speed_std ** 2, self.init_rate_std ** 2, self.gyro_bias_std ** 2,
+                *[float(v) for v in nominal.as_vector()]]
 
 
 def param_names(kind) -> tuple[str, ...]:
@@ -188,6 +254,8 @@ def complementary_init_function(actuation="wheel") -> ca.Function:
 _KINDS = {
     EstimatorKind.COMPLEMENTARY: (complementary_function, complementary_init_function,
                                   COMPLEMENTARY_PARAMS, COMPLEMENTARY_STATE),
+    EstimatorKind.EKF: (ekf.ekf_function, ekf.ekf_init_function, ekf.EKF_PARAMS,
+                        ekf.EKF_STATE),
 }
 
 
