@@ -27,6 +27,19 @@ Q = EKF.param_vector(tr.DT, tr.FakeSensors(), tr.P)
 DIAG = [ekf._IU.index((i, i)) for i in range(ekf.N_X)]
 
 
+def _covariances(Z):
+    """P (..., 12, 12) from states Z (..., 90), as ekf.covariance unpacks one."""
+    out = np.zeros(Z.shape[:-1] + (ekf.N_X, ekf.N_X))
+    for k, (i, j) in enumerate(ekf._IU):
+        out[..., i, j] = out[..., j, i] = Z[..., ekf.N_X + k]
+    return out
+
+
+def test_covariances_unpack_as_ekf_does():
+    z = np.random.default_rng(0).standard_normal(ekf.N_Z)
+    assert np.array_equal(_covariances(z), np.array(ekf.covariance(z)))
+
+
 def test_interface():
     F, F0 = est.function("ekf", "body"), est.init_function("ekf", "body")
     assert F.name() == "wip_estimator_ekf_body" and F0.name() == "wip_estimator_ekf_init_body"
@@ -101,7 +114,7 @@ M_RUNS = 4
 def long_run():
     bias = (0.01, 0.02, -0.01)
     t, X, U, XDE = tr.truth(5.0, accel=3.0)
-    out = {"t": t, "X": X, "bias": bias}
+    out = {"t": t, "X": X, "b_true": bias}
     for name, b in (("clean", (0.0, 0.0, 0.0)), ("bias", bias)):
         meas = tr.sensors(t, X, XDE, M_RUNS, seed=7, bias=b)
         out[name] = tr.run_estimator(est.function("ekf"), est.init_function("ekf"), meas,
@@ -123,11 +136,9 @@ def test_nees_is_consistent(long_run):
     idx = [3, 4, 5, 6, 7, 8, 9]
     E = np.concatenate([Y - X[None], Z[:, :, 7:10]], axis=2)[:, :, idx[:4] + [7, 8, 9]]
     ks = np.arange(1000, len(long_run["t"]), 5)
-    nees = np.zeros((M_RUNS, len(ks)))
-    for m in range(M_RUNS):
-        for a, k in enumerate(ks):
-            P = np.array(ekf.covariance(Z[m, k]))[np.ix_(idx, idx)]
-            nees[m, a] = E[m, k] @ np.linalg.solve(P, E[m, k])
+    P = _covariances(Z[:, ks])[..., idx, :][..., idx]             # (M, len(ks), n, n)
+    Ek = E[:, ks]
+    nees = np.einsum("mki,mki->mk", Ek, np.linalg.solve(P, Ek[..., None])[..., 0])
     avg = nees.mean(axis=0).mean()
     n = len(idx)
     lo, hi = stats.chi2.ppf([0.025, 0.975], M_RUNS * n) / M_RUNS
@@ -151,7 +162,7 @@ def test_gyro_bias_is_learnt(long_run):
     """With b = (0.01, 0.02, -0.01) rad/s the complementary filter's tilt moves by its
     known b_y / (2 pi f_c) = 6.4 mrad; the EKF estimates b and its tilt error stays near
     the bias-free one."""
-    X, b = long_run["X"], np.array(long_run["bias"])
+    X, b = long_run["X"], np.array(long_run["b_true"])
     last = slice(-1000, None)
     Yb, Zb = long_run["bias"]
     shift_cf = (long_run["bias_cf"][0] - long_run["clean_cf"][0])[:, last, 3].mean()
@@ -164,12 +175,9 @@ def test_gyro_bias_is_learnt(long_run):
 @pytest.mark.slow
 def test_generated_c_equals_the_vm(tmp_path):
     F = est.function("ekf")
-    F.generate("ekf.c", {"with_header": True})
-    src = Path("ekf.c").resolve()
-    try:
-        src.rename(tmp_path / "ekf.c")
-    finally:
-        Path("ekf.h").unlink(missing_ok=True) if Path("ekf.h").exists() else None
+    cg = ca.CodeGenerator("ekf.c", {"with_header": True})
+    cg.add(F)
+    cg.generate(str(tmp_path) + "/")
     so = tmp_path / "ekf.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-shared", str(tmp_path / "ekf.c"),
                     "-o", str(so), "-lm"], check=True, timeout=300)
@@ -179,8 +187,37 @@ def test_generated_c_equals_the_vm(tmp_path):
     z = np.asarray(est.init_function("ekf")(meas[0, 0], X[0, :3], Q)).ravel()
     for k in range(len(t)):
         u = U[k - 1] if k else np.zeros(2)
-        zv, yv = F(z, meas[0, k], u, Q)
-        zc, yc = C(z, meas[0, k], u, Q)
-        assert np.max(np.abs(np.asarray(zv) - np.asarray(zc))) <= 1e-12 * max(1, np.abs(zv).max())
-        assert np.max(np.abs(np.asarray(yv) - np.asarray(yc))) <= 1e-12
-        z = np.asarray(zv).ravel()
+        zv, yv = (np.asarray(v).ravel() for v in F(z, meas[0, k], u, Q))
+        zc, yc = (np.asarray(v).ravel() for v in C(z, meas[0, k], u, Q))
+        assert np.max(np.abs(zv - zc)) <= 1e-12 * max(1.0, np.abs(zv).max())
+        assert np.max(np.abs(yv - yc)) <= 1e-12
+        z = zv
+
+
+def test_scenario_toml_round_trip_and_q():
+    """[estimator] kind = "ekf" through the TOML reader (wipcas.io.config finds Ekf's
+    fields) and the scenario's q (Ekf.param_vector_for: [sensors], the nominal vehicle)."""
+    import dataclasses
+    import tomllib
+
+    from wipcas.io import config
+    from wipcas.model.sensors import Sensors
+    from wipcas.sim.scenario import FIRMWARE_DT, Scenario
+
+    sens = Sensors(imu_rate_hz=1000.0, imu_height=tr.H, gyro_noise=None,
+                   gyro_noise_density=2e-4, accel_noise=tr.ACCEL_STD, accel_noise_density=None,
+                   gyro_bias=(0.0, 0.02, 0.0), gyro_bias_walk=1e-4, accel_bias=(0.0, 0.0, 0.0),
+                   gyro_range=35.0, accel_range=160.0, encoder_cpr=4096,
+                   encoder_rate_hz=1000.0, seed=11)
+    sc = dataclasses.replace(Scenario.paper("corrected"), sensors=sens, estimator=EKF)
+    text = config.scenario_to_toml(sc)
+    assert config.scenario_from_dict(tomllib.loads(text)) == sc
+    q = dict(zip(ekf.EKF_PARAMS, sc.estimator_params()))
+    assert q["dt"] == FIRMWARE_DT and q["cpr"] == 4096 and q["h"] == tr.H
+    assert q["gyro_var"] == pytest.approx(2e-4 ** 2 * 1000)
+    assert q["bias_walk"] == pytest.approx(1e-8) and q["init_bias"] == pytest.approx(0.02 ** 2)
+    assert [q[f"p_{n}"] for n in ("r", "d")] == [sc.controller.nominal.r, sc.controller.nominal.d]
+    data = tomllib.loads(text)
+    del data["estimator"]["pitch_process_std"]
+    with pytest.raises(Exception, match=r"\[estimator\].pitch_process_std.*required"):
+        config.scenario_from_dict(data)

@@ -321,11 +321,11 @@ class Scenario:
 
     def estimator_params(self) -> list[float]:
         """The estimator's parameter vector q (its kind's ``param_vector``): a kind may take
-        the whole scenario (``param_vector_for(scenario)``), else ``param_vector(dt, cpr,
+        the whole scenario and the sample period (``param_vector_for(scenario, dt)``), else ``param_vector(dt, cpr,
         r, d)`` with the controller's nominal r and d."""
         est = self.estimator
         if hasattr(est, "param_vector_for"):
-            return list(est.param_vector_for(self))
+            return list(est.param_vector_for(self, FIRMWARE_DT))
         nom = self.controller.nominal
         return list(est.param_vector(FIRMWARE_DT, self.sensors.encoder_cpr, nom.r, nom.d))
 
