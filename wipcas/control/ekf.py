@@ -52,7 +52,8 @@ is a constant of the graph)::
    updates with the same linearisation (the innovation of reading j is
    ``meas_j - h_j(x-) - H_j (x_cur - x-)``), each with the Joseph form
    ``P <- (I - k H_j) P (I - k H_j)^T + R_j k k^T`` (positive semi-definite for any gain;
-   no matrix inverse).  The result is symmetrised and its upper triangle stored.
+   no matrix inverse).  Every covariance is formed from its upper triangle (the lower
+   half is never computed, so P is symmetric exactly) and the upper triangle is stored.
 
 ``y_hat`` is the first seven entries of the updated estimate.
 
@@ -135,6 +136,12 @@ def _upper(P):
     return ca.vertcat(*[P[i, j] for i, j in _IU])
 
 
+def _symmetric(P):
+    """The symmetric matrix of P's upper triangle: the lower entries of P are never
+    evaluated (half the covariance arithmetic), and the result is symmetric exactly."""
+    return covariance(ca.vertcat(ca.SX.zeros(N_X), _upper(P)))
+
+
 def _rk4(f, x, dt):
     k1 = f(x)
     k2 = f(x + dt / 2 * k1)
@@ -188,7 +195,7 @@ def ekf_function(actuation="wheel") -> ca.Function:
     Qw = ca.diag(ca.vertcat(q[_Q["proc_v"]], q[_Q["proc_omega"]], q[_Q["proc_theta"]]))
     Qb = ca.diagcat(ca.DM.zeros(7, 7), q[_Q["bias_walk"]] * dt * ca.DM.eye(3),
                     ca.DM.zeros(2, 2))
-    Pm = ca.mtimes([F, P, F.T]) + ca.mtimes([G, Qw, G.T]) + Qb
+    Pm = _symmetric(ca.mtimes([F, P, F.T]) + ca.mtimes([G, Qw, G.T]) + Qb)
 
     # 2. measurement model at the prediction: gyro, accelerometer, encoder phases
     ss = ca.SX.sym("ss", N_X)
@@ -209,8 +216,7 @@ def ekf_function(actuation="wheel") -> ca.Function:
         k = m / (ca.mtimes(Hj, m) + R[j])
         s_cur = s_cur + k * innov
         AP = Pc - ca.mtimes(k, m.T)                      # (I - k H) P
-        Pc = AP - ca.mtimes(ca.mtimes(AP, Hj.T), k.T) + R[j] * ca.mtimes(k, k.T)
-    Pc = (Pc + Pc.T) / 2
+        Pc = _symmetric(AP - ca.mtimes(ca.mtimes(AP, Hj.T), k.T) + R[j] * ca.mtimes(k, k.T))
     z_next = ca.vertcat(s_cur, _upper(Pc))
     return ca.Function(_name(act), [z, meas, u, q], [z_next, s_cur[0:7]],
                        ["z", "meas", "u", "q"], ["z_next", "y_hat"])
