@@ -187,3 +187,39 @@ def test_sensor_kit_is_the_same_for_every_run_of_a_study():
     assert wipcas.cgen.sil.firmware_kit(a) == wipcas.cgen.sil.firmware_kit(b)
     c = replace(a, motors=None, delay_samples=0)
     assert wipcas.cgen.sil.firmware_kit(a) != wipcas.cgen.sil.firmware_kit(c)
+
+
+EKF = dict(accel_process_std=0.05, yaw_process_std=0.05, pitch_process_std=0.2,
+           init_tilt_std=0.05, init_speed_std=0.1, init_rate_std=0.05, gyro_bias_std=0.02)
+
+
+@pytest.mark.slow
+def test_ekf_firmware_loop_equals_model_loop():
+    """kind = "ekf" in wip_step_sensors: double bit for bit with the model loop, float32
+    within the complementary filter's bound.  (Its init once returned a sparse z0: the C
+    wrote 24 packed nonzeros where the firmware reads 90 dense entries, and the loop fell.)"""
+    from wipcas.control.estimator import Ekf
+    sc = replace(scenario(motors=False), estimator=Ekf(**EKF))
+    _, rf, rm = _runs(sc, "double")
+    assert rf.stop == rm.stop and rf.k_end == rm.k_end == 1000
+    assert np.array_equal(rf.X, rm.X) and np.array_equal(rf.extra["YHAT"], rm.extra["YHAT"])
+    _, rs, _ = _runs(sc, "single")
+    assert rs.stop == rm.stop
+    assert 0 < np.max(np.abs(rs.X[:, 3] - rm.X[:, 3])) < F32_THETA
+
+
+@pytest.mark.parametrize("kind", ["complementary", "ekf"])
+@pytest.mark.parametrize("actuation", ["wheel", "body"])
+def test_estimator_functions_are_dense(kind, actuation):
+    """The generated C of a sparse output writes its nonzeros packed; the firmware indexes
+    z densely, so every estimator Function is dense, and generate_c refuses one that is not."""
+    import casadi as ca
+    from wipcas.cgen import c_precision
+    from wipcas.control import estimator as est
+    for f in (est.function(kind, actuation), est.init_function(kind, actuation)):
+        assert all(f.nnz_out(i) == f.numel_out(i) for i in range(f.n_out())), f.name()
+        assert all(f.nnz_in(i) == f.numel_in(i) for i in range(f.n_in())), f.name()
+    a = ca.SX.sym("a", 2)
+    sparse = ca.Function("wip_sparse", [a], [ca.vertcat(a[0], ca.SX(1, 1))], ["a"], ["b"])
+    with pytest.raises(ValueError, match=r"wip_sparse: output 0 \('b'\) is sparse \(1 of 2"):
+        c_precision.generate_c(sparse, "wip_sparse", "/nonexistent-not-written")

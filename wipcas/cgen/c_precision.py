@@ -482,6 +482,8 @@ def generate_c(
     outdir.mkdir(parents=True, exist_ok=True)
     if isinstance(functions, ca.Function):
         functions = [functions]
+    for f in functions:
+        _require_dense(f)
     cg = ca.CodeGenerator(name, codegen_options(precision, **options))
     for f in functions:
         cg.add(f)
@@ -492,6 +494,20 @@ def generate_c(
     if precision in ("single", "float"):
         c_path.write_text(to_single_precision(c_path.read_text(), extra_functions))
     return c_path, h_path
+
+
+def _require_dense(f) -> None:
+    """Refuse a Function with a sparse input or output: its generated C reads and writes
+    only the structural nonzeros, packed, while every caller of wipcas's C (the firmware,
+    the SIL drivers, a user's code) indexes the vectors densely."""
+    for kind, n, nnz, numel, name in (
+            [("input", i, f.nnz_in(i), f.numel_in(i), f.name_in(i)) for i in range(f.n_in())]
+            + [("output", i, f.nnz_out(i), f.numel_out(i), f.name_out(i))
+               for i in range(f.n_out())]):
+        if nnz != numel:
+            raise ValueError(f"{f.name()}: {kind} {n} ({name!r}) is sparse ({nnz} of {numel} "
+                             "entries structural); generate C only from dense Functions "
+                             "(casadi.densify)")
 
 
 def undefined_symbols(obj: str | Path, nm: str = "nm") -> set[str]:

@@ -50,7 +50,9 @@ _SHARED_Q = {"dt": "(cfg)->dt", "cpr": "(cfg)->sens[WIP_SENS_CPR]",
              "r": f"(cfg)->c[{PARAM_NAMES.index('r')}]", "d": f"(cfg)->c[{PARAM_NAMES.index('d')}]"}
 #: ranges of an estimator kind's own parameters (name in q -> (lo, hi, unit)); a parameter
 #: without an entry ranges over _EST_DEFAULT_RANGE
-EST_PARAM_RANGE = {"f_c": (1e-3, 100.0, "Hz")}
+EST_PARAM_RANGE = {"f_c": (1e-3, 100.0, "Hz"),
+                   # the EKF's bias random-walk variance: 0 is a constant bias
+                   "bias_walk": (0.0, 1e12, "rad^2/s^3")}
 _EST_DEFAULT_RANGE = (1e-12, 1e12, "(estimator parameter)")
 #: the configured motor fields (MOTOR_PARAM_NAMES without the measured V_bat)
 MOTOR_FIELDS = tuple(n for n in motors.MOTOR_PARAM_NAMES if n != "V_bat")
@@ -73,6 +75,7 @@ class SensorSpec:
 
     @property
     def q_names(self) -> tuple[str, ...]:
+        """The names of the estimator's parameter vector q, in order (its kind's)."""
         return est.param_names(self.kind)
 
     @property
@@ -126,7 +129,7 @@ def sensor_values(scenario, spec: SensorSpec | None, dt: float) -> tuple[float, 
     s = scenario.sensors
     nom = scenario.controller.nominal
     e = scenario.estimator
-    q = (e.param_vector_for(scenario) if hasattr(e, "param_vector_for")
+    q = (e.param_vector_for(scenario, dt) if hasattr(e, "param_vector_for")
          else e.param_vector(dt, s.encoder_cpr, nom.r, nom.d))
     vals = [float(s.gyro_range), float(s.accel_range), float(s.encoder_cpr)]
     vals += [float(q[spec.q_names.index(n)]) for n in spec.own_q]

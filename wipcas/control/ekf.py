@@ -242,6 +242,8 @@ def ekf_init_function(actuation="wheel") -> ca.Function:
     P0 = ca.diag(ca.vertcat(ca.DM.zeros(3), q[_Q["init_tilt"]], q[_Q["init_speed"]],
                             q[_Q["init_rate"]], q[_Q["init_rate"]],
                             q[_Q["init_bias"]] * ca.DM.ones(3), q[_Q["enc_var"]] * ca.DM.ones(2)))
-    z0 = ca.vertcat(back[0:7], ca.DM.zeros(3), phase, _upper(P0))
+    # dense: the generated C writes only an output's structural nonzeros, packed, and the
+    # firmware's ctx->z is indexed densely (P0's off-diagonal zeros are structural)
+    z0 = ca.densify(ca.vertcat(back[0:7], ca.DM.zeros(3), phase, _upper(P0)))
     return ca.Function(_name(act, init=True), [meas, pose, q], [z0],
                        ["meas", "pose", "q"], ["z0"])
