@@ -87,3 +87,29 @@ def test_bad_motor_parameters_are_named(field, value, match):
 def test_wrong_parameter_vector_length_is_named():
     with pytest.raises(ValueError, match="expected 9"):
         torque(0.5, 0.0, np.zeros(5))
+
+
+def test_a_given_inductance_is_warned_with_its_lag_against_the_sample(tmp_path):
+    """L is not modelled (quasi-static motor): a scenario file that gives it loads with a
+    warning that names the field and the lag's size against the 1 ms sample, never silently;
+    L/R beyond the sample says the model does not hold.  Without L: no warning."""
+    import warnings
+    from wipcas.io.config import load_scenario
+    from wipcas.model.motors import lag_warning
+    m = MotorParams(R=2.0, k_t=0.02, N=30.0, eta=0.9, V_bat=12.0, i_max=3.0, b=0.0,
+                    tau_c=0.0, w_c=1.0)
+    assert lag_warning(m, 1e-3) is None
+    w = lag_warning(MotorParams(**{**m.__dict__, "L": 5e-4}), 1e-3)
+    assert "[motors].L = 0.0005 H: not modelled" in w and "L/R = 0.25 ms is 0.25 of the 1 ms" in w
+    assert "spans samples" not in w
+    assert "spans samples" in lag_warning(MotorParams(**{**m.__dict__, "L": 5e-3}), 1e-3)
+    from pathlib import Path
+    text = (Path(__file__).parents[1] / "scenarios" / "paper_sensors.toml").read_text()
+    cfg = tmp_path / "l.toml"
+    cfg.write_text(text.replace("delay_samples = 1", "delay_samples = 1\nL = 0.0001"))
+    with pytest.warns(UserWarning, match=r"\[motors\]\.L = 0\.0001 H: not modelled.*L/R = 0\.4 ms"):
+        sc = load_scenario(cfg)
+    assert sc.motors.L == 1e-4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_scenario(Path(__file__).parents[1] / "scenarios" / "paper_sensors.toml")

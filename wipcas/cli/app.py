@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import warnings
 
 from wipcas.cli import exitcodes
 from wipcas.base.errors import IOFault, UsageError
@@ -77,7 +78,9 @@ def main(argv=None) -> int:
     code = None
     try:
         try:
-            code = _main(argv)
+            with warnings.catch_warnings():    # restores showwarning for in-process callers
+                warnings.showwarning = _one_line_warning
+                code = _main(argv)
         except Exception:
             if pending() is None:
                 raise
@@ -90,6 +93,12 @@ def main(argv=None) -> int:
             restore({sig: signal.SIG_IGN for sig in previous})
         else:
             restore(previous)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning on the command line: one line on stderr, without the source location
+    (it is about the user's input, not wipcas's code)."""
+    print(f"wipcas: warning: {message}", file=sys.stderr if file is None else file)
 
 
 _STOPPED = {"SIGINT": "interrupted", "SIGTERM": "terminated", "SIGHUP": "hung up"}

@@ -8,8 +8,9 @@ wheel-mounted motors, theta_i' - theta' for body-mounted ones, i.e. ``wip_encode
     i     = clip((V - k_e N rate) / R, -i_max, i_max)     armature current, A (k_e = k_t)
     tau   = eta N k_t i - b rate - tau_c tanh(rate / w_c) torque on the wheel, N*m
 
-The inductance L (electrical time constant L/R) is carried for the dynamic model of
-the closed loop (not built yet) and does not enter this quasi-static torque.  The
+The inductance L (electrical time constant L/R) does not enter this quasi-static torque:
+a scenario that gives it is warned with the lag's size against the 1 ms sample
+(:func:`lag_warning`); an electrical-lag model is not built.  The
 Coulomb friction is smoothed by tanh with the stated rate w_c (so the graph stays
 differentiable); eta scales the gearbox output torque in both directions.
 
@@ -31,6 +32,21 @@ import numpy as np
 #: order of :meth:`MotorParams.as_vector` (L is not used by the quasi-static model)
 MOTOR_PARAM_NAMES = ("R", "k_t", "N", "eta", "V_bat", "i_max", "b", "tau_c", "w_c")
 
+
+def lag_warning(m: "MotorParams", dt: float, section: str = "[motors]") -> str | None:
+    """The warning for a given inductance, or None without one.  The quasi-static model
+    drops the electrical lag: after a duty step the current approaches its new value with
+    the time constant L/R, so over the ``dt`` sample in which the step happens the wheel
+    loses about (L/R)/dt of that step's torque-time (less when L/R > dt: then the lag
+    spans samples, and the closed loop sees a delay the model has not)."""
+    if m.L is None:
+        return None
+    tau = m.L / m.R
+    return (f"{section}.L = {m.L:g} H: not modelled (the motor is quasi-static); its "
+            f"electrical time constant L/R = {tau * 1e3:.3g} ms is {tau / dt:.2g} of the "
+            f"{dt * 1e3:g} ms sample: a duty step loses about that fraction of its torque "
+            "within the sample" + (" and the lag spans samples: the model is not valid for "
+                                   "this motor" if tau > dt else ""))
 
 @dataclass(frozen=True)
 class MotorParams:
