@@ -101,8 +101,8 @@ def test_a_given_inductance_is_warned_with_its_lag_against_the_sample(tmp_path):
     assert lag_warning(m, 1e-3) is None
     w = lag_warning(MotorParams(**{**m.__dict__, "L": 5e-4}), 1e-3)
     assert "[motors].L = 0.0005 H: not modelled" in w and "L/R = 0.25 ms is 0.25 of the 1 ms" in w
-    assert "spans samples" not in w
-    assert "spans samples" in lag_warning(MotorParams(**{**m.__dict__, "L": 5e-3}), 1e-3)
+    assert "spans" not in w
+    assert "spans 2.5 samples of 1 ms: the quasi-static model does not hold" in lag_warning(MotorParams(**{**m.__dict__, "L": 5e-3}), 1e-3)
     from pathlib import Path
     text = (Path(__file__).parents[1] / "scenarios" / "paper_sensors.toml").read_text()
     cfg = tmp_path / "l.toml"

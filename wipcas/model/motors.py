@@ -42,11 +42,13 @@ def lag_warning(m: "MotorParams", dt: float, section: str = "[motors]") -> str |
     if m.L is None:
         return None
     tau = m.L / m.R
-    return (f"{section}.L = {m.L:g} H: not modelled (the motor is quasi-static); its "
-            f"electrical time constant L/R = {tau * 1e3:.3g} ms is {tau / dt:.2g} of the "
-            f"{dt * 1e3:g} ms sample: a duty step loses about that fraction of its torque "
-            "within the sample" + (" and the lag spans samples: the model is not valid for "
-                                   "this motor" if tau > dt else ""))
+    head = (f"{section}.L = {m.L:g} H: not modelled (the motor is quasi-static); its "
+            f"electrical time constant L/R = {tau * 1e3:.3g} ms")
+    if tau > dt:
+        return (head + f" spans {tau / dt:.3g} samples of {dt * 1e3:g} ms: the quasi-static "
+                "model does not hold for this motor")
+    return (head + f" is {tau / dt:.2g} of the {dt * 1e3:g} ms sample: a duty step loses "
+            "about that fraction of its torque within the sample")
 
 @dataclass(frozen=True)
 class MotorParams:
