@@ -223,3 +223,21 @@ def test_estimator_functions_are_dense(kind, actuation):
     sparse = ca.Function("wip_sparse", [a], [ca.vertcat(a[0], ca.SX(1, 1))], ["a"], ["b"])
     with pytest.raises(ValueError, match=r"wip_sparse: output 0 \('b'\) is sparse \(1 of 2"):
         c_precision.generate_c(sparse, "wip_sparse", "/nonexistent-not-written")
+
+
+def test_wall_clock_budget_ends_the_c_sensor_loop_as_its_python_twin():
+    """[sim] max_wall_s inside wip_sil_run_sensors: a budget no run can meet stops the C
+    loop after the first clock check (CLOCK_EVERY samples), as the Python loop with the
+    same firmware stops, with the same rows."""
+    from wipcas.sim.outcome import Stop
+    sc = scenario(motors=True)
+    sc = replace(sc, sim=replace(sc.sim, max_wall_s=1e-6))
+    lp = sampled._loop(sc)
+    fw = sampled.FirmwareImplementation(sc, precision="double")
+    assert fw.reset() == 0
+    rc = fw.run_sensors(lp)
+    assert fw.reset() == 0
+    rp = sampled._run_sensor_loop(sc, fw, lp)
+    assert rc.stop is rp.stop is Stop.BUDGET
+    assert rc.k_end == rp.k_end == sampled.CLOCK_EVERY
+    assert np.array_equal(rc.X, rp.X) and len(rc.X) == sampled.CLOCK_EVERY // lp.m + 1

@@ -233,7 +233,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     c_l, c_d = ctypes.c_long, ctypes.c_double
     lib.wip_sil_run_sensors.argtypes = [
         c_l, c_d, c_l, D, D, D, c_l, c_d, D, D, c_l, c_l, c_l, c_d, c_d, c_d, c_l, c_d, c_d, c_d,
-        D, D, D, D, I, D, D, D, D, D, D, D, D, D, I, D, D, L, I, c_l, L, L]
+        c_d, D, D, D, D, I, D, D, D, D, D, D, D, D, D, I, D, D, L, I, c_l, L, L]
     return lib
 
 
@@ -443,13 +443,14 @@ class FirmwareImplementation:
             loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p), None if mp is None else _ptr(mp),
             loop.delay, float(loop.h), _ptr(ge), _ptr(ae), len(ge), ss.imu_per, ss.enc_per,
             float(ss.gyro_range), float(ss.accel_range), float(ss.cpr), loop.kick_k, loop.kick,
-            FALL_ANGLE, DIVERGENCE_LIMIT, _ptr(X), _ptr(A), _ptr(CMD), _ptr(REF),
+            FALL_ANGLE, DIVERGENCE_LIMIT, loop.max_wall_s, _ptr(X), _ptr(A), _ptr(CMD), _ptr(REF),
             _ptr(ST, ctypes.c_int), _ptr(SENS), _ptr(YHAT), _ptr(TAUCMD), _ptr(TAUM), _ptr(CUR),
             _ptr(x_end), _ptr(cmd_end), _ptr(ref_end), _ptr(a_end), ctypes.byref(st_end),
             _ptr(last), ctypes.byref(peak), _ptr(ev_k, ctypes.c_long), _ptr(ev_st, ctypes.c_int),
             MAX_EVENTS, ctypes.byref(n_ev), ctypes.byref(k_end))
         k = int(k_end.value)
-        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT)
+        rows = (k // loop.m + 1 if SIL_STOPS[stop] in (Stop.COMPLETED, Stop.FIRMWARE_FAULT,
+                                                        Stop.BUDGET)
                 else (k - 1) // loop.m + 1)
         kept = min(int(n_ev.value), MAX_EVENTS)
         extra = {"SENS": SENS[:rows], "YHAT": YHAT[:rows], "TAUCMD": TAUCMD[:rows],
@@ -609,6 +610,14 @@ def _loop(scenario: Scenario) -> _Loop:
     return lp
 
 
+def _count_event(events: list, n_ev: int, k: int, st: int) -> tuple[int, bool]:
+    """A non-OK status ``st`` at sample ``k`` into ``events`` (the first MAX_EVENTS; the
+    count covers all): (the new count, whether it stops the run).  wip_sil.c's sil_event."""
+    if n_ev < MAX_EVENTS:
+        events.append((k, st))
+    return n_ev + 1, st in STOPPING
+
+
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
     """The loop in Python (any implementation; the twin of ``wip_sil_run``, the wall-clock
     budget included: checked every ``CLOCK_EVERY`` samples).  ``impl.reset()`` must have
@@ -634,10 +643,8 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
         if k % lp.m == 0:
             Xs.append(x.copy()), TAUs.append(tau), REFs.append(ref), STs.append(st)
         if st != 0:
-            if n_ev < MAX_EVENTS:
-                events.append((k, st))
-            n_ev += 1
-            if st in STOPPING:
+            n_ev, stops = _count_event(events, n_ev, k, st)
+            if stops:
                 stop = Stop.FIRMWARE_FAULT
                 break
         if k == lp.n:
@@ -721,10 +728,8 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
             for key in _SENSOR_COLUMNS:
                 rec[key].append(last[key])
         if st != 0:
-            if n_ev < MAX_EVENTS:
-                events.append((k, st))
-            n_ev += 1
-            if st in STOPPING:
+            n_ev, stops = _count_event(events, n_ev, k, st)
+            if stops:
                 stop = Stop.FIRMWARE_FAULT
                 break
         if k == lp.n:

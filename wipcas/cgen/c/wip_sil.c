@@ -129,6 +129,18 @@ int wip_sil_stopping(int st)
     return st == WIP_ERR_NULL || st == WIP_ERR_NOT_INIT || st == WIP_ERR_CONFIG;
 }
 
+/* a status st != WIP_OK at sample k: into ev_k / ev_st (the first max_ev; *n_ev counts
+ * all); 1 if it stops the run */
+static int sil_event(int st, long k, long *ev_k, int *ev_st, long max_ev, long *n_ev)
+{
+    if (*n_ev < max_ev) {
+        ev_k[*n_ev] = k;
+        ev_st[*n_ev] = st;
+    }
+    (*n_ev)++;
+    return wip_sil_stopping(st);
+}
+
 /* The whole loop (see the top of the file) after a successful wip_sil_init.
  * Outputs every m-th sample k = j*m into row j of X (7), A (WIP_N_ADAPTIVE: the adaptive
  * state wip_step starts from), TAU (2), REF (7), ST;
@@ -174,16 +186,9 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
             memcpy(REF + 7 * j, ref, sizeof ref);
             ST[j] = st;
         }
-        if (st != WIP_OK) {
-            if (*n_ev < max_ev) {
-                ev_k[*n_ev] = k;
-                ev_st[*n_ev] = st;
-            }
-            (*n_ev)++;
-            if (wip_sil_stopping(st)) {
-                stop = SIL_FAULT;
-                break;
-            }
+        if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev)) {
+            stop = SIL_FAULT;
+            break;
         }
         if (k == n)
             break;
@@ -317,13 +322,14 @@ void wip_sil_estimate(double y_hat[7], double tau_cmd[2])
  * motor (9, or NULL without motors); gyro_err/accel_err: n_imu x 3 error streams; every m-th
  * sample k = j*m into row j of X (7), A, CMD (2), REF (7), ST, SENS (8: gyro, accel, counts),
  * YHAT (7), TAUCMD (2), TAUM (2), CUR (2); last[21] = SENS, YHAT, TAUCMD, TAUM, CUR of the
- * last recorded sample (grid or k == n); *peak the largest |current| at t_k- and t_k+. */
+ * last recorded sample (grid or k == n); *peak the largest |current| at t_k- and t_k+.
+ * The wall-clock budget max_wall_s is checked as in wip_sil_run. */
 int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const double p[10],
                         const double *mp_in, long delay, double h,
                         const double *gyro_err, const double *accel_err, long n_imu,
                         long imu_per, long enc_per, double gyro_range, double accel_range,
                         double cpr, long kick_k, double kick, double fall_limit,
-                        double div_limit, double *X, double *A, double *CMD, double *REF,
+                        double div_limit, double max_wall_s, double *X, double *A, double *CMD, double *REF,
                         int *ST, double *SENS, double *YHAT, double *TAUCMD, double *TAUM,
                         double *CUR, double x_end[7], double cmd_end[2], double ref_end[7],
                         double *a_end, int *st_end, double last[21], double *peak,
@@ -337,6 +343,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
     long long counts[2] = {0, 0};
     long k, j;
     int i, st = WIP_OK, stop = SIL_COMPLETED, grid;
+    const double deadline = sil_now() + max_wall_s;
     for (i = 0; i < 9; i++)
         mp[i] = mp_in ? mp_in[i] : 0.0;
     v_bat = mp[4];
@@ -412,19 +419,16 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
             memcpy(TAUM + 2 * j, last + 17, 2 * sizeof(double));
             memcpy(CUR + 2 * j, last + 19, 2 * sizeof(double));
         }
-        if (st != WIP_OK) {
-            if (*n_ev < max_ev) {
-                ev_k[*n_ev] = k;
-                ev_st[*n_ev] = st;
-            }
-            (*n_ev)++;
-            if (wip_sil_stopping(st)) {
-                stop = SIL_FAULT;
-                break;
-            }
+        if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev)) {
+            stop = SIL_FAULT;
+            break;
         }
         if (k == n)
             break;
+        if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline) {
+            stop = SIL_BUDGET;
+            break;
+        }
         if (wip_sil_sensor_step(xa, u_applied, p, mp, dt, xn) != 0) {
             stop = SIL_DIVERGED;
             k++;
@@ -453,7 +457,8 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
     (void)n; (void)dt; (void)m; (void)x0; (void)p; (void)mp_in; (void)delay; (void)h;
     (void)gyro_err; (void)accel_err; (void)n_imu; (void)imu_per; (void)enc_per;
     (void)gyro_range; (void)accel_range; (void)cpr; (void)kick_k; (void)kick;
-    (void)fall_limit; (void)div_limit; (void)X; (void)A; (void)CMD; (void)REF; (void)ST;
+    (void)fall_limit; (void)div_limit; (void)max_wall_s; (void)X; (void)A; (void)CMD; (void)REF;
+    (void)ST;
     (void)SENS; (void)YHAT; (void)TAUCMD; (void)TAUM; (void)CUR; (void)x_end; (void)cmd_end;
     (void)ref_end; (void)a_end; (void)st_end; (void)last; (void)peak; (void)ev_k; (void)ev_st;
     (void)max_ev;
