@@ -36,7 +36,7 @@ from wipcas.sim.scenario import Initial, Noise, Scenario
 __all__ = ["DRIVER", "firmware_kit", "kit_scenario"]
 
 #: the host driver of the loop (package data, next to the firmware API)
-DRIVER = ("wip_sil.c", "wip_sil_plant.c", "wip_sil_sensors.c")
+DRIVER = ("wip_sil.c", "wip_sil_plant.c", "wip_sil_sensors.c", "wip_sil_sensors.h")
 #: the command named in the generated files' headers
 COMMAND = "wipcas sim (implementation = firmware)"
 

@@ -237,12 +237,7 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
  *   divergence and fall tests on xa[:7] */
 #if WIP_HAS_SENSORS
 #include <stdint.h>
-int wip_sil_sensor_rates(const double xa[9], const double u[2], const double p[10],
-                         const double mp[9], double xa_dot[9], double tau[2], double cur[2]);
-int wip_sil_sensor_step(const double xa[9], const double u[2], const double p[10],
-                        const double mp[9], double dt, double xa_next[9]);
-int wip_sil_imu(const double x[7], const double xdot[7], const double p[10], double h,
-                double gyro[3], double accel[3]);
+#include "wip_sil_sensors.h"
 #endif
 
 int wip_sil_has_sensors(void) { return WIP_HAS_SENSORS; }

@@ -9,12 +9,7 @@
 #include "wip_sensor_plant.h"
 #include "wip_imu.h"
 
-int wip_sil_sensor_rates(const double xa[9], const double u[2], const double p[10],
-                         const double mp[9], double xa_dot[9], double tau[2], double cur[2]);
-int wip_sil_sensor_step(const double xa[9], const double u[2], const double p[10],
-                        const double mp[9], double dt, double xa_next[9]);
-int wip_sil_imu(const double x[7], const double xdot[7], const double p[10], double h,
-                double gyro[3], double accel[3]);
+#include "wip_sil_sensors.h"
 
 #define MAXW(a, b) ((a) > (b) ? (a) : (b))
 static double s_w[MAXW(MAXW(SIL_RATES_SZ_W, SIL_STEP_SZ_W), wip_imu_SZ_W) + 1];
