@@ -14,6 +14,7 @@
 #                            check_instr.py: every instruction count > 0, float wip_step <= 20,000
 #   make -C embedded hil     implementation = "qemu" (lock-step with the host plant) vs the host firmware
 #   make -C embedded sensors wip_step_sensors (issue 16): host plain + ASan/UBSan, QEMU + instruction count
+#   make -C embedded sensors-ekf  the same with the EKF (kind = "ekf") as the estimator
 #   make -C embedded clean
 ROOT     := $(abspath ..)
 PY       ?= $(ROOT)/.venv/bin/python
@@ -56,8 +57,8 @@ PY_SRC   := $(wildcard $(ROOT)/wipcas/*.py $(ROOT)/wipcas/cgen/*.py $(ROOT)/wipc
             $(wildcard $(ROOT)/generated/*.casadi)
 FW_DEPS  := $(FW_STAMP) $(GEN_H) $(wildcard host/*.h $(QEMU_DIR)/*.h)
 
-.PHONY: all gen host arm qemu hil sensors size clean
-all: host arm qemu hil sensors
+.PHONY: all gen host arm qemu hil sensors sensors-ekf size clean
+all: host arm qemu hil sensors sensors-ekf
 	@echo "embedded: all checks passed"
 
 gen: $(FW_STAMP) $(GEN_H)
@@ -187,6 +188,9 @@ qemu: $(BUILD)/arm/f32/wip_fw.elf $(BUILD)/arm/f64/wip_fw.elf
 # loop; qemu/wip_sensors_main.c on the host (plain, ASan/UBSan; float, double) and on QEMU
 # (float, with the instruction count of wip_step_sensors, budget INSTR_BUDGET)
 SENS      := $(BUILD)/sens
+# the estimator of gen_sensors.py (complementary | ekf); `sensors-ekf` runs all of this
+# again with the EKF into $(BUILD)/sens_ekf
+SENS_EST  := complementary
 SENS_REF  := $(SENS)/wip_sensors_ref.h
 SENS_INC  := -I$(SENS)/fw -I$(SENS) -I$(QEMU_DIR) -Ihost
 SENS_GEN  := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c wip_controller_step.c \
@@ -194,7 +198,7 @@ SENS_GEN  := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c
 SENS_GEN_F32 := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c \
              wip_controller_step_f32.c wip_estimator_f32.c wip_motor_f32.c)
 $(SENS_REF) &: gen_sensors.py $(SCENARIO) $(PY_SRC)
-	$(PY) gen_sensors.py $(SCENARIO) $(SENS) --tau-max $(TAU_MAX)
+	$(PY) gen_sensors.py $(SCENARIO) $(SENS) --tau-max $(TAU_MAX) --estimator $(SENS_EST)
 define sens_host
 $(SENS)/host_$(1): $(SENS_REF) $(QEMU_DIR)/wip_sensors_main.c host/semihost_host.c
 	$$(CC) $$(HOSTFLAGS) $(3) $$(GENFLAGS) -DWIP_SINGLE=$(2) $$(SENS_INC) $(QEMU_DIR)/wip_sensors_main.c \
@@ -217,6 +221,8 @@ sensors: $(foreach v,f32 f64 san_f32 san_f64,$(SENS)/host_$(v)) $(SENS)/wip_sens
 	    rc=$$?; cat $(SENS)/qemu.log; \
 	    if [ $$rc -ne 0 ]; then echo "run_qemu.sh: exit $$rc" >&2; exit $$rc; fi
 	$(PY) check_instr.py $(SENS)/qemu.log --ipt $(QEMU_IPT) --budget wip_step_sensors:float:$(INSTR_BUDGET)
+sensors-ekf:
+	$(MAKE) sensors SENS=$(BUILD)/sens_ekf SENS_EST=ekf
 # implementation = "qemu": the float32 firmware under QEMU in lock-step with the host plant
 # (wipcas.cgen.hil builds its own ELF in the compile cache), against the host firmware
 HIL_T_END ?= 0.5

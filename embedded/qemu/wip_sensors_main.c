@@ -1,7 +1,8 @@
 /* Test of wip_step_sensors (issue 16) on the host (plain, ASan/UBSan) and on the Cortex-M4F
  * (QEMU mps2-an386), for the sensor firmware of embedded/gen_sensors.py:
  *   1. replay of QREF_S_N recorded samples of the Python model's sensor loop (raw IMU, int32
- *      counters that wrap, v_bat, ref) -> duties and estimate vs the model's (double CasADi),
+ *      counters that wrap, v_bat, ref) -> duties and estimate vs the model's (double CasADi;
+ *      float32 with the EKF: reported only, see replay()),
  *   2. bad sensor input: NaN/inf, saturated IMU, dead IMU, encoder jump, low v_bat -> the
  *      documented status, zero duty, estimate untouched; the next good sample is accepted,
  *   3. API: NULL/NOT_INIT, sens config fields by name and range,
@@ -80,9 +81,21 @@ static void replay(void)
             if (!(e <= ey)) ey = (e == e) ? e : 1e300;
         }
     }
+#if WIP_SINGLE && QREF_S_ESTIMATOR_USES_U
+    /* The EKF predicts with the firmware's own previous command.  Replayed open loop, a
+     * float32 firmware's command leaves the recorded one, the prediction then integrates
+     * a torque the recorded sensors never saw, and the difference grows: it measures the
+     * replay, not the firmware (in double, a 1e-7 relative change of the first gyro sample
+     * alone gives the same 0.28 duty and 2.2 estimate difference over the 300 samples).  Float32 accuracy of the EKF is checked in closed loop
+     * (tests/test_firmware_sensors.py, SIL); here the run must stay OK and finite. */
+    check(ec < 1e300 && ey < 1e300, "replay finite", 0);
+    sh_puts("replay (open loop, float32, reported only): ");
+#else
     check(ec <= TOL_CMD, "replay duties", 0);
     check(ey <= TOL_Y, "replay estimate", 0);
-    sh_puts("replay: "); sh_put_int(QREF_S_N); sh_puts(" samples (counters wrap), max |duty - model| = ");
+    sh_puts("replay: ");
+#endif
+    sh_put_int(QREF_S_N); sh_puts(" samples (counters wrap), max |duty - model| = ");
     sh_put_float((float)ec, 3); sh_puts(", max |y_hat - model|/(1+|model|) = ");
     sh_put_float((float)ey, 3); sh_putc('\n');
 }
@@ -140,11 +153,20 @@ static void config_fields(void)
     cfg.sens[WIP_SENS_CPR] = (wip_real)0;
     check(wip_init(&ctx, &cfg) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_SENS + WIP_SENS_CPR,
           "cpr = 0 refused", 0);
+#ifdef WIP_SENS_F_C
     cfg = *QREF_S_CONFIG;
     cfg.sens[WIP_SENS_F_C] = (wip_real)99;       /* in range, but >= 1 / (2 dt) at dt = 5 ms */
     cfg.dt = (wip_real)1e-2;
     check(wip_init(&ctx, &cfg) == WIP_ERR_CONFIG && ctx.bad_field == WIP_FIELD_SENS + WIP_SENS_F_C,
           "crossover above half the sample rate refused", 0);
+#else
+    cfg = *QREF_S_CONFIG;                        /* the EKF: its first own field (h) below range */
+    cfg.sens[WIP_SENS_CPR + 1] = (wip_real)-1;
+    check(wip_init(&ctx, &cfg) == WIP_ERR_CONFIG
+          && ctx.bad_field == WIP_FIELD_SENS + WIP_SENS_CPR + 1
+          && strncmp(wip_config_field_name(ctx.bad_field), "estimator.", 10) == 0,
+          "estimator field below its range refused", 0);
+#endif
     cfg = *QREF_S_CONFIG;
     cfg.sens[WIP_SENS_GYRO_RANGE] = (wip_real)-1;
     check(wip_init(&ctx, &cfg) == WIP_ERR_CONFIG

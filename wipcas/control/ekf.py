@@ -4,13 +4,14 @@ docs/estimator.md).  Not in Yue et al. (2015), whose controller is fed the exact
 
 It implements the interface of :mod:`wipcas.control.estimator`::
 
-    wip_estimator_ekf[_body](z[65], meas[8], u[2], q[24]) -> (z_next[65], y_hat[7])
-    wip_estimator_ekf_init[_body](meas[8], pose[3], q[24]) -> z0[65]
+    wip_estimator_ekf[_body](z[90], meas[8], u[2], q[24]) -> (z_next[90], y_hat[7])
+    wip_estimator_ekf_init[_body](meas[8], pose[3], q[24]) -> z0[90]
 
-**State** ``z = [x_hat (7, STATE_NAMES), b_hat (3), P (55)]``: the estimate of
+**State** ``z = [x_hat (7, STATE_NAMES), b_hat (3), phase (2), P (78)]``: the estimate of
 ``x = [x, y, phi, theta, v, omega, theta_dot]``, of the gyro's bias ``b`` (rad/s, body
-frame, a random walk), and the upper triangle of the 10 x 10 covariance P of
-``[x, b]``, row by row (``P[0,0], P[0,1], ..., P[0,9], P[1,1], ...``;
+frame, a random walk), of the two encoder phases (the wheel angle less the count, in
+counts, uniform on [0, 1)), and the upper triangle of the 12 x 12 covariance P of
+``[x, b, phase]``, row by row (``P[0,0], P[0,1], ..., P[0,11], P[1,1], ...``;
 :func:`covariance` unpacks it).
 
 **Parameters** ``q`` (:data:`EKF_PARAMS`; :meth:`Ekf.param_vector` fills them from the
@@ -34,12 +35,14 @@ is a constant of the graph)::
 
 **Step** (one sample, u = the wheel torques commanded at the previous sample, held over it):
 
-1. *Prediction*: one classical RK4 step of ``wip_plant[_body](x, u, p)`` with the nominal
-   p (the step the simulator takes); the bias is constant.
-   ``P- = F P F^T + G diag(proc) G^T + diag(0, bias_walk dt)``, with
-   ``F = d x_next / d x`` and ``G = d x_next / d w`` (w an acceleration error added to
-   ``[v', omega', theta_dot']`` and held over the sample) both by ``ca.jacobian`` of the
-   RK4 step.
+1. *Prediction*: one classical RK4 step of ``wip_plant[_body](x, u, p)`` and of the
+   encoder angles with the nominal p (the step the simulator takes); the bias is constant.
+   ``P- = F P F^T + G diag(proc) G^T + diag(0, bias_walk dt, 0)``, with the second-order
+   Taylor transition of the linearisation at x: ``F = I + dt A + dt^2/2 A^2``,
+   ``G = dt B + dt^2/2 A B``, A and B the Jacobians (``ca.jacobian``) of the right-hand side
+   in the state and in w (an acceleration error added to ``[v', omega', theta_dot']`` and
+   held over the sample).  F differs from the RK4 step's Jacobian by O(dt^3) and costs a
+   third of it.
 2. *Measurement model* at the predicted state, ``h(x, b)``:
    ``gyro = wip_imu_gyro(x) + b``; ``accel = wip_imu_accel(x, wip_plant(x, u, p), p, h)``
    (the specific force needs xdot: the plant's at the predicted state and u, which is what
@@ -52,7 +55,10 @@ is a constant of the graph)::
    updates with the same linearisation (the innovation of reading j is
    ``meas_j - h_j(x-) - H_j (x_cur - x-)``), each with the Joseph form
    ``P <- (I - k H_j) P (I - k H_j)^T + R_j k k^T`` (positive semi-definite for any gain;
-   no matrix inverse).  Every covariance is formed from its upper triangle (the lower
+   no matrix inverse), expanded as ``P - k m^T - m k^T + s_j k k^T = P - k m^T - d k^T``
+   with ``m = P H_j^T``, ``s_j = H_j m + R_j``, ``d = m - s_j k`` (algebraically the same
+   expression; d is zero but for the rounding of the gain, the error the Joseph form
+   corrects; about a tenth of the factored product's cost).  Every covariance is formed from its upper triangle (the lower
    half is never computed, so P is symmetric exactly) and the upper triangle is stored.
 
 ``y_hat`` is the first seven entries of the updated estimate.
@@ -182,16 +188,30 @@ def ekf_function(actuation="wheel") -> ca.Function:
     x, b, dl, P = z[0:7], z[7:10], z[10:12], covariance(z)
     to_counts = cpr / (2 * math.pi)
 
-    # 1. prediction: RK4 of the plant and the encoder angles, the acceleration error w
-    #    held over the sample; the encoder phase moves by the predicted turn less the counts
-    w = ca.SX.sym("w", 3)
-    aug = _rk4(lambda s: rhs(s, u, p, w), ca.vertcat(x, ca.DM.zeros(2)), dt)
-    s_w = ca.vertcat(aug[0:7], b, dl + to_counts * aug[7:9] - meas[6:8])
-    s_prev = ca.vertcat(x, b, dl)
+    # 1. prediction: RK4 of the plant and the encoder angles (the step the simulator takes);
+    #    the encoder phase moves by the predicted turn less the counts.  The covariance is
+    #    propagated with the second-order Taylor transition of the linearisation at x,
+    #    F = I + dt A + dt^2/2 A^2 and G = dt B + dt^2/2 A B (A, B the Jacobians of the
+    #    augmented right-hand side in the state and in w, the acceleration error held over
+    #    the sample): it differs from the RK4 step's Jacobian by O(dt^3), and costs a third
+    #    of it on the target (docs/estimator.md, "Cost on the firmware")
     w0 = ca.DM.zeros(3)
-    F = ca.substitute(ca.jacobian(s_w, s_prev), w, w0)
-    G = ca.substitute(ca.jacobian(s_w, w), w, w0)
-    s_prior = ca.substitute(s_w, w, w0)
+    aug = _rk4(lambda s: rhs(s, u, p, w0), ca.vertcat(x, ca.DM.zeros(2)), dt)
+    s_prior = ca.vertcat(aug[0:7], b, dl + to_counts * aug[7:9] - meas[6:8])
+    sx, ws = ca.SX.sym("sx", 9), ca.SX.sym("ws", 3)
+    fa = rhs(sx, u, p, ws)
+    A, B = ca.substitute([ca.jacobian(fa, sx), ca.jacobian(fa, ws)], [sx, ws],
+                         [ca.vertcat(x, ca.DM.zeros(2)), w0])
+    Phi = ca.SX.eye(9) + dt * A + dt ** 2 / 2 * ca.mtimes(A, A)      # the 9 augmented states
+    Gam = dt * B + dt ** 2 / 2 * ca.mtimes(A, B)
+    # [x (7), b (3), phase (2)]: the augmented encoder angles (rows 7, 8 of Phi) enter the
+    # phases scaled to counts; the bias is constant and does not enter the plant
+    F = ca.SX.eye(N_X)
+    F[0:7, 0:7] = Phi[0:7, 0:7]
+    F[10:12, 0:7] = to_counts * Phi[7:9, 0:7]
+    G = ca.SX.zeros(N_X, 3)
+    G[0:7, :] = Gam[0:7, :]
+    G[10:12, :] = to_counts * Gam[7:9, :]
     Qw = ca.diag(ca.vertcat(q[_Q["proc_v"]], q[_Q["proc_omega"]], q[_Q["proc_theta"]]))
     Qb = ca.diagcat(ca.DM.zeros(7, 7), q[_Q["bias_walk"]] * dt * ca.DM.eye(3),
                     ca.DM.zeros(2, 2))
@@ -213,10 +233,14 @@ def ekf_function(actuation="wheel") -> ca.Function:
         Hj = H[j, :]
         innov = obs[j] - y_pred[j] - ca.mtimes(Hj, s_cur - s_prior)
         m = ca.mtimes(Pc, Hj.T)
-        k = m / (ca.mtimes(Hj, m) + R[j])
+        sj = ca.mtimes(Hj, m) + R[j]
+        k = m / sj
         s_cur = s_cur + k * innov
-        AP = Pc - ca.mtimes(k, m.T)                      # (I - k H) P
-        Pc = _symmetric(AP - ca.mtimes(ca.mtimes(AP, Hj.T), k.T) + R[j] * ca.mtimes(k, k.T))
+        # Joseph form (I - k H) P (I - k H)^T + R k k^T, expanded (m = P H^T, s = H m + R):
+        # P - k m^T - m k^T + s k k^T = P - k m^T - d k^T with d = m - s k (zero but for the
+        # gain's rounding, which is what the Joseph form is there for), on the upper triangle
+        d = m - sj * k
+        Pc = _symmetric(Pc - ca.mtimes(k, m.T) - ca.mtimes(d, k.T))
     z_next = ca.vertcat(s_cur, _upper(Pc))
     return ca.Function(_name(act), [z, meas, u, q], [z_next, s_cur[0:7]],
                        ["z", "meas", "u", "q"], ["z_next", "y_hat"])
