@@ -63,9 +63,12 @@ def _runs(sc, precision):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("motors,actuation", [(True, "wheel"), (False, "wheel"), (True, "body")])
+@pytest.mark.parametrize("motors,actuation", [(True, "wheel"), (False, "wheel"), (True, "body"),
+                                              ("inductance", "wheel")])
 def test_double_firmware_loop_equals_model_loop_bit_for_bit(motors, actuation):
-    sc = scenario(motors=motors, actuation=actuation)
+    sc = scenario(motors=bool(motors), actuation=actuation)
+    if motors == "inductance":                      # tau_e = L / R = 8 ms: the lag in C
+        sc = replace(sc, motors=replace(sc.motors, L=2e-3))
     _, rf, rm = _runs(sc, "double")
     assert rf.stop == rm.stop and rf.k_end == rm.k_end and rf.n_events == rm.n_events == 0
     for a, b in ((rf.X, rm.X), (rf.TAU, rm.TAU), (rf.A, rm.A)):

@@ -157,6 +157,7 @@ def test_sensor_settings_are_read_from_identify_and_checked(tmp_path):
                         (head + MOTORS_TOML.replace("w_c = 0.5\n", ""), "[identify.motors].w_c"),
                         (head.replace("4096", "0") + MOTORS_TOML, "[identify].encoder_cpr"),
                         (head + MOTORS_TOML.replace("N = 50.0", "Q = 1.0"), "Q"),
+                        (head + MOTORS_TOML + "L = 0.001\n", "[identify.motors].L = 0.001: not allowed"),
                         (head, "[identify].free")):             # k_t free without motors
         cfg.write_text(text)
         with pytest.raises(ConfigError) as e:

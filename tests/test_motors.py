@@ -1,11 +1,14 @@
 """DC motor model (issue 16): wipcas.model.motors."""
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from wipcas.model.motors import MOTOR_PARAM_NAMES, MotorParams, current, duty_for, functions, torque
+from wipcas.model.motors import (MOTOR_PARAM_NAMES, MotorParams, current, duty_for, functions,
+                                 lag_coefficients, lagged_duty, torque)
 
 #: a geared 12 V motor of a small balancing robot (30:1, 2.5 ohm, k_t 0.02 N*m/A, 3 A driver)
 MP = MotorParams(R=2.5, k_t=0.02, N=30.0, eta=0.8, V_bat=12.0, i_max=3.0, b=1e-3, tau_c=0.01,
@@ -89,27 +92,39 @@ def test_wrong_parameter_vector_length_is_named():
         torque(0.5, 0.0, np.zeros(5))
 
 
-def test_a_given_inductance_is_warned_with_its_lag_against_the_sample(tmp_path):
-    """L is not modelled (quasi-static motor): a scenario file that gives it loads with a
-    warning that names the field and the lag's size against the 1 ms sample, never silently;
-    L/R beyond the sample says the model does not hold.  Without L: no warning."""
-    import warnings
-    from wipcas.io.config import load_scenario
-    from wipcas.model.motors import lag_warning
+def test_lag_coefficients_are_the_exact_first_order_response():
     m = MotorParams(R=2.0, k_t=0.02, N=30.0, eta=0.9, V_bat=12.0, i_max=3.0, b=0.0,
                     tau_c=0.0, w_c=1.0)
-    assert lag_warning(m, 1e-3) is None
-    w = lag_warning(MotorParams(**{**m.__dict__, "L": 5e-4}), 1e-3)
-    assert "[motors].L = 0.0005 H: not modelled" in w and "L/R = 0.25 ms is 0.25 of the 1 ms" in w
-    assert "spans" not in w
-    assert "spans 2.5 samples of 1 ms: the quasi-static model does not hold" in lag_warning(MotorParams(**{**m.__dict__, "L": 5e-3}), 1e-3)
-    from pathlib import Path
-    text = (Path(__file__).parents[1] / "scenarios" / "paper_sensors.toml").read_text()
-    cfg = tmp_path / "l.toml"
-    cfg.write_text(text.replace("delay_samples = 1", "delay_samples = 1\nL = 0.0001"))
-    with pytest.warns(UserWarning, match=r"\[motors\]\.L = 0\.0001 H: not modelled.*L/R = 0\.4 ms"):
-        sc = load_scenario(cfg)
-    assert sc.motors.L == 1e-4
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        load_scenario(Path(__file__).parents[1] / "scenarios" / "paper_sensors.toml")
+    assert lag_coefficients(None, 1e-3) == lag_coefficients(m, 1e-3) == (0.0, 0.0)
+    assert lag_coefficients(MotorParams(**{**m.__dict__, "L": 0.0}), 1e-3) == (0.0, 0.0)
+    a, b = lag_coefficients(MotorParams(**{**m.__dict__, "L": 4e-3}), 1e-3)   # tau_e 2 ms
+    assert a == pytest.approx(math.exp(-0.5), rel=1e-15)
+    assert b == pytest.approx(2.0 * (1 - math.exp(-0.5)), rel=1e-15)
+    # no lag: the clipped duty, twice
+    assert [float(v) for v in lagged_duty(1.7, 0.3, 0.0, 0.0)] == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("L", [2e-4, 2e-3, 2e-2])           # tau_e 0.1, 1, 10 ms at R = 2
+def test_lagged_duty_gives_the_rl_circuits_sample_mean_current_at_constant_rate(L):
+    """At a constant wheel rate (constant back-EMF) and a duty held per sample, the motor's
+    current obeys L i' = V - k_e N rate - R i exactly; the torque the plant integrates is
+    the current's mean over each sample.  The lag's sample-mean duty in the quasi-static
+    current gives that mean, for time constants below, at and above the 1 ms sample."""
+    from scipy.integrate import solve_ivp
+    m = MotorParams(R=2.0, k_t=0.02, N=30.0, eta=0.9, V_bat=12.0, i_max=1e3, b=0.0,
+                    tau_c=0.0, w_c=1.0, L=L)
+    dt, rate = 1e-3, 3.0
+    emf = m.k_t * m.N * rate
+    a, b = lag_coefficients(m, dt)
+    duties = np.random.default_rng(4).uniform(-1.4, 1.4, 40)    # some beyond the clip
+    i0 = -emf / m.R                       # at rest before: duty 0 for a long time
+    f = 0.0
+    for k, u in enumerate(duties):
+        V = float(np.clip(u, -1, 1)) * m.V_bat
+        sol = solve_ivp(lambda t, y: [(V - emf - m.R * y[0]) / m.L, y[0]], (0, dt),
+                        [i0, 0.0], rtol=1e-12, atol=1e-15)
+        i0, mean_true = sol.y[0, -1], sol.y[1, -1] / dt
+        f_mean, f = lagged_duty(u, f, a, b)
+        mean_model = float(current(float(f_mean), rate, m))
+        assert mean_model == pytest.approx(mean_true, rel=1e-7, abs=1e-9), k
+        assert float(current(float(f), rate, m)) == pytest.approx(i0, rel=1e-7, abs=1e-9), k

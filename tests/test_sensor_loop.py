@@ -178,10 +178,14 @@ def test_python_loop_feeds_the_estimate_and_records_the_sensors():
 
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
-@pytest.mark.parametrize("which", ["small_sensors_motors", "paper_sensors_delay0", "small_motors_only"])
+@pytest.mark.parametrize("which", ["small_sensors_motors", "paper_sensors_delay0", "small_motors_only",
+                                   "small_inductance"])
 def test_fast_twin_equals_the_python_loop(which):
     if which == "small_sensors_motors":
         sc = _small()
+    elif which == "small_inductance":                  # tau_e = L / R = 1 ms: the lag
+        sc = _small()
+        sc = replace(sc, motors=replace(sc.motors, L=2.2e-3))
     elif which == "paper_sensors_delay0":
         base = load_scenario(PAPER)
         sc = replace(base, montecarlo=None, motors=None, delay_samples=0)
@@ -197,6 +201,23 @@ def test_fast_twin_equals_the_python_loop(which):
     for k in ("peak_current_A", "max_abs_err_theta", "n_saturated", "outcome"):
         assert py.metrics.get(k) == pytest.approx(fast.metrics.get(k), abs=1e-9) \
             if isinstance(py.metrics.get(k), float) else py.metrics.get(k) == fast.metrics.get(k)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+def test_the_electrical_lag_is_felt_and_vanishes_with_the_inductance():
+    """[motors] L (the true motor's): the lagged current changes the run by more than
+    rounding; L -> 0 gives the quasi-static run back, and L = 0 is it exactly."""
+    sc = _small()
+    sc = replace(sc, sim=replace(sc.sim, t_end=0.5))
+    runs = {L: sampled.simulate_sampled(replace(sc, motors=replace(sc.motors, L=L)),
+                                        diagnostics=False)
+            for L in (None, 0.0, 1e-9, 2.2e-3, 2.2e-2)}
+    th = {L: r.columns["theta"] for L, r in runs.items()}
+    assert np.array_equal(th[0.0], th[None])
+    d = {L: float(np.max(np.abs(th[L] - th[None]))) for L in (1e-9, 2.2e-3, 2.2e-2)}
+    assert d[1e-9] < 1e-7 < d[2.2e-3] < d[2.2e-2], d
+    assert runs[2.2e-2].metrics["outcome"] == runs[None].metrics["outcome"]
 
 
 @pytest.mark.slow

@@ -85,14 +85,12 @@ from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model import plausibility
 from wipcas.model.params import PARAM_NAMES, Params
 from wipcas.model.motors import MotorParams
-from wipcas.model.motors import lag_warning as motor_lag_warning
 from wipcas.model.sensors import NOISE_PAIRS, SENSOR_FIELDS, Sensors
 from wipcas.control import estimator as estimator_module
 from wipcas.control.estimator import EstimatorKind
 from wipcas.model.geometry import VehicleGeometry, geometry_warnings, params_from_geometry
-from wipcas.sim.scenario import (FIRMWARE_DT, MAX_STEPS_LIMIT, CvodesMethod, Implementation,
-                                 Initial, IntegratorKind, Noise, Precision, Push, Scenario,
-                                 SimOptions)
+from wipcas.sim.scenario import (MAX_STEPS_LIMIT, CvodesMethod, Implementation, Initial,
+                                 IntegratorKind, Noise, Precision, Push, Scenario, SimOptions)
 from wipcas.control.trajectory import SegmentError, TrajectoryKind, make_trajectory
 
 __all__ = ["ConfigError", "load_scenario", "scenario_from_dict", "scenario_to_dict",
@@ -629,13 +627,9 @@ def _motor_params(cx: _Ctx, section: str, t: dict, base: dict | None) -> MotorPa
                           f"required ({section} needs {[n for n in MOTOR_NAMES if n != 'L']}, "
                           "L (H) optional)")
     try:
-        m = MotorParams(**values)
+        return MotorParams(**values)
     except ValueError as err:
         raise ConfigError(f"{cx.source}: {str(err).replace('motors.', section + '.', 1)}") from None
-    lag = motor_lag_warning(m, FIRMWARE_DT, section)
-    if lag is not None and "L" in t:
-        warnings.warn(f"{cx.source}: {lag}", stacklevel=2)
-    return m
 
 
 def _estimator(cx: _Ctx, t: dict):

@@ -80,7 +80,12 @@ def identify_spec(path, scenario) -> IdentifySpec:
         if missing:
             raise cx.fail(f"[identify.motors].{missing[0]}", "(missing)",
                           f"required: [identify.motors] gives every field of "
-                          f"{[k for k in MOTOR_KEYS if k != 'L']} (L optional)")
+                          f"{[k for k in MOTOR_KEYS if k != 'L']}")
+        if m.get("L"):
+            raise cx.fail("[identify.motors].L", m["L"],
+                          "not allowed: the identification's motor model is quasi-static "
+                          "(no electrical lag); a lag of L/R well below the log's sample "
+                          "period does not matter to the fit; remove L")
         try:
             kw["motors"] = MotorParams(**{k: cx.number(f"[identify.motors].{k}", v, "nonnegative")
                                           for k, v in m.items()})

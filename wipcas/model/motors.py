@@ -8,9 +8,23 @@ wheel-mounted motors, theta_i' - theta' for body-mounted ones, i.e. ``wip_encode
     i     = clip((V - k_e N rate) / R, -i_max, i_max)     armature current, A (k_e = k_t)
     tau   = eta N k_t i - b rate - tau_c tanh(rate / w_c) torque on the wheel, N*m
 
-The inductance L (electrical time constant L/R) does not enter this quasi-static torque:
-a scenario that gives it is warned with the lag's size against the 1 ms sample
-(:func:`lag_warning`); an electrical-lag model is not built.  The
+**Electrical lag** (optional inductance L, electrical time constant tau_e = L / R): the
+armature current follows the terminal voltage with the lag tau_e.  The loop holds the
+duty u_k over each sample, so the lag is taken exactly per sample: the lagged duty f (the
+terminal voltage over V_bat as the current sees it) relaxes towards c_k = clip(u_k, -1, 1),
+
+    f(t_k + s) = c_k + (f_k - c_k) exp(-s / tau_e),       f_{k+1} = c_k + (f_k - c_k) a,
+
+and the plant sees, held over the sample, its mean ``c_k + (f_k - c_k) b`` with
+a = exp(-dt / tau_e), b = (tau_e / dt)(1 - a) (:func:`lag_coefficients`,
+:func:`lagged_duty`), in the quasi-static equations above.  This is the RL circuit
+``L i' = V - k_e N rate - R i`` with the back-EMF taken at its value, not lagged: the
+back-EMF changes on the vehicle's time scale, and the difference is of order
+tau_e * d(rate)/dt against the current.  It is exact for any tau_e, also one longer than the
+sample (no stiff integration), and L -> 0 gives the quasi-static motor back (L = 0 or no L:
+the loop does not apply it at all).  The current limit i_max acts on the lagged current.
+The controller's inverse model (:func:`duty_for`) stays quasi-static: a firmware does not
+know L.  The
 Coulomb friction is smoothed by tanh with the stated rate w_c (so the graph stays
 differentiable); eta scales the gearbox output torque in both directions.
 
@@ -33,22 +47,27 @@ import numpy as np
 MOTOR_PARAM_NAMES = ("R", "k_t", "N", "eta", "V_bat", "i_max", "b", "tau_c", "w_c")
 
 
-def lag_warning(m: "MotorParams", dt: float, section: str = "[motors]") -> str | None:
-    """The warning for a given inductance, or None without one.  The quasi-static model
-    drops the electrical lag: after a duty step the current approaches its new value with
-    the time constant L/R, so over the ``dt`` sample in which the step happens the wheel
-    loses about (L/R)/dt of that step's torque-time (less when L/R > dt: then the lag
-    spans samples, and the closed loop sees a delay the model has not)."""
-    if m.L is None:
-        return None
+def lag_coefficients(m: "MotorParams | None", dt: float) -> tuple[float, float]:
+    """(a, b) of the electrical lag over one sample of ``dt`` s (module docstring):
+    a = exp(-dt / tau_e), b = (tau_e / dt) (1 - a), tau_e = L / R; (0, 0) without L (or
+    L = 0): the quasi-static motor.  Computed once per run, in double, and handed to every
+    loop (Python, the compiled twin, the C of the SIL) so that all three use the same
+    numbers."""
+    if m is None or not m.L:
+        return 0.0, 0.0
     tau = m.L / m.R
-    head = (f"{section}.L = {m.L:g} H: not modelled (the motor is quasi-static); its "
-            f"electrical time constant L/R = {tau * 1e3:.3g} ms")
-    if tau > dt:
-        return (head + f" spans {tau / dt:.3g} samples of {dt * 1e3:g} ms: the quasi-static "
-                "model does not hold for this motor")
-    return (head + f" is {tau / dt:.2g} of the {dt * 1e3:g} ms sample: a duty step loses "
-            "about that fraction of its torque within the sample")
+    a = math.exp(-dt / tau)
+    return a, tau / dt * (1.0 - a)
+
+
+def lagged_duty(u, f, a: float, b: float):
+    """One sample of the electrical lag (module docstring) for the held duty ``u`` (any
+    value; it is clipped to +-1 as the driver does) and the lagged duty ``f`` at the start
+    of the sample: (the duty the plant sees over the sample, its mean; ``f`` at the end).
+    With a = b = 0 it returns the clipped duty twice (the quasi-static motor)."""
+    c = np.minimum(np.maximum(u, -1.0), 1.0)
+    return c + (f - c) * b, c + (f - c) * a
+
 
 @dataclass(frozen=True)
 class MotorParams:
@@ -73,7 +92,9 @@ class MotorParams:
     w_c: float
     """Rate at which the Coulomb friction reaches tanh(1) = 76 % of tau_c, rad/s (> 0)."""
     L: float | None = None
-    """Armature inductance, H (>= 0), or None: the quasi-static model (no electrical lag)."""
+    """Armature inductance, H (>= 0), or None: the quasi-static model (no electrical lag).
+    Given, the true motor's current lags the duty with tau_e = L / R (module docstring);
+    in ``[controller.motors]`` it is not used (the inverse model is quasi-static)."""
 
     def __post_init__(self):
         rules = {"R": "> 0", "k_t": "> 0", "N": ">= 1", "eta": "in (0, 1]", "V_bat": "> 0",

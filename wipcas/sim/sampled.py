@@ -232,8 +232,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.wip_sil_estimator_reset.argtypes = [D]
     c_l, c_d = ctypes.c_long, ctypes.c_double
     lib.wip_sil_run_sensors.argtypes = [
-        c_l, c_d, c_l, D, D, D, c_l, c_d, D, D, c_l, c_l, c_l, c_d, c_d, c_d, c_l, c_d, c_d, c_d,
-        c_d, D, D, D, D, I, D, D, D, D, D, D, D, D, D, I, D, D, L, I, c_l, L, L]
+        c_l, c_d, c_l, D, D, D, c_l, c_d, c_d, c_d, D, D, c_l, c_l, c_l, c_d, c_d, c_d, c_l, c_d,
+        c_d, c_d, c_d, D, D, D, D, I, D, D, D, D, D, D, D, D, D, I, D, D, L, I, c_l, L, L]
     return lib
 
 
@@ -441,7 +441,8 @@ class FirmwareImplementation:
         ae = np.ascontiguousarray(ss.accel_err, dtype=float)
         stop = self.lib.wip_sil_run_sensors(
             loop.n, FIRMWARE_DT, loop.m, _ptr(x0), _ptr(p), None if mp is None else _ptr(mp),
-            loop.delay, float(loop.h), _ptr(ge), _ptr(ae), len(ge), ss.imu_per, ss.enc_per,
+            loop.delay, float(loop.lag[0]), float(loop.lag[1]), float(loop.h), _ptr(ge), _ptr(ae),
+            len(ge), ss.imu_per, ss.enc_per,
             float(ss.gyro_range), float(ss.accel_range), float(ss.cpr), loop.kick_k, loop.kick,
             FALL_ANGLE, DIVERGENCE_LIMIT, loop.max_wall_s, _ptr(X), _ptr(A), _ptr(CMD), _ptr(REF),
             _ptr(ST, ctypes.c_int), _ptr(SENS), _ptr(YHAT), _ptr(TAUCMD), _ptr(TAUM), _ptr(CUR),
@@ -563,6 +564,7 @@ class _Loop:
     streams: sensing.SensorStreams | None = None   # [sensors]: the drawn error streams
     mp: np.ndarray | None = None                   # [motors]: the TRUE motor vector
     delay: int = 0                                 # [motors] delay_samples
+    lag: tuple = (0.0, 0.0)                        # [motors] L: motors.lag_coefficients
     h: float = 0.0                                 # [sensors] imu_height
     sensor_loop: bool = False                      # [sensors] or [motors]: the loop of issue 16
 
@@ -607,6 +609,7 @@ def _loop(scenario: Scenario) -> _Loop:
         if scenario.motors is not None:
             lp.mp = scenario.motors.as_vector()
             lp.delay = scenario.delay_samples
+            lp.lag = motor_model.lag_coefficients(scenario.motors, FIRMWARE_DT)
     return lp
 
 
@@ -684,6 +687,11 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
     ss = lp.streams
     xa = np.concatenate([lp.x0, [0.0, 0.0]])
     u_applied, cmd_prev = np.zeros(2), np.zeros(2)
+    # the duty the plant holds over the sample (u_plant), the motor's instantaneous one at
+    # t_k+ (u_inst) and the lagged duty (f): all u_applied without an inductance
+    lag_a, lag_b = lp.lag
+    lagged = lag_a != 0.0 or lag_b != 0.0
+    u_plant, f_duty = np.zeros(2), np.zeros(2)
     gyro, accel, counts = np.zeros(3), np.zeros(3), np.zeros(2, dtype=np.int64)
     rec = {k: [] for k in ("X", "A", "CMD", "REF", "ST") + tuple(_SENSOR_COLUMNS)}
     events, n_ev, stop, k = [], 0, Stop.COMPLETED, 0
@@ -694,7 +702,7 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
         t = k * FIRMWARE_DT
         if k == lp.kick_k:
             xa[6] += lp.kick
-        xa_dot, _, cur = F_rates(xa, u_applied, lp.p, mp)          # at t_k-
+        xa_dot, _, cur = F_rates(xa, u_plant, lp.p, mp)            # at t_k-
         peak_i = max(peak_i, float(np.max(np.abs(np.asarray(cur)))))
         ref = impl.reference(t)
         grid = k % lp.m == 0
@@ -714,7 +722,12 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
         cmd = np.asarray(cmd, dtype=float).ravel()
         u_applied = cmd if lp.delay == 0 else cmd_prev
         cmd_prev = cmd
-        _, tau_m, cur_p = F_rates(xa, u_applied, lp.p, mp)          # at t_k+ (what is applied)
+        if lagged:
+            u_inst = f_duty
+            u_plant, f_duty = motor_model.lagged_duty(u_applied, f_duty, lag_a, lag_b)
+        else:
+            u_inst = u_plant = u_applied
+        _, tau_m, cur_p = F_rates(xa, u_inst, lp.p, mp)             # at t_k+ (what is applied)
         cur_p = np.asarray(cur_p).ravel()
         peak_i = max(peak_i, float(np.max(np.abs(cur_p))))
         if grid or k == lp.n:
@@ -737,7 +750,7 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
         if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
             stop = Stop.BUDGET
             break
-        xa = np.asarray(F_step(xa, u_applied, lp.p, mp, FIRMWARE_DT)).ravel()
+        xa = np.asarray(F_step(xa, u_plant, lp.p, mp, FIRMWARE_DT)).ravel()
         k += 1
         x = xa[:7]
         if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
@@ -768,7 +781,7 @@ def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_mo
     """One sample of :func:`_run_sensor_loop` with :class:`ModelImplementation`, as one
     CasADi Function (the same Functions composed; the held values in the state S):
     ``(S, P, U) -> (S_next, P, R)`` with S = [xa(9), a, z, gyro(3), accel(3), counts(2),
-    counts_prev(2), tau_prev(2), cmd_prev(2), u_applied(2), started], P the run's
+    counts_prev(2), tau_prev(2), cmd_prev(2), u_plant(2), f_duty(2), started], P the run's
     parameters, U = [ref(7), gyro_err(3), accel_err(3), imu_flag, enc_flag, kick, noise(7)],
     R the recorded values of the sample (``_FAST_R``)."""
     F_c = discrete._step_functions(structure, actuation)[0]
@@ -782,13 +795,13 @@ def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_mo
         nz, nq = 0, 0
     nmp = len(motor_model.MOTOR_PARAM_NAMES)
     sizes = dict(xa=9, a=n_a, z=nz, gyro=3, accel=3, counts=2, counts_prev=2, tau_prev=2,
-                 cmd_prev=2, u_applied=2, started=1)
+                 cmd_prev=2, u_plant=2, f_duty=2, started=1)
     S = ca.SX.sym("S", sum(sizes.values()))
     v, i = {}, 0
     for name, w in sizes.items():
         v[name], i = S[i:i + w], i + w
     psz = dict(p=10, mp=nmp, mp_nom=nmp, c=n_c, q=nq, h=1, cpr=1, ranges=2, tau_max=1, pose0=3,
-               p_nom=10)
+               p_nom=10, lag=2)
     P = ca.SX.sym("P", sum(psz.values()))
     pv, i = {}, 0
     for name, w in psz.items():
@@ -798,7 +811,7 @@ def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_mo
     imu_flag, enc_flag, kick, noise = U[13], U[14], U[15], U[16:23]
     dt = FIRMWARE_DT
     xa = ca.vertcat(v["xa"][:6], v["xa"][6] + kick, v["xa"][7:])
-    xa_dot, _, cur_m = F_rates(xa, v["u_applied"], pv["p"], pv["mp"])
+    xa_dot, _, cur_m = F_rates(xa, v["u_plant"], pv["p"], pv["mp"])
     started = v["started"]
     if with_sensors:
         g_true, a_true = model.imu()(xa[:7], xa_dot[:7], pv["p"], pv["h"])
@@ -823,10 +836,17 @@ def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_mo
     else:
         cmd = tau
     u_applied = v["cmd_prev"] if delay else cmd
-    _, tau_m, cur_p = F_rates(xa, u_applied, pv["p"], pv["mp"])
-    xa_next = F_step(xa, u_applied, pv["p"], pv["mp"], dt)
+    # the electrical lag (motor_model.lagged_duty; none when both coefficients are 0)
+    lag_a, lag_b = pv["lag"][0], pv["lag"][1]
+    lagged = ca.logic_or(lag_a != 0, lag_b != 0)
+    c_duty = ca.fmin(ca.fmax(u_applied, -1.0), 1.0)
+    u_inst = ca.if_else(lagged, v["f_duty"], u_applied)
+    u_plant = ca.if_else(lagged, c_duty + (v["f_duty"] - c_duty) * lag_b, u_applied)
+    f_duty = ca.if_else(lagged, c_duty + (v["f_duty"] - c_duty) * lag_a, v["f_duty"])
+    _, tau_m, cur_p = F_rates(xa, u_inst, pv["p"], pv["mp"])
+    xa_next = F_step(xa, u_plant, pv["p"], pv["mp"], dt)
     S_next = ca.vertcat(xa_next, a_next, z_next, gyro, accel, counts, counts, tau, cmd,
-                        u_applied, 1)
+                        u_plant, f_duty, 1)
     n_sat = ca.logic_or(tau[0] != tau_law[0], tau[1] != tau_law[1])
     R = ca.vertcat(xa[:7], v["a"], cmd, ref, gyro, accel, counts,
                    y if with_sensors else ca.DM.nan(7, 1), tau, tau_m, cur_p, cur_m, n_sat)
@@ -881,7 +901,7 @@ def _run_fast(scenario: Scenario, impl: "ModelImplementation", lp: _Loop) -> _Ra
     P = np.concatenate([lp.p, mp, mp_nom, ctrl.param_vector(), q, [lp.h],
                         [sc.sensors.encoder_cpr if with_s else 1.0],
                         [sc.sensors.gyro_range, sc.sensors.accel_range] if with_s else [1.0, 1.0],
-                        [ctrl.torque_limit], lp.x0[:3], ctrl.nominal.as_vector()])
+                        [ctrl.torque_limit], lp.x0[:3], ctrl.nominal.as_vector(), lp.lag])
     nS = step.size1_in(0)
     S = np.zeros(nS)
     S[:7] = lp.x0

@@ -225,15 +225,18 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
  * With [sensors] (the firmware has wip_step_sensors), at t_k = k*dt, k = 0..n (notes/core16.md,
  * wipcas.sim.sampled._run_sensor_loop is its Python twin, same order, same numbers):
  *   push:  if k == kick_k: xa[6] += kick
- *   xa_dot, -, cur = wip_sensor_plant(xa, u_applied, p, mp)       at t_k- (peak current)
+ *   xa_dot, -, cur = wip_sensor_plant(xa, u_plant, p, mp)         at t_k- (peak current)
  *   ref  = wip_reference[_f32](t_k)
  *   k % imu_per == 0: gyro, accel = clip(wip_imu(xa[:7], xa_dot[:7], p, h) + err[k / imu_per])
  *   k % enc_per == 0: counts = floor(xa[7:9] * cpr / (2 pi))  (int64; the firmware gets int32)
  *   cmd, st = wip_step_sensors(gyro, accel, counts, v_bat = mp[4])
  *   u_applied = delay ? cmd_prev : cmd;  cmd_prev = cmd
- *   -, tau_m, cur = wip_sensor_plant(xa, u_applied, p, mp)        at t_k+ (recorded)
+ *   the electrical lag (lag_a, lag_b of wipcas.model.motors.lag_coefficients; both 0: none):
+ *     u_inst = f, u_plant = c + (f - c) lag_b, f = c + (f - c) lag_a, c = clip(u_applied)
+ *     (none: u_inst = u_plant = u_applied)
+ *   -, tau_m, cur = wip_sensor_plant(xa, u_inst, p, mp)           at t_k+ (recorded)
  *   k == n: stop; a stopping status: stop (firmware fault)
- *   xa = wip_sensor_plant_step(xa, u_applied, p, mp, dt)          (double RK4, ZOH)
+ *   xa = wip_sensor_plant_step(xa, u_plant, p, mp, dt)            (double RK4, ZOH)
  *   divergence and fall tests on xa[:7] */
 #if WIP_HAS_SENSORS
 #include <stdint.h>
@@ -320,7 +323,7 @@ void wip_sil_estimate(double y_hat[7], double tau_cmd[2])
  * last recorded sample (grid or k == n); *peak the largest |current| at t_k- and t_k+.
  * The wall-clock budget max_wall_s is checked as in wip_sil_run. */
 int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const double p[10],
-                        const double *mp_in, long delay, double h,
+                        const double *mp_in, long delay, double lag_a, double lag_b, double h,
                         const double *gyro_err, const double *accel_err, long n_imu,
                         long imu_per, long enc_per, double gyro_range, double accel_range,
                         double cpr, long kick_k, double kick, double fall_limit,
@@ -333,6 +336,9 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
 #if WIP_HAS_SENSORS
     double xa[9], xn[9], xa_dot[9], tau_m[2], cur[2], ref[7], cmd[2] = {0.0, 0.0};
     double u_applied[2] = {0.0, 0.0}, cmd_prev[2] = {0.0, 0.0}, mp[9];
+    /* the duty the plant holds over the sample, the motor's at t_k+, the lagged duty */
+    double u_plant[2] = {0.0, 0.0}, u_inst[2], f_duty[2] = {0.0, 0.0}, c_duty;
+    const int lagged = lag_a != 0.0 || lag_b != 0.0;
     double gyro[3] = {0.0, 0.0, 0.0}, accel[3] = {0.0, 0.0, 0.0}, g_true[3], a_true[3];
     double y_hat[7], tau_cmd[2], pk = 0.0, v_bat;
     long long counts[2] = {0, 0};
@@ -350,7 +356,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
     for (k = 0; ; k++) {
         if (k == kick_k)
             xa[6] += kick;
-        if (wip_sil_sensor_rates(xa, u_applied, p, mp, xa_dot, tau_m, cur) != 0) {
+        if (wip_sil_sensor_rates(xa, u_plant, p, mp, xa_dot, tau_m, cur) != 0) {
             stop = SIL_DIVERGED;
             break;
         }
@@ -385,7 +391,17 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
         }
         cmd_prev[0] = cmd[0];
         cmd_prev[1] = cmd[1];
-        (void)wip_sil_sensor_rates(xa, u_applied, p, mp, xn, tau_m, cur);
+        for (i = 0; i < 2; i++) {             /* the electrical lag (wipcas.model.motors) */
+            if (lagged) {
+                c_duty = u_applied[i] < -1.0 ? -1.0 : (u_applied[i] > 1.0 ? 1.0 : u_applied[i]);
+                u_inst[i] = f_duty[i];
+                u_plant[i] = c_duty + (f_duty[i] - c_duty) * lag_b;
+                f_duty[i] = c_duty + (f_duty[i] - c_duty) * lag_a;
+            } else {
+                u_inst[i] = u_plant[i] = u_applied[i];
+            }
+        }
+        (void)wip_sil_sensor_rates(xa, u_inst, p, mp, xn, tau_m, cur);
         for (i = 0; i < 2; i++)
             if (fabs(cur[i]) > pk)
                 pk = fabs(cur[i]);
@@ -424,7 +440,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
             stop = SIL_BUDGET;
             break;
         }
-        if (wip_sil_sensor_step(xa, u_applied, p, mp, dt, xn) != 0) {
+        if (wip_sil_sensor_step(xa, u_plant, p, mp, dt, xn) != 0) {
             stop = SIL_DIVERGED;
             k++;
             break;
@@ -450,6 +466,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
     return stop;
 #else
     (void)n; (void)dt; (void)m; (void)x0; (void)p; (void)mp_in; (void)delay; (void)h;
+    (void)lag_a; (void)lag_b;
     (void)gyro_err; (void)accel_err; (void)n_imu; (void)imu_per; (void)enc_per;
     (void)gyro_range; (void)accel_range; (void)cpr; (void)kick_k; (void)kick;
     (void)fall_limit; (void)div_limit; (void)max_wall_s; (void)X; (void)A; (void)CMD; (void)REF;
