@@ -7,6 +7,8 @@ import dataclasses
 import io
 import math
 import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +47,23 @@ def test_gif_is_valid_with_expected_frames_and_size(tmp_path):
     with Image.open(path) as im:
         assert im.format == "GIF" and im.n_frames == n
         assert im.size == (int(anim.FIGSIZE[0] * anim.ANIM_DPI), int(anim.FIGSIZE[1] * anim.ANIM_DPI))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("ffmpeg") is None or shutil.which("ffprobe") is None,
+                    reason="mp4 needs ffmpeg (optional; .gif needs nothing)")
+def test_mp4_is_valid_h264_with_expected_frames_and_size(tmp_path):
+    c = _columns()
+    path = tmp_path / "a.mp4"
+    n = anim.write_animation(c, VEH, INFO, path)
+    out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames",
+                          "-show_entries", "stream=codec_name,width,height,nb_read_frames",
+                          "-of", "default=noprint_wrappers=1", str(path)],
+                         capture_output=True, text=True, check=True, timeout=60).stdout
+    info = dict(line.split("=", 1) for line in out.split())
+    assert info["codec_name"] == "h264" and int(info["nb_read_frames"]) == n == 7
+    assert (int(info["width"]), int(info["height"])) == (
+        int(anim.FIGSIZE[0] * anim.ANIM_DPI), int(anim.FIGSIZE[1] * anim.ANIM_DPI))
 
 
 def test_side_view_body_angle_is_theta():
