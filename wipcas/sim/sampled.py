@@ -621,6 +621,32 @@ def _count_event(events: list, n_ev: int, k: int, st: int) -> tuple[int, bool]:
     return n_ev + 1, st in STOPPING
 
 
+def _sample_end(events: list, n_ev: int, k: int, st: int, n: int, deadline: float):
+    """After sample ``k``'s controller call with status ``st``: (the new event count, the
+    stop or None to go on): a stopping status ends the run (firmware fault), the last sample
+    ``n`` completes it, and every CLOCK_EVERY samples the wall clock is read against the
+    budget (wip_sil.c's loops, in the same order)."""
+    if st != 0:
+        n_ev, stops = _count_event(events, n_ev, k, st)
+        if stops:
+            return n_ev, Stop.FIRMWARE_FAULT
+    if k == n:
+        return n_ev, Stop.COMPLETED
+    if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
+        return n_ev, Stop.BUDGET
+    return n_ev, None
+
+
+def _physics(x) -> Stop:
+    """The state after a plant step: diverged (not finite or above DIVERGENCE_LIMIT), fell
+    (|theta| >= FALL_ANGLE) or COMPLETED to go on (wip_sil.c's sil_physics)."""
+    if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
+        return Stop.DIVERGED
+    if abs(x[3]) >= FALL_ANGLE:
+        return Stop.FELL
+    return Stop.COMPLETED
+
+
 def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
     """The loop in Python (any implementation; the twin of ``wip_sil_run``, the wall-clock
     budget included: checked every ``CLOCK_EVERY`` samples).  ``impl.reset()`` must have
@@ -645,23 +671,14 @@ def run_python(scenario: Scenario, impl, loop: _Loop | None = None) -> _Raw:
         tau, st = impl.step(k * FIRMWARE_DT, y, ref)
         if k % lp.m == 0:
             Xs.append(x.copy()), TAUs.append(tau), REFs.append(ref), STs.append(st)
-        if st != 0:
-            n_ev, stops = _count_event(events, n_ev, k, st)
-            if stops:
-                stop = Stop.FIRMWARE_FAULT
-                break
-        if k == lp.n:
-            break
-        if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
-            stop = Stop.BUDGET
+        n_ev, end = _sample_end(events, n_ev, k, st, lp.n, deadline)
+        if end is not None:
+            stop = end
             break
         x = np.asarray(F_p(x, tau, lp.p, FIRMWARE_DT)).ravel()
         k += 1
-        if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
-            stop = Stop.DIVERGED
-            break
-        if abs(x[3]) >= FALL_ANGLE:
-            stop = Stop.FELL
+        stop = _physics(x)
+        if stop is not Stop.COMPLETED:
             break
     n_a = len(impl.adaptive())
     return _Raw(stop, k, np.array(Xs).reshape(-1, 7), np.array(As).reshape(-1, n_a),
@@ -740,24 +757,15 @@ def _run_sensor_loop(scenario: Scenario, impl, lp: _Loop) -> _Raw:
             rec["ST"].append(st)
             for key in _SENSOR_COLUMNS:
                 rec[key].append(last[key])
-        if st != 0:
-            n_ev, stops = _count_event(events, n_ev, k, st)
-            if stops:
-                stop = Stop.FIRMWARE_FAULT
-                break
-        if k == lp.n:
-            break
-        if k > 0 and k % CLOCK_EVERY == 0 and time.perf_counter() > deadline:
-            stop = Stop.BUDGET
+        n_ev, end = _sample_end(events, n_ev, k, st, lp.n, deadline)
+        if end is not None:
+            stop = end
             break
         xa = np.asarray(F_step(xa, u_plant, lp.p, mp, FIRMWARE_DT)).ravel()
         k += 1
         x = xa[:7]
-        if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
-            stop = Stop.DIVERGED
-            break
-        if abs(x[3]) >= FALL_ANGLE:
-            stop = Stop.FELL
+        stop = _physics(x)
+        if stop is not Stop.COMPLETED:
             break
     n_a = len(impl.adaptive())
     extra = {key: np.array(rec[key], dtype=float).reshape(-1, w)

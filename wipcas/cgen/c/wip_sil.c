@@ -129,6 +129,17 @@ int wip_sil_stopping(int st)
     return st == WIP_ERR_NULL || st == WIP_ERR_NOT_INIT || st == WIP_ERR_CONFIG;
 }
 
+/* the state after a plant step: SIL_DIVERGED (not finite or |x_i| > div_limit), SIL_FELL
+ * (|theta| >= fall_limit) or SIL_COMPLETED to go on */
+static int sil_physics(const double x[7], double div_limit, double fall_limit)
+{
+    int i;
+    for (i = 0; i < 7; i++)
+        if (!(fabs(x[i]) <= div_limit))       /* also NaN */
+            return SIL_DIVERGED;
+    return fabs(x[3]) >= fall_limit ? SIL_FELL : SIL_COMPLETED;
+}
+
 /* a status st != WIP_OK at sample k: into ev_k / ev_st (the first max_ev; *n_ev counts
  * all); 1 if it stops the run */
 static int sil_event(int st, long k, long *ev_k, int *ev_st, long max_ev, long *n_ev)
@@ -202,11 +213,7 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
             break;
         }
         memcpy(x, xn, sizeof x);
-        for (i = 0; i < 7; i++)
-            if (!(fabs(x[i]) <= div_limit))       /* also NaN */
-                stop = SIL_DIVERGED;
-        if (stop == SIL_COMPLETED && fabs(x[3]) >= fall_limit)
-            stop = SIL_FELL;
+        stop = sil_physics(x, div_limit, fall_limit);
         if (stop != SIL_COMPLETED) {
             k++;
             break;
@@ -446,11 +453,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
             break;
         }
         memcpy(xa, xn, sizeof xa);
-        for (i = 0; i < 7; i++)
-            if (!(fabs(xa[i]) <= div_limit))       /* also NaN */
-                stop = SIL_DIVERGED;
-        if (stop == SIL_COMPLETED && fabs(xa[3]) >= fall_limit)
-            stop = SIL_FELL;
+        stop = sil_physics(xa, div_limit, fall_limit);
         if (stop != SIL_COMPLETED) {
             k++;
             break;
