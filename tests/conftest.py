@@ -101,3 +101,24 @@ def derive_check():
     proc.wait(timeout=900)
     out.seek(0)
     return proc.returncode, out.read()
+
+
+#: the firmware's own compile flags (docs/guide/firmware.md): warnings are errors
+KIT_CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
+              "-Wdouble-promotion", "-Wfloat-conversion")
+
+
+@pytest.fixture
+def compile_kit(tmp_path):
+    """compile_kit(kit, single) -> the compiler's CompletedProcess: the kit's files written
+    into tmp_path and its .c files built as one shared library with KIT_CFLAGS."""
+    import subprocess
+
+    def build(kit, single: int):
+        for name, text in kit.files:
+            (tmp_path / name).write_text(text)
+        srcs = [str(tmp_path / n) for n, _ in kit.files if n.endswith(".c")]
+        return subprocess.run(["gcc", *KIT_CFLAGS, f"-DWIP_SINGLE={single}", "-fPIC", "-shared",
+                               "-I", str(tmp_path), *srcs, "-o", str(tmp_path / "lib.so"),
+                               "-lm"], capture_output=True, text=True, timeout=300)
+    return build

@@ -168,17 +168,8 @@ def test_sensor_config_fields_named_and_checked():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("single", [1, 0])
-def test_sensor_kit_compiles_warning_free(tmp_path, single):
-    import subprocess
-    kit = wipcas.cgen.sil.firmware_kit(scenario(motors=True))
-    for name, text in kit.files:
-        (tmp_path / name).write_text(text)
-    srcs = [str(tmp_path / n) for n, _ in kit.files if n.endswith(".c")]
-    r = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
-                        "-Wdouble-promotion", "-Wfloat-conversion", f"-DWIP_SINGLE={single}",
-                        "-fPIC", "-shared", "-I", str(tmp_path), *srcs, "-o",
-                        str(tmp_path / "lib.so"), "-lm"], capture_output=True, text=True,
-                       timeout=300)
+def test_sensor_kit_compiles_warning_free(compile_kit, single):
+    r = compile_kit(wipcas.cgen.sil.firmware_kit(scenario(motors=True)), single)
     assert r.returncode == 0, r.stderr[-3000:]
 
 

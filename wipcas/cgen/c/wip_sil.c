@@ -152,6 +152,22 @@ static int sil_event(int st, long k, long *ev_k, int *ev_st, long max_ev, long *
     return wip_sil_stopping(st);
 }
 
+/* after sample k's controller call with status st: the stop (SIL_FAULT for a stopping
+ * status, SIL_COMPLETED at the last sample n, SIL_BUDGET when the wall clock, read every
+ * SIL_CLOCK_EVERY samples, is past the deadline) or -1 to go on; a non-OK status is
+ * recorded by sil_event (wipcas.sim.sampled._sample_end, in the same order) */
+static int sil_sample_end(int st, long k, long n, double deadline, long *ev_k, int *ev_st,
+                          long max_ev, long *n_ev)
+{
+    if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev))
+        return SIL_FAULT;
+    if (k == n)
+        return SIL_COMPLETED;
+    if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline)
+        return SIL_BUDGET;
+    return -1;
+}
+
 /* The whole loop (see the top of the file) after a successful wip_sil_init.
  * Outputs every m-th sample k = j*m into row j of X (7), A (WIP_N_ADAPTIVE: the adaptive
  * state wip_step starts from), TAU (2), REF (7), ST;
@@ -170,7 +186,7 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
 {
     double x[7], xn[7], y[7], ref[7], tau[2];
     long k, j, idx;
-    int i, st = WIP_OK, stop = SIL_COMPLETED;
+    int i, st = WIP_OK, stop = SIL_COMPLETED, end;
     const double deadline = sil_now() + max_wall_s;
     memcpy(x, x0, sizeof x);
     *n_ev = 0;
@@ -197,14 +213,8 @@ int wip_sil_run(long n, double dt, long m, const double x0[7], const double p[10
             memcpy(REF + 7 * j, ref, sizeof ref);
             ST[j] = st;
         }
-        if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev)) {
-            stop = SIL_FAULT;
-            break;
-        }
-        if (k == n)
-            break;
-        if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline) {
-            stop = SIL_BUDGET;
+        if ((end = sil_sample_end(st, k, n, deadline, ev_k, ev_st, max_ev, n_ev)) >= 0) {
+            stop = end;
             break;
         }
         if (wip_sil_plant(x, tau, p, dt, xn) != 0) {
@@ -350,7 +360,7 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
     double y_hat[7], tau_cmd[2], pk = 0.0, v_bat;
     long long counts[2] = {0, 0};
     long k, j;
-    int i, st = WIP_OK, stop = SIL_COMPLETED, grid;
+    int i, st = WIP_OK, stop = SIL_COMPLETED, grid, end;
     const double deadline = sil_now() + max_wall_s;
     for (i = 0; i < 9; i++)
         mp[i] = mp_in ? mp_in[i] : 0.0;
@@ -437,14 +447,8 @@ int wip_sil_run_sensors(long n, double dt, long m, const double x0[7], const dou
             memcpy(TAUM + 2 * j, last + 17, 2 * sizeof(double));
             memcpy(CUR + 2 * j, last + 19, 2 * sizeof(double));
         }
-        if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev)) {
-            stop = SIL_FAULT;
-            break;
-        }
-        if (k == n)
-            break;
-        if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline) {
-            stop = SIL_BUDGET;
+        if ((end = sil_sample_end(st, k, n, deadline, ev_k, ev_st, max_ev, n_ev)) >= 0) {
+            stop = end;
             break;
         }
         if (wip_sil_sensor_step(xa, u_plant, p, mp, dt, xn) != 0) {
