@@ -67,7 +67,7 @@ $(FW_STAMP): $(SCENARIO) $(PY_SRC)
 FW_SRCS  := wip_controller_step wip_controller_step_f32 wip_plant_step wip_plant_step_f32 \
             wip_reference wip_reference_f32 wip_firmware
 $(foreach f,$(FW_SRCS),$(FW)/$(f).c): $(FW_STAMP) ;
-$(GEN_H) &: gen_ref.py $(SCENARIO) $(PY_SRC) $(FW_STAMP)
+$(GEN_H) &: gen_ref.py c_arrays.py $(SCENARIO) $(PY_SRC) $(FW_STAMP)
 	@mkdir -p $(GEN)
 	$(PY) gen_ref.py $(SCENARIO) $(GEN) --tau-max $(TAU_MAX)
 
@@ -197,7 +197,7 @@ SENS_GEN  := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c
              wip_controller_step_f32.c wip_estimator.c wip_estimator_f32.c wip_motor.c wip_motor_f32.c)
 SENS_GEN_F32 := $(SENS)/wip_sensors_config.c $(addprefix $(SENS)/fw/,wip_firmware.c \
              wip_controller_step_f32.c wip_estimator_f32.c wip_motor_f32.c)
-$(SENS_REF) &: gen_sensors.py $(SCENARIO) $(PY_SRC)
+$(SENS_REF) &: gen_sensors.py c_arrays.py $(SCENARIO) $(PY_SRC)
 	$(PY) gen_sensors.py $(SCENARIO) $(SENS) --tau-max $(TAU_MAX) --estimator $(SENS_EST)
 define sens_host
 $(SENS)/host_$(1): $(SENS_REF) $(QEMU_DIR)/wip_sensors_main.c host/semihost_host.c

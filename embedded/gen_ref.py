@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from c_arrays import c_array
+
 from wipcas.sim import discrete
 from wipcas.cgen.config import firmware_config
 from wipcas.cgen.firmware import c_identifier
@@ -28,19 +30,6 @@ from wipcas.io.config import load_scenario
 QEMU_T_END = 2.0
 QEMU_EVERY = 100
 CASE_STEPS = (0, 1, 500, 1000, 1999)
-
-
-def arr(name, values, ctype="double"):
-    v = np.asarray(values, dtype=float)
-    flat = ", ".join(f"{x:.17g}" for x in v.ravel())
-    dims = "".join(f"[{d}]" for d in v.shape)
-    return f"static const {ctype} {name}{dims} = {{{flat}}};\n"
-
-
-def nested(name, values):
-    v = np.asarray(values, dtype=float)
-    rows = ",\n    ".join("{" + ", ".join(f"{x:.17g}" for x in row) + "}" for row in v)
-    return f"static const double {name}[{v.shape[0]}][{v.shape[1]}] = {{\n    {rows}}};\n"
 
 
 def main(argv=None) -> int:
@@ -60,8 +49,8 @@ def main(argv=None) -> int:
         head + "#ifndef WIP_SCENARIO_H\n#define WIP_SCENARIO_H\n"
         f'#include "wip_config_{ident}.h"\n'
         f"/* scenario '{sc.name}': {sc.trajectory.kind.value}, {sc.sim.t_end:g} s at {1 / cfg.dt:g} Hz */\n"
-        + arr("wip_scn_x0", X0[:7])
-        + arr("wip_scn_p", sc.vehicle.as_vector())
+        + c_array("wip_scn_x0", X0[:7])
+        + c_array("wip_scn_p", sc.vehicle.as_vector())
         + f"#define WIP_SCN_NAME \"{sc.name}\"\n#define WIP_SCN_CONFIG (&wip_config_{ident})\n"
         + f"#define WIP_SCN_T_END {sc.sim.t_end!r}\n#define WIP_SCN_DT {cfg.dt!r}\n#endif\n")
     (out / "wip_scenario_config.c").write_text(head + f'#include "wip_config_{ident}.c"\n')
@@ -71,13 +60,13 @@ def main(argv=None) -> int:
     idx = list(range(0, n + 1, QEMU_EVERY))
     txt = head + "#ifndef WIP_QEMU_REF_H\n#define WIP_QEMU_REF_H\n"
     txt += f"#define QREF_N_STEPS {n}\n#define QREF_EVERY {QEMU_EVERY}\n#define QREF_N_CHECK {len(idx)}\n"
-    txt += nested("qref_x", r.x[idx])
+    txt += c_array("qref_x", r.x[idx])
     txt += f"#define QREF_N_CASES {len(CASE_STEPS)}\n"
-    txt += nested("qref_case_y", r.x[list(CASE_STEPS)])
-    txt += nested("qref_case_ref", r.ref[list(CASE_STEPS)])
-    txt += nested("qref_case_a", r.a[list(CASE_STEPS)])
-    txt += nested("qref_case_tau", r.tau[list(CASE_STEPS)])
-    txt += nested("qref_case_a_next", r.a[[k + 1 for k in CASE_STEPS]])
+    txt += c_array("qref_case_y", r.x[list(CASE_STEPS)])
+    txt += c_array("qref_case_ref", r.ref[list(CASE_STEPS)])
+    txt += c_array("qref_case_a", r.a[list(CASE_STEPS)])
+    txt += c_array("qref_case_tau", r.tau[list(CASE_STEPS)])
+    txt += c_array("qref_case_a_next", r.a[[k + 1 for k in CASE_STEPS]])
     txt += "#endif\n"
     (out / "wip_qemu_ref.h").write_text(txt)
     return 0

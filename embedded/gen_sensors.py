@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from c_arrays import c_array
+
 from wipcas.cgen.config import firmware_config
 from wipcas.cgen.firmware import c_identifier, write_kit
 from wipcas.control.estimator import Complementary, Ekf
@@ -81,16 +83,6 @@ class _Recorder:
         return cmd, st
 
 
-def arr(name, values, ctype="double"):
-    v = np.asarray(values)
-    fmt = (lambda x: f"{x:.17g}") if ctype == "double" else (lambda x: str(int(x)))
-    dims = "".join(f"[{d}]" for d in v.shape)
-    if v.ndim == 1:
-        return f"static const {ctype} {name}{dims} = {{" + ", ".join(map(fmt, v)) + "};\n"
-    rows = ",\n    ".join("{" + ", ".join(map(fmt, row)) + "}" for row in v)
-    return f"static const {ctype} {name}{dims} = {{\n    {rows}}};\n"
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
@@ -120,9 +112,10 @@ def main(argv=None) -> int:
            # an open-loop replay a float32 firmware's command drifts from the recorded one,
            # and the prediction error grows with it (wip_sensors_main.c)
            f"#define QREF_S_ESTIMATOR_USES_U {int(args.estimator == 'ekf')}\n"
-           + arr("qref_s_imu", imu) + arr("qref_s_enc", enc32, "int32_t")
-           + arr("qref_s_vbat", vb) + arr("qref_s_ref", ref) + arr("qref_s_cmd", cmd)
-           + arr("qref_s_yhat", yhat) + arr("qref_s_pose0", rec.impl.pose0) + "#endif\n")
+           + c_array("qref_s_imu", imu) + c_array("qref_s_enc", enc32, "int32_t")
+           + c_array("qref_s_vbat", vb) + c_array("qref_s_ref", ref)
+           + c_array("qref_s_cmd", cmd) + c_array("qref_s_yhat", yhat)
+           + c_array("qref_s_pose0", rec.impl.pose0) + "#endif\n")
     (out / "wip_sensors_ref.h").write_text(txt)
     wraps = int(np.any(np.diff(enc32, axis=0) < -2**30))
     print(f"gen_sensors: {sc.name} ({args.estimator}): {len(rec.rows)} samples, counters wrap: {bool(wraps)}, "
