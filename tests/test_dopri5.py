@@ -180,3 +180,36 @@ def test_corrupted_dopri5_library_is_rebuilt(monkeypatch, tmp_path, capsys):
 def test_states_recorded_in_state_order():
     r = simulate(paper(sim=dataclasses.replace(DP5, t_end=1.0)))
     assert r.states.shape == (101, len(STATE_NAMES))
+
+
+@pytest.mark.slow          # compiles the sequence loop's dopri5 library once (cached afterwards)
+def test_a_step_grown_at_rest_that_overshoots_is_rejected_not_a_divergence():
+    """Issue 18 (default switch): from rest on a ``sequence`` reference that stands still, the
+    error estimate is exactly 0 and the step grows tenfold per step (SciPy's rule): 1e-6 s,
+    ..., 1 s, then a 10 s trial step from t = 1.11 s over the start of the drive, whose state
+    is far above the divergence limit.  Before, that trial ended the run as diverged at
+    1.12 s (measured; rk and cvodes complete the drive).  Now it is rejected like an infinite
+    error (SciPy's RK45 rejects a norm of inf with the smallest factor, 0.2), and the run
+    completes, compiled and on the VM twin alike (same steps)."""
+    from wipcas.control.trajectory import make_trajectory
+    tr = make_trajectory("sequence", blend=1.0, heading=0.0, segments=[
+        {"kind": "stop", "duration": 2.0}, {"kind": "line", "length": 3.0, "speed": 0.5}])
+    sc = Scenario.paper("corrected", trajectory=tr,
+                        initial=Initial(x_e=0.0, y_e=0.0, phi_e=0.0, theta=0.0),
+                        sim=SimOptions(t_end=12.0, integrator="dopri5"))
+    cl = closed_loop(structure_of(sc))
+    a = dopri5.run(cl, [sc], False, 1)[0]
+    b = dopri5.run_vm(cl, sc)
+    assert a.ending.stop.value == "completed" and a.ending == b.ending
+    assert a.stats["n_steps"] == b.stats["n_steps"] and a.stats["n_rejected"] >= 1
+    np.testing.assert_allclose(a.X, b.X, rtol=0, atol=1e-10)
+    assert np.all(np.isfinite(a.X)) and 0 < np.max(np.abs(a.X[:, 3])) < 0.2   # it did drive
+
+
+def test_a_state_that_stays_not_finite_is_still_diverged():
+    """The rejection above gives up below the smallest step: noise of std 1e308 makes every
+    trial state inf (the scale overflows), and the run is diverged at t = 0 as before."""
+    sc = paper(sim=dataclasses.replace(DP5, t_end=1.0), noise=Noise(theta=1e308, seed=1))
+    r = simulate(sc)
+    assert r.diverged and r.metrics["outcome"] == "diverged", r.message
+    assert "not finite" in r.message and r.t[-1] == 0.0

@@ -20,8 +20,9 @@ the output grid:
 * ``diag`` runs only on output points;
 * a fall (|theta| >= pi/2) is located on the dense output (bisection of the quartic) and
   the run stops at the first grid row with |theta| >= pi/2 (the rows a result keeps are
-  those of rk and cvodes); a state above the divergence limit or not finite stops it as
-  diverged; a step below 10 ulp of t or more than ``sim.max_steps`` steps in one output
+  those of rk and cvodes); a trial state above the divergence limit or not finite is
+  rejected like an infinite error (factor 0.2, as SciPy), and stops the run as diverged
+  only when no smaller step is left; a step below 10 ulp of t or more than ``sim.max_steps`` steps in one output
   interval as failed; the wall-clock budget is checked every 32 steps (clock_gettime).
 
 A batch (:func:`run`, ``workers`` > 1) hands whole runs to ``workers`` pthreads inside the
@@ -457,8 +458,14 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
             y_new = y + h * (_B @ K[:6])
             K[6] = rhs(t + h, y_new, n)
             if not (np.all(np.abs(y_new[:7]) <= DIVERGENCE_LIMIT) and np.all(np.isfinite(y_new[7:]))):
-                stop = Stop.DIVERGED
-                break
+                # an infinite error: rejected (as the C driver); diverged when no smaller step is left
+                if h_abs * 0.2 < min_step:
+                    stop = Stop.DIVERGED
+                    break
+                h_abs *= 0.2
+                rejected = True
+                nrej += 1
+                continue
             scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
             err = _rms(h * (_E @ K), scale)
             if err < 1:

@@ -254,7 +254,17 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
       int bad = 0;
       for (i = 0; i < 7; i++) if (!(fabs(y_new[i]) <= r->div_limit)) bad = 1;
       for (i = 7; i < WIP_NX; i++) if (!isfinite(y_new[i])) bad = 1;
-      if (bad) { stop = ST_DIVERGED; break; }
+      if (bad) {
+        /* a trial state not finite or above the limit is an infinite error: rejected with the
+           smallest factor, as SciPy's RK45 rejects an error norm of inf (a step grown over a
+           run at rest, error 0, can overshoot so); only when no smaller step is left is the
+           run diverged, at t */
+        if (h_abs * MIN_FACTOR < min_step) { stop = ST_DIVERGED; break; }
+        h_abs *= MIN_FACTOR;
+        rejected = 1;
+        nrej++;
+        continue;
+      }
       for (i = 0; i < WIP_NX; i++) {
         scale[i] = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
         err[i] = h * (E1 * K[0][i] + E3 * K[2][i] + E4 * K[3][i] + E5 * K[4][i]
