@@ -7,9 +7,9 @@ Sections (see the table printed at the end, ``results.json`` and ``benchmarks/RE
                   max |theta - theta_ref| on the output grid
   2 baseline      hand-written NumPy closed loop + solve_ivp RK45 (benchmarks/baseline.py);
                   must reproduce wipcas (max |dtheta| <= 1e-5 rad, asserted)
-  3 wipcas        simulate(): rk (default, compiled) warm; cold (new process, empty cache:
-                  graph + C generation + compile + run) and cached (new process, library on
-                  disk); cvodes (rtol 1e-6); the same rk loop on CasADi's VM
+  3 wipcas        simulate(): rk (compiled, named: dopri5 is the default) warm; cold (new
+                  process, empty cache: graph + C generation + compile + run) and cached (new
+                  process, library on disk); cvodes (rtol 1e-6); the same rk loop on CasADi's VM
   4 C             the loop of embedded/host/wip_sim.c (benchmarks/c/fw_loop.c, no I/O) on the
                   firmware `make -C embedded gen` writes into benchmarks/build/; micro-benchmarks
   5 batch         N paper scenarios with +-20 % mismatch of the true vehicle, states and
@@ -252,7 +252,7 @@ def section_wipcas(sc, args, res):
         "note": "setup (SymPy derivation + lambdify) not timed; rhs evaluations per run = nfev"}
 
     # --- 3. wipcas paths -----------------------------------------------------------
-    log("[3] wipcas simulate(), rk (default, compiled) ...")
+    log("[3] wipcas simulate(), rk (compiled) ...")
     st_rk, r = timed(lambda: simulate(sc), args.repeats)
     if r.message != "completed":
         raise RuntimeError(f"wipcas simulate did not complete: {r.message}")
@@ -496,7 +496,8 @@ def section_peer(sc, args, res):
     return out
 
 
-ROBUST_RK_LINE = 'integrator = "rk"'
+#: the one ``integrator = "..."`` line of scenarios/robust.toml (with its comment, if any)
+ROBUST_INTEGRATOR_LINE = re.compile(r'^integrator = "([a-z0-9]+)"[^\n]*$', re.M)
 
 
 def section_mc(args, integrator="rk"):
@@ -509,13 +510,17 @@ def section_mc(args, integrator="rk"):
         return {"status": "not available", "reason": f"wipcas mc is not in this checkout ({err})"}
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
-        if integrator != "rk":
-            text = cfg.read_text()
-            if text.count(ROBUST_RK_LINE) != 1:
-                return {"status": "not available",
-                        "reason": f"scenarios/robust.toml has no single line {ROBUST_RK_LINE!r} to switch"}
+        text = cfg.read_text()
+        found = ROBUST_INTEGRATOR_LINE.findall(text)
+        if len(found) != 1:
+            return {"status": "not available",
+                    "reason": "scenarios/robust.toml has no single line 'integrator = \"...\"' "
+                              f"to switch (found {len(found)})"}
+        shipped = found[0]
+        if integrator != shipped:
+            # rk's own option: rk_step keeps its default (10 ms) unless the file gives one
             cfg = Path(tmp) / f"robust_{integrator}.toml"
-            cfg.write_text(text.replace(ROBUST_RK_LINE, f'integrator = "{integrator}"'))
+            cfg.write_text(ROBUST_INTEGRATOR_LINE.sub(f'integrator = "{integrator}"', text))
 
         def cmd(n, out):
             return [sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", str(n),
@@ -528,7 +533,7 @@ def section_mc(args, integrator="rk"):
         wall = time.perf_counter() - t0
         summ = Path(tmp) / "mc" / "summary.json"
         summary = json.loads(summ.read_text()) if summ.is_file() else None
-    src = "scenarios/robust.toml" + ("" if integrator == "rk" else f" switched to {integrator}")
+    src = "scenarios/robust.toml" + ("" if integrator == shipped else f" switched to {integrator}")
     out = {"label": f"wipcas mc --config {src} --n 1000 --seed 0 --quiet, whole process (start-up "
                     "+ 1000 runs + metrics + outputs; compile cache warm)",
            "cmd": " ".join(["wipcas", *c[3:]]), "integrator": integrator,

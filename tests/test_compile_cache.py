@@ -204,7 +204,10 @@ _SIM = textwrap.dedent("""
     import numpy as np
     from wipcas import Scenario, simulate
     from wipcas.sim.scenario import SimOptions
-    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=0.5)))
+    # rk named: its compiled run equals the VM bit for bit (dopri5's twin agrees to 1e-10, not
+    # bit for bit), and its C source fits the 200 KiB file-size limit of the "file_too_large"
+    # case while what cc1 and ld write does not (the dopri5 library fits whole: it compiles)
+    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=0.5, integrator="rk")))
     print(r.message, hashlib.sha256(np.ascontiguousarray(r.states).tobytes()).hexdigest())
 """)
 

@@ -62,8 +62,9 @@ def test_same_structure_for_different_numbers():
 
 
 # --------------------------------------------------------------------------- engines agree
-def test_compiled_equals_virtual_machine():
-    sc = paper()
+@pytest.mark.parametrize("integrator", ["rk", "dopri5"])     # rk's chunks and the default
+def test_compiled_equals_virtual_machine(integrator):
+    sc = paper(sim=SimOptions(t_end=3.0, integrator=integrator))
     a, b = simulate(sc), simulate(sc, vm=True)
     assert a.message == b.message == "completed"
     for k in a.columns:
@@ -71,8 +72,9 @@ def test_compiled_equals_virtual_machine():
 
 
 def test_fixed_step_matches_tight_cvodes():
+    # rk named explicitly: its 10 ms step and its error (below 1e-8 rad here) are the subject
     sim = dict(t_end=5.0, dt_out=0.01)
-    rk = simulate(paper(sim=SimOptions(**sim)))
+    rk = simulate(paper(sim=SimOptions(**sim, integrator="rk")))
     cv = simulate(paper(sim=SimOptions(**sim, integrator="cvodes", rtol=1e-10, atol=1e-12)))
     assert rk.message == cv.message == "completed"
     err = np.max(np.abs(states(rk) - states(cv)), axis=0)
@@ -81,14 +83,15 @@ def test_fixed_step_matches_tight_cvodes():
     for k in ("tau_l", "tau_r", "x_e", "ghat_s"):
         assert np.max(np.abs(rk.columns[k] - cv.columns[k])) < 1e-6, k
     # a finer fixed step gets closer to the reference (RK4 converges)
-    fine = simulate(paper(sim=SimOptions(**sim, rk_step=0.0025)))
+    fine = simulate(paper(sim=SimOptions(**sim, integrator="rk", rk_step=0.0025)))
     err_fine = np.max(np.abs(states(fine) - states(cv)))
     assert err_fine < np.max(err) / 10        # (down to the reference's own error)
 
 
-def test_batch_equals_single_runs_bit_for_bit():
+@pytest.mark.parametrize("integrator", ["rk", "dopri5"])     # rk's mapped batch and the default
+def test_batch_equals_single_runs_bit_for_bit(integrator):
     rng = np.random.default_rng(3)
-    base = paper()
+    base = paper(sim=SimOptions(t_end=3.0, integrator=integrator))
     scs = []
     for i in range(5):
         v = base.vehicle.replace(m_p=3.0 * (1 + 0.2 * rng.uniform(-1, 1)),
@@ -154,7 +157,7 @@ def test_noise_is_held_between_samples():
 def test_noise_same_model_in_rk_and_cvodes():
     nz = Noise(theta=0.002, theta_dot=0.01, seed=5, rate_hz=50.0)
     sim = dict(t_end=2.0)
-    rk = simulate(paper(noise=nz, sim=SimOptions(**sim, rk_step=0.005)))
+    rk = simulate(paper(noise=nz, sim=SimOptions(**sim, integrator="rk", rk_step=0.005)))
     cv = simulate(paper(noise=nz, sim=SimOptions(**sim, integrator="cvodes", rtol=1e-10, atol=1e-12)))
     quiet = simulate(paper(sim=SimOptions(**sim)))
     assert np.max(np.abs(states(rk) - states(cv))) < 1e-6
@@ -162,10 +165,13 @@ def test_noise_same_model_in_rk_and_cvodes():
 
 
 def test_noise_rate_must_fit_the_step():
+    rk = SimOptions(t_end=3.0, integrator="rk")              # the rule is rk's (held over steps)
     with pytest.raises(ValueError, match="noise.rate_hz"):
-        paper(noise=Noise(theta=0.01, rate_hz=1000.0))        # 1 ms < rk_step 10 ms
+        paper(sim=rk, noise=Noise(theta=0.01, rate_hz=1000.0))        # 1 ms < rk_step 10 ms
     with pytest.raises(ValueError, match="noise.rate_hz"):
-        paper(noise=Noise(theta=0.01, rate_hz=30.0))          # 33.3 ms not a multiple of 10 ms
+        paper(sim=rk, noise=Noise(theta=0.01, rate_hz=30.0))          # 33.3 ms not a multiple of 10 ms
+    # dopri5 (the default) steps onto every noise sample: any rate is allowed
+    assert paper(noise=Noise(theta=0.01, rate_hz=30.0)).sim.integrator.value == "dopri5"
 
 
 # --------------------------------------------------------------------------- torque limit, push
@@ -231,7 +237,8 @@ def test_first_event_locates_falls_and_bad_states():
 
 
 def test_wall_budget_in_the_fixed_step_loop():
-    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=20.0, max_wall_s=1e-6)))
+    r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=20.0, max_wall_s=1e-6,
+                                                            integrator="rk")))
     assert r.diverged and "wall-clock budget sim.max_wall_s" in r.message
     assert r.t[-1] < 20.0 and f"stopped at t = {r.t[-1]:.3f} s" in r.message
 

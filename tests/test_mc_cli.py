@@ -188,8 +188,6 @@ def test_exported_run_replays_its_row(study, tmp_path, k):
     ("sensor_noise = { seed = 3 }", "[montecarlo].sensor_noise.seed = 3: not allowed here"),
     ("torque_limit = 0", "[montecarlo].torque_limit = 0: must be a finite number > 0"),
     ("seed = -2", "[montecarlo].seed = -2: must be an integer >= 0"),
-    # a rule across sections: the held noise must span whole rk steps (10 ms here)
-    ("sensor_noise = { theta = 0.002, rate_hz = 30.0 }", "[montecarlo].sensor_noise.rate_hz = 30.0: its period"),
 ])
 def test_bad_montecarlo_keys_exit_2(tmp_path, section, match):
     cfg = tmp_path / "bad.toml"
@@ -198,3 +196,16 @@ def test_bad_montecarlo_keys_exit_2(tmp_path, section, match):
     assert r.returncode == 2, r.stderr
     assert match in r.stderr and str(cfg) in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_montecarlo_noise_rate_that_does_not_fit_rk_steps_exit_2(tmp_path):
+    """A rule across sections: with integrator = "rk" the held noise must span whole rk steps
+    (10 ms here).  (dopri5, the default, steps onto every noise sample: any rate is allowed.)"""
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(MC_SCENARIO.replace("t_end = 2.0", 't_end = 2.0\nintegrator = "rk"') +
+                   "\n[montecarlo]\nsensor_noise = { theta = 0.002, rate_hz = 30.0 }\n")
+    r = wipcas("mc", "--config", cfg, "--out", tmp_path / "x")
+    assert r.returncode == 2, r.stderr
+    assert "[montecarlo].sensor_noise.rate_hz = 30.0: its period" in r.stderr
+    assert "sim.rk_step = 0.01" in r.stderr and str(cfg) in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()

@@ -71,15 +71,16 @@ def test_a_cvodes_batch_on_4_threads_with_noise_equals_the_sequential_runs(tmp_p
 # --------------------------------------------------------------------------- budget
 @pytest.mark.slow
 @pytest.mark.skipif(compiler.compiler() is None, reason="needs a C compiler")
-@pytest.mark.parametrize("integrator", ["rk", "cvodes"])
+@pytest.mark.parametrize("integrator", ["rk", "cvodes", "dopri5"])
 def test_max_wall_s_gives_the_same_outcome_on_a_cold_and_a_warm_cache(tmp_path, integrator):
     """Issue 14 section 8: max_wall_s counted the compilation, so a small budget made a
     cold cache exit 4 and a warm one exit 0.  (The cvodes case uses the LQR loop, whose
-    library compiles faster; both compilations take longer than the budget.)"""
-    src = "paper.toml" if integrator == "rk" else "paper_lqr.toml"
+    library compiles faster; every compilation takes longer than the budget.)"""
+    import re
+    src = "paper_lqr.toml" if integrator == "cvodes" else "paper.toml"
     text = (ROOT / "scenarios" / src).read_text()
+    text = re.sub(r'^integrator = ', "# integrator = ", text, count=1, flags=re.M)  # the file's own
     text = text.replace("t_end = 20.0", f'max_wall_s = 1.0\nintegrator = "{integrator}"\nt_end = 1.0', 1)
-    text = text.replace('integrator = "rk" ', "# ", 1)
     cfg = tmp_path / "small_budget.toml"
     cfg.write_text(text)
     cache = tmp_path / "cache"

@@ -67,9 +67,10 @@ class SimOptions:
     """Simulated time, s."""
     dt_out: float = 0.01
     """Output grid step, s."""
-    integrator: IntegratorKind = IntegratorKind.RK
-    """A name of the registry ``wipcas.sim.integrators``: ``rk`` (default; fixed step
-    rk_step, compiled whole run), ``cvodes`` or ``dopri5`` (docs/integrators.md)."""
+    integrator: IntegratorKind = IntegratorKind.DOPRI5
+    """A name of the registry ``wipcas.sim.integrators``: ``dopri5`` (default; adaptive
+    Dormand-Prince 5(4) in C at rtol/atol), ``rk`` (fixed step rk_step, compiled chunks) or
+    ``cvodes`` (docs/integrators.md)."""
     method: CvodesMethod = CvodesMethod.ADAMS
     """cvodes linear multistep method."""
     rtol: float = 1e-6
@@ -155,8 +156,8 @@ class Noise:
     seed: int = 0
     """Seed of the noise stream (a seeded run is reproducible bit for bit)."""
     rate_hz: float = 100.0
-    """Sample rate of the noise, Hz; 1/rate_hz must be a multiple of the fixed integrator
-    step (rk) and of nothing in particular for cvodes."""
+    """Sample rate of the noise, Hz; with rk 1/rate_hz must be a multiple of rk_step, with
+    cvodes a multiple or a divisor of dt_out; dopri5 (the default) steps onto every sample."""
 
     def __post_init__(self):
         for name in STATE_NAMES:

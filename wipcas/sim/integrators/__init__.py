@@ -14,8 +14,9 @@ from wipcas.sim.integrators import cvodes, dopri5, rk
 
 
 class IntegratorKind(Option):
-    """The integrators of ``[sim] integrator`` (the registry's names): ``rk`` (fixed-step
-    RK4, compiled; default), ``cvodes`` (SUNDIALS) and ``dopri5`` (Dormand-Prince 5(4) in C)."""
+    """The integrators of ``[sim] integrator`` (the registry's names): ``dopri5``
+    (Dormand-Prince 5(4) in C; the default of ``SimOptions``), ``rk`` (fixed-step RK4,
+    compiled) and ``cvodes`` (SUNDIALS)."""
     RK = "rk"           # fixed-step classical RK4 (casadi.simpleRK), compiled
     CVODES = "cvodes"   # variable-step Adams/BDF (SUNDIALS CVODES)
     DOPRI5 = "dopri5"   # adaptive Dormand-Prince 5(4) in C (SciPy RK45's control), dense output
