@@ -92,7 +92,8 @@ def run(out_dir: Path, variants=("corrected", "lqr"), mismatch: bool = False) ->
                 tuned = tune.tuned_scenario(sc, d.gains, variant)
                 m = compute_metrics(simulate(tuned))
                 write_text_atomic(out_dir / f"{sc.name}.toml",
-                                  tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"))
+                                  tuned_toml(tuned, d, m, source=f"benchmarks/vehicles.py:{sc.name}"),
+                                  "toml", "tune-vehicles")
                 rows.append({"vehicle": name, "actuation": act_name, "trajectory": tname,
                              "variant": variant,
                              "omega0": d.linearisation.omega0, "outcome": m["outcome"],
@@ -123,7 +124,7 @@ def main(argv=None) -> int:
     print(HEADER)
     rows = run(out, tuple(v.strip() for v in args.variants.split(",")), args.mismatch)
     table = HEADER + "\n" + "\n".join(_row(r) for r in rows) + "\n"
-    write_text_atomic(out / "table.md", table)
+    write_text_atomic(out / "table.md", table, "md", "tune-vehicles")
     return 0 if all(r["outcome"] == "settled" for r in rows) else 1
 
 
