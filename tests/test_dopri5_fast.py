@@ -150,4 +150,104 @@ def test_batch_inputs_equal_pack_and_initial_state():
     for sc in scs:
         P, X0 = inputs.P_X0(sc)
         assert np.array_equal(P, pack(sc)) and np.array_equal(X0, initial_state(sc))
-    assert len(inputs._memo) == 1
+    # one controller: its c and Theta-hat(0) are computed once and handed out read-only
+    first = dopri5.controller_inputs(scs[0].controller)
+    assert dopri5.controller_inputs(scs[1].controller) is first
+    assert not first[0].flags.writeable and not first[1].flags.writeable
+    # another controller (other gains) gets its own
+    other = dataclasses.replace(base.controller, gains=dataclasses.replace(
+        base.controller.gains, **{dataclasses.fields(base.controller.gains)[0].name: 1.2345}))
+    c2, a2 = dopri5.controller_inputs(other)
+    assert np.array_equal(c2, other.param_vector()) and not np.array_equal(c2, first[0])
+    assert np.array_equal(a2, other.initial_adaptive())
+
+
+def test_avx2_clone_equals_the_baseline_build():
+    """The library's run is built twice (AVX2 and baseline, picked by the loader): both do
+    the same IEEE operations in the same order, so a run is the same bit for bit whichever
+    clone this machine gets (noise, a push and a fall, to go through every path)."""
+    import ctypes
+    sc = paper(noise=Noise(theta=0.003, theta_dot=0.01, seed=5), push=Push(t=0.5, theta_dot=0.4))
+    falls = dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
+    cl = closed_loop(structure_of(sc))
+    fast = dopri5.engine(cl)
+    base = dopri5.build_engine(cl, clones=False)
+    if fast is None or base is None:
+        pytest.skip("no C compiler")
+    for case in (sc, falls):
+        jobs = []
+        for eng in (fast, base):
+            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
+            eng.lib.wip_dp5_run(ctypes.byref(job.s))
+            jobs.append(job)
+        a, b = jobs
+        k = int(a.info[dopri5.I_K]) + 1
+        assert a.info.tobytes() == b.info.tobytes()
+        assert a.block[:, :k].tobytes() == b.block[:, :k].tobytes()
+    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the second case fell
+
+
+def test_cse_functions_compute_the_same_numbers():
+    """The library is generated from the right-hand side and diagnostics with common
+    subexpressions merged: fewer operations, every output the same number."""
+    sc = paper(noise=Noise(theta=0.003, seed=1))
+    cl = closed_loop(structure_of(sc))
+    rng = np.random.default_rng(0)
+    P = pack(sc)
+    X0 = initial_state(sc)
+    for f in (cl.rhs_noisy, cl.diag):
+        g = dopri5._cse(f)
+        assert g.n_instructions() < f.n_instructions()
+        for _ in range(5):
+            X = X0 + rng.normal(0, 0.3, X0.size)
+            n = rng.normal(0, 0.01, 7)
+            t = float(rng.uniform(0, 20))
+            a, b = np.asarray(f(t, X, P, n)), np.asarray(g(t, X, P, n))
+            assert a.tobytes() == b.tobytes()
+
+
+def test_result_columns_are_separate_arrays():
+    """A dopri5 result's columns are views of the run's own output block: no two columns
+    and no two results share memory."""
+    r1, r2 = simulate(paper()), simulate(paper())
+    cols = list(r1.columns.values())
+    assert all(not np.shares_memory(a, b) for i, a in enumerate(cols) for b in cols[i + 1:])
+    assert all(not np.shares_memory(r1.columns[k], r2.columns[k]) for k in r1.columns)
+    assert np.array_equal(r1.states, r2.states)
+    r1.columns["x_e"][-1] = np.nan                 # the metrics read the columns as they are
+    assert compute_metrics(r1)["outcome"] == "diverged"
+    assert compute_metrics(r2)["outcome"] != "diverged"
+
+
+def test_first_nonfinite_on_views_of_one_block():
+    """The non-finite scan sums views of one block through their base: a bad value in the
+    base outside the columns must not count, one inside must."""
+    from wipcas.sim.metrics import _maxabs, first_nonfinite
+    block = np.random.default_rng(1).random((5, 50))
+    t = np.arange(40) * 0.1
+    cols = {f"c{i}": block[i, :40] for i in range(5)}
+    assert first_nonfinite(t, cols) is None
+    block[2, 45] = np.nan                           # in the base, in no column
+    assert first_nonfinite(t, cols) is None
+    block[3, 17] = np.inf
+    block[1, 30] = np.nan
+    assert first_nonfinite(t, cols) == t[17]
+    assert _maxabs(block[0]) == np.max(block[0])
+    assert _maxabs(np.array([1.0, -3.0, np.inf, np.nan])) == 3.0
+    assert _maxabs(np.array([np.nan])) is None
+
+
+def test_batch_segments_shared_only_between_equal_pushes():
+    base = paper()
+    scs = [base, dataclasses.replace(base, push=Push(t=1.0, theta_dot=0.3)),
+           dataclasses.replace(base, push=Push(t=1.5, theta_dot=0.3)),
+           dataclasses.replace(base, push=Push(t=1.0, theta_dot=0.3), name="again")]
+    inputs = dopri5._Inputs()
+    n_out, t = inputs.grid(base.sim)
+    segs = [inputs.segments(sc, t) for sc in scs]
+    for sc, seg in zip(scs, segs):
+        ref = dopri5.segments(sc, t)
+        assert all(np.array_equal(getattr(seg, f), getattr(ref, f)) for f in ("end", "kick", "noise"))
+    assert segs[3] is segs[1] and segs[2] is not segs[1]
+    noisy = dataclasses.replace(base, noise=Noise(theta=0.002, seed=4))
+    assert inputs.segments(noisy, t) is not inputs.segments(noisy, t)    # noise: never shared

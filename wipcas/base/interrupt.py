@@ -12,12 +12,15 @@ whole process, so that a signal while the program is still loading is one line t
 """
 from __future__ import annotations
 
+import _signal
 import signal
 import threading
 from contextlib import contextmanager
 
 #: The signals that stop wipcas cleanly (those this platform has).
 SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+_SIGNALS_RAW = tuple(int(s) for s in SIGNALS)
+_SIGINT_RAW = int(signal.SIGINT)
 
 _flag = threading.Event()
 _depth = 0
@@ -104,16 +107,20 @@ def guard():
     if _depth == 0:
         _flag.clear()
         previous = {}
-        for sig in SIGNALS:
-            if sig == signal.SIGINT or signal.getsignal(sig) is not signal.SIG_IGN:
-                previous[sig] = signal.signal(sig, _handler)
+        # the C-level functions of the signal module (signal.signal wraps every handler in
+        # an enum: a third of a single dopri5 run's Python time); the raw previous handlers
+        # go back through _signal.signal unchanged
+        for sig in _SIGNALS_RAW:
+            if sig == _SIGINT_RAW or _signal.getsignal(sig) != _signal.SIG_IGN:
+                previous[sig] = _signal.signal(sig, _handler)
     _depth += 1
     try:
         yield
     finally:
         _depth -= 1
         if _depth == 0:
-            restore(previous)
+            for sig, old in previous.items():
+                _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
 
 
 @contextmanager

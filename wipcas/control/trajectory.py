@@ -68,6 +68,7 @@ __all__ = [
 REF_NAMES: tuple[str, ...] = (
     "x_d", "y_d", "phi_d", "v_d", "omega_d", "v_d_dot", "omega_d_dot",
 )
+_REF_INDEX = {name: i for i, name in enumerate(REF_NAMES)}
 
 
 class TrajectoryKind(str, Enum):
@@ -503,8 +504,8 @@ def initial_posture(traj: Trajectory, x_e0: float, y_e0: float,
     x_e = _check_real("x_e0", x_e0)
     y_e = _check_real("y_e0", y_e0)
     phi_e = _check_real("phi_e0", phi_e0)
-    ref = traj.reference(0.0)
-    x_d, y_d, phi_d = (float(ref[n]) for n in ("x_d", "y_d", "phi_d"))
+    ref = traj.function()(0.0).full().ravel()     # numeric (faster than 7 DM look-ups)
+    x_d, y_d, phi_d = (float(ref[_REF_INDEX[n]]) for n in ("x_d", "y_d", "phi_d"))
     phi = phi_d - phi_e
     c, s = math.cos(phi), math.sin(phi)
     return (x_d - (c * x_e - s * y_e), y_d - (s * x_e + c * y_e), phi)

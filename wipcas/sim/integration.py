@@ -72,11 +72,16 @@ def result_of(sc, raw: RawRun) -> SimResult:
     """SimResult from a driver's grid rows 0..ending.k (see :func:`ending_of`)."""
     keep, fell, t_fall, diverged, message = ending_of(sc, raw)
     t, X, D = raw.t, raw.X, raw.D
-    cols = {"t": t[:keep].copy()}
-    for i, name in enumerate(STATE_NAMES):
-        cols[name] = X[:keep, i].copy()
-    for i, name in enumerate(raw.diag_names):
-        cols[name] = D[:keep, i].copy()
+    if raw.owned:              # the run's own arrays (dopri5: one block, a column per row)
+        cols = {"t": t[:keep]}
+        cols.update(zip(STATE_NAMES, X[:keep].T))
+        cols.update(zip(raw.diag_names, D[:keep].T))
+    else:
+        cols = {"t": t[:keep].copy()}
+        for i, name in enumerate(STATE_NAMES):
+            cols[name] = X[:keep, i].copy()
+        for i, name in enumerate(raw.diag_names):
+            cols[name] = D[:keep, i].copy()
     return SimResult(cols["t"], cols, fell, t_fall, diverged, message,
                      time.perf_counter() - raw.t_start, sc, stop=raw.ending.stop)
 

@@ -51,8 +51,28 @@ def _f(x) -> float | None:
 
 def _maxabs(a) -> float | None:
     a = np.asarray(a, dtype=float)
+    if a.size:
+        m = float(np.max(np.abs(a)))
+        if math.isfinite(m):              # every value finite: the maximum over them all
+            return m
     a = a[np.isfinite(a)]
     return _f(np.max(np.abs(a))) if a.size else None
+
+
+def _all_sums_finite(values) -> bool:
+    """True if a finite sum shows that every array of ``values`` is free of NaN and inf.
+    Views of one float block (a dopri5 result's columns are the rows of one array) are
+    summed together: the sum over their whole base covers them all (a non-finite value
+    elsewhere in the base only sends the caller to its exact scan)."""
+    bases = {}
+    for v in values:
+        b = v.base if type(v) is np.ndarray else None
+        if (b is not None and type(b) is np.ndarray and b.dtype == np.float64
+                and v.dtype == np.float64):
+            bases[id(b)] = b
+        elif not math.isfinite(float(np.add.reduce(np.asarray(v, dtype=float), axis=None))):
+            return False
+    return all(math.isfinite(float(np.add.reduce(b, axis=None))) for b in bases.values())
 
 
 def first_nonfinite(t: np.ndarray, columns: dict) -> float | None:
@@ -63,8 +83,7 @@ def first_nonfinite(t: np.ndarray, columns: dict) -> float | None:
     sum) are the columns scanned sample by sample, so the answer is the scan's."""
     t = np.asarray(t, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
-        if all(math.isfinite(float(np.add.reduce(np.asarray(v, dtype=float), axis=None)))
-               for v in columns.values()):
+        if _all_sums_finite(columns.values()):
             return None
     first = None
     for name, v in columns.items():

@@ -41,6 +41,9 @@ class RawRun:
     reduction: object = None
     """The metrics' :class:`~wipcas.sim.metrics.Reduction` of the kept rows, if the driver
     made it (dopri5's C pass); then ``X`` and ``D`` may be None (a batch without columns)."""
+    owned: bool = False
+    """True if ``t``, ``X`` and ``D`` belong to this run alone (no buffer the driver reuses):
+    the result's columns are then views of them instead of copies (dopri5)."""
 
 
 def kept_rows(ending: Ending) -> int:

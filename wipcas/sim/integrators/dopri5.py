@@ -38,6 +38,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
@@ -140,18 +141,19 @@ def segments(sc, tgrid: np.ndarray) -> Segments:
 
 
 # --------------------------------------------------------------------------- the library
-_dp = ctypes.POINTER(ctypes.c_double)
+_vp = ctypes.c_void_p
 
 
 class _Run(ctypes.Structure):
-    _fields_ = [("P", _dp), ("X0", _dp), ("n_out", ctypes.c_int), ("tgrid", _dp),
-                ("n_seg", ctypes.c_int), ("seg_end", _dp), ("seg_noise", _dp),
-                ("seg_kick", _dp), ("rtol", ctypes.c_double), ("atol", ctypes.c_double),
+    # pointers as addresses (``ndarray.ctypes.data``): the C side reads them as double *
+    _fields_ = [("P", _vp), ("X0", _vp), ("n_out", ctypes.c_int), ("tgrid", _vp),
+                ("n_seg", ctypes.c_int), ("seg_end", _vp), ("seg_noise", _vp),
+                ("seg_kick", _vp), ("rtol", ctypes.c_double), ("atol", ctypes.c_double),
                 ("max_wall_s", ctypes.c_double), ("fall_angle", ctypes.c_double),
                 ("div_limit", ctypes.c_double), ("max_steps", ctypes.c_longlong),
-                ("Xout", _dp), ("Dout", _dp), ("mcol", ctypes.POINTER(ctypes.c_int)),
+                ("Xout", _vp), ("Dout", _vp), ("ld", ctypes.c_longlong), ("mcol", _vp),
                 ("pos_tol", ctypes.c_double), ("ang_tol", ctypes.c_double),
-                ("torque_limit", ctypes.c_double), ("info", _dp)]
+                ("torque_limit", ctypes.c_double), ("info", _vp)]
 
 
 SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
@@ -172,15 +174,27 @@ class Engine:
         if (sizes[0], sizes[1], sizes[2], sizes[3]) != (cl.nx, cl.n_diag, I_N, ctypes.sizeof(_Run)):
             raise RuntimeError(f"dopri5 library sizes {list(sizes)} do not match the closed loop")
         self.mcol = (ctypes.c_int * 5)(*[cl.diag_names.index(c) for c in METRIC_COLUMNS])
+        self.mcol_addr = ctypes.addressof(self.mcol)
 
 
-def build_engine(cl: ClosedLoop) -> Engine | None:
+def build_engine(cl: ClosedLoop, clones: bool = True) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
-    a compiler (the caller runs :func:`run_vm`)."""
+    a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2 clone
+    of the run (tests compare the two)."""
     from wipcas.sim.compiler import compiled_native
-    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag)
-    lib = compiled_native([cl.rhs_noisy, cl.diag], cl.tag + "_dp5", extra, SYMBOLS)
+    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag, clones)
+    lib = compiled_native([_cse(cl.rhs_noisy), _cse(cl.diag)], cl.tag + "_dp5", extra, SYMBOLS)
     return None if lib is None else Engine(cl, lib)
+
+
+def _cse(f: ca.Function) -> ca.Function:
+    """``f`` with CasADi's common subexpression elimination (option ``cse``): a node repeated
+    in the graph (the closed loop computes sin and cos of the same angles in the plant and
+    in the controller) is evaluated once.  Only identical operations on identical operands
+    are merged, so every output is the same number; the C compiler cannot do this itself,
+    as it must assume each libm call may set errno."""
+    return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
+                       {"cse": True})
 
 
 def engine(cl: ClosedLoop) -> Engine | None:
@@ -195,61 +209,123 @@ def prepare(cl: ClosedLoop, vm: bool) -> None:
         engine(cl)
 
 
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_dp)
+def _addr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+#: (c, Theta-hat(0)) of the controllers seen last, read-only arrays: both are functions of
+#: the controller's value alone (Controller is a frozen dataclass, hashed by value), and
+#: Theta-hat(0) is a CasADi call (about 40 us from Python); bounded, oldest dropped first
+_CONTROLLERS: dict = {}
+_CONTROLLERS_MAX = 32
+
+
+def controller_inputs(ctrl) -> tuple[np.ndarray, np.ndarray]:
+    """(``ctrl.param_vector()``, ``ctrl.initial_adaptive()``), remembered for the last few
+    controllers (read-only arrays; an unhashable controller is computed afresh)."""
+    try:
+        hit = _CONTROLLERS.get(ctrl)
+    except TypeError:                       # an unhashable controller: no memo
+        return ctrl.param_vector(), ctrl.initial_adaptive()
+    if hit is None:
+        c = np.array(ctrl.param_vector(), dtype=float)
+        a0 = np.array(ctrl.initial_adaptive(), dtype=float)
+        c.flags.writeable = a0.flags.writeable = False
+        hit = (c, a0)
+        if len(_CONTROLLERS) >= _CONTROLLERS_MAX:
+            _CONTROLLERS.pop(next(iter(_CONTROLLERS)), None)
+        _CONTROLLERS[ctrl] = hit
+    return hit
 
 
 class _Inputs:
-    """The per-run inputs that depend only on the controller (its parameter vector c and
-    Theta-hat(0)), computed once per distinct controller of a batch (a Monte Carlo study
-    varies the true vehicle, not the controller), then handed to :func:`pack` and
-    :func:`initial_state`."""
+    """What the runs of one call share, computed once: the controller's parameter vector c
+    and Theta-hat(0) (:func:`controller_inputs`; a Monte Carlo study varies the true vehicle,
+    not the controller), the validated tolerances and the output grid of each ``[sim]``, and
+    the segments of runs without noise (a function of the push and the grid then)."""
 
     def __init__(self):
-        self._memo = {}
-
-    def controller(self, ctrl):
-        try:
-            hit = self._memo.get(ctrl)
-        except TypeError:                   # an unhashable controller: no memo
-            return ctrl.param_vector(), ctrl.initial_adaptive()
-        if hit is None:
-            hit = self._memo[ctrl] = (ctrl.param_vector(), ctrl.initial_adaptive())
-        return hit
+        self._grids = {}
+        self._options = {}
+        self._segments = {}
 
     def P_X0(self, sc):
         """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
-        c, a0 = self.controller(sc.controller)
+        c, a0 = controller_inputs(sc.controller)
         return (np.ascontiguousarray(pack(sc, c), dtype=float),
                 np.ascontiguousarray(initial_state(sc, a0), dtype=float))
 
+    def options(self, o) -> Options:
+        key = (o.rtol, o.atol, o.max_steps)
+        hit = self._options.get(key)
+        if hit is None:
+            hit = self._options[key] = Options.from_sim(o)
+        return hit
+
+    def grid(self, o) -> tuple[int, np.ndarray]:
+        """(n_out, t): the output grid of ``[sim]`` ``o`` (read-only, shared)."""
+        key = (o.t_end, o.dt_out)
+        hit = self._grids.get(key)
+        if hit is None:
+            n_out = int(round(o.t_end / o.dt_out))
+            t = np.arange(n_out + 1) * o.dt_out
+            t.flags.writeable = False
+            hit = self._grids[key] = (n_out, t)
+        return hit
+
+    def segments(self, sc, t: np.ndarray) -> Segments:
+        if sc.noise.active:                 # noise: every run its own samples
+            return segments(sc, t)
+        key = (sc.push, sc.sim.t_end, sc.sim.dt_out)
+        try:
+            hit = self._segments.get(key)
+        except TypeError:
+            return segments(sc, t)
+        if hit is None:
+            hit = segments(sc, t)
+            for a in (hit.end, hit.kick, hit.noise):
+                a.flags.writeable = False       # shared by the runs: C only reads them
+            self._segments[key] = hit
+        return hit
+
 
 class _Job:
-    """One run's inputs and output buffers, kept alive while C reads and writes them;
-    ``outputs=False``: no states or diagnostics are written (the C pass keeps the
-    metrics' reduction in ``info``)."""
+    """One run's inputs and output buffers, kept alive while C reads and writes them.
+    The outputs are one block of rows t, the 7 states and the diagnostics over the grid
+    (the C pass writes each column contiguously), so a result's columns are views of it;
+    ``outputs=False``: no states or diagnostics are written (the C pass keeps the metrics'
+    reduction in ``info``)."""
 
     def __init__(self, cl: ClosedLoop, sc, eng: Engine, inputs: _Inputs, outputs: bool = True):
         o = sc.sim
-        opt = Options.from_sim(o)
-        n_out = int(round(o.t_end / o.dt_out))
+        opt = inputs.options(o)
+        n_out, grid = inputs.grid(o)
         self.sc = sc
-        self.t = np.arange(n_out + 1) * o.dt_out
         self.P, self.X0 = inputs.P_X0(sc)
-        self.seg = segments(sc, self.t)
-        self.X = np.empty((n_out + 1, 7)) if outputs else None
-        self.D = np.empty((n_out + 1, cl.n_diag)) if outputs else None
-        null = ctypes.cast(None, _dp)
-        self.info = np.zeros(I_N)
-        self.s = _Run(_ptr(self.P), _ptr(self.X0), n_out, _ptr(self.t), len(self.seg.end),
-                      _ptr(self.seg.end), _ptr(self.seg.noise), _ptr(self.seg.kick),
+        self.seg = inputs.segments(sc, grid)
+        if outputs:
+            self.block = np.empty((8 + cl.n_diag, n_out + 1))
+            self.block[0] = grid
+            self.t = self.block[0]
+            self.X = self.block[1:8].T
+            self.D = self.block[8:].T
+            xaddr = _addr(self.block) + 8 * (n_out + 1)
+            daddr = xaddr + 7 * 8 * (n_out + 1)
+        else:
+            self.t, self.X, self.D = grid, None, None
+            xaddr = daddr = None
+        self.info = np.empty(I_N)
+        seg = self.seg
+        self.s = _Run(_addr(self.P), _addr(self.X0), n_out, _addr(self.t), len(seg.end),
+                      _addr(seg.end), _addr(seg.noise), _addr(seg.kick),
                       opt.rtol, opt.atol, o.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT,
-                      opt.max_steps, _ptr(self.X) if outputs else null,
-                      _ptr(self.D) if outputs else null, eng.mcol, POS_TOL, ANG_TOL,
-                      sc.controller.torque_limit, _ptr(self.info))
+                      opt.max_steps, xaddr, daddr, n_out + 1, eng.mcol_addr, POS_TOL, ANG_TOL,
+                      sc.controller.torque_limit, _addr(self.info))
 
     def raw(self, cl: ClosedLoop, t_start: float) -> RawRun:
-        return raw_run(cl, self.sc, self.t, self.X, self.D, self.info, t_start)
+        r = raw_run(cl, self.sc, self.t, self.X, self.D, self.info, t_start)
+        r.owned = self.X is not None          # the block is this run's alone
+        return r
 
 
 def _opt(x: float) -> float | None:

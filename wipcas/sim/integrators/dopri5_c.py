@@ -22,6 +22,21 @@ SOURCE = r"""
 #define WIP_NX @NX@
 #define WIP_ND @ND@
 #define WIP_EXPORT __attribute__((visibility("default")))
+/* the run is compiled twice on x86-64 with glibc, for AVX2 and for the baseline, and the
+   loader picks one (an ifunc): the AVX2 clone does the state loops four doubles at a time.
+   No FMA (-ffp-contract=off, and "avx2" does not enable it): each clone does the same IEEE
+   operations in the same order, so both give the same numbers bit for bit */
+#if !defined(WIP_NO_CLONES) && defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) \
+    && defined(__GLIBC__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define WIP_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef WIP_CLONES
+#define WIP_CLONES
+#endif
+/* the state loops, inlined into each clone of the run (so the AVX2 one vectorises them) */
+#define WIP_INLINE static inline __attribute__((always_inline))
 
 enum { ST_COMPLETED = 0, ST_FELL = 1, ST_DIVERGED = 2, ST_FAILED = 3, ST_BUDGET = 4 };
 enum { FAIL_NONE = 0, FAIL_MIN_STEP = 1, FAIL_MAX_STEPS = 2 };
@@ -60,8 +75,9 @@ typedef struct {
   const double *seg_kick;    /* n_seg: theta_dot jump at the end of segment j */
   double rtol, atol, max_wall_s, fall_angle, div_limit;
   long long max_steps;       /* per output interval */
-  double *Xout;              /* (n_out + 1) x 7, or NULL */
-  double *Dout;              /* (n_out + 1) x WIP_ND, or NULL */
+  double *Xout;              /* 7 columns of n_out + 1 rows (column i at Xout + i ld), or NULL */
+  double *Dout;              /* WIP_ND columns of n_out + 1 rows (column j at Dout + j ld), or NULL */
+  long long ld;              /* distance between two columns of Xout and of Dout (>= n_out + 1) */
   const int *mcol;           /* D columns x_e, y_e, phi_e, tau_l, tau_r (for the metrics) */
   double pos_tol, ang_tol;
   double torque_limit;       /* N m: rows with max(|tau_l|, |tau_r|) >= it are counted (I_NSAT) */
@@ -91,26 +107,34 @@ static void wip_diag(wip_work_t *wk, double t, const double *X, const double *n,
   @DIAG@(wk->arg, wk->res, wk->iw, wk->w, 0);
 }
 
-static double wip_rms(const double *v, const double *scale) {
+WIP_INLINE double wip_rms(const double *v, const double *scale) {
   double s = 0.0;
   for (int i = 0; i < WIP_NX; i++) { double q = v[i] / scale[i]; s += q * q; }
   return sqrt(s / WIP_NX);
 }
 
-/* Q = K^T PD: the coefficients of the step's dense output */
-static void wip_dense_coeffs(const double K[][WIP_NX], double Q[][4]) {
-  for (int i = 0; i < WIP_NX; i++)
-    for (int j = 0; j < 4; j++) {
+/* Q = K^T PD: the coefficients of the step's dense output, stored by power (Q[j][i] for
+   x^(j+1) of state i) so that both loops below run over contiguous states (vectorised);
+   each sum is accumulated over q = 0..6 in the same order as before */
+WIP_INLINE void wip_dense_coeffs(const double K[][WIP_NX], double Q[][WIP_NX]) {
+  for (int j = 0; j < 4; j++) {
+    const double p0 = PD[0][j], p1 = PD[1][j], p2 = PD[2][j], p3 = PD[3][j], p4 = PD[4][j],
+                 p5 = PD[5][j], p6 = PD[6][j];
+    double *restrict q = Q[j];
+    for (int i = 0; i < WIP_NX; i++) {
       double s = 0.0;
-      for (int q = 0; q < 7; q++) s += K[q][i] * PD[q][j];
-      Q[i][j] = s;
+      s += K[0][i] * p0; s += K[1][i] * p1; s += K[2][i] * p2; s += K[3][i] * p3;
+      s += K[4][i] * p4; s += K[5][i] * p5; s += K[6][i] * p6;
+      q[i] = s;
     }
+  }
 }
 
-static void wip_dense(double x, double h, const double *y_old, const double Q[][4], double *y) {
+WIP_INLINE void wip_dense(double x, double h, const double *restrict y_old, const double Q[][WIP_NX],
+                      double *restrict y) {
   double x2 = x * x, x3 = x2 * x, x4 = x3 * x;
   for (int i = 0; i < WIP_NX; i++)
-    y[i] = y_old[i] + h * (Q[i][0] * x + Q[i][1] * x2 + Q[i][2] * x3 + Q[i][3] * x4);
+    y[i] = y_old[i] + h * (Q[0][i] * x + Q[1][i] * x2 + Q[2][i] * x3 + Q[3][i] * x4);
 }
 
 /* one grid row: states, diagnostics, and the running metrics */
@@ -118,10 +142,11 @@ static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const
                      double *D) {
   double t = r->tgrid[k];
   int finite = 1;
-  if (r->Xout) memcpy(r->Xout + (size_t) k * 7, X, 7 * sizeof(double));
+  const size_t ld = (size_t) r->ld;
+  if (r->Xout) for (int i = 0; i < 7; i++) r->Xout[(size_t) i * ld + k] = X[i];
   for (int i = 0; i < 7; i++) if (!isfinite(X[i])) finite = 0;
   wip_diag(wk, t, X, n, D);
-  if (r->Dout) memcpy(r->Dout + (size_t) k * WIP_ND, D, WIP_ND * sizeof(double));
+  if (r->Dout) for (int j = 0; j < WIP_ND; j++) r->Dout[(size_t) j * ld + k] = D[j];
   for (int i = 0; i < WIP_ND; i++) if (!isfinite(D[i])) finite = 0;
   double *info = r->info;
   if (!finite && info[I_NONFIN] < 0) info[I_NONFIN] = k;
@@ -145,17 +170,17 @@ static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const
 
 /* the x in (0, 1] where |theta| first reaches the fall angle on the dense output
    (|theta(0)| < fall <= |theta(1)|): bisection on the quartic */
-static double wip_fall_x(double h, const double *y_old, const double Q[][4], double fall) {
+static double wip_fall_x(double h, const double *y_old, const double Q[][WIP_NX], double fall) {
   double lo = 0.0, hi = 1.0;
   for (int it = 0; it < 60; it++) {
     double x = 0.5 * (lo + hi), x2 = x * x;
-    double th = y_old[3] + h * (Q[3][0] * x + Q[3][1] * x2 + Q[3][2] * x2 * x + Q[3][3] * x2 * x2);
+    double th = y_old[3] + h * (Q[0][3] * x + Q[1][3] * x2 + Q[2][3] * x2 * x + Q[3][3] * x2 * x2);
     if (fabs(th) >= fall) hi = x; else lo = x;
   }
   return hi;
 }
 
-WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
+WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
   @RHS@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   @DIAG@_work(&a2, &r2, &i2, &w2);
@@ -180,7 +205,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
   const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
   const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
   double y[WIP_NX], y_new[WIP_NX], ytmp[WIP_NX], f[WIP_NX], scale[WIP_NX], err[WIP_NX];
-  double K[7][WIP_NX], Q[WIP_NX][4], D[WIP_ND > 0 ? WIP_ND : 1];
+  double K[7][WIP_NX], Q[4][WIP_NX], D[WIP_ND > 0 ? WIP_ND : 1];
   const double t_end = r->tgrid[r->n_out];
   double t = 0.0, t_deadline = wip_now() + r->max_wall_s;
   int stop = ST_COMPLETED, k_next = 1, seg = 0, fell_pending = 0;
@@ -256,7 +281,10 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
       for (i = 7; i < WIP_NX; i++) if (!isfinite(y_new[i])) bad = 1;
       if (bad) { stop = ST_DIVERGED; break; }
       for (i = 0; i < WIP_NX; i++) {
-        scale[i] = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
+        /* fmax(|y|, |y_new|) as a comparison (vectorised): y_new is finite here (checked
+           above), and for a non-NaN second argument both give the same number */
+        double ay = fabs(y[i]), an = fabs(y_new[i]);
+        scale[i] = atol + (ay > an ? ay : an) * rtol;
         err[i] = h * (E1 * K[0][i] + E3 * K[2][i] + E4 * K[3][i] + E5 * K[4][i]
                       + E6 * K[5][i] + E7 * K[6][i]);
       }
@@ -285,7 +313,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
       have_q = 1;
     }
     if (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall) {
-      info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[4]) Q, fall) * h;
+      info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[WIP_NX]) Q, fall) * h;
       fell_pending = 1;
     } else if (fell_pending && fabs(y_new[3]) < fall) {
       fell_pending = 0;                /* back inside before any grid row saw it */
@@ -294,7 +322,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
        segment end's kick and noise switch, if t_new is one */
     while (have_q && k_next <= r->n_out && r->tgrid[k_next] < t_new) {
       double x = (r->tgrid[k_next] - t) / h;
-      wip_dense(x, h, y, (const double (*)[4]) Q, ytmp);
+      wip_dense(x, h, y, (const double (*)[WIP_NX]) Q, ytmp);
       wip_emit(r, &wk, k_next, ytmp, n, D);
       steps_here = 0;
       if (fabs(ytmp[3]) >= fall) { stop = ST_FELL; break; }
@@ -367,7 +395,10 @@ WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2
 """
 
 
-def source(rhs: str, diag: str, nx: int, nd: int) -> str:
-    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``)."""
-    return (SOURCE.replace("@RHS@", rhs).replace("@DIAG@", diag)
+def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True) -> str:
+    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``);
+    ``clones=False``: the baseline build only, no AVX2 clone (to test that both clones give
+    the same numbers)."""
+    text = (SOURCE.replace("@RHS@", rhs).replace("@DIAG@", diag)
             .replace("@NX@", str(nx)).replace("@ND@", str(nd)))
+    return text if clones else "\n#define WIP_NO_CLONES 1" + text
