@@ -39,3 +39,37 @@ def test_parameter_axes_carry_units(tmp_path, monkeypatch):
     assert labels == ["m_p (kg)", "J_c (kg m^2)", "l (m)", "initial theta_dot (rad/s)"]
     with pytest.raises(KeyError, match="no unit"):
         sf.axis_label("mystery")
+
+
+def test_mc_draws_both_figures_as_drawn_one_after_the_other(tmp_path):
+    """wipcas mc draws the histogram in a forked child beside the scatter: the files are
+    byte for byte those of drawing both here."""
+    from wipcas.cli.commands.mc import draw_figures
+    rows, names = _rows(["m_p", "l", "J_c"], n=40), ["m_p", "l", "J_c"]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    draw_figures(rows, names, "t", tmp_path / "a", fork=True)
+    sf.settle_histogram(rows, "t", tmp_path / "b" / "settle_time_hist.png")
+    sf.outcome_scatter(rows, names, "t", tmp_path / "b" / "outcome_vs_parameters.png")
+    for name in ("settle_time_hist.png", "outcome_vs_parameters.png"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_mc_figures_when_the_child_fails(tmp_path, monkeypatch):
+    """A child that fails to draw the histogram (here: it raises in the child only) leaves
+    it to the parent: both figures are still written, equal to drawing them here."""
+    import os
+    from wipcas.cli.commands.mc import draw_figures
+    parent, real = os.getpid(), sf.settle_histogram
+
+    def flaky(rows, title, path):
+        if os.getpid() != parent:
+            path.write_bytes(b"half a png")
+            raise RuntimeError("child fails")
+        real(rows, title, path)
+    monkeypatch.setattr(sf, "settle_histogram", flaky)
+    rows = _rows(["m_p"], n=20)
+    draw_figures(rows, ["m_p"], "t", tmp_path, fork=True)
+    real(rows, "t", tmp_path / "ref.png")
+    assert (tmp_path / "settle_time_hist.png").read_bytes() == (tmp_path / "ref.png").read_bytes()
+    assert (tmp_path / "outcome_vs_parameters.png").is_file()

@@ -45,7 +45,6 @@ def run(args) -> int:
     from wipcas.studies.stats import partial_fields, summarise, summary_text
     from wipcas.studies.montecarlo import PartialStudy, export_scenario, run_study, study_spec
     from wipcas.io.rundir import check_out_dir, export_path, staged_dir, write_text_atomic
-    from wipcas.studies.figures import outcome_scatter, settle_histogram
     from wipcas.io.tables import write_json, write_rows
 
     import math
@@ -93,8 +92,7 @@ def run(args) -> int:
         write_rows(rows, ["run", *spec.names, *RESULT_COLUMNS], d / "runs.csv")
         write_json(summary, d / "summary.json")
         if rows:
-            settle_histogram(rows, title, d / "settle_time_hist.png")
-            outcome_scatter(rows, list(spec.names), title, d / "outcome_vs_parameters.png")
+            draw_figures(rows, list(spec.names), title, d)
     if partial is not None:
         print(f"wipcas: error: the study lost its workers: {partial}; wrote the {len(rows)} of "
               f"{spec.n} runs finished to {args.out} as a partial study (summary.json "
@@ -103,3 +101,49 @@ def run(args) -> int:
     print(summary_text(summary))
     print(f"wrote {args.out}: runs.csv, summary.json, settle_time_hist.png, outcome_vs_parameters.png")
     return 0
+
+
+def draw_figures(rows: list, names: list, title: str, d: Path, fork: bool | None = None) -> None:
+    """``settle_time_hist.png`` and ``outcome_vs_parameters.png`` in ``d``.  Where the
+    process can fork (and runs no other thread), the histogram is drawn by a child process
+    while this one draws the scatter: each imports matplotlib and draws its own figure, so
+    the figures take about the time of the larger one instead of both (the same files;
+    a child that fails is replaced by drawing its figure here).  ``fork``: None decides as
+    above, True forks wherever the platform can (tests), False draws both here."""
+    import os
+    import threading
+    hist = d / "settle_time_hist.png"
+    pid = None
+    if fork is None:
+        fork = threading.active_count() == 1 and (os.cpu_count() or 1) > 1
+    if fork and hasattr(os, "fork"):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:                       # the child: the histogram, then leave at once
+            code = 1
+            try:
+                from wipcas.studies.figures import settle_histogram
+                settle_histogram(rows, title, hist)
+                code = 0
+            except BaseException:          # noqa: BLE001  (the parent draws it instead)
+                pass
+            finally:
+                os._exit(code)
+    status = None
+    try:
+        from wipcas.studies.figures import outcome_scatter, settle_histogram
+        outcome_scatter(rows, names, title, d / "outcome_vs_parameters.png")
+    except BaseException:
+        if pid is not None:                # an error or a signal: the child goes too
+            import signal
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+            os.waitpid(pid, 0)
+        raise
+    if pid is not None:
+        status = os.waitpid(pid, 0)[1]
+    if status != 0 or not hist.is_file():
+        settle_histogram(rows, title, hist)
