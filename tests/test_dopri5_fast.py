@@ -251,3 +251,24 @@ def test_batch_segments_shared_only_between_equal_pushes():
     assert segs[3] is segs[1] and segs[2] is not segs[1]
     noisy = dataclasses.replace(base, noise=Noise(theta=0.002, seed=4))
     assert inputs.segments(noisy, t) is not inputs.segments(noisy, t)    # noise: never shared
+
+
+def test_one_segment_fast_path_equals_the_general_path():
+    sc = paper()
+    tg = np.arange(301) * 0.01
+    fast, slow = dopri5.segments(sc, tg), dopri5._segments(sc, tg)
+    for f in ("end", "kick", "noise"):
+        a, b = getattr(fast, f), getattr(slow, f)
+        assert a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_initial_posture_from_the_cached_start_equals_the_reference():
+    import math
+    from wipcas.control.trajectory import initial_posture, make_trajectory
+    for traj in (paper().trajectory, make_trajectory("line", speed=0.7, heading=0.4)):
+        ref = traj.reference(0.0)
+        x_d, y_d, phi_d = (float(ref[n]) for n in ("x_d", "y_d", "phi_d"))
+        phi = phi_d - 0.3
+        c, s = math.cos(phi), math.sin(phi)
+        want = (x_d - (c * 0.1 - s * -0.2), y_d - (s * 0.1 + c * -0.2), phi)
+        assert initial_posture(traj, 0.1, -0.2, 0.3) == want

@@ -374,6 +374,13 @@ class Trajectory:
         ref = trajectory_function(self.kind)(t, ca.DM(self.param_vector()))
         return ca.Function("wip_reference", [t], [ref], ["t"], ["ref"])
 
+    @cached_property
+    def _start(self) -> tuple[float, float, float]:
+        """(x_d, y_d, phi_d) at t = 0, numeric (what :func:`initial_posture` reads; one
+        CasADi call per trajectory instead of one per run)."""
+        ref = self._function(0.0).full().ravel()
+        return tuple(float(ref[_REF_INDEX[n]]) for n in ("x_d", "y_d", "phi_d"))
+
     def key_names(self) -> tuple[str, ...]:
         """The kind's keys, in the order of :meth:`param_vector`."""
         return key_names(self.kind)
@@ -504,8 +511,7 @@ def initial_posture(traj: Trajectory, x_e0: float, y_e0: float,
     x_e = _check_real("x_e0", x_e0)
     y_e = _check_real("y_e0", y_e0)
     phi_e = _check_real("phi_e0", phi_e0)
-    ref = traj.function()(0.0).full().ravel()     # numeric (faster than 7 DM look-ups)
-    x_d, y_d, phi_d = (float(ref[_REF_INDEX[n]]) for n in ("x_d", "y_d", "phi_d"))
+    x_d, y_d, phi_d = traj._start
     phi = phi_d - phi_e
     c, s = math.cos(phi), math.sin(phi)
     return (x_d - (c * x_e - s * y_e), y_d - (s * x_e + c * y_e), phi)

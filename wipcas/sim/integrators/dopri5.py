@@ -117,6 +117,13 @@ def segments(sc, tgrid: np.ndarray) -> Segments:
     """The integration segments of scenario ``sc`` on the output grid ``tgrid``: boundaries
     at the noise samples (:func:`breakpoints`) and the push, snapped onto the grid where
     they fall on it."""
+    if not sc.noise.active and sc.push is None:     # one segment (what the general path gives)
+        return Segments(np.array([float(tgrid[-1])]), np.zeros(1), np.zeros((2, 7)))
+    return _segments(sc, tgrid)
+
+
+def _segments(sc, tgrid: np.ndarray) -> Segments:
+    """:func:`segments` by the general path (breakpoints, the push, held noise)."""
     o = sc.sim
     dt = o.dt_out
     t_end = float(tgrid[-1])
