@@ -240,7 +240,10 @@ def controller_inputs(ctrl) -> tuple[np.ndarray, np.ndarray]:
         c.flags.writeable = a0.flags.writeable = False
         hit = (c, a0)
         if len(_CONTROLLERS) >= _CONTROLLERS_MAX:
-            _CONTROLLERS.pop(next(iter(_CONTROLLERS)), None)
+            try:                            # another thread may be changing it: then skip
+                _CONTROLLERS.pop(next(iter(_CONTROLLERS)), None)
+            except (RuntimeError, StopIteration):
+                pass
         _CONTROLLERS[ctrl] = hit
     return hit
 
