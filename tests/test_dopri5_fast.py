@@ -150,10 +150,11 @@ def test_batch_inputs_equal_pack_and_initial_state():
     for sc in scs:
         P, X0 = inputs.P_X0(sc)
         assert np.array_equal(P, pack(sc)) and np.array_equal(X0, initial_state(sc))
-    # one controller: its c and Theta-hat(0) are computed once and handed out read-only
+    # one controller: its Theta-hat(0) is computed once and handed out read-only
     first = dopri5.controller_inputs(scs[0].controller)
-    assert dopri5.controller_inputs(scs[1].controller) is first
-    assert not first[0].flags.writeable and not first[1].flags.writeable
+    again = dopri5.controller_inputs(scs[1].controller)
+    assert again[1] is first[1] and not first[1].flags.writeable
+    assert np.array_equal(again[0], first[0])
     # another controller (other gains) gets its own
     other = dataclasses.replace(base.controller, gains=dataclasses.replace(
         base.controller.gains, **{dataclasses.fields(base.controller.gains)[0].name: 1.2345}))

@@ -220,32 +220,32 @@ def _addr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
-#: (c, Theta-hat(0)) of the controllers seen last, read-only arrays: both are functions of
-#: the controller's value alone (Controller is a frozen dataclass, hashed by value), and
-#: Theta-hat(0) is a CasADi call (about 40 us from Python); bounded, oldest dropped first
-_CONTROLLERS: dict = {}
-_CONTROLLERS_MAX = 32
+#: Theta-hat(0) of the parameter vectors seen last, read-only arrays, keyed by the
+#: controller's structure and the bytes of its c: Theta-hat(0) is a function of those alone,
+#: and a CasADi call (about 40 us from Python); bounded, oldest dropped first
+_ADAPTIVE0: dict = {}
+_ADAPTIVE0_MAX = 32
 
 
 def controller_inputs(ctrl) -> tuple[np.ndarray, np.ndarray]:
-    """(``ctrl.param_vector()``, ``ctrl.initial_adaptive()``), remembered for the last few
-    controllers (read-only arrays; an unhashable controller is computed afresh)."""
+    """(``ctrl.param_vector()``, ``ctrl.initial_adaptive()``); the second remembered for the
+    last few (structure, c) (a read-only array; an unhashable structure is computed afresh)."""
+    c = np.ascontiguousarray(ctrl.param_vector(), dtype=float)
     try:
-        hit = _CONTROLLERS.get(ctrl)
-    except TypeError:                       # an unhashable controller: no memo
-        return ctrl.param_vector(), ctrl.initial_adaptive()
-    if hit is None:
-        c = np.array(ctrl.param_vector(), dtype=float)
+        key = (ctrl.structure, c.tobytes())
+        a0 = _ADAPTIVE0.get(key)
+    except TypeError:                       # an unhashable structure: no memo
+        return c, ctrl.initial_adaptive()
+    if a0 is None:
         a0 = np.array(ctrl.initial_adaptive(), dtype=float)
-        c.flags.writeable = a0.flags.writeable = False
-        hit = (c, a0)
-        if len(_CONTROLLERS) >= _CONTROLLERS_MAX:
+        a0.flags.writeable = False
+        if len(_ADAPTIVE0) >= _ADAPTIVE0_MAX:
             try:                            # another thread may be changing it: then skip
-                _CONTROLLERS.pop(next(iter(_CONTROLLERS)), None)
+                _ADAPTIVE0.pop(next(iter(_ADAPTIVE0)), None)
             except (RuntimeError, StopIteration):
                 pass
-        _CONTROLLERS[ctrl] = hit
-    return hit
+        _ADAPTIVE0[key] = a0
+    return c, a0
 
 
 class _Inputs:
