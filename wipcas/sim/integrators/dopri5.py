@@ -200,8 +200,13 @@ def _cse(f: ca.Function) -> ca.Function:
     in the controller) is evaluated once.  Only identical operations on identical operands
     are merged, so every output is the same number; the C compiler cannot do this itself,
     as it must assume each libm call may set errno."""
-    return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
-                       {"cse": True})
+    if not f.is_a("SXFunction"):
+        return f
+    try:
+        return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
+                           {"cse": True})
+    except RuntimeError:                    # a CasADi without the option: the graph as it is
+        return f
 
 
 def engine(cl: ClosedLoop) -> Engine | None:
