@@ -73,3 +73,25 @@ def test_mc_figures_when_the_child_fails(tmp_path, monkeypatch):
     real(rows, "t", tmp_path / "ref.png")
     assert (tmp_path / "settle_time_hist.png").read_bytes() == (tmp_path / "ref.png").read_bytes()
     assert (tmp_path / "outcome_vs_parameters.png").is_file()
+
+
+def test_mc_figures_when_the_child_hangs(tmp_path, monkeypatch):
+    """A child that never finishes (a lock held across the fork, say) is killed after the
+    timeout and its figure drawn here: the command never hangs on it."""
+    import os
+    import time
+    from wipcas.cli.commands import mc
+    parent, real = os.getpid(), sf.settle_histogram
+
+    def stuck(rows, title, path):
+        if os.getpid() != parent:
+            time.sleep(3600)
+        real(rows, title, path)
+    monkeypatch.setattr(sf, "settle_histogram", stuck)
+    monkeypatch.setattr(mc, "CHILD_FIGURE_TIMEOUT_S", 0.5)
+    rows = _rows(["m_p"], n=20)
+    t0 = time.monotonic()
+    mc.draw_figures(rows, ["m_p"], "t", tmp_path, fork=True)
+    assert time.monotonic() - t0 < 60
+    real(rows, "t", tmp_path / "ref.png")
+    assert (tmp_path / "settle_time_hist.png").read_bytes() == (tmp_path / "ref.png").read_bytes()

@@ -103,6 +103,31 @@ def run(args) -> int:
     return 0
 
 
+#: a figure child still running after this long is killed and its figure drawn here (never a
+#: hang: a fork copies no other thread, but a lock a library took at import could be held)
+CHILD_FIGURE_TIMEOUT_S = 120.0
+
+
+def _reap(pid: int, timeout: float) -> int | None:
+    """The child's wait status, or None after killing it when it outlives ``timeout`` s."""
+    import os
+    import signal
+    import time
+    end = time.monotonic() + timeout
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() > end:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+            os.waitpid(pid, 0)
+            return None
+        time.sleep(0.01)
+
+
 def draw_figures(rows: list, names: list, title: str, d: Path, fork: bool | None = None) -> None:
     """``settle_time_hist.png`` and ``outcome_vs_parameters.png`` in ``d``.  Where the
     process can fork (and runs no other thread), the histogram is drawn by a child process
@@ -144,6 +169,6 @@ def draw_figures(rows: list, names: list, title: str, d: Path, fork: bool | None
             os.waitpid(pid, 0)
         raise
     if pid is not None:
-        status = os.waitpid(pid, 0)[1]
+        status = _reap(pid, CHILD_FIGURE_TIMEOUT_S)
     if status != 0 or not hist.is_file():
         settle_histogram(rows, title, hist)
