@@ -243,8 +243,8 @@ def section_wipcas(sc, args, res):
         rhs_err = max(rhs_err, float(np.max(np.abs(a - b) / (1 + np.abs(b)))))
 
     log("[2] baseline (NumPy + solve_ivp RK45) ...")
-    st_base, (tb, Xb, binfo) = timed(
-        lambda: B.simulate(loop, X0, opts.t_end, opts.dt_out, 1e-6, 1e-8), args.repeats)
+    res["_fn_baseline"] = lambda: B.simulate(loop, X0, opts.t_end, opts.dt_out, 1e-6, 1e-8)
+    st_base, (tb, Xb, binfo) = timed(res["_fn_baseline"], args.repeats)
     items["baseline"] = {
         "label": "baseline NumPy + scipy solve_ivp RK45 (rtol 1e-6, atol 1e-8), warm",
         "time": st_base, "nfev": binfo["nfev"], "theta_err": theta_err(Xb[:, 3], th_ref),
@@ -311,6 +311,7 @@ def section_dopri5(sc, args, res, th_ref):
     def full():
         r = simulate(sc_dp)
         return r, compute_metrics(r)
+    res["_fn_dopri5"] = full
     st, (r, m) = timed(full, max(args.repeats, 10) if not args.quick else 1)
     st_sim, _ = timed(lambda: simulate(sc_dp), max(args.repeats, 10) if not args.quick else 1)
     st_m, _ = timed(lambda: compute_metrics(r), max(args.repeats, 10) if not args.quick else 1)
@@ -387,11 +388,14 @@ def section_batch(sc, args, res, integrator="rk"):
                     f"parameters (seed 20150101, controller keeps the nominal), {what}, "
                     "states + diagnostics + compute_metrics per run, simulate_batch(workers=2)",
            "N": N, "integrator": integrator}
+    def full_batch():
+        rs = simulate_batch(scs, workers=2)
+        return rs, [compute_metrics(x) for x in rs]
+    out["_fn"] = full_batch
     samples = []
     for _ in range(max(1, min(3, args.repeats))):
         t0 = time.perf_counter()
-        rs = simulate_batch(scs, workers=2)
-        ms = [compute_metrics(x) for x in rs]
+        rs, ms = full_batch()
         samples.append(N / (time.perf_counter() - t0))
     out["runs_per_s"] = stats(samples, "runs/s")
     out["outcomes"] = {k: sum(m["outcome"] == k for m in ms) for k in ("settled", "completed", "fell", "diverged")}
@@ -493,7 +497,44 @@ def section_peer(sc, args, res):
         raise AssertionError("a numba peer batch run differs from its single run")
     if not dthb <= PEER_TOL:
         raise AssertionError(f"numba peer batch vs wipcas batch: max |dtheta| = {dthb:.3g}")
+    # the ratios, interleaved: this machine's speed drifts by up to 2x within minutes, so the
+    # items above (timed a minute apart) give ratios that track the drift; one round times
+    # each contender once, back to back, and a round's ratio cancels the drift
+    log("[7b] interleaved rounds: baseline, wipcas dopri5, numba peer (single); batches ...")
+    rounds = max(args.repeats, 10) if not args.quick else 1
+    single = {"baseline": res["_fn_baseline"], "wipcas": res["_fn_dopri5"],
+              "peer": lambda: peer.run(P, X0, tg, o.rtol, o.atol)}
+    t1 = interleaved(single, rounds)
+    batch = {"wipcas": b["_fn"], "peer": lambda: peer.batch(Ps, X0, tg, o.rtol, o.atol)}
+    t2 = interleaved(batch, max(1, min(3, args.repeats)))
+    out["interleaved"] = {
+        "label": ("interleaved rounds (each contender once per round, back to back; the ratio "
+                  "of one round's times, median over rounds): single warm run as in the items "
+                  "above, and the full batch (wipcas with compute_metrics per run)"),
+        "single_rounds": rounds, "batch_rounds": len(t2["wipcas"]),
+        "baseline_over_wipcas": stats(round_ratios(t1, "baseline", "wipcas"), "x"),
+        "peer_over_wipcas": stats(round_ratios(t1, "peer", "wipcas"), "x"),
+        "batch_peer_over_wipcas": stats(round_ratios(t2, "peer", "wipcas"), "x")}
     return out
+
+
+def interleaved(fns: dict, rounds: int) -> dict:
+    """{name: [seconds per round]}: each callable once per round, in turn (after one warm-up
+    call each)."""
+    for f in fns.values():
+        f()
+    ts = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            ts[k].append(time.perf_counter() - t0)
+    return ts
+
+
+def round_ratios(ts: dict, num: str, den: str) -> list:
+    """Per round, time of ``num`` / time of ``den`` (how many times faster ``den`` is)."""
+    return [a / b for a, b in zip(ts[num], ts[den])]
 
 
 #: the one ``integrator = "..."`` line of scenarios/robust.toml (with its comment, if any)
@@ -848,15 +889,23 @@ def summarise(res):
     pf = res.get("printed_fall", {})
     sil = res.get("sil", {})
     sil_it = sil.get("items", {})
+    il = peer.get("interleaved", {})
+    il_med = lambda k: il[k]["median"] if k in il else None             # noqa: E731
     res["summary"] = {
-        "single_run_speedup": dp["speedup_vs_baseline"] if fair else None,
+        "ratios_from": ("interleaved rounds (items.numba_peer.interleaved)" if il else
+                        "the items' medians, timed apart"),
+        "single_run_speedup": (il_med("baseline_over_wipcas") or dp["speedup_vs_baseline"])
+        if fair else None,
+        "single_run_speedup_items": dp["speedup_vs_baseline"] if fair else None,
         "single_run_ms": dp["time"]["median"] * 1e3,
         "single_run_what": "dopri5 compiled, warm, 7 states + 33 diagnostics + compute_metrics",
         "rk_single_run_speedup": rk["speedup_vs_baseline"],
         "rk_single_run_ms": rk["time"]["median"] * 1e3,
         "baseline_ms": base_s * 1e3,
         "numba_peer_single_ms": peer["time"]["median"] * 1e3 if peer.get("time") else None,
-        "single_vs_numba_peer": (peer["time"]["median"] / dp["time"]["median"]) if peer.get("time") else None,
+        "single_vs_numba_peer": (il_med("peer_over_wipcas")
+                                 or ((peer["time"]["median"] / dp["time"]["median"])
+                                     if peer.get("time") else None)),
         "cold_start_s": cold.get("total_s"),
         "cold_compile_s": cold.get("compile_or_load_s"),
         "rk_cold_start_s": res.get("cold", {}).get("cold", {}).get("total_s"),
@@ -866,7 +915,9 @@ def summarise(res):
             "runs_per_s", {}).get("median"),
         "rk_batch_runs_per_s": res["batch"]["runs_per_s"]["median"],
         "numba_peer_batch_runs_per_s": pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
-        "batch_vs_numba_peer": bd / pb["runs_per_s"]["median"] if pb.get("runs_per_s") else None,
+        "batch_vs_numba_peer": (il_med("batch_peer_over_wipcas")
+                                or (bd / pb["runs_per_s"]["median"] if pb.get("runs_per_s")
+                                    else None)),
         "mc_1000_wall_s": mc.get("wall_s"),
         "rk_mc_1000_wall_s": res.get("mc", {}).get("wall_s"),
         "printed_fall_time_err_ms": pf.get("err_ms"),
@@ -1019,6 +1070,8 @@ def print_table(res):
     a = res["agreement"]
     lines.append(f"agreement: max |dtheta| baseline vs wipcas = {a['max_abs_dtheta_baseline_vs_wipcas']:.3g} rad "
                  f"(tol {a['tol']:g}) -> {'PASSED' if a['passed'] else 'FAILED'}")
+    if interleaved_text(res):
+        lines.append(interleaved_text(res))
     lines.append("targets:")
     for k, v in res["targets"].items():
         val = v["value"]
@@ -1026,6 +1079,18 @@ def print_table(res):
         lines.append(f"  {k:20s} goal {v['goal']:10s} value {('%.4g' % val) if val is not None else '-':>9s}"
                      f"{ratio_s}  -> {v['status']}")
     print("\n".join(lines), flush=True)
+
+
+def interleaved_text(res) -> str | None:
+    """One line on the interleaved ratios the targets use, or None without them."""
+    il = res["items"].get("numba_peer", {}).get("interleaved")
+    if not il:
+        return None
+    f = lambda k: "%.3g (%.3g-%.3g)" % (il[k]["median"], il[k]["min"], il[k]["max"])   # noqa: E731
+    return (f"interleaved ({il['single_rounds']} single / {il['batch_rounds']} batch rounds, "
+            f"median (min-max) of per-round ratios; the targets' source): baseline / wipcas "
+            f"{f('baseline_over_wipcas')}, numba peer / wipcas {f('peer_over_wipcas')}, "
+            f"batch numba peer / wipcas {f('batch_peer_over_wipcas')}")
 
 
 README_BEGIN = "<!-- bench-table:begin (written by benchmarks/run.py) -->"
@@ -1041,6 +1106,8 @@ def readme_table(res):
            "| item | median | × baseline | θ err | note |", "|---|---|---|---|---|"]
     for lab, med, r, err, note in table_rows(res):
         out.append(f"| {lab} | {med} | {r} | {err} | {note} |")
+    if interleaved_text(res):
+        out += ["", interleaved_text(res) + "."]
     out += ["", "| target | goal | value | ratio | status |", "|---|---|---|---|---|"]
     for k, v in res["targets"].items():
         val = v["value"]

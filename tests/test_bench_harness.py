@@ -60,6 +60,12 @@ def test_bench_harness_quick_with_numba_peer(tmp_path):
     pb = res["batch_numba_peer"]
     assert pb["batch_equals_single"] is True and pb["max_abs_dtheta_vs_wipcas_batch"] <= 1e-6
     assert res["summary"]["single_vs_numba_peer"] > 0 and res["summary"]["batch_vs_numba_peer"] > 0
+    # the targets' ratios come from the interleaved rounds, each a ratio of one round's times
+    il = peer["interleaved"]
+    assert res["summary"]["ratios_from"].startswith("interleaved")
+    assert res["summary"]["single_vs_numba_peer"] == il["peer_over_wipcas"]["median"]
+    assert res["summary"]["batch_vs_numba_peer"] == il["batch_peer_over_wipcas"]["median"]
+    assert len(il["peer_over_wipcas"]["samples"]) == il["single_rounds"] >= 1
 
 
 @pytest.mark.slow
