@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -96,8 +97,8 @@ def test_lag_coefficients_are_the_exact_first_order_response():
     m = MotorParams(R=2.0, k_t=0.02, N=30.0, eta=0.9, V_bat=12.0, i_max=3.0, b=0.0,
                     tau_c=0.0, w_c=1.0)
     assert lag_coefficients(None, 1e-3) == lag_coefficients(m, 1e-3) == (0.0, 0.0)
-    assert lag_coefficients(MotorParams(**{**m.__dict__, "L": 0.0}), 1e-3) == (0.0, 0.0)
-    a, b = lag_coefficients(MotorParams(**{**m.__dict__, "L": 4e-3}), 1e-3)   # tau_e 2 ms
+    assert lag_coefficients(replace(m, L=0.0), 1e-3) == (0.0, 0.0)
+    a, b = lag_coefficients(replace(m, L=4e-3), 1e-3)   # tau_e 2 ms
     assert a == pytest.approx(math.exp(-0.5), rel=1e-15)
     assert b == pytest.approx(2.0 * (1 - math.exp(-0.5)), rel=1e-15)
     # no lag: the clipped duty, twice

@@ -127,10 +127,7 @@ def sensor_values(scenario, spec: SensorSpec | None, dt: float) -> tuple[float, 
     if spec is None:
         return ()
     s = scenario.sensors
-    nom = scenario.controller.nominal
-    e = scenario.estimator
-    q = (e.param_vector_for(scenario, dt) if hasattr(e, "param_vector_for")
-         else e.param_vector(dt, s.encoder_cpr, nom.r, nom.d))
+    q = scenario.estimator_params(dt)
     vals = [float(s.gyro_range), float(s.accel_range), float(s.encoder_cpr)]
     vals += [float(q[spec.q_names.index(n)]) for n in spec.own_q]
     if spec.with_motors:

@@ -64,8 +64,10 @@ def lagged_duty(u, f, a: float, b: float):
     """One sample of the electrical lag (module docstring) for the held duty ``u`` (any
     value; it is clipped to +-1 as the driver does) and the lagged duty ``f`` at the start
     of the sample: (the duty the plant sees over the sample, its mean; ``f`` at the end).
-    With a = b = 0 it returns the clipped duty twice (the quasi-static motor)."""
-    c = np.minimum(np.maximum(u, -1.0), 1.0)
+    With a = b = 0 it returns the clipped duty twice (the quasi-static motor).  NumPy values
+    or CasADi expressions (the sampled loop's compiled twin)."""
+    symbolic = isinstance(u, (ca.SX, ca.MX)) or isinstance(f, (ca.SX, ca.MX))
+    c = _clip(u, -1.0, 1.0) if symbolic else np.minimum(np.maximum(u, -1.0), 1.0)
     return c + (f - c) * b, c + (f - c) * a
 
 

@@ -613,22 +613,16 @@ def _loop(scenario: Scenario) -> _Loop:
     return lp
 
 
-def _count_event(events: list, n_ev: int, k: int, st: int) -> tuple[int, bool]:
-    """A non-OK status ``st`` at sample ``k`` into ``events`` (the first MAX_EVENTS; the
-    count covers all): (the new count, whether it stops the run).  wip_sil.c's sil_event."""
-    if n_ev < MAX_EVENTS:
-        events.append((k, st))
-    return n_ev + 1, st in STOPPING
-
-
 def _sample_end(events: list, n_ev: int, k: int, st: int, n: int, deadline: float):
     """After sample ``k``'s controller call with status ``st``: (the new event count, the
     stop or None to go on): a stopping status ends the run (firmware fault), the last sample
     ``n`` completes it, and every CLOCK_EVERY samples the wall clock is read against the
     budget (wip_sil.c's loops, in the same order)."""
-    if st != 0:
-        n_ev, stops = _count_event(events, n_ev, k, st)
-        if stops:
+    if st != 0:                          # the first MAX_EVENTS kept, all counted
+        if n_ev < MAX_EVENTS:
+            events.append((k, st))
+        n_ev += 1
+        if st in STOPPING:
             return n_ev, Stop.FIRMWARE_FAULT
     if k == n:
         return n_ev, Stop.COMPLETED
@@ -847,10 +841,10 @@ def _fast_step(structure, actuation, believed, kind, with_sensors: bool, with_mo
     # the electrical lag (motor_model.lagged_duty; none when both coefficients are 0)
     lag_a, lag_b = pv["lag"][0], pv["lag"][1]
     lagged = ca.logic_or(lag_a != 0, lag_b != 0)
-    c_duty = ca.fmin(ca.fmax(u_applied, -1.0), 1.0)
+    f_mean, f_next = motor_model.lagged_duty(u_applied, v["f_duty"], lag_a, lag_b)
     u_inst = ca.if_else(lagged, v["f_duty"], u_applied)
-    u_plant = ca.if_else(lagged, c_duty + (v["f_duty"] - c_duty) * lag_b, u_applied)
-    f_duty = ca.if_else(lagged, c_duty + (v["f_duty"] - c_duty) * lag_a, v["f_duty"])
+    u_plant = ca.if_else(lagged, f_mean, u_applied)
+    f_duty = ca.if_else(lagged, f_next, v["f_duty"])
     _, tau_m, cur_p = F_rates(xa, u_inst, pv["p"], pv["mp"])
     xa_next = F_step(xa, u_plant, pv["p"], pv["mp"], dt)
     S_next = ca.vertcat(xa_next, a_next, z_next, gyro, accel, counts, counts, tau, cmd,

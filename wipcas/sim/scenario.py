@@ -326,15 +326,16 @@ class Scenario:
             except ValueError as err:
                 raise ValueError(str(err)) from None
 
-    def estimator_params(self) -> list[float]:
-        """The estimator's parameter vector q (its kind's ``param_vector``): a kind may take
-        the whole scenario and the sample period (``param_vector_for(scenario, dt)``), else ``param_vector(dt, cpr,
+    def estimator_params(self, dt: float = FIRMWARE_DT) -> list[float]:
+        """The estimator's parameter vector q at the sample period ``dt`` (s; the loop's
+        FIRMWARE_DT unless a firmware configuration says otherwise): a kind may take the
+        whole scenario (``param_vector_for(scenario, dt)``), else ``param_vector(dt, cpr,
         r, d)`` with the controller's nominal r and d."""
         est = self.estimator
         if hasattr(est, "param_vector_for"):
-            return list(est.param_vector_for(self, FIRMWARE_DT))
+            return list(est.param_vector_for(self, dt))
         nom = self.controller.nominal
-        return list(est.param_vector(FIRMWARE_DT, self.sensors.encoder_cpr, nom.r, nom.d))
+        return list(est.param_vector(dt, self.sensors.encoder_cpr, nom.r, nom.d))
 
     def _check_firmware(self):
         """What the sampled-data firmware loop needs (wipcas.sim.sampled)."""

@@ -140,27 +140,23 @@ static int sil_physics(const double x[7], double div_limit, double fall_limit)
     return fabs(x[3]) >= fall_limit ? SIL_FELL : SIL_COMPLETED;
 }
 
-/* a status st != WIP_OK at sample k: into ev_k / ev_st (the first max_ev; *n_ev counts
- * all); 1 if it stops the run */
-static int sil_event(int st, long k, long *ev_k, int *ev_st, long max_ev, long *n_ev)
-{
-    if (*n_ev < max_ev) {
-        ev_k[*n_ev] = k;
-        ev_st[*n_ev] = st;
-    }
-    (*n_ev)++;
-    return wip_sil_stopping(st);
-}
-
 /* after sample k's controller call with status st: the stop (SIL_FAULT for a stopping
  * status, SIL_COMPLETED at the last sample n, SIL_BUDGET when the wall clock, read every
- * SIL_CLOCK_EVERY samples, is past the deadline) or -1 to go on; a non-OK status is
- * recorded by sil_event (wipcas.sim.sampled._sample_end, in the same order) */
+ * SIL_CLOCK_EVERY samples, is past the deadline) or -1 to go on; a non-OK status goes
+ * into ev_k / ev_st (the first max_ev; *n_ev counts all) (wipcas.sim.sampled._sample_end,
+ * in the same order) */
 static int sil_sample_end(int st, long k, long n, double deadline, long *ev_k, int *ev_st,
                           long max_ev, long *n_ev)
 {
-    if (st != WIP_OK && sil_event(st, k, ev_k, ev_st, max_ev, n_ev))
-        return SIL_FAULT;
+    if (st != WIP_OK) {
+        if (*n_ev < max_ev) {
+            ev_k[*n_ev] = k;
+            ev_st[*n_ev] = st;
+        }
+        (*n_ev)++;
+        if (wip_sil_stopping(st))
+            return SIL_FAULT;
+    }
     if (k == n)
         return SIL_COMPLETED;
     if (k > 0 && k % SIL_CLOCK_EVERY == 0 && sil_now() > deadline)
