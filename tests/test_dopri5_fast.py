@@ -85,6 +85,7 @@ def test_c_reduction_equals_the_columns(case):
     assert light.X is None and light.D is None
     want = reduce_columns(full)
     assert light.reduction == want
+    assert full.kept_reduction() == want
     assert dopri5.run(cl, [sc], False, 1)[0].reduction == want
     s = simulate_batch([sc], summaries=True)[0]
     m, m_full = s.metrics, compute_metrics(full)
@@ -215,9 +216,33 @@ def test_result_columns_are_separate_arrays():
     assert all(not np.shares_memory(a, b) for i, a in enumerate(cols) for b in cols[i + 1:])
     assert all(not np.shares_memory(r1.columns[k], r2.columns[k]) for k in r1.columns)
     assert np.array_equal(r1.states, r2.states)
-    r1.columns["x_e"][-1] = np.nan                 # the metrics read the columns as they are
+    with pytest.raises(ValueError, match="read-only"):
+        r1.columns["x_e"][-1] = np.nan             # views of the run's read-only block
+    with pytest.raises(ValueError):
+        r1.columns["x_e"].flags.writeable = True
+    assert r1.kept_reduction() is not None
+    x_e = r1.columns["x_e"].copy()
+    x_e[-1] = np.nan
+    r1.columns["x_e"] = x_e                        # the metrics read the columns as they are
+    assert r1.kept_reduction() is None
     assert compute_metrics(r1)["outcome"] == "diverged"
     assert compute_metrics(r2)["outcome"] != "diverged"
+    r2.columns["extra"] = np.full(r2.t.shape, np.inf)   # a new column counts too
+    assert r2.kept_reduction() is None and compute_metrics(r2)["outcome"] == "diverged"
+
+
+@pytest.mark.parametrize("case", ["noise_push_saturating", "fall", "settles"])
+def test_metrics_from_the_kept_reduction_equal_the_columns(case):
+    """compute_metrics of a dopri5 result uses the C pass's reduction (kept while the result
+    holds its own read-only columns); it equals the reduction of the columns, metric by metric."""
+    from wipcas.sim.metrics import metrics_from
+    r = simulate(_red_cases()[case])
+    kept = r.kept_reduction()
+    assert kept is not None and kept == reduce_columns(r)
+    assert compute_metrics(r) == metrics_from(r, reduce_columns(r))
+    other = simulate(paper(sim=dataclasses.replace(DP5, t_end=1.0)))
+    r.scenario = other.scenario                    # another scenario: reduced afresh
+    assert r.kept_reduction() is None
 
 
 def test_first_nonfinite_on_views_of_one_block():

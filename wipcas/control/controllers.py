@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -126,7 +126,17 @@ class Controller:
     def param_vector(self) -> np.ndarray:
         """c = [nominal Params (PARAM_NAMES order), gains (their field order), the family's
         extra entries (``extra_values``: for lqr the design matrices K, N computed here from
-        the nominal model, ``wipcas.control.lqr.design``)]."""
+        the nominal model, ``wipcas.control.lqr.design``)]; a new array each call."""
+        return self._c.copy()
+
+    @cached_property
+    def _c(self) -> np.ndarray:
+        """:meth:`param_vector`, computed once per (frozen) instance, read-only."""
+        c = self._param_vector()
+        c.flags.writeable = False
+        return c
+
+    def _param_vector(self) -> np.ndarray:
         fam = self.family
         parts = [self.nominal.as_vector(), gains_vector(self.gains)]
         if fam.extra_values is not None:
@@ -163,8 +173,14 @@ class Controller:
         return {k: float(v) for k, v in g.items()}
 
     def initial_adaptive(self) -> np.ndarray:
-        """Theta-hat(0) (see :func:`initial_adaptive`), numeric."""
-        return np.asarray(_initial_adaptive_function(self.structure)(self.param_vector())).ravel()
+        """Theta-hat(0) (see :func:`initial_adaptive`), numeric; a new array each call."""
+        return self._a0.copy()
+
+    @cached_property
+    def _a0(self) -> np.ndarray:
+        a0 = np.array(_initial_adaptive_function(self.structure)(self._c), dtype=float).ravel()
+        a0.flags.writeable = False
+        return a0
 
     def law(self, t, x, a, ref):
         """:func:`law` with this controller's numeric c.

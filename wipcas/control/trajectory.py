@@ -387,10 +387,19 @@ class Trajectory:
 
     def param_vector(self) -> np.ndarray:
         """The numeric key vector k of :func:`trajectory_function` (a sequence: its piece
-        table, :func:`wipcas.control.sequence.piece_table`)."""
+        table, :func:`wipcas.control.sequence.piece_table`); a new array each call."""
+        return self._k.copy()
+
+    @cached_property
+    def _k(self) -> np.ndarray:
+        """:meth:`param_vector`, computed once per (frozen) instance, read-only."""
         if self.kind is TrajectoryKind.SEQUENCE:
-            return _seq.piece_table(self.segments, self.keys["blend"], self.keys["heading"])
-        return np.array([self.keys[name] for name in self.key_names()], dtype=float)
+            k = np.array(_seq.piece_table(self.segments, self.keys["blend"], self.keys["heading"]),
+                         dtype=float)
+        else:
+            k = np.array([self.keys[name] for name in self.key_names()], dtype=float)
+        k.flags.writeable = False
+        return k
 
     def function(self) -> ca.Function:
         """``casadi.Function('wip_reference', [t], [ref], ['t'], ['ref'])``.

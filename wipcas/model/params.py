@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -106,8 +107,15 @@ class Params:
 
     # ------------------------------------------------------------------ views
     def as_vector(self) -> np.ndarray:
-        """The parameter vector p, in the order of PARAM_NAMES."""
-        return np.array([getattr(self, k) for k in PARAM_NAMES], dtype=float)
+        """The parameter vector p, in the order of PARAM_NAMES (a new array each call)."""
+        return self._vector.copy()
+
+    @cached_property
+    def _vector(self) -> np.ndarray:
+        """p, computed once per (frozen) instance, read-only."""
+        v = np.array([getattr(self, k) for k in PARAM_NAMES], dtype=float)
+        v.flags.writeable = False
+        return v
 
     def as_dict(self) -> dict[str, float]:
         """The parameters as {name: value}, in PARAM_NAMES order."""

@@ -168,8 +168,13 @@ def reduce_columns(result) -> Reduction:
 
 
 def compute_metrics(result) -> dict:
-    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`."""
-    return metrics_from(result, reduce_columns(result))
+    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`: from the reduction
+    its driver made of the rows (dopri5's C pass) while the result holds those very columns
+    (``SimResult.kept_reduction()``), else from :func:`reduce_columns`; both give the same
+    numbers (tests/test_dopri5_fast.py)."""
+    kept = getattr(result, "kept_reduction", None)
+    red = kept() if kept is not None else None
+    return metrics_from(result, red if red is not None else reduce_columns(result))
 
 
 def metrics_from(result, red: Reduction) -> dict:

@@ -55,6 +55,31 @@ class SimResult:
     wall_time_s: float
     scenario: Scenario = field(repr=False)
     stop: Stop = Stop.COMPLETED
+    _reduced: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def keep_reduction(self, reduction) -> None:
+        """Keep the driver's :class:`~wipcas.sim.metrics.Reduction` of the columns (dopri5's
+        C pass), for :attr:`metrics` to use while the result still holds exactly those
+        columns, read-only (see :meth:`kept_reduction`)."""
+        self._reduced = (reduction, self.columns, dict(self.columns), self.t, self.scenario)
+
+    def kept_reduction(self):
+        """The kept Reduction if it is still that of the columns: the same ``t``, scenario
+        and column dict holding the same arrays, none of them writeable (a dopri5 result's
+        columns are read-only views of its run's block); else None (the metrics then reduce
+        the columns as they are)."""
+        kept = self._reduced
+        if kept is None:
+            return None
+        red, cols, snap, t, sc = kept
+        c = self.columns
+        if c is not cols or self.t is not t or self.scenario is not sc or len(c) != len(snap):
+            return None
+        for k, v in snap.items():
+            w = c.get(k)
+            if w is not v or w.flags.writeable:
+                return None
+        return red
 
     @property
     def states(self) -> np.ndarray:

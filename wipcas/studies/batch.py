@@ -53,6 +53,8 @@ def row(point: RunPoint, result) -> dict:
     """The row of one run (a SimResult, a SampledResult or a RunSummary): ``run``, the
     varied quantities, then RESULT_COLUMNS."""
     red = getattr(result, "reduction", None)
+    if red is None and getattr(result, "kept_reduction", None) is not None:
+        red = result.kept_reduction()
     m = result.metrics          # a SampledResult's include the firmware's own counters
     if red is None:
         red = reduce_columns(result)

@@ -319,17 +319,14 @@ class _Job:
         self.sc = sc
         self.P, self.X0 = inputs.P_X0(sc)
         self.seg = inputs.segments(sc, grid)
+        self.t = grid
         if outputs:
             self.block = np.empty((8 + cl.n_diag, n_out + 1))
             self.block[0] = grid
-            self.t = self.block[0]
-            self.X = self.block[1:8].T
-            self.D = self.block[8:].T
             xaddr = _addr(self.block) + 8 * (n_out + 1)
             daddr = xaddr + 7 * 8 * (n_out + 1)
         else:
-            self.t, self.X, self.D = grid, None, None
-            xaddr = daddr = None
+            self.block = xaddr = daddr = None
         self.info = np.empty(I_N)
         seg = self.seg
         self.s = _Run(_addr(self.P), _addr(self.X0), n_out, _addr(self.t), len(seg.end),
@@ -339,8 +336,12 @@ class _Job:
                       sc.controller.torque_limit, _addr(self.info))
 
     def raw(self, cl: ClosedLoop, t_start: float) -> RawRun:
-        r = raw_run(cl, self.sc, self.t, self.X, self.D, self.info, t_start)
-        r.owned = self.X is not None          # the block is this run's alone
+        b = self.block
+        if b is None:
+            return raw_run(cl, self.sc, self.t, None, None, self.info, t_start)
+        b.flags.writeable = False             # written: the result's columns are read-only views
+        r = raw_run(cl, self.sc, b[0], b[1:8].T, b[8:].T, self.info, t_start)
+        r.owned = True                        # the block is this run's alone
         return r
 
 
