@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
+import itertools
 import json
 import os
 import platform
@@ -54,6 +55,9 @@ from wipcas.sim.scenario import Scenario, SimOptions
 
 AGREEMENT_TOL = 1e-5  # rad, max |theta_baseline - theta_wipcas|
 # issue 18 targets: (goal, stretch, "higher"/"lower" is better); ratios are measured in this run
+#: seconds of the baseline run on the machine where issue 18 set its targets (its table:
+#: 103-152 ms); the C items' issue-8 goals are scaled by it (ratios, as every target)
+BASELINE_REF_S = 0.120
 TARGETS = {
     "single_run_speedup": (60.0, None, "higher"),      # dopri5 full output + metrics, x the baseline
     "single_vs_numba_peer": (1.0, None, "higher"),     # numba peer median / wipcas median, same outputs
@@ -63,8 +67,10 @@ TARGETS = {
     "batch_metrics_only_runs_per_s": (1500.0, None, "higher"),   # dopri5, 2 threads, summaries=True
     "mc_1000_wall_s": (2.0, None, "lower"),            # wipcas mc --n 1000, robust.toml on dopri5
     "printed_fall_time_err_ms": (1.0, None, "lower"),  # dopri5 vs cvodes rtol 1e-10
-    "c_loop_ms": (20.0, None, "lower"),                # 20 s at 1 kHz, embedded C (issue 8)
-    "controller_step_ns": (500.0, None, "lower"),      # (issue 8)
+    # issue 8's absolute goals (20 ms, 500 ns) as ratios to this run's baseline: scaled by
+    # BASELINE_REF_S, the baseline's time when issue 18 set its targets (103-152 ms there)
+    "c_loop_x_baseline": (BASELINE_REF_S / 20e-3, None, "higher"),     # baseline s / loop s
+    "controller_step_x_baseline": (BASELINE_REF_S / 1580 / 500e-9, None, "higher"),  # per rhs eval
 }
 #: |theta_compiled - theta_vm| allowed between dopri5 and its VM twin (same steps)
 VM_TWIN_TOL = 1e-10
@@ -501,15 +507,16 @@ def section_peer(sc, args, res):
     # items above (timed a minute apart) give ratios that track the drift; one round times
     # each contender once, back to back, and a round's ratio cancels the drift
     log("[7b] interleaved rounds: baseline, wipcas dopri5, numba peer (single); batches ...")
-    rounds = max(args.repeats, 10) if not args.quick else 1
+    rounds = 12 if not args.quick else 1         # each of the 6 orders twice
     single = {"baseline": res["_fn_baseline"], "wipcas": res["_fn_dopri5"],
               "peer": lambda: peer.run(P, X0, tg, o.rtol, o.atol)}
     t1 = interleaved(single, rounds)
     batch = {"wipcas": b["_fn"], "peer": lambda: peer.batch(Ps, X0, tg, o.rtol, o.atol)}
-    t2 = interleaved(batch, max(1, min(3, args.repeats)))
+    t2 = interleaved(batch, 4 if not args.quick else 1)
     out["interleaved"] = {
-        "label": ("interleaved rounds (each contender once per round, back to back; the ratio "
-                  "of one round's times, median over rounds): single warm run as in the items "
+        "label": ("interleaved rounds (each contender once per round, back to back, in "
+                  "every order in turn; the ratio of one round's times, median over "
+                  "rounds): single warm run as in the items "
                   "above, and the full batch (wipcas with compute_metrics per run)"),
         "single_rounds": rounds, "batch_rounds": len(t2["wipcas"]),
         "baseline_over_wipcas": stats(round_ratios(t1, "baseline", "wipcas"), "x"),
@@ -519,15 +526,18 @@ def section_peer(sc, args, res):
 
 
 def interleaved(fns: dict, rounds: int) -> dict:
-    """{name: [seconds per round]}: each callable once per round, in turn (after one warm-up
-    call each)."""
+    """{name: [seconds per round]}: each callable once per round (after one warm-up call
+    each), round i in the i-th permutation of the callables (cyclically), so that no contender
+    always runs right after the same one: a callable run after the baseline finds the caches
+    full of the baseline's data, and the permutations spread that over all of them."""
     for f in fns.values():
         f()
+    orders = list(itertools.permutations(fns))
     ts = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, f in fns.items():
+    for i in range(rounds):
+        for k in orders[i % len(orders)]:
             t0 = time.perf_counter()
-            f()
+            fns[k]()
             ts[k].append(time.perf_counter() - t0)
     return ts
 
@@ -931,6 +941,16 @@ def summarise(res):
         "firmware_full_x_model": sil_it.get("firmware_single", {}).get("x_model"),
         "firmware_float_vs_double_max_dtheta": sil.get("float_vs_double", {}).get("max_abs_dtheta_rad"),
         "firmware_double_vs_discrete_max_dx": sil.get("double_vs_simulate_discrete", {}).get("max_abs_dx"),
+        "c_loop_ms": emb["median"] if emb else None,
+        "c_loop_x_baseline": base_s / (emb["median"] * 1e-3) if emb else None,
+        "controller_step_ns": ctrl["median"] if ctrl else None,
+        "controller_step_x_baseline": ((base_s / base["nfev"]) / (ctrl["median"] * 1e-9)
+                                       if ctrl and base.get("nfev") else None),
+        "c_targets_note": ("c_loop_x_baseline: the baseline run's seconds / the 20 s firmware "
+                           "loop's; controller_step_x_baseline: the baseline's seconds per "
+                           "right-hand-side evaluation (NumPy controller + plant) / one "
+                           "generated C controller step's; goals = issue 8's 20 ms and 500 ns "
+                           f"at a {BASELINE_REF_S * 1e3:g} ms baseline"),
         "note": ("speed-ups count only when the wipcas error (max |theta - theta_ref|, reference "
                  "cvodes rtol 1e-10) is no larger than the baseline's; the headline figures are "
                  "dopri5's (rk: rk_*); shared 2-core machine"),
@@ -951,8 +971,9 @@ def summarise(res):
         "mc_1000_wall_s": target("mc_1000_wall_s", s["mc_1000_wall_s"], s.get("mc_1000_wall_s_reason")),
         "printed_fall_time_err_ms": target("printed_fall_time_err_ms", s["printed_fall_time_err_ms"],
                                            pf.get("status") or pf.get("skipped") or "no fall time"),
-        "c_loop_ms": target("c_loop_ms", emb["median"] if emb else None),
-        "controller_step_ns": target("controller_step_ns", ctrl["median"] if ctrl else None),
+        "c_loop_x_baseline": target("c_loop_x_baseline", s["c_loop_x_baseline"]),
+        "controller_step_x_baseline": target("controller_step_x_baseline",
+                                             s["controller_step_x_baseline"]),
     }
 
 

@@ -115,7 +115,7 @@ def test_bench_harness_quick(tmp_path):
         assert "embedded firmware API closed loop" in p.stdout
     else:
         assert emb["status"].startswith("not available")
-    assert res["targets"]["c_loop_ms"]["status"] == "n/a (--quick sizes)"
+    assert res["targets"]["c_loop_x_baseline"]["status"] == "n/a (--quick sizes)"
 
     for key in ("batch", "batch_dopri5"):
         b = res[key]
@@ -138,8 +138,8 @@ def test_bench_harness_quick(tmp_path):
     assert s["baseline_theta_err"] == items["baseline"]["theta_err"]
     assert s["mc_1000_wall_s"] is not None or s["mc_1000_wall_s_reason"]
     for k in ("single_run_speedup", "single_vs_numba_peer", "cold_start_s", "batch_runs_per_s",
-              "batch_vs_numba_peer", "mc_1000_wall_s", "printed_fall_time_err_ms", "c_loop_ms",
-              "controller_step_ns"):
+              "batch_vs_numba_peer", "mc_1000_wall_s", "printed_fall_time_err_ms", "c_loop_x_baseline",
+              "controller_step_x_baseline"):
         assert "status" in res["targets"][k]
     assert s["wipcas_theta_err"] == dp["theta_err"] and s["rk_theta_err"] == items["wipcas_rk"]["theta_err"]
     assert "baseline" in p.stdout and "targets:" in p.stdout
@@ -168,3 +168,20 @@ def check_sil_section(res):
     s = res["summary"]
     assert s["firmware_run_x_model"] == its["firmware_single_study_row"]["x_model"]
     assert s["firmware_double_vs_discrete_max_dx"] == 0
+
+
+def test_interleaved_rounds_rotate_the_order():
+    """The rounds go through every order of the contenders, so each leads a round and each
+    runs right after every other (a run after the baseline pays for the caches the baseline
+    filled)."""
+    from benchmarks.run import interleaved, round_ratios
+    calls = []
+    fns = {k: (lambda k=k: calls.append(k)) for k in ("baseline", "wipcas", "peer")}
+    ts = interleaved(fns, 12)
+    rounds = [tuple(calls[3 + 3 * i: 6 + 3 * i]) for i in range(12)]   # after the warm-ups
+    assert all(sorted(r) == sorted(fns) for r in rounds)
+    assert len(set(rounds)) == 6 and all(rounds.count(r) == 2 for r in rounds)
+    after = {(r[i], r[i + 1]) for r in rounds for i in range(2)}
+    assert {("peer", "wipcas"), ("baseline", "wipcas"), ("wipcas", "baseline")} <= after
+    assert all(len(v) == 12 for v in ts.values())
+    assert len(round_ratios(ts, "baseline", "wipcas")) == 12
