@@ -279,6 +279,32 @@ def test_batch_segments_shared_only_between_equal_pushes():
     assert inputs.segments(noisy, t) is not inputs.segments(noisy, t)    # noise: never shared
 
 
+def test_shared_inputs_stay_bounded_and_keyed_by_what_they_depend_on(monkeypatch):
+    """The process-wide tables (grids, options, segments without noise) hold at most MAX
+    entries each, and every run through them equals the same run from empty tables: an
+    entry is found only for an equal grid, equal tolerances and an equal push (each varied
+    alone below, so a key missing one of them would hand a run another run's entry)."""
+    shared = dopri5._Inputs()
+    monkeypatch.setattr(dopri5._Inputs, "MAX", 3)
+    base = paper(sim=dataclasses.replace(DP5, t_end=0.3))
+    variants = [base]
+    variants += [dataclasses.replace(base, sim=dataclasses.replace(base.sim, rtol=r))
+                 for r in (1e-4, 1e-5)]
+    variants += [dataclasses.replace(base, push=Push(t=0.1, theta_dot=v)) for v in (0.1, 0.2)]
+    variants += [dataclasses.replace(base, sim=dataclasses.replace(base.sim, t_end=te))
+                 for te in (0.2, 0.25)]
+    for sc in variants + variants[::-1]:
+        monkeypatch.setattr(dopri5, "_SHARED", shared)
+        r = simulate(sc)
+        assert max(len(shared._grids), len(shared._options), len(shared._segments)) <= 3
+        monkeypatch.setattr(dopri5, "_SHARED", dopri5._Inputs())
+        ref = simulate(sc)
+        assert r.t.tobytes() == ref.t.tobytes() and r.columns.keys() == ref.columns.keys()
+        assert all(r.columns[k].tobytes() == v.tobytes() for k, v in ref.columns.items())
+    outs = {simulate(sc).columns["theta"].tobytes() for sc in variants}
+    assert len(outs) == len(variants)            # the variants do differ
+
+
 def test_one_segment_fast_path_equals_the_general_path():
     sc = paper()
     tg = np.arange(301) * 0.01

@@ -44,7 +44,10 @@ class SimResult:
     """One run: the output grid ``t``, every recorded column by name (states, references,
     controller signals, torques, true f and g), how it stopped (``stop``, with ``fell``,
     ``t_fall``, ``diverged`` and ``message`` spelled out), the wall time of the integration,
-    and the scenario.  ``metrics["outcome"]`` is the verdict (:class:`~wipcas.sim.outcome.Outcome`)."""
+    and the scenario.  ``metrics["outcome"]`` is the verdict (:class:`~wipcas.sim.outcome.Outcome`).
+
+    A dopri5 result's columns are read-only views of its run's one output block (no copy
+    per column); ``np.array(result.columns[name])`` gives a writeable copy."""
 
     t: np.ndarray
     columns: dict            # name -> array over t

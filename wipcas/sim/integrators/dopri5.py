@@ -255,15 +255,30 @@ def controller_inputs(ctrl) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Inputs:
-    """What the runs of one call share, computed once: the controller's parameter vector c
+    """What runs share, computed once per process (``_SHARED``): the controller's parameter vector c
     and Theta-hat(0) (:func:`controller_inputs`; a Monte Carlo study varies the true vehicle,
     not the controller), the validated tolerances and the output grid of each ``[sim]``, and
     the segments of runs without noise (a function of the push and the grid then)."""
+
+    #: entries kept per table (oldest dropped first): a process sees few distinct grids
+    MAX = 32
 
     def __init__(self):
         self._grids = {}
         self._options = {}
         self._segments = {}
+
+    @classmethod
+    def _keep(cls, table: dict, key, value):
+        """``table[key] = value``, dropping the oldest entry when full (another thread may
+        be changing the table: then the drop is skipped; every entry is immutable)."""
+        if len(table) >= cls.MAX:
+            try:
+                table.pop(next(iter(table)), None)
+            except (RuntimeError, StopIteration):
+                pass
+        table[key] = value
+        return value
 
     def P_X0(self, sc):
         """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
@@ -275,7 +290,7 @@ class _Inputs:
         key = (o.rtol, o.atol, o.max_steps)
         hit = self._options.get(key)
         if hit is None:
-            hit = self._options[key] = Options.from_sim(o)
+            hit = self._keep(self._options, key, Options.from_sim(o))
         return hit
 
     def grid(self, o) -> tuple[int, np.ndarray]:
@@ -286,7 +301,7 @@ class _Inputs:
             n_out = int(round(o.t_end / o.dt_out))
             t = np.arange(n_out + 1) * o.dt_out
             t.flags.writeable = False
-            hit = self._grids[key] = (n_out, t)
+            hit = self._keep(self._grids, key, (n_out, t))
         return hit
 
     def segments(self, sc, t: np.ndarray) -> Segments:
@@ -301,8 +316,12 @@ class _Inputs:
             hit = segments(sc, t)
             for a in (hit.end, hit.kick, hit.noise):
                 a.flags.writeable = False       # shared by the runs: C only reads them
-            self._segments[key] = hit
+            self._keep(self._segments, key, hit)
         return hit
+
+
+#: the inputs every call shares (grids, options, segments without noise: read-only)
+_SHARED = _Inputs()
 
 
 class _Job:
@@ -393,7 +412,7 @@ def run(cl: ClosedLoop, scs: list, vm: bool, workers: int, outputs: bool = True)
     if eng is None:
         return [run_vm(cl, sc) for sc in scs]
     t_start = time.perf_counter()
-    inputs = _Inputs()
+    inputs = _SHARED
     jobs = [_Job(cl, sc, eng, inputs, outputs) for sc in scs]
     if len(jobs) == 1:
         eng.lib.wip_dp5_run(ctypes.byref(jobs[0].s))
