@@ -215,9 +215,11 @@ def test_a_killed_worker_is_replaced_with_identical_results(tmp_path):
 
 
 @pytest.mark.slow
-def test_workers_that_keep_dying_give_a_partial_study_exit_69(tmp_path):
+def test_workers_that_keep_dying_give_a_partial_study_exit_69(tmp_path, earlier_study):
     """Every worker is killed as soon as it starts: one line, exit 69, and the runs finished
-    (the first chunk runs in wipcas itself) written as a study that says it is partial."""
+    (the first chunk runs in wipcas itself) written as a study that says it is partial.
+    (``earlier_study`` has filled the compile cache: every child is killed here, and a
+    killed compiler would add its own line.)"""
     out = tmp_path / "study"
     proc = _start_mc(tmp_path, out, n=24, t_end=10.0)
     seen = set()
@@ -268,3 +270,36 @@ def test_local_backend_resubmits_once_then_gives_up(tmp_path):
     assert lost.value.results[3] is None and lost.value.results[0] == [0]
     assert all(r in (None, [i * i]) for i, r in enumerate(lost.value.results))
     assert not any(_alive(c) for c in _children(os.getpid()) - before)
+
+
+def test_a_child_forked_with_the_handlers_takes_the_default_action(tmp_path):
+    """A process forked while wipcas's handlers are installed (a pool worker before its
+    initializer resets them) dies of a SIGTERM as it would without a handler: killed by
+    the signal, nothing on stderr (an Interrupted there printed "Process ForkProcess-N:" and
+    a traceback from the worker's bootstrap when the pool ended it early).  The parent
+    still gets Interrupted."""
+    script = tmp_path / "fork.py"
+    script.write_text(
+        "import os, signal, sys, time\n"
+        "from wipcas.base import interrupt\n"
+        "interrupt.install()\n"
+        "pid = os.fork()\n"
+        "if pid == 0:\n"
+        "    try:\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "        time.sleep(5)\n"
+        "    finally:\n"
+        "        os._exit(7)\n"
+        "_, status = os.waitpid(pid, 0)\n"
+        "print(os.WIFSIGNALED(status) and os.WTERMSIG(status))\n"
+        "try:\n"
+        "    with interrupt.guard():\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "        time.sleep(5)\n"
+        "except interrupt.Interrupted as e:\n"
+        "    print('parent', e.name)\n")
+    r = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [str(int(signal.SIGTERM)), "parent", "SIGTERM"], r.stdout
+    assert r.stderr == "", r.stderr

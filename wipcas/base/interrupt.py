@@ -13,6 +13,7 @@ whole process, so that a signal while the program is still loading is one line t
 from __future__ import annotations
 
 import _signal
+import os
 import signal
 import threading
 from contextlib import contextmanager
@@ -68,8 +69,19 @@ def raise_if_interrupted() -> None:
         raise Interrupted(_signum)
 
 
+#: the process whose handlers these are (set where they are installed): a child forked with
+#: them (a pool worker before its initializer resets them) takes the default action instead
+_owner = os.getpid()
+
+
 def _handler(signum, frame):
     global _signum
+    if os.getpid() != _owner:
+        # a forked child: no Interrupted there (it would print a traceback from the
+        # worker's bootstrap); the signal's default action, as if it had no handler
+        _signal.signal(signum, _signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
     _signum = signum
     _flag.set()
     raise Interrupted(signum)
@@ -80,9 +92,11 @@ def install() -> dict:
     does this first, and undoes it with :func:`restore` when it returns; the library never
     does).  A SIGTERM or SIGHUP that the process inherited as ignored (``nohup``) stays
     ignored, as in :func:`guard`.  Returns the previous handlers."""
+    global _owner
     previous = {}
     if threading.current_thread() is not threading.main_thread():
         return previous
+    _owner = os.getpid()
     for sig in SIGNALS:
         if sig == signal.SIGINT or signal.getsignal(sig) is not signal.SIG_IGN:
             previous[sig] = signal.signal(sig, _handler)
@@ -100,12 +114,13 @@ def guard():
     """Record SIGINT, SIGTERM and SIGHUP in a flag (and raise :class:`Interrupted`) while
     active.  Re-entrant; a no-op outside the main thread (signals go to the main thread only).
     A SIGTERM or SIGHUP that is ignored when the outermost guard starts stays ignored."""
-    global _depth
+    global _depth, _owner
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     if _depth == 0:
         _flag.clear()
+        _owner = os.getpid()
         previous = {}
         # the C-level functions of the signal module (signal.signal wraps every handler in
         # an enum: a third of a single dopri5 run's Python time); the raw previous handlers
