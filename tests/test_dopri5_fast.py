@@ -269,7 +269,7 @@ def test_batch_segments_shared_only_between_equal_pushes():
            dataclasses.replace(base, push=Push(t=1.5, theta_dot=0.3)),
            dataclasses.replace(base, push=Push(t=1.0, theta_dot=0.3), name="again")]
     inputs = dopri5._Inputs()
-    n_out, t = inputs.grid(base.sim)
+    n_out, t, _ = inputs.grid(base.sim)
     segs = [inputs.segments(sc, t) for sc in scs]
     for sc, seg in zip(scs, segs):
         ref = dopri5.segments(sc, t)

@@ -118,9 +118,10 @@ class Controller:
         """The registered family of :attr:`variant`."""
         return registry.get(self.variant)
 
-    @property
+    @cached_property
     def structure(self) -> ControllerStructure:
-        """What fixes the graph of the law (variant, believed actuation, fuzzy system)."""
+        """What fixes the graph of the law (variant, believed actuation, fuzzy system); once
+        per frozen instance."""
         return ControllerStructure(self.variant, self.actuation, self.fuzzy)
 
     def param_vector(self) -> np.ndarray:

@@ -2,6 +2,7 @@
 ``TimeResponseData``: ``.t``, ``.states``, ``.plot()``, plus the columns and metrics."""
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +65,8 @@ class SimResult:
         """Keep the driver's :class:`~wipcas.sim.metrics.Reduction` of the columns (dopri5's
         C pass), for :attr:`metrics` to use while the result still holds exactly those
         columns, read-only (see :meth:`kept_reduction`)."""
-        self._reduced = (reduction, self.columns, dict(self.columns), self.t, self.scenario)
+        cols = self.columns
+        self._reduced = (reduction, cols, tuple(cols), tuple(cols.values()), self.t, self.scenario)
 
     def kept_reduction(self):
         """The kept Reduction if it is still that of the columns: the same ``t``, scenario
@@ -74,14 +76,14 @@ class SimResult:
         kept = self._reduced
         if kept is None:
             return None
-        red, cols, snap, t, sc = kept
+        red, cols, names, arrays, t, sc = kept
         c = self.columns
-        if c is not cols or self.t is not t or self.scenario is not sc or len(c) != len(snap):
+        if c is not cols or self.t is not t or self.scenario is not sc or len(c) != len(names):
             return None
-        for k, v in snap.items():
-            w = c.get(k)
-            if w is not v or w.flags.writeable:
-                return None
+        if tuple(c) != names or not all(map(operator.is_, c.values(), arrays)):
+            return None
+        if any(a.flags.writeable for a in arrays):
+            return None
         return red
 
     @property

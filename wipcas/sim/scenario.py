@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 
 from wipcas.control import registry
 from wipcas.control.controllers import Controller
@@ -165,12 +166,12 @@ class Noise:
         object.__setattr__(self, "seed", validation.integer("noise.seed", self.seed, 0))
         object.__setattr__(self, "rate_hz", _positive("noise.rate_hz", self.rate_hz))
 
-    @property
+    @cached_property
     def std(self) -> tuple[float, ...]:
-        """Standard deviations in STATE_NAMES order."""
+        """Standard deviations in STATE_NAMES order (once per frozen instance)."""
         return tuple(getattr(self, name) for name in STATE_NAMES)
 
-    @property
+    @cached_property
     def active(self) -> bool:
         """True if any standard deviation is positive."""
         return any(v > 0 for v in self.std)

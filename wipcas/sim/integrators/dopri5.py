@@ -38,6 +38,7 @@ import ctypes
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -90,6 +91,12 @@ class Segments:
     end: np.ndarray
     kick: np.ndarray
     noise: np.ndarray
+
+    @cached_property
+    def addresses(self) -> tuple[int, int, int]:
+        """The addresses of ``end``, ``noise`` and ``kick`` (for the C run; taken once, as a
+        shared entry serves many runs)."""
+        return _addr(self.end), _addr(self.noise), _addr(self.kick)
 
 
 def breakpoints(sc, tgrid: np.ndarray) -> np.ndarray:
@@ -294,14 +301,14 @@ class _Inputs:
         return hit
 
     def grid(self, o) -> tuple[int, np.ndarray]:
-        """(n_out, t): the output grid of ``[sim]`` ``o`` (read-only, shared)."""
+        """(n_out, t, address of t): the output grid of ``[sim]`` ``o`` (read-only, shared)."""
         key = (o.t_end, o.dt_out)
         hit = self._grids.get(key)
         if hit is None:
             n_out = int(round(o.t_end / o.dt_out))
             t = np.arange(n_out + 1) * o.dt_out
             t.flags.writeable = False
-            hit = self._keep(self._grids, key, (n_out, t))
+            hit = self._keep(self._grids, key, (n_out, t, _addr(t)))
         return hit
 
     def segments(self, sc, t: np.ndarray) -> Segments:
@@ -334,7 +341,7 @@ class _Job:
     def __init__(self, cl: ClosedLoop, sc, eng: Engine, inputs: _Inputs, outputs: bool = True):
         o = sc.sim
         opt = inputs.options(o)
-        n_out, grid = inputs.grid(o)
+        n_out, grid, grid_addr = inputs.grid(o)
         self.sc = sc
         self.P, self.X0 = inputs.P_X0(sc)
         self.seg = inputs.segments(sc, grid)
@@ -348,8 +355,9 @@ class _Job:
             self.block = xaddr = daddr = None
         self.info = np.empty(I_N)
         seg = self.seg
-        self.s = _Run(_addr(self.P), _addr(self.X0), n_out, _addr(self.t), len(seg.end),
-                      _addr(seg.end), _addr(seg.noise), _addr(seg.kick),
+        end_addr, noise_addr, kick_addr = seg.addresses
+        self.s = _Run(_addr(self.P), _addr(self.X0), n_out, grid_addr, len(seg.end),
+                      end_addr, noise_addr, kick_addr,
                       opt.rtol, opt.atol, o.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT,
                       opt.max_steps, xaddr, daddr, n_out + 1, eng.mcol_addr, POS_TOL, ANG_TOL,
                       sc.controller.torque_limit, _addr(self.info))
