@@ -58,6 +58,7 @@ __all__ = [
     "Trajectory",
     "make_trajectory",
     "initial_posture",
+    "start_posture",
     "key_names",
     "trajectory_function",
     "Segment",
@@ -517,9 +518,13 @@ def initial_posture(traj: Trajectory, x_e0: float, y_e0: float,
             f"traj = {traj!r} (type {type(traj).__name__}); allowed: a Trajectory "
             "(see make_trajectory)"
         )
-    x_e = _check_real("x_e0", x_e0)
-    y_e = _check_real("y_e0", y_e0)
-    phi_e = _check_real("phi_e0", phi_e0)
+    return start_posture(traj, _check_real("x_e0", x_e0), _check_real("y_e0", y_e0),
+                         _check_real("phi_e0", phi_e0))
+
+
+def start_posture(traj: Trajectory, x_e: float, y_e: float, phi_e: float):
+    """:func:`initial_posture` for values already checked (a Scenario's ``Initial`` is
+    validated when it is made): the same numbers, without the checks."""
     x_d, y_d, phi_d = traj._start
     phi = phi_d - phi_e
     c, s = math.cos(phi), math.sin(phi)

@@ -41,7 +41,7 @@ from wipcas.control.controllers import ControllerStructure, law
 from wipcas.model.exported import STATE_NAMES, Actuation, PlantVariant
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.model.params import PARAM_NAMES
-from wipcas.control.trajectory import (REF_NAMES, TrajectoryKind, initial_posture, key_names,
+from wipcas.control.trajectory import (REF_NAMES, TrajectoryKind, start_posture, key_names,
                                        trajectory_function)
 
 FREEZE_MARGIN = 0.2
@@ -118,7 +118,7 @@ def initial_state(scenario, a0=None) -> np.ndarray:
     ``scenario.initial``, adaptive parameters from ``Controller.initial_adaptive`` (or
     ``a0``, its value, if the caller has it already)."""
     ini = scenario.initial
-    X0, Y0, phi0 = initial_posture(scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
+    X0, Y0, phi0 = start_posture(scenario.trajectory, ini.x_e, ini.y_e, ini.phi_e)
     x0 = np.array([X0, Y0, phi0, ini.theta, ini.v, ini.omega, ini.theta_dot])
     return np.concatenate([x0, scenario.controller.initial_adaptive() if a0 is None else a0])
 

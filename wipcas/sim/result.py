@@ -36,6 +36,8 @@ COLUMN_UNITS = {
                                      ("m", "m", "rad", "rad", "m/s", "rad/s", "rad/s"))},
 }
 
+_WRITEABLE = operator.attrgetter("flags.writeable")
+
 PANDAS_MISSING = ("SimResult.to_pandas() needs pandas, which is optional: "
                   "pip install 'wipcas[pandas]' (or pip install pandas)")
 
@@ -82,7 +84,7 @@ class SimResult:
             return None
         if tuple(c) != names or not all(map(operator.is_, c.values(), arrays)):
             return None
-        if any(a.flags.writeable for a in arrays):
+        if any(map(_WRITEABLE, arrays)):
             return None
         return red
 
