@@ -508,38 +508,64 @@ def section_peer(sc, args, res):
     # each contender once, back to back, and a round's ratio cancels the drift
     log("[7b] interleaved rounds: baseline, wipcas dopri5, numba peer (single); batches ...")
     rounds = 12 if not args.quick else 1         # each of the 6 orders twice
+    reps = WARM_REPS if not args.quick else 1
     single = {"baseline": res["_fn_baseline"], "wipcas": res["_fn_dopri5"],
               "peer": lambda: peer.run(P, X0, tg, o.rtol, o.atol)}
-    t1 = interleaved(single, rounds)
+    t1 = interleaved(single, rounds, reps)
     batch = {"wipcas": b["_fn"], "peer": lambda: peer.batch(Ps, X0, tg, o.rtol, o.atol)}
-    t2 = interleaved(batch, 4 if not args.quick else 1)
+    t2 = interleaved(batch, 4 if not args.quick else 1)["first"]
+    warm, first = t1["warm"], t1["first"]
     out["interleaved"] = {
-        "label": ("interleaved rounds (each contender once per round, back to back, in "
-                  "every order in turn; the ratio of one round's times, median over "
-                  "rounds): single warm run as in the items "
-                  "above, and the full batch (wipcas with compute_metrics per run)"),
-        "single_rounds": rounds, "batch_rounds": len(t2["wipcas"]),
-        "baseline_over_wipcas": stats(round_ratios(t1, "baseline", "wipcas"), "x"),
-        "peer_over_wipcas": stats(round_ratios(t1, "peer", "wipcas"), "x"),
+        "label": (f"interleaved rounds (each contender takes one turn per round, in every "
+                  f"order in turn; the ratio of one round's times, median over rounds): single "
+                  f"run as in the items above, warm = the median of {reps} calls after the "
+                  "turn's first (the targets' source), first = the turn's first call, right "
+                  "after another contender (caches full of its data); the full batch (wipcas "
+                  "with compute_metrics per run), one call per turn"),
+        "single_rounds": rounds, "warm_calls_per_turn": reps, "batch_rounds": len(t2["wipcas"]),
+        "baseline_over_wipcas": stats(round_ratios(warm, "baseline", "wipcas"), "x"),
+        "peer_over_wipcas": stats(round_ratios(warm, "peer", "wipcas"), "x"),
+        "baseline_over_wipcas_first_call": stats(round_ratios(first, "baseline", "wipcas"), "x"),
+        "peer_over_wipcas_first_call": stats(round_ratios(first, "peer", "wipcas"), "x"),
+        "wipcas_ms": stats([x * 1e3 for x in warm["wipcas"]], "ms"),
+        "wipcas_first_call_ms": stats([x * 1e3 for x in first["wipcas"]], "ms"),
+        "peer_ms": stats([x * 1e3 for x in warm["peer"]], "ms"),
+        "peer_first_call_ms": stats([x * 1e3 for x in first["peer"]], "ms"),
         "batch_peer_over_wipcas": stats(round_ratios(t2, "peer", "wipcas"), "x")}
     return out
 
 
-def interleaved(fns: dict, rounds: int) -> dict:
-    """{name: [seconds per round]}: each callable once per round (after one warm-up call
-    each), round i in the i-th permutation of the callables (cyclically), so that no contender
-    always runs right after the same one: a callable run after the baseline finds the caches
-    full of the baseline's data, and the permutations spread that over all of them."""
+#: timed warm calls per contender's turn in the single-run interleaved rounds
+WARM_REPS = 5
+
+
+def interleaved(fns: dict, rounds: int, reps: int = 0) -> dict:
+    """``{"first": {name: [s per round]}, "warm": {name: [s per round]}}``: each callable is
+    called once untimed before the rounds; in round i the callables take their turns in the
+    i-th permutation of their order (cyclically), so that no contender always runs right after
+    the same one.  A turn is 1 + ``reps`` calls back to back: "first" is the time of its first
+    call (which finds the caches full of the previous contender's data: a run after the
+    baseline pays for that), "warm" the median of the other ``reps`` (empty lists when
+    ``reps`` is 0).  Both are per round, so a ratio of one round's times cancels the drift
+    of this machine's speed."""
     for f in fns.values():
         f()
     orders = list(itertools.permutations(fns))
-    ts = {k: [] for k in fns}
+    first = {k: [] for k in fns}
+    warm = {k: [] for k in fns}
     for i in range(rounds):
         for k in orders[i % len(orders)]:
             t0 = time.perf_counter()
             fns[k]()
-            ts[k].append(time.perf_counter() - t0)
-    return ts
+            first[k].append(time.perf_counter() - t0)
+            if reps:
+                ts = []
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    fns[k]()
+                    ts.append(time.perf_counter() - t0)
+                warm[k].append(statistics.median(ts))
+    return {"first": first, "warm": warm}
 
 
 def round_ratios(ts: dict, num: str, den: str) -> list:
@@ -907,6 +933,7 @@ def summarise(res):
         "single_run_speedup": (il_med("baseline_over_wipcas") or dp["speedup_vs_baseline"])
         if fair else None,
         "single_run_speedup_items": dp["speedup_vs_baseline"] if fair else None,
+        "single_run_speedup_first_call": il_med("baseline_over_wipcas_first_call") if fair else None,
         "single_run_ms": dp["time"]["median"] * 1e3,
         "single_run_what": "dopri5 compiled, warm, 7 states + 33 diagnostics + compute_metrics",
         "rk_single_run_speedup": rk["speedup_vs_baseline"],
@@ -916,6 +943,7 @@ def summarise(res):
         "single_vs_numba_peer": (il_med("peer_over_wipcas")
                                  or ((peer["time"]["median"] / dp["time"]["median"])
                                      if peer.get("time") else None)),
+        "single_vs_numba_peer_first_call": il_med("peer_over_wipcas_first_call"),
         "cold_start_s": cold.get("total_s"),
         "cold_compile_s": cold.get("compile_or_load_s"),
         "rk_cold_start_s": res.get("cold", {}).get("cold", {}).get("total_s"),
@@ -1108,10 +1136,16 @@ def interleaved_text(res) -> str | None:
     if not il:
         return None
     f = lambda k: "%.3g (%.3g-%.3g)" % (il[k]["median"], il[k]["min"], il[k]["max"])   # noqa: E731
-    return (f"interleaved ({il['single_rounds']} single / {il['batch_rounds']} batch rounds, "
+    text = (f"interleaved ({il['single_rounds']} single / {il['batch_rounds']} batch rounds, "
             f"median (min-max) of per-round ratios; the targets' source): baseline / wipcas "
             f"{f('baseline_over_wipcas')}, numba peer / wipcas {f('peer_over_wipcas')}, "
             f"batch numba peer / wipcas {f('batch_peer_over_wipcas')}")
+    if "peer_over_wipcas_first_call" in il:
+        text += (f"; the single runs warm (median of {il['warm_calls_per_turn']} calls per "
+                 f"turn); each turn's first call, right after another contender: baseline / "
+                 f"wipcas {f('baseline_over_wipcas_first_call')}, numba peer / wipcas "
+                 f"{f('peer_over_wipcas_first_call')}")
+    return text
 
 
 README_BEGIN = "<!-- bench-table:begin (written by benchmarks/run.py) -->"

@@ -5,6 +5,7 @@ import math
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -66,6 +67,7 @@ def test_bench_harness_quick_with_numba_peer(tmp_path):
     assert res["summary"]["single_vs_numba_peer"] == il["peer_over_wipcas"]["median"]
     assert res["summary"]["batch_vs_numba_peer"] == il["batch_peer_over_wipcas"]["median"]
     assert len(il["peer_over_wipcas"]["samples"]) == il["single_rounds"] >= 1
+    assert len(il["peer_over_wipcas_first_call"]["samples"]) == il["single_rounds"]
 
 
 @pytest.mark.slow
@@ -177,7 +179,7 @@ def test_interleaved_rounds_rotate_the_order():
     from benchmarks.run import interleaved, round_ratios
     calls = []
     fns = {k: (lambda k=k: calls.append(k)) for k in ("baseline", "wipcas", "peer")}
-    ts = interleaved(fns, 12)
+    ts = interleaved(fns, 12)["first"]
     rounds = [tuple(calls[3 + 3 * i: 6 + 3 * i]) for i in range(12)]   # after the warm-ups
     assert all(sorted(r) == sorted(fns) for r in rounds)
     assert len(set(rounds)) == 6 and all(rounds.count(r) == 2 for r in rounds)
@@ -185,3 +187,30 @@ def test_interleaved_rounds_rotate_the_order():
     assert {("peer", "wipcas"), ("baseline", "wipcas"), ("wipcas", "baseline")} <= after
     assert all(len(v) == 12 for v in ts.values())
     assert len(round_ratios(ts, "baseline", "wipcas")) == 12
+
+
+def test_interleaved_warm_turns_time_the_calls_after_the_first():
+    """With reps, a turn is 1 + reps calls of one contender back to back: "first" times the
+    first call, "warm" the median of the rest (a contender whose first call of a turn is
+    slow, as after another contender's run, shows it in "first" only)."""
+    from benchmarks.run import interleaved
+    calls = []
+    state = {"last": None}
+
+    def make(k, cold, warm):
+        def f():
+            time.sleep(cold if state["last"] != k else warm)
+            state["last"] = k
+            calls.append(k)
+        return f
+    fns = {"a": make("a", 0.004, 0.0), "b": make("b", 0.0, 0.0)}
+    out = interleaved(fns, 4, reps=3)
+    turns = calls[2:]
+    assert len(turns) == 4 * 2 * 4
+    blocks = [turns[i:i + 4] for i in range(0, len(turns), 4)]
+    assert all(len(set(b)) == 1 for b in blocks)          # each turn is one contender's
+    assert all(len(v) == 4 for d in out.values() for v in d.values())
+    # "a" is slow on a call right after "b": every turn's first call but where a round
+    # ends with "a" and the next begins with it (once in these four rounds)
+    assert sum(x >= 0.004 for x in out["first"]["a"]) == 3 and max(out["warm"]["a"]) < 0.004
+    assert interleaved(fns, 2)["warm"] == {"a": [], "b": []}
