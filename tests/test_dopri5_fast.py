@@ -316,7 +316,7 @@ def test_one_segment_fast_path_equals_the_general_path():
 
 def test_initial_posture_from_the_cached_start_equals_the_reference():
     import math
-    from wipcas.control.trajectory import initial_posture, make_trajectory
+    from wipcas.control.trajectory import initial_posture, make_trajectory, start_posture
     for traj in (paper().trajectory, make_trajectory("line", speed=0.7, heading=0.4)):
         ref = traj.reference(0.0)
         x_d, y_d, phi_d = (float(ref[n]) for n in ("x_d", "y_d", "phi_d"))
@@ -324,3 +324,8 @@ def test_initial_posture_from_the_cached_start_equals_the_reference():
         c, s = math.cos(phi), math.sin(phi)
         want = (x_d - (c * 0.1 - s * -0.2), y_d - (s * 0.1 + c * -0.2), phi)
         assert initial_posture(traj, 0.1, -0.2, 0.3) == want
+        assert start_posture(traj, 0.1, -0.2, 0.3) == want      # X(0)'s unchecked twin
+    with pytest.raises(ValueError, match="x_e0"):
+        initial_posture(traj, math.nan, 0.0, 0.0)                # the checked one still checks
+    sc = paper(initial=Initial(x_e=0.1, y_e=-0.2, phi_e=0.3))
+    assert tuple(initial_state(sc)[:3]) == initial_posture(sc.trajectory, 0.1, -0.2, 0.3)
