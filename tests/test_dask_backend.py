@@ -34,8 +34,10 @@ def test_dask_rows_equal_local_rows(cluster):
     dask = DaskBackend(cluster.scheduler_address)
     try:
         assert dask.n_workers == 2 and "dask tcp://127.0.0.1" in dask.name
-        seen = []
+        seen, meanwhile = [], []
+        dask.meanwhile(lambda: meanwhile.append(len(seen)))
         remote = run_points(batch, points, dask, progress=seen.append)
+        assert meanwhile == [0]                  # once, before the first chunk came back
         pids = dask.client.run(lambda: __import__("os").getpid())
     finally:
         dask.close()

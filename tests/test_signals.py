@@ -272,6 +272,54 @@ def test_local_backend_resubmits_once_then_gives_up(tmp_path):
     assert not any(_alive(c) for c in _children(os.getpid()) - before)
 
 
+def _slow_square(i: int):
+    time.sleep(0.2)
+    return [i * i]
+
+
+def test_meanwhile_runs_once_in_this_process_while_the_workers_compute():
+    """``backend.meanwhile(job)``: job runs once, in this process, after the tasks went to
+    the workers and before any result came back; the map's results are unchanged, an
+    Exception from the job is swallowed, and without workers (LocalBackend(1)) it is not run."""
+    b = LocalBackend(2)
+    done, seen = [], []
+    b.meanwhile(lambda: seen.append((os.getpid(), len(done))))
+    tasks = [(i,) for i in range(6)]
+    assert b.map(_slow_square, tasks, lambda i, r: done.append(i)) == [[i * i] for i in range(6)]
+    assert seen == [(os.getpid(), 1)]        # only the first task (run here) had finished
+    assert b.map(_slow_square, tasks) == [[i * i] for i in range(6)] and len(seen) == 1
+
+    def boom():
+        raise ValueError("not needed after all")
+    b.meanwhile(boom)
+    assert b.map(_slow_square, tasks) == [[i * i] for i in range(6)]
+    one = LocalBackend(1)
+    one.meanwhile(lambda: seen.append("no workers"))
+    assert one.map(_slow_square, tasks[:2]) == [[0], [1]] and len(seen) == 1
+
+
+def test_a_signal_during_the_meanwhile_job_ends_the_map():
+    """A signal that arrives during the meanwhile job ends the map even when the job turned
+    it into another exception (an import turns KeyboardInterrupt into ImportError): the
+    Exception is not swallowed then, and no worker is left."""
+    from wipcas.base.interrupt import Interrupted, guard
+    before = _children(os.getpid())
+
+    def interrupted_import():
+        with guard():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(2)
+            except KeyboardInterrupt:
+                raise ImportError("import interrupted") from None
+    b = LocalBackend(2)
+    b.meanwhile(interrupted_import)
+    with pytest.raises(Interrupted):
+        b.map(_slow_square, [(i,) for i in range(6)])
+    time.sleep(0.2)
+    assert not any(_alive(c) for c in _children(os.getpid()) - before)
+
+
 def test_a_child_forked_with_the_handlers_takes_the_default_action(tmp_path):
     """A process forked while wipcas's handlers are installed (a pool worker before its
     initializer resets them) dies of a SIGTERM as it would without a handler: killed by

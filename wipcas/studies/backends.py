@@ -28,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
 from wipcas.base.errors import UsageError
+from wipcas.base.interrupt import raise_if_interrupted
 
 _ADDRESS = re.compile(r"^tcp://[^\s/:]+(:\d+)?/?$")
 _SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
@@ -104,7 +105,30 @@ def _death(procs: list) -> str:
     return f"exited with status {codes[0]}" if codes else "died"
 
 
-class LocalBackend:
+class _Meanwhile:
+    """A backend's one-shot job for this process while its workers compute (:meth:`meanwhile`)."""
+
+    _meanwhile = None
+
+    def meanwhile(self, job) -> None:
+        """Run ``job()`` once in this process while the workers compute the next map's tasks
+        (what the results will need next, e.g. importing the figure module): it then costs no
+        wall time of its own.  Not run when there are no workers (the map runs here).  An
+        Exception from it is ignored (whoever needs its work redoes it and reports there); a
+        KeyboardInterrupt ends the map as any signal does."""
+        self._meanwhile = job
+
+    def _run_meanwhile(self) -> None:
+        job, self._meanwhile = self._meanwhile, None
+        if job is not None:
+            try:
+                job()
+            except Exception:                 # noqa: BLE001  (redone, and reported, later)
+                # unless a signal caused it (an import turns KeyboardInterrupt into ImportError)
+                raise_if_interrupted()
+
+
+class LocalBackend(_Meanwhile):
     """``workers`` processes on this machine (1: in this process, no pool)."""
 
     def __init__(self, workers: int):
@@ -161,6 +185,7 @@ class LocalBackend:
             for i in pending:
                 futures[pool.submit(fn, *tasks[i])] = i
                 procs = procs or list((getattr(pool, "_processes", None) or {}).values())
+            self._run_meanwhile()            # the workers are forked and busy
             for fut in as_completed(futures):
                 i = futures[fut]
                 out[i] = fut.result()
@@ -191,7 +216,7 @@ def _quiet_logs() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
-class DaskBackend:
+class DaskBackend(_Meanwhile):
     """A running Dask distributed cluster (``dask scheduler`` + ``dask worker``).
 
     ``timeout_s`` bounds the connection (also to a listener that accepts and says nothing);
@@ -282,6 +307,7 @@ class DaskBackend:
         futures = []
         try:
             futures = [self.client.submit(fn, *task, pure=False) for task in tasks]
+            self._run_meanwhile()
             index = {f.key: i for i, f in enumerate(futures)}
             pending = set(futures)
             while pending:

@@ -74,6 +74,7 @@ def run(args) -> int:
         print(f"wipcas: note: {args.config} has no [montecarlo] vary/initial and no sensor noise: "
               "every run is the same scenario", file=sys.stderr)
     backend = make_backend(args.workers, args.scheduler, args.dask_timeout)
+    backend.meanwhile(_import_figures)     # matplotlib (0.5 s) while the workers run
     partial = None
     try:
         rows, wall = run_study(scenario, spec, backend, quiet=args.quiet)
@@ -101,6 +102,12 @@ def run(args) -> int:
     print(summary_text(summary))
     print(f"wrote {args.out}: runs.csv, summary.json, settle_time_hist.png, outcome_vs_parameters.png")
     return 0
+
+
+def _import_figures() -> None:
+    """Import the figure module (matplotlib), so that drawing after the runs starts at once
+    (and the histogram's forked child inherits it)."""
+    import wipcas.studies.figures  # noqa: F401
 
 
 #: a figure child still running after this long is killed and its figure drawn here (never a
