@@ -18,6 +18,27 @@ SOURCE = r"""
 #include <string.h>
 #include <time.h>
 #include <pthread.h>
+#include <stdint.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#ifndef MADV_POPULATE_WRITE
+#define MADV_POPULATE_WRITE 23    /* Linux 5.14 */
+#endif
+/* fault a batch run's new output block in with one call: its pages would otherwise fault
+   one by one as the rows are written (a 1000-run batch: 160,000 faults, 0.3 s of kernel time,
+   about half of it saved).  Only page tables change, never a value; an older kernel answers
+   EINVAL, which is ignored (the writes then fault the pages in as before). */
+#include <unistd.h>
+static long wip_page_size(void) { return sysconf(_SC_PAGESIZE); }
+static void wip_populate(const double *p, size_t n, long page) {
+  if (page <= 0) return;
+  uintptr_t a = (uintptr_t) p & ~((uintptr_t) page - 1), e = (uintptr_t) (p + n);
+  (void) madvise((void *) a, e - a, MADV_POPULATE_WRITE);
+}
+#else
+static long wip_page_size(void) { return 0; }
+static void wip_populate(const double *p, size_t n, long page) { (void) p; (void) n; (void) page; }
+#endif
 
 #define WIP_NX @NX@
 #define WIP_ND @ND@
@@ -372,20 +393,25 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
 }
 
 /* a batch: runs[0..n_runs) on n_threads threads, each thread taking whole runs */
-typedef struct { wip_run_t *runs; int n_runs; int next; } wip_pool_t;
+typedef struct { wip_run_t *runs; int n_runs; int next; long page; } wip_pool_t;
 
 static void *wip_worker(void *arg) {
   wip_pool_t *pool = arg;
   for (;;) {
     int i = __atomic_fetch_add(&pool->next, 1, __ATOMIC_SEQ_CST);
     if (i >= pool->n_runs) break;
-    wip_dp5_run(&pool->runs[i]);
+    wip_run_t *r = &pool->runs[i];
+    /* a batch's blocks are new memory (a single run's reuses the last one's: there the
+       call would only cost time) */
+    if (r->Xout) wip_populate(r->Xout, (size_t) 7 * (size_t) r->ld, pool->page);
+    if (r->Dout) wip_populate(r->Dout, (size_t) WIP_ND * (size_t) r->ld, pool->page);
+    wip_dp5_run(r);
   }
   return NULL;
 }
 
 WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
-  wip_pool_t pool = {runs, n_runs, 0};
+  wip_pool_t pool = {runs, n_runs, 0, wip_page_size()};
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
   if (n_threads <= 1) { wip_worker(&pool); return 0; }
