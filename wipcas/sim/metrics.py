@@ -167,14 +167,22 @@ def reduce_columns(result) -> Reduction:
                                    getattr(result.scenario.controller, "torque_limit", math.inf)))
 
 
-def compute_metrics(result) -> dict:
-    """metrics.json content for a :class:`~wipcas.sim.result.SimResult`: from the reduction
-    its driver made of the rows (dopri5's C pass) while the result holds those very columns
-    (``SimResult.kept_reduction()``), else from :func:`reduce_columns`; both give the same
+def reduction_of(result) -> Reduction:
+    """The :class:`Reduction` of a result's rows: a RunSummary's own (``.reduction``), the one
+    its driver made in the same pass while the result still holds those very columns
+    (dopri5: ``SimResult.kept_reduction()``), else :func:`reduce_columns`; all give the same
     numbers (tests/test_dopri5_fast.py)."""
-    kept = getattr(result, "kept_reduction", None)
-    red = kept() if kept is not None else None
-    return metrics_from(result, red if red is not None else reduce_columns(result))
+    red = getattr(result, "reduction", None)
+    if red is None:
+        kept = getattr(result, "kept_reduction", None)
+        red = kept() if kept is not None else None
+    return red if red is not None else reduce_columns(result)
+
+
+def compute_metrics(result) -> dict:
+    """metrics.json content for a :class:`~wipcas.sim.result.SimResult` (from
+    :func:`reduction_of`)."""
+    return metrics_from(result, reduction_of(result))
 
 
 def metrics_from(result, red: Reduction) -> dict:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from wipcas.sim import sampled
-from wipcas.sim.metrics import reduce_columns
+from wipcas.sim.metrics import reduction_of
 from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
 from wipcas.sim.scenario import Implementation, Scenario
@@ -52,12 +52,8 @@ class Batch:
 def row(point: RunPoint, result) -> dict:
     """The row of one run (a SimResult, a SampledResult or a RunSummary): ``run``, the
     varied quantities, then RESULT_COLUMNS."""
-    red = getattr(result, "reduction", None)
-    if red is None and getattr(result, "kept_reduction", None) is not None:
-        red = result.kept_reduction()
+    red = reduction_of(result)
     m = result.metrics          # a SampledResult's include the firmware's own counters
-    if red is None:
-        red = reduce_columns(result)
     peaks = [v for v in m["peak_torque"].values() if v is not None]
     return {
         "run": point.index,

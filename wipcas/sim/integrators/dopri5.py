@@ -252,13 +252,21 @@ def controller_inputs(ctrl) -> tuple[np.ndarray, np.ndarray]:
     if a0 is None:
         a0 = np.array(ctrl.initial_adaptive(), dtype=float)
         a0.flags.writeable = False
-        if len(_ADAPTIVE0) >= _ADAPTIVE0_MAX:
-            try:                            # another thread may be changing it: then skip
-                _ADAPTIVE0.pop(next(iter(_ADAPTIVE0)), None)
-            except (RuntimeError, StopIteration):
-                pass
-        _ADAPTIVE0[key] = a0
+        _keep(_ADAPTIVE0, key, a0, _ADAPTIVE0_MAX)
     return c, a0
+
+
+def _keep(table: dict, key, value, limit: int):
+    """``table[key] = value`` (returned), dropping the oldest entry when the table holds
+    ``limit`` (another thread may be changing it: then the drop is skipped; every entry is
+    immutable, so a lost or doubled entry only costs its recomputation)."""
+    if len(table) >= limit:
+        try:
+            table.pop(next(iter(table)), None)
+        except (RuntimeError, StopIteration):
+            pass
+    table[key] = value
+    return value
 
 
 class _Inputs:
@@ -275,17 +283,6 @@ class _Inputs:
         self._options = {}
         self._segments = {}
 
-    @classmethod
-    def _keep(cls, table: dict, key, value):
-        """``table[key] = value``, dropping the oldest entry when full (another thread may
-        be changing the table: then the drop is skipped; every entry is immutable)."""
-        if len(table) >= cls.MAX:
-            try:
-                table.pop(next(iter(table)), None)
-            except (RuntimeError, StopIteration):
-                pass
-        table[key] = value
-        return value
 
     def P_X0(self, sc):
         """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
@@ -297,7 +294,7 @@ class _Inputs:
         key = (o.rtol, o.atol, o.max_steps)
         hit = self._options.get(key)
         if hit is None:
-            hit = self._keep(self._options, key, Options.from_sim(o))
+            hit = _keep(self._options, key, Options.from_sim(o), self.MAX)
         return hit
 
     def grid(self, o) -> tuple[int, np.ndarray]:
@@ -308,7 +305,7 @@ class _Inputs:
             n_out = int(round(o.t_end / o.dt_out))
             t = np.arange(n_out + 1) * o.dt_out
             t.flags.writeable = False
-            hit = self._keep(self._grids, key, (n_out, t, _addr(t)))
+            hit = _keep(self._grids, key, (n_out, t, _addr(t)), self.MAX)
         return hit
 
     def segments(self, sc, t: np.ndarray) -> Segments:
@@ -323,7 +320,7 @@ class _Inputs:
             hit = segments(sc, t)
             for a in (hit.end, hit.kick, hit.noise):
                 a.flags.writeable = False       # shared by the runs: C only reads them
-            self._keep(self._segments, key, hit)
+            _keep(self._segments, key, hit, self.MAX)
         return hit
 
 

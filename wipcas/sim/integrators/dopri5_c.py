@@ -21,6 +21,7 @@ SOURCE = r"""
 #include <stdint.h>
 #if defined(__linux__)
 #include <sys/mman.h>
+#include <unistd.h>
 #ifndef MADV_POPULATE_WRITE
 #define MADV_POPULATE_WRITE 23    /* Linux 5.14 */
 #endif
@@ -28,7 +29,6 @@ SOURCE = r"""
    one by one as the rows are written (a 1000-run batch: 160,000 faults, 0.3 s of kernel time,
    about half of it saved).  Only page tables change, never a value; an older kernel answers
    EINVAL, which is ignored (the writes then fault the pages in as before). */
-#include <unistd.h>
 static long wip_page_size(void) { return sysconf(_SC_PAGESIZE); }
 static void wip_populate(const double *p, size_t n, long page) {
   if (page <= 0) return;
