@@ -252,6 +252,28 @@ def test_interrupt_flag():
     assert signal.getsignal(signal.SIGINT) is not interrupt._handler   # restored
 
 
+def _swig_like_call():
+    """What a SWIG wrapper does when the signal's handler raises inside it (CasADi's
+    DM.__array__): the KeyboardInterrupt comes back as another exception."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)
+    except KeyboardInterrupt as err:
+        raise SystemError("<function DM.__array__> returned a result with an exception set") \
+            from err
+
+
+def test_a_signal_that_c_code_turned_into_another_exception_is_still_the_signal():
+    # CI caught this: a SIGINT inside CasADi's DM.__array__ left simulate() as SystemError
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.guard():
+            _swig_like_call()
+    assert info.value.signum == signal.SIGINT and isinstance(info.value.__cause__, SystemError)
+    with pytest.raises(ValueError):              # without a signal, an error stays that error
+        with interrupt.guard():
+            raise ValueError("not a signal")
+
+
 # --------------------------------------------------------------------------- non-finite runs
 @pytest.mark.slow
 @pytest.mark.parametrize("section, key", [

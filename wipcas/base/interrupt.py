@@ -112,7 +112,8 @@ def restore(previous: dict) -> None:
 @contextmanager
 def guard():
     """Record SIGINT, SIGTERM and SIGHUP in a flag (and raise :class:`Interrupted`) while
-    active.  Re-entrant; a no-op outside the main thread (signals go to the main thread only).
+    active; any other exception that leaves it after such a signal becomes that
+    :class:`Interrupted` (chained).  Re-entrant; a no-op outside the main thread (signals go to the main thread only).
     A SIGTERM or SIGHUP that is ignored when the outermost guard starts stays ignored."""
     global _depth, _owner
     if threading.current_thread() is not threading.main_thread():
@@ -131,6 +132,13 @@ def guard():
     _depth += 1
     try:
         yield
+    except Exception as err:
+        # C code that the signal interrupted may hand back another exception instead (a SWIG
+        # wrapper: "SystemError: ... returned a result with an exception set"): while the
+        # flag is set, that is the signal, not a result or a failure
+        if _flag.is_set():
+            raise Interrupted(_signum) from err
+        raise
     finally:
         _depth -= 1
         if _depth == 0:
