@@ -274,6 +274,27 @@ def test_a_signal_that_c_code_turned_into_another_exception_is_still_the_signal(
             raise ValueError("not a signal")
 
 
+def test_deferred_holds_a_signal_until_the_block_ends():
+    done = []
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.deferred():
+            with interrupt.deferred():             # nested: held until the outer one ends
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.2)
+                done.append("inner")
+            done.append("outer")
+    assert done == ["inner", "outer"] and info.value.signum == signal.SIGINT
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # restored
+    with interrupt.deferred():                     # no signal: nothing raised
+        done.append("quiet")
+    with pytest.raises(interrupt.Interrupted) as info:   # an error the signal caused
+        with interrupt.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+            raise ImportError("half an import")
+    assert isinstance(info.value.__cause__, ImportError)
+
+
 # --------------------------------------------------------------------------- non-finite runs
 @pytest.mark.slow
 @pytest.mark.parametrize("section, key", [

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from wipcas.base import interrupt
 from wipcas.cli import exitcodes
 from wipcas.studies.backends import LocalBackend
 
@@ -316,6 +317,32 @@ def test_a_signal_during_the_meanwhile_job_ends_the_map():
     b.meanwhile(interrupted_import)
     with pytest.raises(Interrupted):
         b.map(_slow_square, [(i,) for i in range(6)])
+    time.sleep(0.2)
+    assert not any(_alive(c) for c in _children(os.getpid()) - before)
+
+
+def test_the_meanwhile_job_runs_to_its_end_through_a_signal_then_the_map_ends():
+    """A signal during the meanwhile job (an import: cut in half, it printed "Exception
+    ignored in ... _get_module_lock" or aborted the interpreter at exit) does not stop the
+    job; when the job ends, the map ends with Interrupted, and no worker is left."""
+    from wipcas.base.interrupt import Interrupted
+    before = _children(os.getpid())
+    steps = []
+
+    def import_like():
+        os.kill(os.getpid(), signal.SIGTERM)
+        for k in range(20):                 # the handler would raise at the next bytecode
+            time.sleep(0.01)
+            steps.append(k)
+    b = LocalBackend(2)
+    b.meanwhile(import_like)
+    previous = interrupt.install()           # as the command line does
+    try:
+        with pytest.raises(Interrupted) as info:
+            b.map(_slow_square, [(i,) for i in range(6)])
+    finally:
+        interrupt.restore(previous)
+    assert steps == list(range(20)) and info.value.signum == signal.SIGTERM
     time.sleep(0.2)
     assert not any(_alive(c) for c in _children(os.getpid()) - before)
 

@@ -26,6 +26,8 @@ _SIGINT_RAW = int(signal.SIGINT)
 _flag = threading.Event()
 _depth = 0
 _signum = signal.SIGINT
+_defer = 0          # active deferred() blocks
+_arrived = 0        # stopping signals handled in this process so far
 
 
 class Interrupted(KeyboardInterrupt):
@@ -82,8 +84,12 @@ def _handler(signum, frame):
         _signal.signal(signum, _signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
+    global _arrived
     _signum = signum
+    _arrived += 1
     _flag.set()
+    if _defer:
+        return          # inside deferred(): raised when its block ends
     raise Interrupted(signum)
 
 
@@ -144,6 +150,46 @@ def guard():
         if _depth == 0:
             for sig, old in previous.items():
                 _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
+
+
+@contextmanager
+def deferred():
+    """A stopping signal that arrives inside the block is recorded (the flag of
+    :func:`interrupted`) but not raised there: the block runs to its end, and then
+    :class:`Interrupted` is raised.  For work that a signal must not cut in half, such as an
+    import done while the workers compute: a KeyboardInterrupt raised inside importlib is
+    printed as "Exception ignored in ..." and can leave an extension module half initialised
+    (the interpreter then aborted at exit: "Fatal Python error: PyThreadState_Get").
+    Re-entrant; a no-op outside the main thread.  Installs wipcas's handlers for the block
+    if they are not installed (then restores the previous ones), as :func:`guard` does."""
+    global _defer, _owner
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {}
+    if _defer == 0:
+        for sig in _SIGNALS_RAW:
+            current = _signal.getsignal(sig)
+            if current is not _handler and (sig == _SIGINT_RAW or current != _signal.SIG_IGN):
+                previous[sig] = _signal.signal(sig, _handler)
+        if previous:
+            _owner = os.getpid()
+    before = _arrived
+    outermost = _defer == 0
+    _defer += 1
+    try:
+        yield
+    except Exception as err:
+        if outermost and _arrived != before:
+            raise Interrupted(_signum) from err
+        raise
+    finally:
+        _defer -= 1
+        if outermost:
+            for sig, old in previous.items():
+                _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
+    if outermost and _arrived != before:
+        raise Interrupted(_signum)
 
 
 @contextmanager

@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
 from wipcas.base.errors import UsageError
-from wipcas.base.interrupt import raise_if_interrupted
+from wipcas.base.interrupt import deferred
 
 _ADDRESS = re.compile(r"^tcp://[^\s/:]+(:\d+)?/?$")
 _SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
@@ -115,17 +115,20 @@ class _Meanwhile:
         (what the results will need next, e.g. importing the figure module): it then costs no
         wall time of its own.  Not run when there are no workers (the map runs here).  An
         Exception from it is ignored (whoever needs its work redoes it and reports there); a
-        KeyboardInterrupt ends the map as any signal does."""
+        stopping signal during it is held until it ends (:func:`~wipcas.base.interrupt.deferred`)
+        and then ends the map as anywhere else."""
         self._meanwhile = job
 
     def _run_meanwhile(self) -> None:
         job, self._meanwhile = self._meanwhile, None
         if job is not None:
-            try:
-                job()
-            except Exception:                 # noqa: BLE001  (redone, and reported, later)
-                # unless a signal caused it (an import turns KeyboardInterrupt into ImportError)
-                raise_if_interrupted()
+            # a signal waits for the job's end (an import cut in half can abort the
+            # interpreter at exit), then ends the map as anywhere else
+            with deferred():
+                try:
+                    job()
+                except Exception:             # noqa: BLE001  (redone, and reported, later)
+                    pass
 
 
 class LocalBackend(_Meanwhile):
