@@ -122,9 +122,11 @@ def write_run(result, out_dir, formats=("png",), animation: str | None = None) -
     ``animation``: a file name (``.gif`` or ``.mp4``, see :mod:`wipcas.plots.animation`)
     to write the run's animation into the directory (listed in its manifest); None: none."""
     from wipcas.analysis import claims as claims_mod
+    from wipcas.base.interrupt import deferred
     from wipcas.io.config import scenario_to_toml
-    from wipcas.plots.figures import write_figures
     from wipcas.sim.metrics import compute_metrics
+    with deferred():    # matplotlib's extension modules: a signal waits for their import's end
+        from wipcas.plots.figures import write_figures
 
     metrics = compute_metrics(result)
     with staged_dir(out_dir) as staging:

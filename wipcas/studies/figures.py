@@ -4,16 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+from wipcas.base.interrupt import deferred
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+with deferred():        # matplotlib's extension modules: a signal waits for their import's end
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    from wipcas.plots.figures import DPI      # 200 dpi, as the run figures
 import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
 
 from wipcas.sim.outcome import OUTCOMES  # noqa: E402
-
-from wipcas.plots.figures import DPI  # noqa: E402  (200 dpi, as the run figures)
 #: units of the quantities a study varies: vehicle parameters (true vehicle) and initial state
 UNITS = {"m_p": "kg", "m_c": "kg", "m_w": "kg", "J_w": "kg m^2", "J_phi": "kg m^2",
          "J_c": "kg m^2", "r": "m", "l": "m", "d": "m", "g": "m/s^2",
