@@ -115,6 +115,27 @@ def restore(previous: dict) -> None:
         signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
+def _set_handlers(keep_ours: bool = False) -> dict:
+    """Set :func:`_handler` for SIGINT, and for SIGTERM and SIGHUP unless ignored; the raw
+    previous handlers (``keep_ours``: where it is set already, nothing is changed).  The
+    C-level functions of the signal module: signal.signal wraps every handler in an enum,
+    a third of a single dopri5 run's Python time; the raw handlers go back unchanged."""
+    previous = {}
+    for sig in _SIGNALS_RAW:
+        current = _signal.getsignal(sig)
+        if keep_ours and current is _handler:
+            continue
+        if sig == _SIGINT_RAW or current != _signal.SIG_IGN:
+            previous[sig] = _signal.signal(sig, _handler)
+    return previous
+
+
+def _put_back(previous: dict) -> None:
+    """Restore the raw handlers that :func:`_set_handlers` returned."""
+    for sig, old in previous.items():
+        _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
+
+
 @contextmanager
 def guard():
     """Record SIGINT, SIGTERM and SIGHUP in a flag (and raise :class:`Interrupted`) while
@@ -128,13 +149,7 @@ def guard():
     if _depth == 0:
         _flag.clear()
         _owner = os.getpid()
-        previous = {}
-        # the C-level functions of the signal module (signal.signal wraps every handler in
-        # an enum: a third of a single dopri5 run's Python time); the raw previous handlers
-        # go back through _signal.signal unchanged
-        for sig in _SIGNALS_RAW:
-            if sig == _SIGINT_RAW or _signal.getsignal(sig) != _signal.SIG_IGN:
-                previous[sig] = _signal.signal(sig, _handler)
+        previous = _set_handlers()
     _depth += 1
     try:
         yield
@@ -148,8 +163,7 @@ def guard():
     finally:
         _depth -= 1
         if _depth == 0:
-            for sig, old in previous.items():
-                _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
+            _put_back(previous)
 
 
 @contextmanager
@@ -168,10 +182,7 @@ def deferred():
         return
     previous = {}
     if _defer == 0:
-        for sig in _SIGNALS_RAW:
-            current = _signal.getsignal(sig)
-            if current is not _handler and (sig == _SIGINT_RAW or current != _signal.SIG_IGN):
-                previous[sig] = _signal.signal(sig, _handler)
+        previous = _set_handlers(keep_ours=True)
         if previous:
             _owner = os.getpid()
     before = _arrived
@@ -186,8 +197,7 @@ def deferred():
     finally:
         _defer -= 1
         if outermost:
-            for sig, old in previous.items():
-                _signal.signal(sig, old if old is not None else _signal.SIG_DFL)
+            _put_back(previous)
     if outermost and _arrived != before:
         raise Interrupted(_signum)
 
