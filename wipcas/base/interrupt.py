@@ -9,6 +9,8 @@ can call :func:`raise_if_interrupted` and turn it back into :class:`Interrupted`
 is never recorded as a result.  SIGTERM and SIGHUP are handled exactly like
 SIGINT; :func:`install` (the command line's first act) sets the handlers for the
 whole process, so that a signal while the program is still loading is one line too.
+Inside :func:`deferred` a signal waits for the block's end (an import that must not be cut
+in half), and then raises.
 """
 from __future__ import annotations
 
@@ -77,14 +79,13 @@ _owner = os.getpid()
 
 
 def _handler(signum, frame):
-    global _signum
+    global _signum, _arrived
     if os.getpid() != _owner:
         # a forked child: no Interrupted there (it would print a traceback from the
         # worker's bootstrap); the signal's default action, as if it had no handler
         _signal.signal(signum, _signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    global _arrived
     _signum = signum
     _arrived += 1
     _flag.set()
@@ -140,8 +141,9 @@ def _put_back(previous: dict) -> None:
 def guard():
     """Record SIGINT, SIGTERM and SIGHUP in a flag (and raise :class:`Interrupted`) while
     active; any other exception that leaves it after such a signal becomes that
-    :class:`Interrupted` (chained).  Re-entrant; a no-op outside the main thread (signals go to the main thread only).
-    A SIGTERM or SIGHUP that is ignored when the outermost guard starts stays ignored."""
+    :class:`Interrupted` (chained).  Re-entrant; a no-op outside the main thread (signals go
+    to the main thread only).  A SIGTERM or SIGHUP that is ignored when the outermost guard
+    starts stays ignored."""
     global _depth, _owner
     if threading.current_thread() is not threading.main_thread():
         yield
