@@ -189,6 +189,39 @@ def test_avx2_clone_equals_the_baseline_build():
     assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the second case fell
 
 
+def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
+    """The library reads its inputs direct (``arg[i][j]``, no NULL test: the driver passes
+    all four on every call): the generated rhs and diag keep no NULL-tested read, and a run
+    gives the same bits as the library built from CasADi's C as generated (noise, a push,
+    a fall)."""
+    import ctypes
+
+    from wipcas.sim.compiler import generate
+    sc = paper(noise=Noise(theta=0.003, theta_dot=0.01, seed=7), push=Push(t=0.5, theta_dot=0.4))
+    falls = dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
+    cl = closed_loop(structure_of(sc))
+    text = generate([dopri5._cse(cl.rhs_noisy), dopri5._cse(cl.diag)], "probe")
+    reads = len(dopri5._INPUT_READ.findall(text))
+    assert reads > 200                          # CasADi's form of an input read, as matched
+    direct = dopri5.given_inputs(text)
+    assert "? arg[" not in direct and direct.count("=arg[") >= reads
+    fast = dopri5.engine(cl)
+    plain = dopri5.build_engine(cl, direct_inputs=False)
+    if fast is None or plain is None:
+        pytest.skip("no C compiler")
+    for case in (sc, falls):
+        jobs = []
+        for eng in (fast, plain):
+            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
+            eng.lib.wip_dp5_run(ctypes.byref(job.s))
+            jobs.append(job)
+        a, b = jobs
+        k = int(a.info[dopri5.I_K]) + 1
+        assert a.info.tobytes() == b.info.tobytes()
+        assert a.block[:, :k].tobytes() == b.block[:, :k].tobytes()
+    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the second case fell
+
+
 def test_cse_functions_compute_the_same_numbers():
     """The library is generated from the right-hand side and diagnostics with common
     subexpressions merged: fewer operations, every output the same number."""

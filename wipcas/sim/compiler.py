@@ -190,16 +190,18 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
 
 
 def compiled_native(functions: list[ca.Function], name: str, extra_source: str,
-                    symbols: list[str]):
+                    symbols: list[str], source_filter=None):
     """A ``ctypes.CDLL`` of ``functions`` (CasADi C) followed by ``extra_source`` (hand
     written C calling them, e.g. the dopri5 driver), exporting ``symbols``; or None.
+    ``source_filter``: a function of the CasADi C text that returns the text to compile
+    (before ``extra_source`` is appended).
 
     The same cache, key, checksum sidecar, child load test, timeout and fallback rules
     as :func:`compiled` apply (the key hashes the whole C text)."""
-    return _compiled(functions, name, extra_source, list(symbols), _load_native)
+    return _compiled(functions, name, extra_source, list(symbols), _load_native, source_filter)
 
 
-def _compiled(functions, name, extra_source, names, load):
+def _compiled(functions, name, extra_source, names, load, source_filter=None):
     cc = compiler()
     if cc is None:
         _note("no C compiler found")
@@ -207,7 +209,10 @@ def _compiled(functions, name, extra_source, names, load):
     lib = None
     with _lock:
         try:
-            source = generate(functions, name) + extra_source
+            source = generate(functions, name)
+            if source_filter is not None:
+                source = source_filter(source)
+            source += extra_source
             key = library_key(source, cc)
             try:
                 lib = cache_dir() / f"{name}_{key}.so"

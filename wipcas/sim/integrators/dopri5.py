@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 import time
 from dataclasses import dataclass
 from functools import cached_property
@@ -192,13 +193,29 @@ class Engine:
         self.mcol_addr = ctypes.addressof(self.mcol)
 
 
-def build_engine(cl: ClosedLoop, clones: bool = True) -> Engine | None:
+#: an input read in CasADi's generated C, ``arg[i]? arg[i][j] : 0`` (a NULL input reads as 0)
+_INPUT_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+
+
+def given_inputs(source: str) -> str:
+    """CasADi's C of rhs and diag with every input read direct, ``arg[i][j]``.  The driver
+    passes all four inputs (t, X, P, n) on every call (``wip_rhs``, ``wip_diag``), so the
+    NULL test of each of the ~290 reads is dead code; but its branches split the functions
+    into paths, and on some of them the C compiler kept sin and cos of one angle as two libm
+    calls instead of one sincos.  Without them: the same operations in the same order, the
+    same numbers bit for bit (tested), a single run 4-6 % faster."""
+    return _INPUT_READ.sub(r"arg[\1][\2]", source)
+
+
+def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2 clone
-    of the run (tests compare the two)."""
+    of the run; ``direct_inputs=False``: CasADi's C as generated (:func:`given_inputs`);
+    tests compare them."""
     from wipcas.sim.compiler import compiled_native
     extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag, clones)
-    lib = compiled_native([_cse(cl.rhs_noisy), _cse(cl.diag)], cl.tag + "_dp5", extra, SYMBOLS)
+    lib = compiled_native([_cse(cl.rhs_noisy), _cse(cl.diag)], cl.tag + "_dp5", extra, SYMBOLS,
+                          given_inputs if direct_inputs else None)
     return None if lib is None else Engine(cl, lib)
 
 
