@@ -203,7 +203,7 @@ def given_inputs(source: str) -> str:
     NULL test of each of the ~290 reads is dead code; but its branches split the functions
     into paths, and on some of them the C compiler kept sin and cos of one angle as two libm
     calls instead of one sincos.  Without them: the same operations in the same order, the
-    same numbers bit for bit (tested), a single run 4-6 % faster."""
+    same numbers bit for bit (tested), a single run 3-5 % faster."""
     return _INPUT_READ.sub(r"arg[\1][\2]", source)
 
 
