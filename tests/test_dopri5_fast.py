@@ -164,21 +164,18 @@ def test_batch_inputs_equal_pack_and_initial_state():
     assert np.array_equal(a2, other.initial_adaptive())
 
 
-def test_avx2_clone_equals_the_baseline_build():
-    """The library's run is built twice (AVX2 and baseline, picked by the loader): both do
-    the same IEEE operations in the same order, so a run is the same bit for bit whichever
-    clone this machine gets (noise, a push and a fall, to go through every path)."""
-    import ctypes
+def _noise_push_and_fall():
+    """Two scenarios that go through every path of the C driver: noise and a push; a fall."""
     sc = paper(noise=Noise(theta=0.003, theta_dot=0.01, seed=5), push=Push(t=0.5, theta_dot=0.4))
-    falls = dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
-    cl = closed_loop(structure_of(sc))
-    fast = dopri5.engine(cl)
-    base = dopri5.build_engine(cl, clones=False)
-    if fast is None or base is None:
-        pytest.skip("no C compiler")
-    for case in (sc, falls):
+    return sc, dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
+
+
+def _assert_same_bits(cl, cases, one, other):
+    """Each case run by the engines ``one`` and ``other``: the same info and rows, byte for byte."""
+    import ctypes
+    for case in cases:
         jobs = []
-        for eng in (fast, base):
+        for eng in (one, other):
             job = dopri5._Job(cl, case, eng, dopri5._Inputs())
             eng.lib.wip_dp5_run(ctypes.byref(job.s))
             jobs.append(job)
@@ -186,7 +183,20 @@ def test_avx2_clone_equals_the_baseline_build():
         k = int(a.info[dopri5.I_K]) + 1
         assert a.info.tobytes() == b.info.tobytes()
         assert a.block[:, :k].tobytes() == b.block[:, :k].tobytes()
-    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the second case fell
+    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the last case fell
+
+
+def test_avx2_clone_equals_the_baseline_build():
+    """The library's run is built twice (AVX2 and baseline, picked by the loader): both do
+    the same IEEE operations in the same order, so a run is the same bit for bit whichever
+    clone this machine gets (noise, a push and a fall, to go through every path)."""
+    cases = _noise_push_and_fall()
+    cl = closed_loop(structure_of(cases[0]))
+    fast = dopri5.engine(cl)
+    base = dopri5.build_engine(cl, clones=False)
+    if fast is None or base is None:
+        pytest.skip("no C compiler")
+    _assert_same_bits(cl, cases, fast, base)
 
 
 def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
@@ -194,12 +204,9 @@ def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
     all four on every call): the generated rhs and diag keep no NULL-tested read, and a run
     gives the same bits as the library built from CasADi's C as generated (noise, a push,
     a fall)."""
-    import ctypes
-
     from wipcas.sim.compiler import generate
-    sc = paper(noise=Noise(theta=0.003, theta_dot=0.01, seed=7), push=Push(t=0.5, theta_dot=0.4))
-    falls = dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
-    cl = closed_loop(structure_of(sc))
+    cases = _noise_push_and_fall()
+    cl = closed_loop(structure_of(cases[0]))
     text = generate([dopri5._cse(cl.rhs_noisy), dopri5._cse(cl.diag)], "probe")
     reads = len(dopri5._INPUT_READ.findall(text))
     assert reads > 200                          # CasADi's form of an input read, as matched
@@ -209,17 +216,7 @@ def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
     plain = dopri5.build_engine(cl, direct_inputs=False)
     if fast is None or plain is None:
         pytest.skip("no C compiler")
-    for case in (sc, falls):
-        jobs = []
-        for eng in (fast, plain):
-            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
-            eng.lib.wip_dp5_run(ctypes.byref(job.s))
-            jobs.append(job)
-        a, b = jobs
-        k = int(a.info[dopri5.I_K]) + 1
-        assert a.info.tobytes() == b.info.tobytes()
-        assert a.block[:, :k].tobytes() == b.block[:, :k].tobytes()
-    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the second case fell
+    _assert_same_bits(cl, cases, fast, plain)
 
 
 def test_cse_functions_compute_the_same_numbers():

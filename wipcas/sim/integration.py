@@ -72,23 +72,21 @@ def result_of(sc, raw: RawRun) -> SimResult:
     """SimResult from a driver's grid rows 0..ending.k (see :func:`ending_of`)."""
     keep, fell, t_fall, diverged, message = ending_of(sc, raw)
     t, X, D = raw.t, raw.X, raw.D
-    if raw.owned:              # the run's own arrays (dopri5: one read-only block, a column per row)
+    if raw.owned:              # the run's own arrays (dopri5: one read-only block, a row each)
         cols = {"t": t[:keep]}
         cols.update(zip(STATE_NAMES, X[:keep].T))
         cols.update(zip(raw.diag_names, D[:keep].T))
-        res = SimResult(cols["t"], cols, fell, t_fall, diverged, message,
-                        time.perf_counter() - raw.t_start, sc, stop=raw.ending.stop)
-        if raw.reduction is not None:
-            res.keep_reduction(raw.reduction)
-        return res
     else:
         cols = {"t": t[:keep].copy()}
         for i, name in enumerate(STATE_NAMES):
             cols[name] = X[:keep, i].copy()
         for i, name in enumerate(raw.diag_names):
             cols[name] = D[:keep, i].copy()
-    return SimResult(cols["t"], cols, fell, t_fall, diverged, message,
-                     time.perf_counter() - raw.t_start, sc, stop=raw.ending.stop)
+    res = SimResult(cols["t"], cols, fell, t_fall, diverged, message,
+                    time.perf_counter() - raw.t_start, sc, stop=raw.ending.stop)
+    if raw.owned and raw.reduction is not None:     # the driver reduced exactly these rows
+        res.keep_reduction(raw.reduction)
+    return res
 
 
 def summary_of(sc, raw: RawRun) -> RunSummary:

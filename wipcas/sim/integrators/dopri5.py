@@ -287,8 +287,8 @@ def _keep(table: dict, key, value, limit: int):
 
 
 class _Inputs:
-    """What runs share, computed once per process (``_SHARED``): the controller's parameter vector c
-    and Theta-hat(0) (:func:`controller_inputs`; a Monte Carlo study varies the true vehicle,
+    """What runs share, computed once per process (``_SHARED``): the controller's parameter
+    vector c and Theta-hat(0) (:func:`controller_inputs`; a Monte Carlo study varies the true vehicle,
     not the controller), the validated tolerances and the output grid of each ``[sim]``, and
     the segments of runs without noise (a function of the push and the grid then)."""
 
@@ -299,7 +299,6 @@ class _Inputs:
         self._grids = {}
         self._options = {}
         self._segments = {}
-
 
     def P_X0(self, sc):
         """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
