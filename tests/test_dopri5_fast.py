@@ -219,6 +219,22 @@ def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
     _assert_same_bits(cl, cases, fast, plain)
 
 
+def test_diagnostics_four_rows_at_a_time_equal_diag_row_by_row():
+    """The grid rows' diagnostics are evaluated four rows at a time by diag's lane-wise
+    twin (the rows wait, the metrics take them in order): a run gives the same bits as
+    the library that calls CasADi's diag row by row (noise, a push, a fall: rows left
+    waiting when the run stops)."""
+    cases = _noise_push_and_fall()
+    cl = closed_loop(structure_of(cases[0]))
+    fast = dopri5.engine(cl)
+    rows = dopri5.build_engine(cl, lanes=False)
+    if fast is None or rows is None:
+        pytest.skip("no C compiler")
+    assert fast.lanes and not rows.lanes
+    assert (int(round(cases[0].sim.t_end / cases[0].sim.dt_out)) + 1) % 4 != 0   # a last, partial four
+    _assert_same_bits(cl, cases, fast, rows)
+
+
 def test_cse_functions_compute_the_same_numbers():
     """The library is generated from the right-hand side and diagnostics with common
     subexpressions merged: fewer operations, every output the same number."""

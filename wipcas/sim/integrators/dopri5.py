@@ -46,7 +46,7 @@ import numpy as np
 
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.sim.closedloop import ClosedLoop, initial_state, pack
-from wipcas.sim.integrators import dopri5_c
+from wipcas.sim.integrators import dopri5_c, lanes_c
 from wipcas.sim.integrators.common import RawRun, kept_rows, noise_samples
 from wipcas.sim.metrics import ANG_TOL, POS_TOL, Reduction
 from wipcas.sim.integrators.cvodes import check_max_steps, check_tolerances
@@ -178,9 +178,10 @@ SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
 class Engine:
     """The compiled dopri5 library of one closed loop (owned by it: ``ClosedLoop.engine``)."""
 
-    def __init__(self, cl: ClosedLoop, lib):
+    def __init__(self, cl: ClosedLoop, lib, lanes: bool = False):
         self.cl = cl
         self.lib = lib
+        self.lanes = lanes        # the rows' diagnostics by diag's lane-wise twin
         self.lib.wip_dp5_run.argtypes = [ctypes.POINTER(_Run)]
         self.lib.wip_dp5_run.restype = ctypes.c_int
         self.lib.wip_dp5_batch.argtypes = [ctypes.POINTER(_Run), ctypes.c_int, ctypes.c_int]
@@ -198,25 +199,51 @@ _INPUT_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
 
 
 def given_inputs(source: str) -> str:
-    """CasADi's C of rhs and diag with every input read direct, ``arg[i][j]``.  The driver
-    passes all four inputs (t, X, P, n) on every call (``wip_rhs``, ``wip_diag``), so the
-    NULL test of each of the ~290 reads is dead code; but its branches split the functions
-    into paths, and on some of them the C compiler kept sin and cos of one angle as two libm
-    calls instead of one sincos.  Without them: the same operations in the same order, the
-    same numbers bit for bit (tested), a single run 3-5 % faster."""
-    return _INPUT_READ.sub(r"arg[\1][\2]", source)
+    """CasADi's C of rhs and diag with every input read direct, ``arg[i][j]``, and its fmin
+    and fmax inlined (:data:`MIN_MAX`).  The driver passes all four inputs (t, X, P, n) on
+    every call (``wip_rhs``, ``wip_diag``), so the NULL test of each of the ~290 reads is
+    dead code; but its branches split the functions into paths, and on some of them the C
+    compiler kept sin and cos of one angle as two libm calls instead of one sincos.
+    Without them: the same operations in the same order, the same numbers bit for bit
+    (tested), a single run 3-5 % faster."""
+    text = _INPUT_READ.sub(r"arg[\1][\2]", source)
+    for fn, op in (("fmin", "<"), ("fmax", ">")):
+        text = text.replace(f"  return {fn}(x, y);\n", MIN_MAX.format(fn=fn, op=op))
+    return text
 
 
-def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True) -> Engine | None:
+#: glibc's fmin and fmax on x86-64 (minsd / maxsd; a NaN operand gives the other), written
+#: out in CasADi's casadi_fmin and casadi_fmax: 16 libm calls per rhs call fewer, the same
+#: numbers bit for bit (tested on -0, +0, +-1, NaN, inf against the machine's libm)
+MIN_MAX = """#if defined(__x86_64__) && defined(__GLIBC__)
+  return (x {op} y || y != y) ? x : y;      /* glibc's {fn} on x86-64 (wipcas) */
+#else
+  return {fn}(x, y);
+#endif
+"""
+
+
+def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True,
+                 lanes: bool = True) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2 clone
     of the run; ``direct_inputs=False``: CasADi's C as generated (:func:`given_inputs`);
-    tests compare them."""
+    ``lanes=False``: the grid rows' diagnostics by CasADi's diag row by row, not by its
+    lane-wise twin four rows at a time (:mod:`~wipcas.sim.integrators.lanes_c`; also the
+    fallback for a diag with an operation the twin does not print); tests compare them."""
     from wipcas.sim.compiler import compiled_native
-    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag, clones)
-    lib = compiled_native([_cse(cl.rhs_noisy), _cse(cl.diag)], cl.tag + "_dp5", extra, SYMBOLS,
+    diag = _cse(cl.diag)
+    diag4 = None
+    if lanes:
+        name4 = cl.diag.name() + "_lanes"
+        try:
+            diag4 = (name4, lanes_c.source(diag, name4, shared=(2,), attributes="WIP_CLONES "))
+        except lanes_c.Unsupported:
+            diag4 = None
+    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag, clones, diag4)
+    lib = compiled_native([_cse(cl.rhs_noisy), diag], cl.tag + "_dp5", extra, SYMBOLS,
                           given_inputs if direct_inputs else None)
-    return None if lib is None else Engine(cl, lib)
+    return None if lib is None else Engine(cl, lib, diag4 is not None)
 
 
 def _cse(f: ca.Function) -> ca.Function:

@@ -122,11 +122,13 @@ static void wip_rhs(wip_work_t *wk, double t, const double *X, const double *n, 
   wk->nrhs++;
 }
 
+#ifdef WIP_SCALAR_DIAG
 static void wip_diag(wip_work_t *wk, double t, const double *X, const double *n, double *D) {
   wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = wk->P; wk->arg[3] = n;
   wk->res[0] = D;
   @DIAG@(wk->arg, wk->res, wk->iw, wk->w, 0);
 }
+#endif
 
 WIP_INLINE double wip_rms(const double *v, const double *scale) {
   double s = 0.0;
@@ -158,22 +160,17 @@ WIP_INLINE void wip_dense(double x, double h, const double *restrict y_old, cons
     y[i] = y_old[i] + h * (Q[0][i] * x + Q[1][i] * x2 + Q[2][i] * x3 + Q[3][i] * x4);
 }
 
-/* one grid row: states, diagnostics, and the running metrics */
-static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const double *n,
-                     double *D) {
-  double t = r->tgrid[k];
-  int finite = 1;
-  const size_t ld = (size_t) r->ld;
-  if (r->Xout) for (int i = 0; i < 7; i++) r->Xout[(size_t) i * ld + k] = X[i];
-  for (int i = 0; i < 7; i++) if (!isfinite(X[i])) finite = 0;
-  wip_diag(wk, t, X, n, D);
-  if (r->Dout) for (int j = 0; j < WIP_ND; j++) r->Dout[(size_t) j * ld + k] = D[j];
-  for (int i = 0; i < WIP_ND; i++) if (!isfinite(D[i])) finite = 0;
+@LANES@
+/* the running metrics of grid row k (states' theta and finiteness, its diagnostics: column j
+   at D[s j]) */
+#define D(j) D[(size_t) s * (size_t) (j)]
+static void wip_row_metrics(wip_run_t *r, int k, double theta, int finite, const double *D, int s) {
+  for (int i = 0; i < WIP_ND; i++) if (!isfinite(D(i))) finite = 0;
   double *info = r->info;
   if (!finite && info[I_NONFIN] < 0) info[I_NONFIN] = k;
   /* maxima over the finite values (-1: none yet) */
-  if (isfinite(X[3]) && fabs(X[3]) > info[I_MAXTH]) info[I_MAXTH] = fabs(X[3]);
-  double tl = D[r->mcol[3]], tr = D[r->mcol[4]];
+  if (isfinite(theta) && fabs(theta) > info[I_MAXTH]) info[I_MAXTH] = fabs(theta);
+  double tl = D(r->mcol[3]), tr = D(r->mcol[4]);
   if (isfinite(tl) && fabs(tl) > info[I_PEAKL]) info[I_PEAKL] = fabs(tl);
   if (isfinite(tr) && fabs(tr) > info[I_PEAKR]) info[I_PEAKR] = fabs(tr);
   /* a saturated row: max(|tau_l|, |tau_r|) >= limit, NaN propagating (as numpy.maximum) */
@@ -181,12 +178,67 @@ static void wip_emit(wip_run_t *r, wip_work_t *wk, int k, const double *X, const
   if (isfinite(r->torque_limit) && !isnan(al) && !isnan(ar) && (al > ar ? al : ar) >= r->torque_limit)
     info[I_NSAT] += 1.0;
   /* the last row's values (the final errors of the metrics) */
-  info[I_XE] = D[r->mcol[0]]; info[I_YE] = D[r->mcol[1]]; info[I_PHIE] = D[r->mcol[2]];
-  info[I_THPREV] = k > 0 ? info[I_THETA] : X[3]; info[I_THETA] = X[3];
-  int ok = fabs(D[r->mcol[0]]) < r->pos_tol && fabs(D[r->mcol[1]]) < r->pos_tol
-        && fabs(D[r->mcol[2]]) < r->ang_tol && fabs(X[3]) < r->ang_tol;
+  info[I_XE] = D(r->mcol[0]); info[I_YE] = D(r->mcol[1]); info[I_PHIE] = D(r->mcol[2]);
+  info[I_THPREV] = k > 0 ? info[I_THETA] : theta; info[I_THETA] = theta;
+  int ok = fabs(D(r->mcol[0])) < r->pos_tol && fabs(D(r->mcol[1])) < r->pos_tol
+        && fabs(D(r->mcol[2])) < r->ang_tol && fabs(theta) < r->ang_tol;
   if (!ok) info[I_LASTBAD] = k;
   info[I_LASTOK] = ok;
+}
+#undef D
+
+/* Grid rows wait here in fours, lane-major (element j of row l at [4 j + l]), for their
+   diagnostics at four points in one call (@DIAG4@: the same operations lane by lane as
+   @DIAG@, so the same numbers).  The metrics take the rows in order when they are flushed;
+   nothing in the integration reads them, so waiting changes no number.  The rows waiting
+   are consecutive (k[l] = k[0] + l): each diagnostic's m values are one store into Dout. */
+typedef struct {
+  int m, k[4], xfin[4];
+  double t[4], X[WIP_NX * 4], n[7 * 4], D[(WIP_ND > 0 ? WIP_ND : 1) * 4];
+} wip_rows_t;
+
+static void wip_flush(wip_run_t *r, wip_work_t *wk, wip_rows_t *q) {
+  const int m = q->m;
+  if (m == 0) return;
+  for (int l = m; l < 4; l++) {          /* unused lanes: a copy of row 0 (finite inputs) */
+    q->t[l] = q->t[0];
+    for (int i = 0; i < WIP_NX; i++) q->X[4 * i + l] = q->X[4 * i];
+    for (int i = 0; i < 7; i++) q->n[4 * i + l] = q->n[4 * i];
+  }
+#ifdef WIP_SCALAR_DIAG
+  for (int l = 0; l < 4; l++) {          /* @DIAG@ row by row (no lane-wise twin) */
+    double X[WIP_NX], n[7], D[WIP_ND > 0 ? WIP_ND : 1];
+    for (int i = 0; i < WIP_NX; i++) X[i] = q->X[4 * i + l];
+    for (int i = 0; i < 7; i++) n[i] = q->n[4 * i + l];
+    wip_diag(wk, q->t[l], X, n, D);
+    for (int j = 0; j < WIP_ND; j++) q->D[4 * j + l] = D[j];
+  }
+#else
+  const double *arg[4] = {q->t, q->X, wk->P, q->n};
+  double *res[1] = {q->D};
+  @DIAG4@(arg, res);
+#endif
+  const size_t ld = (size_t) r->ld;
+  if (r->Dout)
+    for (int j = 0; j < WIP_ND; j++)
+      memcpy(r->Dout + (size_t) j * ld + q->k[0], q->D + 4 * j, (size_t) m * sizeof(double));
+  for (int l = 0; l < m; l++) wip_row_metrics(r, q->k[l], q->X[4 * 3 + l], q->xfin[l], q->D + l, 4);
+  q->m = 0;
+}
+
+/* one grid row: its states now, its diagnostics and metrics when four rows wait */
+static void wip_emit(wip_run_t *r, wip_work_t *wk, wip_rows_t *q, int k, const double *X,
+                     const double *n) {
+  const size_t ld = (size_t) r->ld;
+  if (r->Xout) for (int i = 0; i < 7; i++) r->Xout[(size_t) i * ld + k] = X[i];
+  int finite = 1;
+  for (int i = 0; i < 7; i++) if (!isfinite(X[i])) finite = 0;
+  if (q->m > 0 && k != q->k[q->m - 1] + 1) wip_flush(r, wk, q);   /* (never: rows go one by one) */
+  const int l = q->m;
+  q->k[l] = k; q->t[l] = r->tgrid[k]; q->xfin[l] = finite;
+  for (int i = 0; i < WIP_NX; i++) q->X[4 * i + l] = X[i];
+  for (int i = 0; i < 7; i++) q->n[4 * i + l] = n[i];
+  if (++q->m == 4) wip_flush(r, wk, q);
 }
 
 /* the x in (0, 1] where |theta| first reaches the fall angle on the dense output
@@ -226,14 +278,16 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
   const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
   const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
   double y[WIP_NX], y_new[WIP_NX], ytmp[WIP_NX], f[WIP_NX], scale[WIP_NX], err[WIP_NX];
-  double K[7][WIP_NX], Q[4][WIP_NX], D[WIP_ND > 0 ? WIP_ND : 1];
+  double K[7][WIP_NX], Q[4][WIP_NX];
+  wip_rows_t rows;
+  rows.m = 0;
   const double t_end = r->tgrid[r->n_out];
   double t = 0.0, t_deadline = wip_now() + r->max_wall_s;
   int stop = ST_COMPLETED, k_next = 1, seg = 0, fell_pending = 0;
   long long nstep = 0, nrej = 0, steps_here = 0;
   memcpy(y, r->X0, sizeof y);
   const double *n = r->seg_noise;
-  wip_emit(r, &wk, 0, y, n, D);
+  wip_emit(r, &wk, &rows, 0, y, n);
   wip_rhs(&wk, t, y, n, f);
   /* initial step (SciPy select_initial_step, order 4, over [0, t_end]) */
   double h_abs;
@@ -257,7 +311,7 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
       seg++;
       n = r->seg_noise + 7 * (size_t) seg;
       while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
-        wip_emit(r, &wk, k_next, y, n, D);
+        wip_emit(r, &wk, &rows, k_next, y, n);
         steps_here = 0;
         if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
         k_next++;
@@ -354,7 +408,7 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
     while (have_q && k_next <= r->n_out && r->tgrid[k_next] < t_new) {
       double x = (r->tgrid[k_next] - t) / h;
       wip_dense(x, h, y, (const double (*)[WIP_NX]) Q, ytmp);
-      wip_emit(r, &wk, k_next, ytmp, n, D);
+      wip_emit(r, &wk, &rows, k_next, ytmp, n);
       steps_here = 0;
       if (fabs(ytmp[3]) >= fall) { stop = ST_FELL; break; }
       k_next++;
@@ -365,7 +419,7 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
     t = t_new;
     if (t < t_bound) {
       while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
-        wip_emit(r, &wk, k_next, y, n, D);
+        wip_emit(r, &wk, &rows, k_next, y, n);
         steps_here = 0;
         if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
         k_next++;
@@ -373,6 +427,7 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
       if (stop != ST_COMPLETED) break;
     }
   }
+  wip_flush(r, &wk, &rows);              /* the rows still waiting for diagnostics */
   if (stop == ST_FELL) {
     info[I_K] = k_next;
     if (!fell_pending || !isfinite(info[I_TFALL])) {   /* a grid row saw it first: interpolate */
@@ -431,10 +486,16 @@ WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2
 """
 
 
-def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True) -> str:
+def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True,
+           diag4: tuple[str, str] | None = None) -> str:
     """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``);
     ``clones=False``: the baseline build only, no AVX2 clone (to test that both clones give
-    the same numbers)."""
-    text = (SOURCE.replace("@RHS@", rhs).replace("@DIAG@", diag)
-            .replace("@NX@", str(nx)).replace("@ND@", str(nd)))
+    the same numbers); ``diag4``: (name, C) of diag's lane-wise twin
+    (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same clones), else the rows'
+    diagnostics are ``diag`` called row by row."""
+    name4, lanes = diag4 if diag4 is not None else ("", "")
+    text = (SOURCE.replace("@LANES@", lanes).replace("@RHS@", rhs).replace("@DIAG@", diag)
+            .replace("@DIAG4@", name4).replace("@NX@", str(nx)).replace("@ND@", str(nd)))
+    if diag4 is None:
+        text = "\n#define WIP_SCALAR_DIAG 1" + text
     return text if clones else "\n#define WIP_NO_CLONES 1" + text

@@ -1,0 +1,229 @@
+"""Lane-wise C of a CasADi SXFunction: the function evaluated at four points at once.
+
+:func:`source` walks the function's instruction list (the same list CasADi's
+``CodeGenerator`` prints, one operation per line) and prints each operation on GCC vector
+values of four doubles (``__attribute__((vector_size(32)))``, which clang also accepts).
+Each lane does exactly the IEEE operation, in exactly the order, of CasADi's scalar C:
+
+* ``+ - * /``, negation, ``2.*x``, ``x*x``, ``1./x`` are the same operations lane by lane
+  (the library is compiled with ``-ffp-contract=off``: no fused multiply-add in either);
+* ``fabs`` clears the sign bit; comparisons, ``!``, ``&&``, ``||`` and ``c ? x : 0`` give
+  1.0, 0.0 or ``x`` through bit masks; CasADi's ``casadi_sign`` is two masks;
+* ``fmin`` and ``fmax`` are glibc's on x86-64 written out: ``a < b || b != b ? a : b``
+  (``>`` for fmax), which agrees with it bit for bit on every pair of -0, +0, +-1, NaN,
+  inf (a test checks it against the libm of the machine); elsewhere libm's, per lane;
+* every libm function (sin, exp, tanh, pow, ...) is called per lane with the lane's
+  value, so it gives libm's number; sin and cos of one value are one ``sincos`` call per
+  lane, as gcc pairs them in CasADi's scalar C (glibc's sincos gives sin and cos bit for
+  bit: a test checks it).
+
+So lane ``l`` of the result is the scalar function's value at point ``l``, bit for bit
+(tested against CasADi's C at seeded random points and at special values).  The gain is
+in the arithmetic: on AVX2 one instruction does four lanes.
+
+Layout: input ``i`` is read lane-major (element ``j`` of lane ``l`` at ``arg[i][4 j + l]``)
+unless ``i`` is in ``shared`` (one value per element for all lanes: ``arg[i][j]``);
+every output is written lane-major.  Only dense inputs and outputs are supported; an
+operation outside :data:`UNARY_LIBM`, :data:`BINARY_LIBM` and the arithmetic set raises
+:class:`Unsupported` (the caller then evaluates the scalar function lane by lane).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+#: lanes per value (four doubles: one AVX2 register)
+LANES = 4
+
+
+class Unsupported(ValueError):
+    """The function has an operation or a sparsity :func:`source` does not print."""
+
+
+#: operations printed as a libm call per lane (CasADi prints these C names; hypot, log1p,
+#: expm1 through casadi_* wrappers that call the C99 function)
+UNARY_LIBM = {
+    "OP_SIN": "sin", "OP_COS": "cos", "OP_TAN": "tan", "OP_ASIN": "asin", "OP_ACOS": "acos",
+    "OP_ATAN": "atan", "OP_SINH": "sinh", "OP_COSH": "cosh", "OP_TANH": "tanh",
+    "OP_ASINH": "asinh", "OP_ACOSH": "acosh", "OP_ATANH": "atanh", "OP_EXP": "exp",
+    "OP_LOG": "log", "OP_SQRT": "sqrt", "OP_FLOOR": "floor", "OP_CEIL": "ceil",
+    "OP_ERF": "erf", "OP_LOG1P": "log1p", "OP_EXPM1": "expm1"}
+BINARY_LIBM = {"OP_POW": "pow", "OP_CONSTPOW": "pow", "OP_ATAN2": "atan2", "OP_FMOD": "fmod",
+               "OP_COPYSIGN": "copysign", "OP_HYPOT": "hypot", "OP_REMAINDER": "remainder"}
+_ARITH = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
+_COMPARE = {"OP_LT": "<", "OP_LE": "<=", "OP_EQ": "==", "OP_NE": "!="}
+_OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+#: the vector types and helpers (once per C file: guarded)
+PRELUDE = r"""
+#ifndef WIP_LANES_PRELUDE
+#define WIP_LANES_PRELUDE
+/* ---- lane-wise helpers (wipcas.sim.integrators.lanes_c) ---- */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"   /* the helpers are inlined: no vector crosses a call */
+#endif
+typedef double wip_v4 __attribute__((vector_size(32)));
+typedef double wip_v4u __attribute__((vector_size(32), aligned(8)));
+typedef long long wip_m4 __attribute__((vector_size(32)));
+#define WIP_V4_INLINE static inline __attribute__((always_inline))
+WIP_V4_INLINE wip_v4 wip_v4_splat(double a) { wip_v4 v = {a, a, a, a}; return v; }
+WIP_V4_INLINE wip_v4 wip_v4_sel(wip_m4 m, wip_v4 a, wip_v4 b) {
+  return (wip_v4) ((m & (wip_m4) a) | (~m & (wip_m4) b));
+}
+WIP_V4_INLINE wip_v4 wip_v4_bool(wip_m4 m) { return (wip_v4) (m & (wip_m4) wip_v4_splat(1.0)); }
+WIP_V4_INLINE wip_v4 wip_v4_fabs(wip_v4 x) {
+  wip_m4 mag = {0x7fffffffffffffffLL, 0x7fffffffffffffffLL, 0x7fffffffffffffffLL,
+                0x7fffffffffffffffLL};
+  return (wip_v4) ((wip_m4) x & mag);
+}
+/* casadi_sign: x < 0 ? -1 : x > 0 ? 1 : x */
+WIP_V4_INLINE wip_v4 wip_v4_sign(wip_v4 x) {
+  wip_v4 z = wip_v4_splat(0.0);
+  return wip_v4_sel((wip_m4) (x < z), wip_v4_splat(-1.0),
+                    wip_v4_sel((wip_m4) (x > z), wip_v4_splat(1.0), x));
+}
+#define WIP_V4_UNARY(f) WIP_V4_INLINE wip_v4 wip_v4_##f(wip_v4 x) { \
+  wip_v4 r = {f(x[0]), f(x[1]), f(x[2]), f(x[3])}; return r; }
+#define WIP_V4_BINARY(f) WIP_V4_INLINE wip_v4 wip_v4_##f(wip_v4 x, wip_v4 y) { \
+  wip_v4 r = {f(x[0], y[0]), f(x[1], y[1]), f(x[2], y[2]), f(x[3], y[3])}; return r; }
+#if defined(__x86_64__) && defined(__GLIBC__)
+/* glibc's fmin and fmax on x86-64 (minsd/maxsd, a NaN operand gives the other one) */
+WIP_V4_INLINE wip_v4 wip_v4_fmin(wip_v4 a, wip_v4 b) {
+  return wip_v4_sel((wip_m4) (a < b) | (wip_m4) (b != b), a, b);
+}
+WIP_V4_INLINE wip_v4 wip_v4_fmax(wip_v4 a, wip_v4 b) {
+  return wip_v4_sel((wip_m4) (a > b) | (wip_m4) (b != b), a, b);
+}
+#else
+WIP_V4_BINARY(fmin)
+WIP_V4_BINARY(fmax)
+#endif
+WIP_V4_INLINE void wip_v4_sincos(wip_v4 x, wip_v4 *s, wip_v4 *c) {
+  double s0, s1, s2, s3, c0, c1, c2, c3;
+  __builtin_sincos(x[0], &s0, &c0); __builtin_sincos(x[1], &s1, &c1);
+  __builtin_sincos(x[2], &s2, &c2); __builtin_sincos(x[3], &s3, &c3);
+  wip_v4 vs = {s0, s1, s2, s3}, vc = {c0, c1, c2, c3};
+  *s = vs; *c = vc;
+}
+#endif
+"""
+
+
+def _const(c: float) -> str:
+    if math.isnan(c):
+        return "NAN"
+    if math.isinf(c):
+        return "INFINITY" if c > 0 else "-INFINITY"
+    return repr(float(c))
+
+
+def _dense(sp: ca.Sparsity) -> bool:
+    return sp.nnz() == sp.numel()
+
+
+def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "") -> str:
+    """C of ``static void name(const double *const *arg, double *const *res)``: ``f`` at
+    four points (module docstring: layout, ``shared`` inputs); ``attributes`` precede the
+    definition (e.g. target clones).  Raises :class:`Unsupported`."""
+    if not f.is_a("SXFunction"):
+        raise Unsupported(f"{f.name()} is not an SXFunction")
+    if f.has_free():
+        raise Unsupported(f"{f.name()} has free variables")
+    for i in range(f.n_in()):
+        if not _dense(f.sparsity_in(i)):
+            raise Unsupported(f"{f.name()} input {f.name_in(i)} is sparse")
+    for i in range(f.n_out()):
+        if not _dense(f.sparsity_out(i)):
+            raise Unsupported(f"{f.name()} output {f.name_out(i)} is sparse")
+    n = f.n_instructions()
+    ops = [_OPS.get(f.instruction_id(k), str(f.instruction_id(k))) for k in range(n)]
+    ins = [list(f.instruction_input(k)) for k in range(n)]
+    outs = [list(f.instruction_output(k)) for k in range(n)]
+    # the value in each work slot: the instruction that wrote it (sin and cos of one value)
+    writer: dict[int, int] = {}
+    trig: dict[tuple[int, str], int] = {}
+    nwork = 0
+    for k, op in enumerate(ops):
+        if op in ("OP_SIN", "OP_COS"):
+            trig[(writer.get(ins[k][0], -1), op)] = k
+        if op != "OP_OUTPUT":
+            writer[outs[k][0]] = k
+            nwork = max(nwork, outs[k][0] + 1)
+    paired = {src for (src, op) in trig if op == "OP_SIN" and (src, "OP_COS") in trig}
+    lines = []
+    libm = set()
+    writer.clear()
+    done_pairs: set[int] = set()
+    for k, op in enumerate(ops):
+        i, o = ins[k], outs[k]
+        w = lambda j: f"w{i[j]}"          # noqa: E731 -- operand j of this instruction
+        if op == "OP_INPUT":
+            src, el = i
+            if src in shared:
+                e = f"wip_v4_splat(arg[{src}][{el}])"
+            else:
+                e = f"*(const wip_v4u *) (arg[{src}] + {LANES * el})"
+        elif op == "OP_OUTPUT":
+            dst, el = o
+            lines.append(f"  *(wip_v4u *) (res[{dst}] + {LANES * el}) = w{i[0]};")
+            continue
+        elif op == "OP_CONST":
+            e = f"wip_v4_splat({_const(f.instruction_constant(k))})"
+        elif op == "OP_ASSIGN":
+            e = w(0)
+        elif op in _ARITH:
+            e = f"{w(0)} {_ARITH[op]} {w(1)}"
+        elif op == "OP_NEG":
+            e = f"-{w(0)}"
+        elif op == "OP_TWICE":
+            e = f"wip_v4_splat(2.) * {w(0)}"
+        elif op == "OP_SQ":
+            e = f"{w(0)} * {w(0)}"
+        elif op == "OP_INV":
+            e = f"wip_v4_splat(1.) / {w(0)}"
+        elif op == "OP_FABS":
+            e = f"wip_v4_fabs({w(0)})"
+        elif op == "OP_SIGN":
+            e = f"wip_v4_sign({w(0)})"
+        elif op in ("OP_FMIN", "OP_FMAX"):
+            e = f"wip_v4_{op[3:].lower()}({w(0)}, {w(1)})"
+        elif op in _COMPARE:
+            e = f"wip_v4_bool((wip_m4) ({w(0)} {_COMPARE[op]} {w(1)}))"
+        elif op == "OP_NOT":
+            e = f"wip_v4_bool((wip_m4) ({w(0)} == wip_v4_splat(0.)))"
+        elif op in ("OP_AND", "OP_OR"):
+            c = "&" if op == "OP_AND" else "|"
+            e = (f"wip_v4_bool((wip_m4) ({w(0)} != wip_v4_splat(0.)) {c} "
+                 f"(wip_m4) ({w(1)} != wip_v4_splat(0.)))")
+        elif op == "OP_IF_ELSE_ZERO":
+            e = f"(wip_v4) ((wip_m4) ({w(0)} != wip_v4_splat(0.)) & (wip_m4) {w(1)})"
+        elif op in ("OP_SIN", "OP_COS") and writer.get(i[0], -1) in paired:
+            src = writer[i[0]]
+            if src not in done_pairs:
+                lines.append(f"  wip_v4 s{src}, c{src};")
+                lines.append(f"  wip_v4_sincos({w(0)}, &s{src}, &c{src});")
+                done_pairs.add(src)
+            e = f"{'s' if op == 'OP_SIN' else 'c'}{src}"
+        elif op in UNARY_LIBM:
+            libm.add((UNARY_LIBM[op], 1))
+            e = f"wip_v4_{UNARY_LIBM[op]}({w(0)})"
+        elif op in BINARY_LIBM:
+            libm.add((BINARY_LIBM[op], 2))
+            e = f"wip_v4_{BINARY_LIBM[op]}({w(0)}, {w(1)})"
+        else:
+            raise Unsupported(f"{f.name()}: operation {op} at instruction {k}")
+        lines.append(f"  w{o[0]} = {e};")
+        writer[o[0]] = k
+    helpers = "".join(f"#ifndef WIP_V4_HAVE_{fn}\n#define WIP_V4_HAVE_{fn}\n"
+                      f"WIP_V4_{'UNARY' if arity == 1 else 'BINARY'}({fn})\n#endif\n"
+                      for fn, arity in sorted(libm))
+    sig = ", ".join(f"{f.name_in(i)}[{f.nnz_in(i)}]" for i in range(f.n_in()))
+    sig_out = ", ".join(f"{f.name_out(i)}[{f.nnz_out(i)}]" for i in range(f.n_out()))
+    decl = ", ".join(f"w{j}" for j in range(nwork)) if nwork else ""
+    head = (f"/* {name}: {f.name()}:({sig})->({sig_out}) at {LANES} points (wipcas.sim."
+            f"integrators.lanes_c); inputs lane-major except shared {sorted(shared)} */\n")
+    body = "\n".join(lines)
+    return (PRELUDE + helpers + head
+            + f"{attributes}static void {name}(const double *const *arg, double *const *res) {{\n"
+            + (f"  wip_v4 {decl};\n" if decl else "") + body + "\n}\n")
