@@ -1,5 +1,6 @@
 """The lane-wise C of a CasADi function (:mod:`wipcas.sim.integrators.lanes_c`) against
-CasADi's own C of the same function, compiled into the same library: bit for bit, at
+CasADi's own C of the same function as generated, compiled into the same library: bit for
+bit (a NaN: any NaN), at
 seeded random points of the closed loop's rhs and diag, and at special values (-0, +0,
 NaN, inf, huge) for every operation the emitter prints; glibc's sincos against its sin
 and cos; what it refuses."""
@@ -20,11 +21,13 @@ from wipcas.sim.scenario import Noise, Scenario, SimOptions
 L = lanes_c.LANES
 
 
-def _library(f: ca.Function, shared=()):
-    """One library with CasADi's C of ``f`` and its lane-wise twin; ``one(args)`` and
-    ``four(args)`` call them (None without a C compiler)."""
+def _library(f: ca.Function, shared=(), pointers=False):
+    """One library with CasADi's C of ``f`` and its lane-wise twin (``pointers``: each
+    lane's inputs and outputs in their own arrays); ``probe_one`` and ``probe_four`` call
+    them (None without a C compiler)."""
     name = f.name()
-    extra = lanes_c.source(f, "probe_lanes", shared=shared) + f"""
+    extra = lanes_c.source(f, "probe_lanes", shared=shared, in_pointers=pointers,
+                           out_pointers=pointers) + f"""
 __attribute__((visibility("default"))) void probe_four(const double **arg, double **res) {{
   probe_lanes(arg, res);
 }}
@@ -33,25 +36,31 @@ __attribute__((visibility("default"))) int probe_one(const double **arg, double 
   return {name}(arg, res, iw, w, 0);
 }}
 """
-    lib = compiled_native([f], "lanes_probe", extra, ["probe_four", "probe_one"],
-                          dopri5.given_inputs)
-    return lib
+    return compiled_native([f], "lanes_probe", extra, ["probe_four", "probe_one"])
 
 
 def _ptrs(arrays):
     return (ctypes.c_void_p * len(arrays))(*[a.ctypes.data for a in arrays])
 
 
-def _check(f, lib, points, shared=()):
+def _check(f, lib, points, shared=(), pointers=False):
     """points[l][i]: input i of lane l; every lane of the twin = CasADi's C at that point."""
-    ins = []
-    for i in range(f.n_in()):
-        if i in shared:
-            ins.append(np.ascontiguousarray(points[0][i], dtype=float))
-        else:
-            ins.append(np.ascontiguousarray(np.stack([points[l][i] for l in range(L)], axis=1).ravel()))
-    outs = [np.full(f.nnz_out(j) * L, 7.0) for j in range(f.n_out())]
-    lib.probe_four(_ptrs(ins), _ptrs(outs))
+    if pointers:
+        ins = [np.ascontiguousarray(points[0 if i in shared else l][i], dtype=float)
+               for i in range(f.n_in()) for l in range(L)]
+        lane_outs = [np.full(f.nnz_out(j), 7.0) for j in range(f.n_out()) for l in range(L)]
+        lib.probe_four(_ptrs(ins), _ptrs(lane_outs))
+        outs = [np.stack(lane_outs[L * j:L * (j + 1)], axis=1).ravel() for j in range(f.n_out())]
+    else:
+        ins = []
+        for i in range(f.n_in()):
+            if i in shared:
+                ins.append(np.ascontiguousarray(points[0][i], dtype=float))
+            else:
+                ins.append(np.ascontiguousarray(np.stack([points[l][i] for l in range(L)],
+                                                         axis=1).ravel()))
+        outs = [np.full(f.nnz_out(j) * L, 7.0) for j in range(f.n_out())]
+        lib.probe_four(_ptrs(ins), _ptrs(outs))
     for l in range(L):
         one = [np.full(f.nnz_out(j), 7.0) for j in range(f.n_out())]
         lib.probe_one(_ptrs([np.ascontiguousarray(points[l][i] if i not in shared
@@ -59,18 +68,24 @@ def _check(f, lib, points, shared=()):
                              for i in range(f.n_in())]), _ptrs(one))
         for j in range(f.n_out()):
             got = outs[j].reshape(-1, L)[:, l]
-            assert got.tobytes() == one[j].tobytes(), (f.name(), l, j, got, one[j])
+            # the same bits, except that a NaN is any NaN: the sign and payload of NaN + NaN
+            # follow the order in which the compiler puts a commutative operation's operands
+            same = (got.view(np.int64) == one[j].view(np.int64)) | (np.isnan(got) & np.isnan(one[j]))
+            assert same.all(), (f.name(), l, j, np.nonzero(~same), got[~same], one[j][~same])
 
 
-@pytest.mark.parametrize("which", ["rhs", "diag"])
-def test_closed_loop_functions_four_points_at_once_equal_casadis_c(which):
+@pytest.mark.parametrize("which, pointers", [("rhs", True), ("rhs", False), ("diag", False)])
+def test_closed_loop_functions_four_points_at_once_equal_casadis_c(which, pointers):
     """rhs and diag of the paper loop (every adaptive weight, noise, t) at 40 x 4 seeded
-    random points, P shared: each lane gives CasADi's C bit for bit."""
+    random points, lane-major with P shared (the rows' diagnostics) or each lane's own
+    arrays (the batch's right-hand side; P differs per lane): each lane gives CasADi's C
+    bit for bit."""
     sc = Scenario.paper("corrected", sim=SimOptions(t_end=1.0, integrator="dopri5"),
                         noise=Noise(theta=0.003, seed=1))
     cl = closed_loop(structure_of(sc))
     f = dopri5._cse(cl.rhs_noisy if which == "rhs" else cl.diag)
-    lib = _library(f, shared=(2,))
+    shared = () if pointers else (2,)
+    lib = _library(f, shared=shared, pointers=pointers)
     if lib is None:
         pytest.skip("no C compiler")
     rng = np.random.default_rng(18)
@@ -78,13 +93,13 @@ def test_closed_loop_functions_four_points_at_once_equal_casadis_c(which):
     for trial in range(40):
         scale = (0.1, 1.0, 5.0)[trial % 3]
         pts = [[rng.uniform(0, 20, 1), rng.normal(0, scale, cl.nx),
-                P, rng.normal(0, 0.01, 7)]
+                P if shared else P * rng.uniform(0.8, 1.2, P.size), rng.normal(0, 0.01, 7)]
                for _ in range(L)]
         if trial % 5 == 0:                   # signed zeros in some lanes' states and noise
             pts[1][1][:9] = 0.0
             pts[2][1][:9] = -0.0
             pts[3][3][:] = -0.0
-        _check(f, lib, pts, shared=(2,))
+        _check(f, lib, pts, shared=shared, pointers=pointers)
 
 
 def _every_operation():
@@ -101,7 +116,8 @@ def _every_operation():
     return ca.Function("every_op", [x, ca.vertcat(y, z)], [ca.vertcat(*outs)])
 
 
-def test_every_printed_operation_at_special_values_equals_casadis_c():
+@pytest.mark.parametrize("pointers", [False, True])
+def test_every_printed_operation_at_special_values_equals_casadis_c(pointers):
     """Every operation the emitter prints, at pairs of -0, +0, +-1, +-0.5, NaN, +-inf,
     1e300, a subnormal and ordinary numbers (so also glibc's fmin and fmax written out
     against the machine's libm, and the masks of the comparisons and of if_else)."""
@@ -109,7 +125,7 @@ def test_every_printed_operation_at_special_values_equals_casadis_c():
     ops = {lanes_c._OPS[f.instruction_id(k)] for k in range(f.n_instructions())}
     assert {"OP_FMIN", "OP_FMAX", "OP_SIGN", "OP_IF_ELSE_ZERO", "OP_POW", "OP_CONSTPOW",
             "OP_NOT", "OP_AND", "OP_OR", "OP_TWICE", "OP_INV", "OP_SQ"} <= ops
-    lib = _library(f)
+    lib = _library(f, pointers=pointers)
     if lib is None:
         pytest.skip("no C compiler")
     special = [0.0, -0.0, 1.0, -1.0, 0.5, -0.5, np.nan, -np.nan, np.inf, -np.inf, 1e300,
@@ -121,7 +137,7 @@ def test_every_printed_operation_at_special_values_equals_casadis_c():
         chunk = pairs[i:i + L]
         chunk += chunk[:L - len(chunk)]
         pts = [[np.array([a]), np.array([b, rng.choice(special)])] for a, b in chunk]
-        _check(f, lib, pts)
+        _check(f, lib, pts, pointers=pointers)
 
 
 def test_glibc_sincos_gives_its_sin_and_cos():

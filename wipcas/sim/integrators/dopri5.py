@@ -178,10 +178,11 @@ SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
 class Engine:
     """The compiled dopri5 library of one closed loop (owned by it: ``ClosedLoop.engine``)."""
 
-    def __init__(self, cl: ClosedLoop, lib, lanes: bool = False):
+    def __init__(self, cl: ClosedLoop, lib, lanes: bool = False, batch_lanes: bool = False):
         self.cl = cl
         self.lib = lib
-        self.lanes = lanes        # the rows' diagnostics by diag's lane-wise twin
+        self.lanes = lanes              # the rows' diagnostics by diag's lane-wise twin
+        self.batch_lanes = batch_lanes  # a batch thread: four runs by rhs's lane-wise twin
         self.lib.wip_dp5_run.argtypes = [ctypes.POINTER(_Run)]
         self.lib.wip_dp5_run.restype = ctypes.c_int
         self.lib.wip_dp5_batch.argtypes = [ctypes.POINTER(_Run), ctypes.c_int, ctypes.c_int]
@@ -228,22 +229,27 @@ def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2 clone
     of the run; ``direct_inputs=False``: CasADi's C as generated (:func:`given_inputs`);
-    ``lanes=False``: the grid rows' diagnostics by CasADi's diag row by row, not by its
-    lane-wise twin four rows at a time (:mod:`~wipcas.sim.integrators.lanes_c`; also the
-    fallback for a diag with an operation the twin does not print); tests compare them."""
+    ``lanes=False``: without the lane-wise twins of rhs and diag
+    (:mod:`~wipcas.sim.integrators.lanes_c`): the grid rows' diagnostics by CasADi's diag
+    row by row, and a batch thread one run at a time (also the fallback for a function
+    with an operation the twins do not print); tests compare them."""
     from wipcas.sim.compiler import compiled_native
-    diag = _cse(cl.diag)
-    diag4 = None
-    if lanes:
-        name4 = cl.diag.name() + "_lanes"
-        try:
-            diag4 = (name4, lanes_c.source(diag, name4, shared=(2,), attributes="WIP_CLONES "))
-        except lanes_c.Unsupported:
-            diag4 = None
-    extra = dopri5_c.source(cl.rhs_noisy.name(), cl.diag.name(), cl.nx, cl.n_diag, clones, diag4)
-    lib = compiled_native([_cse(cl.rhs_noisy), diag], cl.tag + "_dp5", extra, SYMBOLS,
+    rhs, diag = _cse(cl.rhs_noisy), _cse(cl.diag)
+    twins = {}
+    # diag: the rows lane-major, P shared; rhs: each lane's own arrays (four runs)
+    for key, f, layout in (("diag4", diag, {"shared": (2,)}),
+                           ("rhs4", rhs, {"in_pointers": True, "out_pointers": True})):
+        if lanes:
+            name4 = f.name() + "_lanes"
+            try:
+                twins[key] = (name4, lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout))
+            except lanes_c.Unsupported:
+                pass
+    extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag, clones,
+                            twins.get("diag4"), twins.get("rhs4"))
+    lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
                           given_inputs if direct_inputs else None)
-    return None if lib is None else Engine(cl, lib, diag4 is not None)
+    return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
 
 
 def _cse(f: ca.Function) -> ca.Function:

@@ -105,9 +105,9 @@ typedef struct {
   double *info;              /* I_N */
 } wip_run_t;
 
+/* the scratch of the scalar CasADi calls (one per thread) */
 typedef struct {
   casadi_int *iw; casadi_real *w; const casadi_real **arg; casadi_real **res;
-  const double *P; long long nrhs;
 } wip_work_t;
 
 static double wip_now(void) {
@@ -115,16 +115,36 @@ static double wip_now(void) {
   return (double) ts.tv_sec + 1e-9 * (double) ts.tv_nsec;
 }
 
-static void wip_rhs(wip_work_t *wk, double t, const double *X, const double *n, double *Xdot) {
-  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = wk->P; wk->arg[3] = n;
+static int wip_work_init(wip_work_t *wk) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
+  @RHS@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  @DIAG@_work(&a2, &r2, &i2, &w2);
+  if (a2 > sz_arg) sz_arg = a2;
+  if (r2 > sz_res) sz_res = r2;
+  if (i2 > sz_iw) sz_iw = i2;
+  if (w2 > sz_w) sz_w = w2;
+  wk->arg = malloc((size_t) (sz_arg + 1) * sizeof(*wk->arg));
+  wk->res = malloc((size_t) (sz_res + 1) * sizeof(*wk->res));
+  wk->iw = malloc((size_t) (sz_iw + 1) * sizeof(*wk->iw));
+  wk->w = malloc((size_t) (sz_w + 1) * sizeof(*wk->w));
+  return (wk->arg && wk->res && wk->iw && wk->w) ? 0 : -1;
+}
+
+static void wip_work_free(wip_work_t *wk) {
+  free(wk->arg); free(wk->res); free(wk->iw); free(wk->w);
+}
+
+static void wip_rhs(wip_work_t *wk, double t, const double *X, const double *P, const double *n,
+                    double *Xdot) {
+  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = P; wk->arg[3] = n;
   wk->res[0] = Xdot;
   @RHS@(wk->arg, wk->res, wk->iw, wk->w, 0);
-  wk->nrhs++;
 }
 
 #ifdef WIP_SCALAR_DIAG
-static void wip_diag(wip_work_t *wk, double t, const double *X, const double *n, double *D) {
-  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = wk->P; wk->arg[3] = n;
+static void wip_diag(wip_work_t *wk, double t, const double *X, const double *P, const double *n,
+                     double *D) {
+  wk->arg[0] = &t; wk->arg[1] = X; wk->arg[2] = P; wk->arg[3] = n;
   wk->res[0] = D;
   @DIAG@(wk->arg, wk->res, wk->iw, wk->w, 0);
 }
@@ -210,11 +230,11 @@ static void wip_flush(wip_run_t *r, wip_work_t *wk, wip_rows_t *q) {
     double X[WIP_NX], n[7], D[WIP_ND > 0 ? WIP_ND : 1];
     for (int i = 0; i < WIP_NX; i++) X[i] = q->X[4 * i + l];
     for (int i = 0; i < 7; i++) n[i] = q->n[4 * i + l];
-    wip_diag(wk, q->t[l], X, n, D);
+    wip_diag(wk, q->t[l], X, r->P, n, D);
     for (int j = 0; j < WIP_ND; j++) q->D[4 * j + l] = D[j];
   }
 #else
-  const double *arg[4] = {q->t, q->X, wk->P, q->n};
+  const double *arg[4] = {q->t, q->X, r->P, q->n};
   double *res[1] = {q->D};
   @DIAG4@(arg, res);
 #endif
@@ -253,104 +273,140 @@ static double wip_fall_x(double h, const double *y_old, const double Q[][WIP_NX]
   return hi;
 }
 
-WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
-  @RHS@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  @DIAG@_work(&a2, &r2, &i2, &w2);
-  if (a2 > sz_arg) sz_arg = a2;
-  if (r2 > sz_res) sz_res = r2;
-  if (i2 > sz_iw) sz_iw = i2;
-  if (w2 > sz_w) sz_w = w2;
-  wip_work_t wk;
-  wk.arg = malloc((size_t) (sz_arg + 1) * sizeof(*wk.arg));
-  wk.res = malloc((size_t) (sz_res + 1) * sizeof(*wk.res));
-  wk.iw = malloc((size_t) (sz_iw + 1) * sizeof(*wk.iw));
-  wk.w = malloc((size_t) (sz_w + 1) * sizeof(*wk.w));
-  wk.P = r->P; wk.nrhs = 0;
-  double *info = r->info;
-  for (int i = 0; i < I_N; i++) info[i] = 0.0;
-  info[I_NONFIN] = -1; info[I_LASTBAD] = -1; info[I_TFALL] = NAN;
-  info[I_MAXTH] = -1; info[I_PEAKL] = -1; info[I_PEAKR] = -1;
-  if (!wk.arg || !wk.res || !wk.iw || !wk.w) {
-    free(wk.arg); free(wk.res); free(wk.iw); free(wk.w);
-    return -1;
-  }
-  const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
-  const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
+/* ---- one run as a lane ----
+   A run is a lane: wip_lane_advance() goes on from where the lane stopped until it needs
+   the right-hand side at (rq_t, rq_y, n) into rq_out, and returns 1 (or 0 when the run has
+   ended).  Whoever drives the lane evaluates that and calls it again: a single run calls
+   @RHS@ (wip_dp5_run); a batch thread evaluates the requests of four lanes -- four runs --
+   in one call of @RHS@'s lane-wise twin (wip_dp5_batch).  Both give the same numbers, so a
+   run does exactly the same operations in the same order whoever drives it. */
+enum { PC_START, PC_INIT1, PC_INIT2, PC_LOOP, PC_S2, PC_S3, PC_S4, PC_S5, PC_S6, PC_S7, PC_DONE };
+
+typedef struct {
+  wip_run_t *r;
+  int pc, stop, k_next, seg, fell_pending, rejected;
+  long long nstep, nrej, steps_here, nrhs;
+  double t, t_deadline, t_end, h_abs, h, t_new, min_step, h0, d1;
+  const double *n;                               /* the held noise of the segment */
+  double rq_t; const double *rq_y; double *rq_out;  /* the right-hand side it waits for */
   double y[WIP_NX], y_new[WIP_NX], ytmp[WIP_NX], f[WIP_NX], scale[WIP_NX], err[WIP_NX];
   double K[7][WIP_NX], Q[4][WIP_NX];
   wip_rows_t rows;
-  rows.m = 0;
-  const double t_end = r->tgrid[r->n_out];
-  double t = 0.0, t_deadline = wip_now() + r->max_wall_s;
-  int stop = ST_COMPLETED, k_next = 1, seg = 0, fell_pending = 0;
-  long long nstep = 0, nrej = 0, steps_here = 0;
-  memcpy(y, r->X0, sizeof y);
-  const double *n = r->seg_noise;
-  wip_emit(r, &wk, &rows, 0, y, n);
-  wip_rhs(&wk, t, y, n, f);
+} wip_lane_t;
+
+#define WIP_REQUEST(pc_, t_, y_, out_) \
+  do { L->pc = (pc_); L->rq_t = (t_); L->rq_y = (y_); L->rq_out = (out_); return 1; } while (0)
+
+static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
+  wip_run_t *r = L->r;
+  double *info = r->info;
+  const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
+  const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
+  double *restrict y = L->y, *restrict y_new = L->y_new, *restrict ytmp = L->ytmp;
+  double *restrict f = L->f, *restrict scale = L->scale, *restrict err = L->err;
+  double (*K)[WIP_NX] = L->K;
+  int i;
+  switch (L->pc) {
+    case PC_START: break;
+    case PC_INIT1: goto init1;
+    case PC_INIT2: goto init2;
+    case PC_LOOP: goto loop;
+    case PC_S2: goto s2;
+    case PC_S3: goto s3;
+    case PC_S4: goto s4;
+    case PC_S5: goto s5;
+    case PC_S6: goto s6;
+    case PC_S7: goto s7;
+    default: return 0;
+  }
+  L->t_end = r->tgrid[r->n_out];
+  L->t = 0.0; L->t_deadline = wip_now() + r->max_wall_s;
+  L->stop = ST_COMPLETED; L->k_next = 1; L->seg = 0; L->fell_pending = 0;
+  L->nstep = L->nrej = L->steps_here = L->nrhs = 0;
+  L->rows.m = 0;
+  memcpy(y, r->X0, sizeof L->y);
+  L->n = r->seg_noise;
+  wip_emit(r, wk, &L->rows, 0, y, L->n);
+  WIP_REQUEST(PC_INIT1, L->t, y, f);
+init1:
   /* initial step (SciPy select_initial_step, order 4, over [0, t_end]) */
-  double h_abs;
   {
-    for (int i = 0; i < WIP_NX; i++) scale[i] = atol + fabs(y[i]) * rtol;
+    for (i = 0; i < WIP_NX; i++) scale[i] = atol + fabs(y[i]) * rtol;
     double d0 = wip_rms(y, scale), d1 = wip_rms(f, scale), h0;
     h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    if (h0 > t_end) h0 = t_end;
-    for (int i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h0 * f[i];
-    wip_rhs(&wk, t + h0, ytmp, n, K[1]);
-    for (int i = 0; i < WIP_NX; i++) err[i] = K[1][i] - f[i];
+    if (h0 > L->t_end) h0 = L->t_end;
+    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h0 * f[i];
+    L->h0 = h0; L->d1 = d1;
+    WIP_REQUEST(PC_INIT2, L->t + h0, ytmp, K[1]);
+  }
+init2:
+  {
+    const double h0 = L->h0, d1 = L->d1;
+    for (i = 0; i < WIP_NX; i++) err[i] = K[1][i] - f[i];
     double d2 = wip_rms(err, scale) / h0, h1;
     double dm = d1 > d2 ? d1 : d2;
     h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 5.0);
-    h_abs = fmin(fmin(100 * h0, h1), t_end);
+    L->h_abs = fmin(fmin(100 * h0, h1), L->t_end);
   }
-  while (seg < r->n_seg) {
-    const double t_bound = r->seg_end[seg];
-    if (t >= t_bound) {                        /* landed on the segment's end */
-      y[6] += r->seg_kick[seg];
-      seg++;
-      n = r->seg_noise + 7 * (size_t) seg;
-      while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
-        wip_emit(r, &wk, &rows, k_next, y, n);
-        steps_here = 0;
-        if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
-        k_next++;
+loop:
+  while (L->seg < r->n_seg) {
+    if (L->t >= r->seg_end[L->seg]) {          /* landed on the segment's end */
+      y[6] += r->seg_kick[L->seg];
+      L->seg++;
+      L->n = r->seg_noise + 7 * (size_t) L->seg;
+      while (L->k_next <= r->n_out && r->tgrid[L->k_next] <= L->t) {
+        wip_emit(r, wk, &L->rows, L->k_next, y, L->n);
+        L->steps_here = 0;
+        if (fabs(y[3]) >= fall) { L->stop = ST_FELL; break; }
+        L->k_next++;
       }
-      if (stop != ST_COMPLETED) break;
-      if (seg < r->n_seg) wip_rhs(&wk, t, y, n, f);   /* the rhs jumps here: no FSAL */
+      if (L->stop != ST_COMPLETED) goto done;
+      if (L->seg < r->n_seg) WIP_REQUEST(PC_LOOP, L->t, y, f);   /* the rhs jumps here: no FSAL */
       continue;
     }
-    if ((nstep & 31) == 0 && wip_now() > t_deadline) { stop = ST_BUDGET; break; }
-    if (steps_here >= r->max_steps) { stop = ST_FAILED; info[I_FAIL] = FAIL_MAX_STEPS; break; }
-    double min_step = 10.0 * fabs(nextafter(t, INFINITY) - t);
-    if (h_abs < min_step) h_abs = min_step;
-    int rejected = 0, accepted = 0;
-    double h = 0, t_new = 0, err_norm = 0;
-    while (!accepted) {
-      if (h_abs < min_step) { stop = ST_FAILED; info[I_FAIL] = FAIL_MIN_STEP; break; }
-      h = h_abs; t_new = t + h;
+    if ((L->nstep & 31) == 0 && wip_now() > L->t_deadline) { L->stop = ST_BUDGET; goto done; }
+    if (L->steps_here >= r->max_steps) { L->stop = ST_FAILED; info[I_FAIL] = FAIL_MAX_STEPS; goto done; }
+    L->min_step = 10.0 * fabs(nextafter(L->t, INFINITY) - L->t);
+    if (L->h_abs < L->min_step) L->h_abs = L->min_step;
+    L->rejected = 0;
+attempt:
+    if (L->h_abs < L->min_step) {
+      L->stop = ST_FAILED; info[I_FAIL] = FAIL_MIN_STEP; info[I_TFAIL] = L->t; goto done;
+    }
+    {
+      const double t_bound = r->seg_end[L->seg];
+      double h = L->h_abs, t_new = L->t + h;
       if (t_new > t_bound) { t_new = t_bound; }
-      h = t_new - t; h_abs = fabs(h);
-      int i;
-      for (i = 0; i < WIP_NX; i++) K[0][i] = f[i];
-      for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h * (A21 * K[0][i]);
-      wip_rhs(&wk, t + C2 * h, ytmp, n, K[1]);
-      for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h * (A31 * K[0][i] + A32 * K[1][i]);
-      wip_rhs(&wk, t + C3 * h, ytmp, n, K[2]);
-      for (i = 0; i < WIP_NX; i++)
-        ytmp[i] = y[i] + h * (A41 * K[0][i] + A42 * K[1][i] + A43 * K[2][i]);
-      wip_rhs(&wk, t + C4 * h, ytmp, n, K[3]);
-      for (i = 0; i < WIP_NX; i++)
-        ytmp[i] = y[i] + h * (A51 * K[0][i] + A52 * K[1][i] + A53 * K[2][i] + A54 * K[3][i]);
-      wip_rhs(&wk, t + C5 * h, ytmp, n, K[4]);
-      for (i = 0; i < WIP_NX; i++)
-        ytmp[i] = y[i] + h * (A61 * K[0][i] + A62 * K[1][i] + A63 * K[2][i] + A64 * K[3][i]
-                              + A65 * K[4][i]);
-      wip_rhs(&wk, t + h, ytmp, n, K[5]);
-      for (i = 0; i < WIP_NX; i++)
-        y_new[i] = y[i] + h * (B1 * K[0][i] + B3 * K[2][i] + B4 * K[3][i] + B5 * K[4][i]
-                               + B6 * K[5][i]);
-      wip_rhs(&wk, t + h, y_new, n, K[6]);
+      h = t_new - L->t; L->h_abs = fabs(h);
+      L->h = h; L->t_new = t_new;
+    }
+    for (i = 0; i < WIP_NX; i++) K[0][i] = f[i];
+    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * (A21 * K[0][i]);
+    WIP_REQUEST(PC_S2, L->t + C2 * L->h, ytmp, K[1]);
+s2:
+    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * (A31 * K[0][i] + A32 * K[1][i]);
+    WIP_REQUEST(PC_S3, L->t + C3 * L->h, ytmp, K[2]);
+s3:
+    for (i = 0; i < WIP_NX; i++)
+      ytmp[i] = y[i] + L->h * (A41 * K[0][i] + A42 * K[1][i] + A43 * K[2][i]);
+    WIP_REQUEST(PC_S4, L->t + C4 * L->h, ytmp, K[3]);
+s4:
+    for (i = 0; i < WIP_NX; i++)
+      ytmp[i] = y[i] + L->h * (A51 * K[0][i] + A52 * K[1][i] + A53 * K[2][i] + A54 * K[3][i]);
+    WIP_REQUEST(PC_S5, L->t + C5 * L->h, ytmp, K[4]);
+s5:
+    for (i = 0; i < WIP_NX; i++)
+      ytmp[i] = y[i] + L->h * (A61 * K[0][i] + A62 * K[1][i] + A63 * K[2][i] + A64 * K[3][i]
+                               + A65 * K[4][i]);
+    WIP_REQUEST(PC_S6, L->t + L->h, ytmp, K[5]);
+s6:
+    for (i = 0; i < WIP_NX; i++)
+      y_new[i] = y[i] + L->h * (B1 * K[0][i] + B3 * K[2][i] + B4 * K[3][i] + B5 * K[4][i]
+                                + B6 * K[5][i]);
+    WIP_REQUEST(PC_S7, L->t + L->h, y_new, K[6]);
+s7:
+    {
+      const double h = L->h, t = L->t, t_new = L->t_new;
       int bad = 0;
       for (i = 0; i < 7; i++) if (!(fabs(y_new[i]) <= r->div_limit)) bad = 1;
       for (i = 7; i < WIP_NX; i++) if (!isfinite(y_new[i])) bad = 1;
@@ -359,11 +415,11 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
            smallest factor, as SciPy's RK45 rejects an error norm of inf (a step grown over a
            run at rest, error 0, can overshoot so); only when no smaller step is left is the
            run diverged, at t */
-        if (h_abs * MIN_FACTOR < min_step) { stop = ST_DIVERGED; break; }
-        h_abs *= MIN_FACTOR;
-        rejected = 1;
-        nrej++;
-        continue;
+        if (L->h_abs * MIN_FACTOR < L->min_step) { L->stop = ST_DIVERGED; info[I_TFAIL] = t; goto done; }
+        L->h_abs *= MIN_FACTOR;
+        L->rejected = 1;
+        L->nrej++;
+        goto attempt;
       }
       for (i = 0; i < WIP_NX; i++) {
         /* fmax(|y|, |y_new|) as a comparison (vectorised): y_new is finite here (checked
@@ -373,102 +429,197 @@ WIP_EXPORT WIP_CLONES int wip_dp5_run(wip_run_t *r) {
         err[i] = h * (E1 * K[0][i] + E3 * K[2][i] + E4 * K[3][i] + E5 * K[4][i]
                       + E6 * K[5][i] + E7 * K[6][i]);
       }
-      err_norm = wip_rms(err, scale);
+      const double err_norm = wip_rms(err, scale);
       if (err_norm < 1.0) {
         double factor = err_norm == 0.0 ? MAX_FACTOR
                         : fmin(MAX_FACTOR, SAFETY * pow(err_norm, EXPO));
-        if (rejected && factor > 1.0) factor = 1.0;
-        h_abs *= factor;
-        accepted = 1;
+        if (L->rejected && factor > 1.0) factor = 1.0;
+        L->h_abs *= factor;
       } else {
-        h_abs *= fmax(MIN_FACTOR, SAFETY * pow(err_norm, EXPO));
-        rejected = 1;
-        nrej++;
+        L->h_abs *= fmax(MIN_FACTOR, SAFETY * pow(err_norm, EXPO));
+        L->rejected = 1;
+        L->nrej++;
+        goto attempt;
       }
-    }
-    if (!accepted) { info[I_TFAIL] = t; break; }
-    nstep++; steps_here++;
-    /* the dense output's coefficients, made only when this step needs them: a grid row
-       strictly inside (t, t_new) or a fall crossing (a step that ends on a breakpoint with
-       no row inside -- every step of a run with noise held on the grid -- skips them) */
-    int have_q = 0;
-    if ((k_next <= r->n_out && r->tgrid[k_next] < t_new)
-        || (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall)) {
-      wip_dense_coeffs((const double (*)[WIP_NX]) K, Q);
-      have_q = 1;
-    }
-    if (!fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall) {
-      info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[WIP_NX]) Q, fall) * h;
-      fell_pending = 1;
-    } else if (fell_pending && fabs(y_new[3]) < fall) {
-      fell_pending = 0;                /* back inside before any grid row saw it */
-    }
-    /* grid rows strictly inside (t, t_new): dense output; a row at t_new waits for the
-       segment end's kick and noise switch, if t_new is one */
-    while (have_q && k_next <= r->n_out && r->tgrid[k_next] < t_new) {
-      double x = (r->tgrid[k_next] - t) / h;
-      wip_dense(x, h, y, (const double (*)[WIP_NX]) Q, ytmp);
-      wip_emit(r, &wk, &rows, k_next, ytmp, n);
-      steps_here = 0;
-      if (fabs(ytmp[3]) >= fall) { stop = ST_FELL; break; }
-      k_next++;
-    }
-    if (stop != ST_COMPLETED) break;
-    memcpy(y, y_new, sizeof y);
-    memcpy(f, K[6], sizeof f);
-    t = t_new;
-    if (t < t_bound) {
-      while (k_next <= r->n_out && r->tgrid[k_next] <= t) {
-        wip_emit(r, &wk, &rows, k_next, y, n);
-        steps_here = 0;
-        if (fabs(y[3]) >= fall) { stop = ST_FELL; break; }
-        k_next++;
+      L->nstep++; L->steps_here++;
+      /* the dense output's coefficients, made only when this step needs them: a grid row
+         strictly inside (t, t_new) or a fall crossing (a step that ends on a breakpoint with
+         no row inside -- every step of a run with noise held on the grid -- skips them) */
+      int have_q = 0;
+      const int crosses = !L->fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall;
+      if ((L->k_next <= r->n_out && r->tgrid[L->k_next] < t_new) || crosses) {
+        wip_dense_coeffs((const double (*)[WIP_NX]) K, L->Q);
+        have_q = 1;
       }
-      if (stop != ST_COMPLETED) break;
+      if (crosses) {
+        info[I_TFALL] = t + wip_fall_x(h, y, (const double (*)[WIP_NX]) L->Q, fall) * h;
+        L->fell_pending = 1;
+      } else if (L->fell_pending && fabs(y_new[3]) < fall) {
+        L->fell_pending = 0;             /* back inside before any grid row saw it */
+      }
+      /* grid rows strictly inside (t, t_new): dense output; a row at t_new waits for the
+         segment end's kick and noise switch, if t_new is one */
+      while (have_q && L->k_next <= r->n_out && r->tgrid[L->k_next] < t_new) {
+        double x = (r->tgrid[L->k_next] - t) / h;
+        wip_dense(x, h, y, (const double (*)[WIP_NX]) L->Q, ytmp);
+        wip_emit(r, wk, &L->rows, L->k_next, ytmp, L->n);
+        L->steps_here = 0;
+        if (fabs(ytmp[3]) >= fall) { L->stop = ST_FELL; break; }
+        L->k_next++;
+      }
+      if (L->stop != ST_COMPLETED) goto done;
+      memcpy(y, y_new, sizeof L->y);
+      memcpy(f, K[6], sizeof L->f);
+      L->t = t_new;
+    }
+    if (L->t < r->seg_end[L->seg]) {
+      while (L->k_next <= r->n_out && r->tgrid[L->k_next] <= L->t) {
+        wip_emit(r, wk, &L->rows, L->k_next, y, L->n);
+        L->steps_here = 0;
+        if (fabs(y[3]) >= fall) { L->stop = ST_FELL; break; }
+        L->k_next++;
+      }
+      if (L->stop != ST_COMPLETED) goto done;
     }
   }
-  wip_flush(r, &wk, &rows);              /* the rows still waiting for diagnostics */
-  if (stop == ST_FELL) {
-    info[I_K] = k_next;
-    if (!fell_pending || !isfinite(info[I_TFALL])) {   /* a grid row saw it first: interpolate */
+done:
+  wip_flush(r, wk, &L->rows);            /* the rows still waiting for diagnostics */
+  if (L->stop == ST_FELL) {
+    info[I_K] = L->k_next;
+    if (!L->fell_pending || !isfinite(info[I_TFALL])) {   /* a grid row saw it first: interpolate */
       info[I_TFALL] = NAN;
     }
-  } else if (stop == ST_DIVERGED) {
-    info[I_K] = k_next;                 /* rows 0..k_next-1 are kept */
-    info[I_TFAIL] = t;
-  } else if (stop == ST_COMPLETED) {
+  } else if (L->stop == ST_DIVERGED) {
+    info[I_K] = L->k_next;              /* rows 0..k_next-1 are kept */
+    info[I_TFAIL] = L->t;
+  } else if (L->stop == ST_COMPLETED) {
     info[I_K] = r->n_out;
   } else {
-    info[I_K] = k_next - 1;             /* the last row written */
+    info[I_K] = L->k_next - 1;          /* the last row written */
   }
-  info[I_STOP] = stop; info[I_NSTEP] = (double) nstep; info[I_NRHS] = (double) wk.nrhs;
-  info[I_NREJ] = (double) nrej;
-  free(wk.arg); free(wk.res); free(wk.iw); free(wk.w);
+  info[I_STOP] = L->stop; info[I_NSTEP] = (double) L->nstep; info[I_NRHS] = (double) L->nrhs;
+  info[I_NREJ] = (double) L->nrej;
+  L->pc = PC_DONE;
+  return 0;
+}
+
+static void wip_info_init(wip_run_t *r) {
+  double *info = r->info;
+  for (int i = 0; i < I_N; i++) info[i] = 0.0;
+  info[I_NONFIN] = -1; info[I_LASTBAD] = -1; info[I_TFALL] = NAN;
+  info[I_MAXTH] = -1; info[I_PEAKL] = -1; info[I_PEAKR] = -1;
+}
+
+/* a lane on run r, up to its first request (0: none, the run has ended) */
+static int wip_lane_start(wip_lane_t *L, wip_run_t *r, wip_work_t *wk) {
+  wip_info_init(r);
+  L->r = r; L->pc = PC_START;
+  return wip_lane_advance(L, wk);
+}
+
+/* one run, the right-hand side by @RHS@ */
+static int wip_run_scalar(wip_run_t *r, wip_work_t *wk, wip_lane_t *L) {
+  int more = wip_lane_start(L, r, wk);
+  while (more) {
+    wip_rhs(wk, L->rq_t, L->rq_y, r->P, L->n, L->rq_out);
+    L->nrhs++;
+    more = wip_lane_advance(L, wk);
+  }
+  return L->stop;
+}
+
+WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
+  wip_work_t wk;
+  wip_lane_t *L = malloc(sizeof *L);
+  wip_info_init(r);
+  if (!L || wip_work_init(&wk) != 0) {
+    free(L); wip_work_free(&wk);
+    return -1;
+  }
+  int stop = wip_run_scalar(r, &wk, L);
+  free(L); wip_work_free(&wk);
   return stop;
 }
 
-/* a batch: runs[0..n_runs) on n_threads threads, each thread taking whole runs */
-typedef struct { wip_run_t *runs; int n_runs; int next; long page; } wip_pool_t;
+/* ---- a batch: runs[0..n_runs) on n_threads threads ----
+   Each thread keeps up to four runs going as lanes (pool.width: its share of the runs, at
+   most four) and evaluates their requests in one call of the right-hand side's lane-wise
+   twin (@RHS4@); a lane whose run ends takes the next run of the batch.  Each lane's value is its own run's, bit for bit (the twin
+   does the same operations lane by lane), so every run equals its single run. */
+typedef struct { wip_run_t *runs; int n_runs; int next; long page; int width; } wip_pool_t;
+
+static wip_run_t *wip_take(wip_pool_t *pool) {
+  int i = __atomic_fetch_add(&pool->next, 1, __ATOMIC_SEQ_CST);
+  if (i >= pool->n_runs) return NULL;
+  wip_run_t *r = &pool->runs[i];
+  /* a batch's blocks are new memory (a single run's reuses the last one's: there the
+     call would only cost time) */
+  if (r->Xout) wip_populate(r->Xout, (size_t) 7 * (size_t) r->ld, pool->page);
+  if (r->Dout) wip_populate(r->Dout, (size_t) WIP_ND * (size_t) r->ld, pool->page);
+  return r;
+}
+
+#ifndef WIP_SCALAR_RHS
+/* the lanes' requests, in one call of @RHS4@ (it reads each lane's t, X, P, n where the
+   lane keeps them and writes each lane's result where the lane waits for it) */
+static void wip_run_lanes(wip_pool_t *pool, wip_work_t *wk, wip_lane_t *L, double *spare) {
+  int active[4] = {0, 0, 0, 0};
+  for (int l = 0; l < pool->width; l++) {
+    wip_run_t *r;
+    while (!active[l] && (r = wip_take(pool)) != NULL) active[l] = wip_lane_start(&L[l], r, wk);
+  }
+  for (;;) {
+    int a0 = -1;
+    for (int l = 0; l < 4; l++) if (active[l]) { a0 = l; break; }
+    if (a0 < 0) break;
+    const double *arg[16];
+    double *res[4];
+    for (int l = 0; l < 4; l++) {       /* an idle lane computes a copy of lane a0 */
+      const wip_lane_t *A = &L[active[l] ? l : a0];
+      arg[l] = &A->rq_t; arg[4 + l] = A->rq_y; arg[8 + l] = A->r->P; arg[12 + l] = A->n;
+      res[l] = active[l] ? L[l].rq_out : spare;
+    }
+    @RHS4@(arg, res);
+    for (int l = 0; l < 4; l++) {
+      if (!active[l]) continue;
+      L[l].nrhs++;
+      active[l] = wip_lane_advance(&L[l], wk);
+      wip_run_t *r;
+      while (!active[l] && (r = wip_take(pool)) != NULL) active[l] = wip_lane_start(&L[l], r, wk);
+    }
+  }
+}
+#endif
 
 static void *wip_worker(void *arg) {
   wip_pool_t *pool = arg;
-  for (;;) {
-    int i = __atomic_fetch_add(&pool->next, 1, __ATOMIC_SEQ_CST);
-    if (i >= pool->n_runs) break;
-    wip_run_t *r = &pool->runs[i];
-    /* a batch's blocks are new memory (a single run's reuses the last one's: there the
-       call would only cost time) */
-    if (r->Xout) wip_populate(r->Xout, (size_t) 7 * (size_t) r->ld, pool->page);
-    if (r->Dout) wip_populate(r->Dout, (size_t) WIP_ND * (size_t) r->ld, pool->page);
-    wip_dp5_run(r);
+  wip_work_t wk;
+  wip_lane_t *L = malloc(4 * sizeof *L);
+  if (!L || wip_work_init(&wk) != 0) {    /* no memory: each run as a single run (-1 each) */
+    free(L); wip_work_free(&wk);
+    wip_run_t *r;
+    while ((r = wip_take(pool)) != NULL) wip_dp5_run(r);
+    return NULL;
   }
+#ifndef WIP_SCALAR_RHS
+  if (pool->width > 1) {
+    double spare[WIP_NX];
+    wip_run_lanes(pool, &wk, L, spare);
+  }
+#endif
+  wip_run_t *r;                          /* one run at a time (a width of 1, or no memory) */
+  while ((r = wip_take(pool)) != NULL) wip_run_scalar(r, &wk, L);
+  free(L); wip_work_free(&wk);
   return NULL;
 }
 
 WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
-  wip_pool_t pool = {runs, n_runs, 0, wip_page_size()};
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
+  /* lanes per thread: its share of the runs, at most four (a share of one: one run at a
+     time, as the twin's four lanes cost about two scalar calls) */
+  int width = (n_runs + n_threads - 1) / n_threads;
+  wip_pool_t pool = {runs, n_runs, 0, wip_page_size(), width > 4 ? 4 : width};
   if (n_threads <= 1) { wip_worker(&pool); return 0; }
   pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
   if (!th) { wip_worker(&pool); return 0; }
@@ -487,15 +638,19 @@ WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2
 
 
 def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True,
-           diag4: tuple[str, str] | None = None) -> str:
+           diag4: tuple[str, str] | None = None, rhs4: tuple[str, str] | None = None) -> str:
     """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``);
-    ``clones=False``: the baseline build only, no AVX2 clone (to test that both clones give
-    the same numbers); ``diag4``: (name, C) of diag's lane-wise twin
-    (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same clones), else the rows'
-    diagnostics are ``diag`` called row by row."""
-    name4, lanes = diag4 if diag4 is not None else ("", "")
-    text = (SOURCE.replace("@LANES@", lanes).replace("@RHS@", rhs).replace("@DIAG@", diag)
-            .replace("@DIAG4@", name4).replace("@NX@", str(nx)).replace("@ND@", str(nd)))
+    ``clones=False``: the baseline build only, no AVX2 clone (to test
+    that both clones give the same numbers); ``diag4``, ``rhs4``: (name, C) of the lane-wise
+    twins (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same clones), else the
+    rows' diagnostics are ``diag`` row by row and a batch runs one run at a time per
+    thread."""
+    lanes = "".join(d[1] for d in (diag4, rhs4) if d is not None)
+    text = (SOURCE.replace("@LANES@", lanes).replace("@RHS4@", rhs4[0] if rhs4 else "")
+            .replace("@DIAG4@", diag4[0] if diag4 else "").replace("@RHS@", rhs)
+            .replace("@DIAG@", diag).replace("@NX@", str(nx)).replace("@ND@", str(nd)))
     if diag4 is None:
         text = "\n#define WIP_SCALAR_DIAG 1" + text
+    if rhs4 is None:
+        text = "\n#define WIP_SCALAR_RHS 1" + text
     return text if clones else "\n#define WIP_NO_CLONES 1" + text

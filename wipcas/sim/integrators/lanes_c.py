@@ -18,7 +18,10 @@ Each lane does exactly the IEEE operation, in exactly the order, of CasADi's sca
   bit: a test checks it).
 
 So lane ``l`` of the result is the scalar function's value at point ``l``, bit for bit
-(tested against CasADi's C at seeded random points and at special values).  The gain is
+(tested against CasADi's C at seeded random points and at special values), except that a
+NaN may carry another sign or payload: for NaN + NaN the hardware returns one operand's,
+and which operand comes first in a commutative operation is the compiler's choice.  (A
+run never keeps such a value: a trial state that is not finite is rejected.)  The gain is
 in the arithmetic: on AVX2 one instruction does four lanes.
 
 Layout: input ``i`` is read lane-major (element ``j`` of lane ``l`` at ``arg[i][4 j + l]``)
@@ -122,10 +125,15 @@ def _dense(sp: ca.Sparsity) -> bool:
     return sp.nnz() == sp.numel()
 
 
-def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "") -> str:
+def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
+           in_pointers: bool = False, out_pointers: bool = False) -> str:
     """C of ``static void name(const double *const *arg, double *const *res)``: ``f`` at
     four points (module docstring: layout, ``shared`` inputs); ``attributes`` precede the
-    definition (e.g. target clones).  Raises :class:`Unsupported`."""
+    definition (e.g. target clones).  ``in_pointers``: input ``i`` of lane ``l`` is the
+    array ``arg[4 i + l]`` (a shared one ``arg[4 i]``), read element by element into the
+    lanes -- for points that live in four separate arrays, where copying them lane-major
+    first would cost a store and a wider reload of each value; ``out_pointers``: output
+    ``j`` of lane ``l`` is written to ``res[4 j + l]``.  Raises :class:`Unsupported`."""
     if not f.is_a("SXFunction"):
         raise Unsupported(f"{f.name()} is not an SXFunction")
     if f.has_free():
@@ -160,13 +168,19 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "") 
         w = lambda j: f"w{i[j]}"          # noqa: E731 -- operand j of this instruction
         if op == "OP_INPUT":
             src, el = i
-            if src in shared:
+            if in_pointers:
+                a = [f"arg[{LANES * src + (0 if src in shared else l)}][{el}]" for l in range(LANES)]
+                e = f"(wip_v4) {{{', '.join(a)}}}"
+            elif src in shared:
                 e = f"wip_v4_splat(arg[{src}][{el}])"
             else:
                 e = f"*(const wip_v4u *) (arg[{src}] + {LANES * el})"
         elif op == "OP_OUTPUT":
             dst, el = o
-            lines.append(f"  *(wip_v4u *) (res[{dst}] + {LANES * el}) = w{i[0]};")
+            if out_pointers:
+                lines.extend(f"  res[{LANES * dst + l}][{el}] = w{i[0]}[{l}];" for l in range(LANES))
+            else:
+                lines.append(f"  *(wip_v4u *) (res[{dst}] + {LANES * el}) = w{i[0]};")
             continue
         elif op == "OP_CONST":
             e = f"wip_v4_splat({_const(f.instruction_constant(k))})"
@@ -221,8 +235,10 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "") 
     sig = ", ".join(f"{f.name_in(i)}[{f.nnz_in(i)}]" for i in range(f.n_in()))
     sig_out = ", ".join(f"{f.name_out(i)}[{f.nnz_out(i)}]" for i in range(f.n_out()))
     decl = ", ".join(f"w{j}" for j in range(nwork)) if nwork else ""
+    layout = (f"inputs {'by lane pointers' if in_pointers else 'lane-major'} (shared "
+              f"{sorted(shared)}), outputs {'by lane pointers' if out_pointers else 'lane-major'}")
     head = (f"/* {name}: {f.name()}:({sig})->({sig_out}) at {LANES} points (wipcas.sim."
-            f"integrators.lanes_c); inputs lane-major except shared {sorted(shared)} */\n")
+            f"integrators.lanes_c); {layout} */\n")
     body = "\n".join(lines)
     return (PRELUDE + helpers + head
             + f"{attributes}static void {name}(const double *const *arg, double *const *res) {{\n"
