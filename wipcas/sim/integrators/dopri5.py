@@ -200,28 +200,13 @@ _INPUT_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
 
 
 def given_inputs(source: str) -> str:
-    """CasADi's C of rhs and diag with every input read direct, ``arg[i][j]``, and its fmin
-    and fmax inlined (:data:`MIN_MAX`).  The driver passes all four inputs (t, X, P, n) on
-    every call (``wip_rhs``, ``wip_diag``), so the NULL test of each of the ~290 reads is
-    dead code; but its branches split the functions into paths, and on some of them the C
-    compiler kept sin and cos of one angle as two libm calls instead of one sincos.
-    Without them: the same operations in the same order, the same numbers bit for bit
-    (tested), a single run 3-5 % faster."""
-    text = _INPUT_READ.sub(r"arg[\1][\2]", source)
-    for fn, op in (("fmin", "<"), ("fmax", ">")):
-        text = text.replace(f"  return {fn}(x, y);\n", MIN_MAX.format(fn=fn, op=op))
-    return text
-
-
-#: glibc's fmin and fmax on x86-64 (minsd / maxsd; a NaN operand gives the other), written
-#: out in CasADi's casadi_fmin and casadi_fmax: 16 libm calls per rhs call fewer, the same
-#: numbers bit for bit (tested on -0, +0, +-1, NaN, inf against the machine's libm)
-MIN_MAX = """#if defined(__x86_64__) && defined(__GLIBC__)
-  return (x {op} y || y != y) ? x : y;      /* glibc's {fn} on x86-64 (wipcas) */
-#else
-  return {fn}(x, y);
-#endif
-"""
+    """CasADi's C of rhs and diag with every input read direct, ``arg[i][j]``.  The driver
+    passes all four inputs (t, X, P, n) on every call (``wip_rhs``, ``wip_diag``), so the
+    NULL test of each of the ~290 reads is dead code; but its branches split the functions
+    into paths, and on some of them the C compiler kept sin and cos of one angle as two libm
+    calls instead of one sincos.  Without them: the same operations in the same order, the
+    same numbers bit for bit (tested), a single run 3-5 % faster."""
+    return _INPUT_READ.sub(r"arg[\1][\2]", source)
 
 
 def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True,

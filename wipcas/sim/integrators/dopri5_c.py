@@ -159,7 +159,7 @@ WIP_INLINE double wip_rms(const double *v, const double *scale) {
 /* Q = K^T PD: the coefficients of the step's dense output, stored by power (Q[j][i] for
    x^(j+1) of state i) so that both loops below run over contiguous states (vectorised);
    each sum is accumulated over q = 0..6 in the same order as before */
-WIP_INLINE void wip_dense_coeffs(const double K[][WIP_NX], double Q[][WIP_NX]) {
+WIP_INLINE void wip_dense_coeffs(double *const *K, double Q[][WIP_NX]) {
   for (int j = 0; j < 4; j++) {
     const double p0 = PD[0][j], p1 = PD[1][j], p2 = PD[2][j], p3 = PD[3][j], p4 = PD[4][j],
                  p5 = PD[5][j], p6 = PD[6][j];
@@ -289,8 +289,11 @@ typedef struct {
   double t, t_deadline, t_end, h_abs, h, t_new, min_step, h0, d1;
   const double *n;                               /* the held noise of the segment */
   double rq_t; const double *rq_y; double *rq_out;  /* the right-hand side it waits for */
-  double y[WIP_NX], y_new[WIP_NX], ytmp[WIP_NX], f[WIP_NX], scale[WIP_NX], err[WIP_NX];
-  double K[7][WIP_NX], Q[4][WIP_NX];
+  /* the state before and after the step, and the stages K[0..6] (K[0]: f at the state):
+     pointers into ybuf and Kbuf, swapped (not copied) when a step is accepted */
+  double *y, *y_new, *K[7];
+  double ybuf[2][WIP_NX], Kbuf[7][WIP_NX], ytmp[WIP_NX], scale[WIP_NX], err[WIP_NX];
+  double Q[4][WIP_NX];
   wip_rows_t rows;
 } wip_lane_t;
 
@@ -302,9 +305,9 @@ static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
   double *info = r->info;
   const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
   const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
-  double *restrict y = L->y, *restrict y_new = L->y_new, *restrict ytmp = L->ytmp;
-  double *restrict f = L->f, *restrict scale = L->scale, *restrict err = L->err;
-  double (*K)[WIP_NX] = L->K;
+  double *y = L->y, *y_new = L->y_new, *restrict ytmp = L->ytmp;
+  double *restrict scale = L->scale, *restrict err = L->err;
+  double *const *K = L->K, *f = K[0];
   int i;
   switch (L->pc) {
     case PC_START: break;
@@ -324,7 +327,10 @@ static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
   L->stop = ST_COMPLETED; L->k_next = 1; L->seg = 0; L->fell_pending = 0;
   L->nstep = L->nrej = L->steps_here = L->nrhs = 0;
   L->rows.m = 0;
-  memcpy(y, r->X0, sizeof L->y);
+  L->y = y = L->ybuf[0]; L->y_new = y_new = L->ybuf[1];
+  for (i = 0; i < 7; i++) L->K[i] = L->Kbuf[i];
+  f = K[0];
+  memcpy(y, r->X0, sizeof L->ybuf[0]);
   L->n = r->seg_noise;
   wip_emit(r, wk, &L->rows, 0, y, L->n);
   WIP_REQUEST(PC_INIT1, L->t, y, f);
@@ -380,7 +386,6 @@ attempt:
       h = t_new - L->t; L->h_abs = fabs(h);
       L->h = h; L->t_new = t_new;
     }
-    for (i = 0; i < WIP_NX; i++) K[0][i] = f[i];
     for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * (A21 * K[0][i]);
     WIP_REQUEST(PC_S2, L->t + C2 * L->h, ytmp, K[1]);
 s2:
@@ -448,7 +453,7 @@ s7:
       int have_q = 0;
       const int crosses = !L->fell_pending && fabs(y[3]) < fall && fabs(y_new[3]) >= fall;
       if ((L->k_next <= r->n_out && r->tgrid[L->k_next] < t_new) || crosses) {
-        wip_dense_coeffs((const double (*)[WIP_NX]) K, L->Q);
+        wip_dense_coeffs(K, L->Q);
         have_q = 1;
       }
       if (crosses) {
@@ -468,8 +473,9 @@ s7:
         L->k_next++;
       }
       if (L->stop != ST_COMPLETED) goto done;
-      memcpy(y, y_new, sizeof L->y);
-      memcpy(f, K[6], sizeof L->f);
+      /* y <- y_new, f <- K[6] (FSAL): swapped */
+      L->y = y_new; L->y_new = y; y = L->y; y_new = L->y_new;
+      double *k0 = L->K[0]; L->K[0] = L->K[6]; L->K[6] = k0; f = K[0];
       L->t = t_new;
     }
     if (L->t < r->seg_end[L->seg]) {
