@@ -389,7 +389,8 @@ def section_batch(sc, args, res, integrator="rk"):
     simulate_batch(scs[:4], workers=2)                            # warm-up (library loaded)
     what = ("rk 10 ms compiled (CasADi thread map over 2 threads, lock-step blocks)"
             if integrator == "rk" else
-            f"dopri5 compiled (rtol {sc.sim.rtol:g}; whole runs on 2 pthreads in the library)")
+            f"dopri5 compiled (rtol {sc.sim.rtol:g}; whole runs on 2 pthreads in the library, "
+            "up to four at a time per thread as lanes of the rhs's lane-wise twin)")
     out = {"label": f"batch: {N} paper runs, true vehicle +-20 % uniform on the 9 physical "
                     f"parameters (seed 20150101, controller keeps the nominal), {what}, "
                     "states + diagnostics + compute_metrics per run, simulate_batch(workers=2)",

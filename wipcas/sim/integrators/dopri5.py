@@ -17,7 +17,9 @@ the output grid:
 * the output grid is filled from the 4th-order dense output (Shampine's c6-optimal
   interpolant, SciPy's ``RK45.P``); a grid point on a breakpoint takes the state after
   the kick and the diagnostics with the new noise sample (as rk and cvodes);
-* ``diag`` runs only on output points;
+* ``diag`` runs only on output points, four rows at a time through its lane-wise twin
+  (:mod:`~wipcas.sim.integrators.lanes_c`: the same operations lane by lane, so the same
+  numbers);
 * a fall (|theta| >= pi/2) is located on the dense output (bisection of the quartic) and
   the run stops at the first grid row with |theta| >= pi/2 (the rows a result keeps are
   those of rk and cvodes); a trial state above the divergence limit or not finite is
@@ -25,9 +27,13 @@ the output grid:
   only when no smaller step is left; a step below 10 ulp of t or more than ``sim.max_steps`` steps in one output
   interval as failed; the wall-clock budget is checked every 32 steps (clock_gettime).
 
-A batch (:func:`run`, ``workers`` > 1) hands whole runs to ``workers`` pthreads inside the
-library (one ctypes call, the GIL released); each run is the same code on the same
-inputs, so it equals its single run bit for bit.
+A batch (:func:`run`) hands whole runs to ``workers`` pthreads inside the library (one
+ctypes call, the GIL released).  The run is written as a *lane* that stops whenever it needs
+the right-hand side; a single run evaluates that with CasADi's rhs, a batch thread keeps up
+to four runs going and evaluates their four requests in one call of the rhs's lane-wise
+twin.  Each run does the same operations in the same order either way, so it equals its
+single run bit for bit (tested on 1, 2 and 4 threads).  Its wall-clock budget counts from
+its start, while it shares its thread with up to three other runs.
 
 Without a C compiler the same algorithm runs in Python over the CasADi functions on the
 virtual machine (:func:`run_vm`; slower, said once by the compiler module).
