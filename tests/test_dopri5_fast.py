@@ -235,6 +235,37 @@ def test_diagnostics_four_rows_at_a_time_equal_diag_row_by_row():
     _assert_same_bits(cl, cases, fast, rows)
 
 
+def test_a_twin_the_emitter_refuses_leaves_that_path_scalar(monkeypatch):
+    """If the emitter refuses the rhs (an operation it does not print), the library keeps
+    diag's twin and runs a batch one run at a time per thread: the same bits as the
+    library with both twins, on 1 and 2 threads."""
+    from wipcas.sim.integrators import lanes_c
+    cases = list(_noise_push_and_fall())
+    cases += [dataclasses.replace(cases[0], noise=Noise(theta=0.002, seed=s)) for s in (8, 9)]
+    cl = closed_loop(structure_of(cases[0]))
+    both = dopri5.engine(cl)
+    real = lanes_c.source
+
+    def refuse_rhs(f, name, **kw):
+        if f.name() == cl.rhs_noisy.name():
+            raise lanes_c.Unsupported("test: not printed")
+        return real(f, name, **kw)
+    monkeypatch.setattr(lanes_c, "source", refuse_rhs)
+    rows_only = dopri5.build_engine(cl)
+    if both is None or rows_only is None:
+        pytest.skip("no C compiler")
+    assert both.batch_lanes and rows_only.lanes and not rows_only.batch_lanes
+    for threads in (1, 2):
+        out = []
+        for eng in (both, rows_only):
+            jobs = [dopri5._Job(cl, c, eng, dopri5._Inputs()) for c in cases]
+            arr = (dopri5._Run * len(jobs))(*[j.s for j in jobs])
+            eng.lib.wip_dp5_batch(arr, len(jobs), threads)
+            out.append(b"".join(j.info.tobytes() + j.block[:, :int(j.info[dopri5.I_K]) + 1].tobytes()
+                                for j in jobs))
+        assert out[0] == out[1]
+
+
 def test_cse_functions_compute_the_same_numbers():
     """The library is generated from the right-hand side and diagnostics with common
     subexpressions merged: fewer operations, every output the same number."""

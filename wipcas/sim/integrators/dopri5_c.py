@@ -239,7 +239,10 @@ static void wip_flush(wip_run_t *r, wip_work_t *wk, wip_rows_t *q) {
   @DIAG4@(arg, res);
 #endif
   const size_t ld = (size_t) r->ld;
-  if (r->Dout)
+  if (r->Dout && m == 4)                 /* (a fixed size: one move, not a memcpy call) */
+    for (int j = 0; j < WIP_ND; j++)
+      memcpy(r->Dout + (size_t) j * ld + q->k[0], q->D + 4 * j, 4 * sizeof(double));
+  else if (r->Dout)
     for (int j = 0; j < WIP_ND; j++)
       memcpy(r->Dout + (size_t) j * ld + q->k[0], q->D + 4 * j, (size_t) m * sizeof(double));
   for (int l = 0; l < m; l++) wip_row_metrics(r, q->k[l], q->X[4 * 3 + l], q->xfin[l], q->D + l, 4);
