@@ -13,9 +13,9 @@ Each lane does exactly the IEEE operation, in exactly the order, of CasADi's sca
   (``>`` for fmax), which agrees with it bit for bit on every pair of -0, +0, +-1, NaN,
   inf (a test checks it against the libm of the machine); elsewhere libm's, per lane;
 * every libm function (sin, exp, tanh, pow, ...) is called per lane with the lane's
-  value, so it gives libm's number; sin and cos of one value are one ``sincos`` call per
-  lane, as gcc pairs them in CasADi's scalar C (glibc's sincos gives sin and cos bit for
-  bit: a test checks it).
+  value, so it gives libm's number; sin and cos of one value are computed side by side,
+  which gcc turns into one ``sincos`` call per lane, as it does in CasADi's scalar C
+  (glibc's sincos gives sin and cos bit for bit: a test checks it).
 
 So lane ``l`` of the result is the scalar function's value at point ``l``, bit for bit
 (tested against CasADi's C at seeded random points and at special values), except that a
@@ -102,11 +102,11 @@ WIP_V4_INLINE wip_v4 wip_v4_fmax(wip_v4 a, wip_v4 b) {
 WIP_V4_BINARY(fmin)
 WIP_V4_BINARY(fmax)
 #endif
+/* sin and cos of each lane side by side: gcc makes each pair one sincos call, as it does in
+   CasADi's scalar C (any other compiler: two calls, the same numbers) */
 WIP_V4_INLINE void wip_v4_sincos(wip_v4 x, wip_v4 *s, wip_v4 *c) {
-  double s0, s1, s2, s3, c0, c1, c2, c3;
-  __builtin_sincos(x[0], &s0, &c0); __builtin_sincos(x[1], &s1, &c1);
-  __builtin_sincos(x[2], &s2, &c2); __builtin_sincos(x[3], &s3, &c3);
-  wip_v4 vs = {s0, s1, s2, s3}, vc = {c0, c1, c2, c3};
+  const double x0 = x[0], x1 = x[1], x2 = x[2], x3 = x[3];
+  wip_v4 vs = {sin(x0), sin(x1), sin(x2), sin(x3)}, vc = {cos(x0), cos(x1), cos(x2), cos(x3)};
   *s = vs; *c = vc;
 }
 #endif
