@@ -234,6 +234,7 @@ static void wip_flush(wip_run_t *r, wip_work_t *wk, wip_rows_t *q) {
     for (int j = 0; j < WIP_ND; j++) q->D[4 * j + l] = D[j];
   }
 #else
+  (void) wk;
   const double *arg[4] = {q->t, q->X, r->P, q->n};
   double *res[1] = {q->D};
   @DIAG4@(arg, res);
