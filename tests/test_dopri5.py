@@ -84,9 +84,10 @@ def test_fall_time_to_a_millisecond():
 
 @pytest.mark.parametrize("threads", [1, 2, 4])
 def test_batch_equals_single_runs_bit_for_bit(threads):
-    """Six runs (noise, pushes, other masses, one falls) on 1, 2, 4 threads: four, three
-    and two runs at a time per thread as lanes of the rhs's lane-wise twin (runs of other
-    lengths end and hand their lane to the next run); each equals its single run."""
+    """Six runs (noise, pushes, other masses, one falls) on 1, 2, 4 threads: four and
+    three runs at a time per thread as lanes of the rhs's lane-wise twin (runs of other
+    lengths end and hand their lane to the next run), and on 4 threads (a share of two)
+    one run at a time; each equals its single run."""
     rng = np.random.default_rng(7)
     base = paper(sim=dataclasses.replace(DP5, t_end=3.0))
     scs = []

@@ -553,7 +553,7 @@ WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
 
 /* ---- a batch: runs[0..n_runs) on n_threads threads ----
    Each thread keeps up to four runs going as lanes (pool.width: its share of the runs, at
-   most four) and evaluates their requests in one call of the right-hand side's lane-wise
+   most four; below three, one at a time) and evaluates their requests in one call of the right-hand side's lane-wise
    twin (@RHS4@); a lane whose run ends takes the next run of the batch.  Each lane's value is its own run's, bit for bit (the twin
    does the same operations lane by lane), so every run equals its single run. */
 typedef struct { wip_run_t *runs; int n_runs; int next; long page; int width; } wip_pool_t;
@@ -626,10 +626,11 @@ static void *wip_worker(void *arg) {
 WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
-  /* lanes per thread: its share of the runs, at most four (a share of one: one run at a
-     time, as the twin's four lanes cost about two scalar calls) */
+  /* lanes per thread: its share of the runs, at most four; a share below three runs one run
+     at a time (one call of the twin costs about 2.7 scalar rhs calls, in place: 4 x 166 ns
+     against 245 ns, so two lanes would be slower than two scalar calls) */
   int width = (n_runs + n_threads - 1) / n_threads;
-  wip_pool_t pool = {runs, n_runs, 0, wip_page_size(), width > 4 ? 4 : width};
+  wip_pool_t pool = {runs, n_runs, 0, wip_page_size(), width > 4 ? 4 : width < 3 ? 1 : width};
   if (n_threads <= 1) { wip_worker(&pool); return 0; }
   pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
   if (!th) { wip_worker(&pool); return 0; }
