@@ -1,10 +1,13 @@
 """The C of the dopri5 driver (appended to the CasADi-generated rhs and diag; see
 :mod:`wipcas.sim.integrators.dopri5`).
 
-The text is a template: ``@RHS@`` and ``@DIAG@`` are the generated functions' names and
-``@NX@``, ``@ND@`` the closed loop's state and diagnostic sizes; everything else (P, the
-segments, the grid, the tolerances) is an argument, so one library serves every scenario
-of a structure.  The tableau, the error norm, the step-size controller and the initial
+The text is a template: ``@RHS@`` and ``@DIAG@`` are the generated functions' names,
+``@RHS4@`` and ``@DIAG4@`` their lane-wise twins' (:mod:`wipcas.sim.integrators.lanes_c`,
+whose C goes in at ``@LANES@``), and ``@NX@``, ``@ND@`` the closed loop's state and
+diagnostic sizes; everything else (P, the segments, the grid, the tolerances) is an
+argument, so one library serves every scenario of a structure.  A run is written as a lane
+(``wip_lane_advance``, which returns whenever it needs the right-hand side), so that a
+single run and a batch thread of four runs share one copy of the algorithm.  The tableau, the error norm, the step-size controller and the initial
 step follow SciPy's ``RK45`` (``scipy/integrate/_ivp/rk.py`` and ``common.py``:
 SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10, exponent -1/5, RMS norm with scale
 atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine).
