@@ -186,17 +186,22 @@ def _assert_same_bits(cl, cases, one, other):
     assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the last case fell
 
 
+def _engines(**build):
+    """(loop, the scenarios of :func:`_noise_push_and_fall`, the library as shipped, the
+    library built with ``build``), or a skip without a C compiler."""
+    cases = _noise_push_and_fall()
+    cl = closed_loop(structure_of(cases[0]))
+    fast, other = dopri5.engine(cl), dopri5.build_engine(cl, **build)
+    if fast is None or other is None:
+        pytest.skip("no C compiler")
+    return cl, cases, fast, other
+
+
 def test_avx2_clone_equals_the_baseline_build():
     """The library's run is built twice (AVX2 and baseline, picked by the loader): both do
     the same IEEE operations in the same order, so a run is the same bit for bit whichever
     clone this machine gets (noise, a push and a fall, to go through every path)."""
-    cases = _noise_push_and_fall()
-    cl = closed_loop(structure_of(cases[0]))
-    fast = dopri5.engine(cl)
-    base = dopri5.build_engine(cl, clones=False)
-    if fast is None or base is None:
-        pytest.skip("no C compiler")
-    _assert_same_bits(cl, cases, fast, base)
+    _assert_same_bits(*_engines(clones=False))
 
 
 def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
@@ -205,17 +210,12 @@ def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
     gives the same bits as the library built from CasADi's C as generated (noise, a push,
     a fall)."""
     from wipcas.sim.compiler import generate
-    cases = _noise_push_and_fall()
-    cl = closed_loop(structure_of(cases[0]))
+    cl, cases, fast, plain = _engines(direct_inputs=False)
     text = generate([dopri5._cse(cl.rhs_noisy), dopri5._cse(cl.diag)], "probe")
     reads = len(dopri5._INPUT_READ.findall(text))
     assert reads > 200                          # CasADi's form of an input read, as matched
     direct = dopri5.given_inputs(text)
     assert "? arg[" not in direct and direct.count("=arg[") >= reads
-    fast = dopri5.engine(cl)
-    plain = dopri5.build_engine(cl, direct_inputs=False)
-    if fast is None or plain is None:
-        pytest.skip("no C compiler")
     _assert_same_bits(cl, cases, fast, plain)
 
 
@@ -224,12 +224,7 @@ def test_diagnostics_four_rows_at_a_time_equal_diag_row_by_row():
     twin (the rows wait, the metrics take them in order): a run gives the same bits as
     the library that calls CasADi's diag row by row (noise, a push, a fall: rows left
     waiting when the run stops)."""
-    cases = _noise_push_and_fall()
-    cl = closed_loop(structure_of(cases[0]))
-    fast = dopri5.engine(cl)
-    rows = dopri5.build_engine(cl, lanes=False)
-    if fast is None or rows is None:
-        pytest.skip("no C compiler")
+    cl, cases, fast, rows = _engines(lanes=False)
     assert fast.lanes and not rows.lanes
     assert (int(round(cases[0].sim.t_end / cases[0].sim.dt_out)) + 1) % 4 != 0   # a last, partial four
     _assert_same_bits(cl, cases, fast, rows)

@@ -91,7 +91,20 @@ def _handler(signum, frame):
     _flag.set()
     if _defer:
         return          # inside deferred(): raised when its block ends
+    if _in_lock_callback(frame):
+        # importlib's module-lock callback runs as a weakref callback, where an exception
+        # is printed as "Exception ignored in ..." and dropped: the signal goes again, to be
+        # handled as soon as the callback (a few bytecodes) has returned
+        os.kill(os.getpid(), signum)
+        return
     raise Interrupted(signum)
+
+
+def _in_lock_callback(frame) -> bool:
+    """True in importlib's ``_get_module_lock.<locals>.cb`` (a weakref callback)."""
+    code = getattr(frame, "f_code", None)
+    return (code is not None and code.co_name == "cb"
+            and code.co_filename.startswith("<frozen importlib"))
 
 
 def install() -> dict:

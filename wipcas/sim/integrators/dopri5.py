@@ -29,9 +29,9 @@ the output grid:
 
 A batch (:func:`run`) hands whole runs to ``workers`` pthreads inside the library (one
 ctypes call, the GIL released).  The run is written as a *lane* that stops whenever it needs
-the right-hand side; a single run evaluates that with CasADi's rhs, a batch thread keeps up
-to four runs going and evaluates their four requests in one call of the rhs's lane-wise
-twin.  Each run does the same operations in the same order either way, so it equals its
+the right-hand side; a single run evaluates that with CasADi's rhs, a batch thread with a
+share of three or more runs keeps up to four going and evaluates their requests in one call
+of the rhs's lane-wise twin.  Each run does the same operations in the same order either way, so it equals its
 single run bit for bit (tested on 1, 2 and 4 threads).  Its wall-clock budget counts from
 its start, while it shares its thread with up to three other runs.
 

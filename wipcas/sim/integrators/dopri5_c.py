@@ -293,7 +293,7 @@ typedef struct {
   wip_run_t *r;
   int pc, stop, k_next, seg, fell_pending, rejected;
   long long nstep, nrej, steps_here, nrhs;
-  double t, t_deadline, t_end, h_abs, h, t_new, min_step, h0, d1;
+  double t, t_deadline, h_abs, h, t_new, min_step, h0, d1;
   const double *n;                               /* the held noise of the segment */
   double rq_t; const double *rq_y; double *rq_out;  /* the right-hand side it waits for */
   /* the state before and after the step, and the stages K[0..6] (K[0]: f at the state):
@@ -303,6 +303,19 @@ typedef struct {
   double Q[4][WIP_NX];
   wip_rows_t rows;
 } wip_lane_t;
+
+/* the grid rows at the lane's t, from its state y (after a breakpoint's kick and noise
+   switch, if t is one); a row with |theta| at the fall angle ends the run: the lane's stop */
+static int wip_rows_at_t(wip_lane_t *L, wip_work_t *wk) {
+  wip_run_t *r = L->r;
+  while (L->k_next <= r->n_out && r->tgrid[L->k_next] <= L->t) {
+    wip_emit(r, wk, &L->rows, L->k_next, L->y, L->n);
+    L->steps_here = 0;
+    if (fabs(L->y[3]) >= r->fall_angle) { L->stop = ST_FELL; break; }
+    L->k_next++;
+  }
+  return L->stop;
+}
 
 #define WIP_REQUEST(pc_, t_, y_, out_) \
   do { L->pc = (pc_); L->rq_t = (t_); L->rq_y = (y_); L->rq_out = (out_); return 1; } while (0)
@@ -329,7 +342,6 @@ static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
     case PC_S7: goto s7;
     default: return 0;
   }
-  L->t_end = r->tgrid[r->n_out];
   L->t = 0.0; L->t_deadline = wip_now() + r->max_wall_s;
   L->stop = ST_COMPLETED; L->k_next = 1; L->seg = 0; L->fell_pending = 0;
   L->nstep = L->nrej = L->steps_here = L->nrhs = 0;
@@ -347,7 +359,7 @@ init1:
     for (i = 0; i < WIP_NX; i++) scale[i] = atol + fabs(y[i]) * rtol;
     double d0 = wip_rms(y, scale), d1 = wip_rms(f, scale), h0;
     h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    if (h0 > L->t_end) h0 = L->t_end;
+    if (h0 > r->tgrid[r->n_out]) h0 = r->tgrid[r->n_out];
     for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + h0 * f[i];
     L->h0 = h0; L->d1 = d1;
     WIP_REQUEST(PC_INIT2, L->t + h0, ytmp, K[1]);
@@ -359,7 +371,7 @@ init2:
     double d2 = wip_rms(err, scale) / h0, h1;
     double dm = d1 > d2 ? d1 : d2;
     h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 5.0);
-    L->h_abs = fmin(fmin(100 * h0, h1), L->t_end);
+    L->h_abs = fmin(fmin(100 * h0, h1), r->tgrid[r->n_out]);
   }
 loop:
   while (L->seg < r->n_seg) {
@@ -367,13 +379,7 @@ loop:
       y[6] += r->seg_kick[L->seg];
       L->seg++;
       L->n = r->seg_noise + 7 * (size_t) L->seg;
-      while (L->k_next <= r->n_out && r->tgrid[L->k_next] <= L->t) {
-        wip_emit(r, wk, &L->rows, L->k_next, y, L->n);
-        L->steps_here = 0;
-        if (fabs(y[3]) >= fall) { L->stop = ST_FELL; break; }
-        L->k_next++;
-      }
-      if (L->stop != ST_COMPLETED) goto done;
+      if (wip_rows_at_t(L, wk) != ST_COMPLETED) goto done;
       if (L->seg < r->n_seg) WIP_REQUEST(PC_LOOP, L->t, y, f);   /* the rhs jumps here: no FSAL */
       continue;
     }
@@ -485,15 +491,7 @@ s7:
       double *k0 = L->K[0]; L->K[0] = L->K[6]; L->K[6] = k0; f = K[0];
       L->t = t_new;
     }
-    if (L->t < r->seg_end[L->seg]) {
-      while (L->k_next <= r->n_out && r->tgrid[L->k_next] <= L->t) {
-        wip_emit(r, wk, &L->rows, L->k_next, y, L->n);
-        L->steps_here = 0;
-        if (fabs(y[3]) >= fall) { L->stop = ST_FELL; break; }
-        L->k_next++;
-      }
-      if (L->stop != ST_COMPLETED) goto done;
-    }
+    if (L->t < r->seg_end[L->seg] && wip_rows_at_t(L, wk) != ST_COMPLETED) goto done;
   }
 done:
   wip_flush(r, wk, &L->rows);            /* the rows still waiting for diagnostics */

@@ -54,8 +54,24 @@ UNARY_LIBM = {
     "OP_ERF": "erf", "OP_LOG1P": "log1p", "OP_EXPM1": "expm1"}
 BINARY_LIBM = {"OP_POW": "pow", "OP_CONSTPOW": "pow", "OP_ATAN2": "atan2", "OP_FMOD": "fmod",
                "OP_COPYSIGN": "copysign", "OP_HYPOT": "hypot", "OP_REMAINDER": "remainder"}
-_ARITH = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
-_COMPARE = {"OP_LT": "<", "OP_LE": "<=", "OP_EQ": "==", "OP_NE": "!="}
+_NONZERO = "(wip_m4) ({%d} != wip_v4_splat(0.))"
+#: every other operation printed, as a template of its operands {0} and {1} (C's casadi_sq
+#: is x*x, ``2.*x``, ``1./x``; comparisons, !, &&, || give 1.0 or 0.0; ``c ? x : 0``)
+TEMPLATES = {
+    "OP_ASSIGN": "{0}", "OP_ADD": "{0} + {1}", "OP_SUB": "{0} - {1}", "OP_MUL": "{0} * {1}",
+    "OP_DIV": "{0} / {1}", "OP_NEG": "-{0}", "OP_TWICE": "wip_v4_splat(2.) * {0}",
+    "OP_SQ": "{0} * {0}", "OP_INV": "wip_v4_splat(1.) / {0}", "OP_FABS": "wip_v4_fabs({0})",
+    "OP_SIGN": "wip_v4_sign({0})", "OP_FMIN": "wip_v4_fmin({0}, {1})",
+    "OP_FMAX": "wip_v4_fmax({0}, {1})",
+    **{op: f"wip_v4_bool((wip_m4) ({{0}} {c} {{1}}))"
+       for op, c in (("OP_LT", "<"), ("OP_LE", "<="), ("OP_EQ", "=="), ("OP_NE", "!="))},
+    "OP_NOT": "wip_v4_bool((wip_m4) ({0} == wip_v4_splat(0.)))",
+    "OP_AND": f"wip_v4_bool({_NONZERO % 0} & {_NONZERO % 1})",
+    "OP_OR": f"wip_v4_bool({_NONZERO % 0} | {_NONZERO % 1})",
+    "OP_IF_ELSE_ZERO": f"(wip_v4) ({_NONZERO % 0} & (wip_m4) {{1}})",
+    **{op: f"wip_v4_{fn}({{0}})" for op, fn in UNARY_LIBM.items()},
+    **{op: f"wip_v4_{fn}({{0}}, {{1}})" for op, fn in BINARY_LIBM.items()},
+}
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
 #: the vector types and helpers (once per C file: guarded)
@@ -148,33 +164,31 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
     ops = [_OPS.get(f.instruction_id(k), str(f.instruction_id(k))) for k in range(n)]
     ins = [list(f.instruction_input(k)) for k in range(n)]
     outs = [list(f.instruction_output(k)) for k in range(n)]
-    # the value in each work slot: the instruction that wrote it (sin and cos of one value)
+    # src[k]: the instruction that wrote instruction k's first operand (sin and cos of one
+    # value are one sincos)
     writer: dict[int, int] = {}
-    trig: dict[tuple[int, str], int] = {}
-    nwork = 0
+    src = []
     for k, op in enumerate(ops):
-        if op in ("OP_SIN", "OP_COS"):
-            trig[(writer.get(ins[k][0], -1), op)] = k
+        src.append(writer.get(ins[k][0], -1) if ins[k] else -1)
         if op != "OP_OUTPUT":
             writer[outs[k][0]] = k
-            nwork = max(nwork, outs[k][0] + 1)
-    paired = {src for (src, op) in trig if op == "OP_SIN" and (src, "OP_COS") in trig}
+    nwork = 1 + max(writer) if writer else 0
+    trig = {(src[k], op) for k, op in enumerate(ops) if op in ("OP_SIN", "OP_COS")}
+    paired = {v for v, op in trig if op == "OP_SIN" and (v, "OP_COS") in trig}
     lines = []
     libm = set()
-    writer.clear()
     done_pairs: set[int] = set()
     for k, op in enumerate(ops):
         i, o = ins[k], outs[k]
-        w = lambda j: f"w{i[j]}"          # noqa: E731 -- operand j of this instruction
         if op == "OP_INPUT":
-            src, el = i
+            arg, el = i
             if in_pointers:
-                a = [f"arg[{LANES * src + (0 if src in shared else l)}][{el}]" for l in range(LANES)]
+                a = [f"arg[{LANES * arg + (0 if arg in shared else l)}][{el}]" for l in range(LANES)]
                 e = f"(wip_v4) {{{', '.join(a)}}}"
-            elif src in shared:
-                e = f"wip_v4_splat(arg[{src}][{el}])"
+            elif arg in shared:
+                e = f"wip_v4_splat(arg[{arg}][{el}])"
             else:
-                e = f"*(const wip_v4u *) (arg[{src}] + {LANES * el})"
+                e = f"*(const wip_v4u *) (arg[{arg}] + {LANES * el})"
         elif op == "OP_OUTPUT":
             dst, el = o
             if out_pointers:
@@ -184,51 +198,20 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
             continue
         elif op == "OP_CONST":
             e = f"wip_v4_splat({_const(f.instruction_constant(k))})"
-        elif op == "OP_ASSIGN":
-            e = w(0)
-        elif op in _ARITH:
-            e = f"{w(0)} {_ARITH[op]} {w(1)}"
-        elif op == "OP_NEG":
-            e = f"-{w(0)}"
-        elif op == "OP_TWICE":
-            e = f"wip_v4_splat(2.) * {w(0)}"
-        elif op == "OP_SQ":
-            e = f"{w(0)} * {w(0)}"
-        elif op == "OP_INV":
-            e = f"wip_v4_splat(1.) / {w(0)}"
-        elif op == "OP_FABS":
-            e = f"wip_v4_fabs({w(0)})"
-        elif op == "OP_SIGN":
-            e = f"wip_v4_sign({w(0)})"
-        elif op in ("OP_FMIN", "OP_FMAX"):
-            e = f"wip_v4_{op[3:].lower()}({w(0)}, {w(1)})"
-        elif op in _COMPARE:
-            e = f"wip_v4_bool((wip_m4) ({w(0)} {_COMPARE[op]} {w(1)}))"
-        elif op == "OP_NOT":
-            e = f"wip_v4_bool((wip_m4) ({w(0)} == wip_v4_splat(0.)))"
-        elif op in ("OP_AND", "OP_OR"):
-            c = "&" if op == "OP_AND" else "|"
-            e = (f"wip_v4_bool((wip_m4) ({w(0)} != wip_v4_splat(0.)) {c} "
-                 f"(wip_m4) ({w(1)} != wip_v4_splat(0.)))")
-        elif op == "OP_IF_ELSE_ZERO":
-            e = f"(wip_v4) ((wip_m4) ({w(0)} != wip_v4_splat(0.)) & (wip_m4) {w(1)})"
-        elif op in ("OP_SIN", "OP_COS") and writer.get(i[0], -1) in paired:
-            src = writer[i[0]]
-            if src not in done_pairs:
-                lines.append(f"  wip_v4 s{src}, c{src};")
-                lines.append(f"  wip_v4_sincos({w(0)}, &s{src}, &c{src});")
-                done_pairs.add(src)
-            e = f"{'s' if op == 'OP_SIN' else 'c'}{src}"
-        elif op in UNARY_LIBM:
-            libm.add((UNARY_LIBM[op], 1))
-            e = f"wip_v4_{UNARY_LIBM[op]}({w(0)})"
-        elif op in BINARY_LIBM:
-            libm.add((BINARY_LIBM[op], 2))
-            e = f"wip_v4_{BINARY_LIBM[op]}({w(0)}, {w(1)})"
+        elif op in ("OP_SIN", "OP_COS") and src[k] in paired:
+            v = src[k]
+            if v not in done_pairs:
+                lines.append(f"  wip_v4 s{v}, c{v};")
+                lines.append(f"  wip_v4_sincos(w{i[0]}, &s{v}, &c{v});")
+                done_pairs.add(v)
+            e = f"{'s' if op == 'OP_SIN' else 'c'}{v}"
+        elif op in TEMPLATES:
+            if op in UNARY_LIBM or op in BINARY_LIBM:
+                libm.add((UNARY_LIBM.get(op) or BINARY_LIBM[op], 1 if op in UNARY_LIBM else 2))
+            e = TEMPLATES[op].format(*(f"w{j}" for j in i[:2]))
         else:
             raise Unsupported(f"{f.name()}: operation {op} at instruction {k}")
         lines.append(f"  w{o[0]} = {e};")
-        writer[o[0]] = k
     helpers = "".join(f"#ifndef WIP_V4_HAVE_{fn}\n#define WIP_V4_HAVE_{fn}\n"
                       f"WIP_V4_{'UNARY' if arity == 1 else 'BINARY'}({fn})\n#endif\n"
                       for fn, arity in sorted(libm))
