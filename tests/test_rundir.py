@@ -274,6 +274,26 @@ def test_a_signal_that_c_code_turned_into_another_exception_is_still_the_signal(
             raise ValueError("not a signal")
 
 
+def test_a_signal_in_an_import_locks_callback_waits_until_it_returns():
+    # make test caught this: a SIGINT in importlib's module-lock callback (a weakref
+    # callback) printed "Exception ignored in ... _get_module_lock.<locals>.cb" on stderr
+    code = compile("def cb(handler, done):\n    handler(2, __import__('sys')._getframe())\n"
+                   "    done.append('cb')\n", "<frozen importlib._bootstrap>", "exec")
+    ns: dict = {}
+    exec(code, ns)
+    done: list = []
+    previous = interrupt.install()
+    try:
+        with pytest.raises(interrupt.Interrupted) as info:
+            ns["cb"](interrupt._handler, done)     # the callback runs to its end ...
+            deadline = time.monotonic() + 10       # ... and the signal comes right after it
+            while time.monotonic() < deadline:
+                time.sleep(0.001)
+        assert done == ["cb"] and info.value.signum == signal.SIGINT
+    finally:
+        interrupt.restore(previous)
+
+
 def test_deferred_holds_a_signal_until_the_block_ends():
     done = []
     with pytest.raises(interrupt.Interrupted) as info:

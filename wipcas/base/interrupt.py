@@ -10,7 +10,9 @@ is never recorded as a result.  SIGTERM and SIGHUP are handled exactly like
 SIGINT; :func:`install` (the command line's first act) sets the handlers for the
 whole process, so that a signal while the program is still loading is one line too.
 Inside :func:`deferred` a signal waits for the block's end (an import that must not be cut
-in half), and then raises.
+in half), and then raises.  A signal that lands in importlib's module-lock callback (a
+weakref callback: an exception there is printed as "Exception ignored" and dropped) is sent
+again a moment later, after the callback has returned.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import _signal
 import os
 import signal
 import threading
+import time
 from contextlib import contextmanager
 
 #: The signals that stop wipcas cleanly (those this platform has).
@@ -93,18 +96,34 @@ def _handler(signum, frame):
         return          # inside deferred(): raised when its block ends
     if _in_lock_callback(frame):
         # importlib's module-lock callback runs as a weakref callback, where an exception
-        # is printed as "Exception ignored in ..." and dropped: the signal goes again, to be
-        # handled as soon as the callback (a few bytecodes) has returned
-        os.kill(os.getpid(), signum)
+        # is printed as "Exception ignored in ..." and dropped: a thread sends the signal
+        # again a moment later, to be handled once the callback (a few bytecodes) has
+        # returned (os.kill from here would run this handler at once, inside the callback)
+        threading.Thread(target=_send_again, args=(signum,), daemon=True).start()
         return
     raise Interrupted(signum)
 
 
+#: how long the thread waits before it sends a signal again (the callback returns in us)
+RESEND_DELAY_S = 0.005
+
+
+def _send_again(signum: int) -> None:
+    time.sleep(RESEND_DELAY_S)
+    os.kill(os.getpid(), signum)
+
+
 def _in_lock_callback(frame) -> bool:
-    """True in importlib's ``_get_module_lock.<locals>.cb`` (a weakref callback)."""
-    code = getattr(frame, "f_code", None)
-    return (code is not None and code.co_name == "cb"
-            and code.co_filename.startswith("<frozen importlib"))
+    """True in importlib's ``_get_module_lock.<locals>.cb`` (a weakref callback), or in
+    code it called (this handler, when a signal comes back before it has returned)."""
+    for _ in range(32):
+        code = getattr(frame, "f_code", None)
+        if code is None:
+            return False
+        if code.co_name == "cb" and code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def install() -> dict:
