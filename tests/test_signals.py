@@ -15,6 +15,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -271,6 +272,23 @@ def test_local_backend_resubmits_once_then_gives_up(tmp_path):
     assert lost.value.results[3] is None and lost.value.results[0] == [0]
     assert all(r in (None, [i * i]) for i, r in enumerate(lost.value.results))
     assert not any(_alive(c) for c in _children(os.getpid()) - before)
+
+
+class _Reaped:
+    """A worker whose exit code another thread stores a moment after it was reaped."""
+
+    def __init__(self, code: int, after_s: float):
+        self.exitcode = None
+        threading.Timer(after_s, setattr, (self, "exitcode", code)).start()
+
+
+def test_a_worker_reaped_by_the_pools_thread_still_names_its_signal():
+    # make test caught this: "a local worker process died" for a worker killed by SIGKILL,
+    # whose status the pool's manager thread had taken but not yet stored
+    from wipcas.studies import backends
+    assert backends._death([_Reaped(-signal.SIGKILL, 0.05), _Reaped(-signal.SIGTERM, 0.1)]) \
+        == "was killed by SIGKILL"
+    assert backends._death([_Reaped(0, 0.0)]) == "died"
 
 
 def _slow_square(i: int):

@@ -24,6 +24,7 @@ import re
 import signal
 import sys
 import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
@@ -92,8 +93,25 @@ def _end_pool(pool: ProcessPoolExecutor, procs: list) -> None:
             pass
 
 
+#: how long :func:`_death` waits for a reaped worker's exit code to show
+EXIT_CODE_WAIT_S = 1.0
+
+
+def _exit_codes(procs: list) -> list:
+    """The workers' exit codes, once known.  The pool's manager thread reaps its broken
+    workers while :func:`_end_pool` joins them here: of two threads in waitpid, one gets the
+    status and the other ECHILD, and the status shows in ``exitcode`` only once the first has
+    stored it (a message said "died" instead of "was killed by SIGKILL"): wait a moment."""
+    deadline = time.monotonic() + EXIT_CODE_WAIT_S
+    while True:
+        codes = [p.exitcode for p in procs]
+        if None not in codes or time.monotonic() > deadline:
+            return codes
+        time.sleep(0.01)
+
+
 def _death(procs: list) -> str:
-    codes = [p.exitcode for p in procs if p.exitcode is not None and p.exitcode != 0]
+    codes = [c for c in _exit_codes(procs) if c is not None and c != 0]
     # the pool ends the survivors with SIGTERM (and _end_pool with SIGKILL): a SIGKILL is
     # the likelier cause (the out-of-memory killer's signal), then anything else
     codes.sort(key=lambda c: (c != -signal.SIGKILL, c == -signal.SIGTERM))
