@@ -204,19 +204,63 @@ def test_avx2_clone_equals_the_baseline_build():
     _assert_same_bits(*_engines(clones=False))
 
 
-def test_direct_input_reads_give_the_same_numbers_as_casadis_c():
-    """The library reads its inputs direct (``arg[i][j]``, no NULL test: the driver passes
-    all four on every call): the generated rhs and diag keep no NULL-tested read, and a run
-    gives the same bits as the library built from CasADi's C as generated (noise, a push,
-    a fall)."""
+def test_tuned_casadi_c_gives_the_same_numbers_as_casadis_c_as_generated():
+    """The library compiles CasADi's C tuned (:func:`dopri5.tuned`): inputs read direct (no
+    NULL test: the driver passes all four on every call), fmin and fmax through WIP_FMIN /
+    WIP_FMAX, each function body in two clones.  The generated rhs and diag keep no
+    NULL-tested read and no libm fmin/fmax, and a run gives the same bits as the library
+    built from CasADi's C as generated (noise, a push, a fall)."""
     from wipcas.sim.compiler import generate
-    cl, cases, fast, plain = _engines(direct_inputs=False)
+    cl, cases, fast, plain = _engines(tune=False)
     text = generate([dopri5._cse(cl.rhs_noisy), dopri5._cse(cl.diag)], "probe")
     reads = len(dopri5._INPUT_READ.findall(text))
     assert reads > 200                          # CasADi's form of an input read, as matched
-    direct = dopri5.given_inputs(text)
-    assert "? arg[" not in direct and direct.count("=arg[") >= reads
+    assert "casadi_fmax(" in text and "return fmax(x, y);" in text    # what tuned() rewrites
+    out = dopri5.tuned(text)
+    assert "? arg[" not in out and out.count("=arg[") >= reads
+    assert "fmax(x, y)" not in out.replace("WIP_FMAX(x, y)", "")
+    assert "fmin(x, y)" not in out.replace("WIP_FMIN(x, y)", "")
+    assert len(dopri5._CASADI_FUNCTION.findall(text)) == 2 == out.count("static WIP_CLONES int casadi_f")
     _assert_same_bits(cl, cases, fast, plain)
+
+
+def test_written_out_fmin_fmax_equal_libms_at_special_values():
+    """WIP_FMIN / WIP_FMAX (glibc's written out on x86-64) against libm's fmin and fmax, as
+    CasADi's C as generated calls them: every pair of -0, +0, +-1, NaN, +-inf, a subnormal
+    and ordinary numbers gives the same bits (NaN: any NaN), in both clones."""
+    import casadi as ca
+    import ctypes
+    from wipcas.sim.compiler import compiled_native
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    # one order each (the pairs give both): gcc treats libm's fmin as commutative and
+    # would merge fmin(x, y) with fmin(y, x), which differ at (+0, -0)
+    f = ca.Function("minmax", [x, y], [ca.vertcat(ca.fmin(x, y), ca.fmax(x, y))])
+    probe = """
+__attribute__((visibility("default"))) int probe(const double **arg, double **res) {
+  casadi_int iw[1]; double w[8];
+  return minmax(arg, res, iw, w, 0);
+}
+"""
+    special = [0.0, -0.0, 1.0, -1.0, np.nan, -np.nan, np.inf, -np.inf, 5e-324, -2.5, 1e300]
+    outs = {}
+    for key, build in (("libm", {"tune": False}), ("avx2", {}), ("baseline", {"clones": False})):
+        lib = compiled_native([f], "minmax_probe", probe, ["probe"], dopri5.library_filter(**build))
+        if lib is None:
+            pytest.skip("no C compiler")
+        got = []
+        for a in special:
+            for b in special:
+                xa, xb, r = np.array([a]), np.array([b]), np.zeros(2)
+                args = (ctypes.c_void_p * 2)(xa.ctypes.data, xb.ctypes.data)
+                res = (ctypes.c_void_p * 1)(r.ctypes.data)
+                lib.probe(args, res)
+                got.append(r)
+        outs[key] = np.array(got)
+    ref = outs["libm"]
+    assert np.isnan(ref).sum() > 0 and (np.signbit(ref) & (ref == 0)).sum() > 0
+    for key in ("avx2", "baseline"):
+        same = (outs[key].view(np.int64) == ref.view(np.int64)) | (np.isnan(outs[key]) & np.isnan(ref))
+        assert same.all(), (key, np.argwhere(~same))
 
 
 def test_diagnostics_four_rows_at_a_time_equal_diag_row_by_row():

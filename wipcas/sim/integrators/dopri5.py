@@ -215,12 +215,40 @@ def given_inputs(source: str) -> str:
     return _INPUT_READ.sub(r"arg[\1][\2]", source)
 
 
-def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True,
+#: CasADi's template bodies of ``casadi_fmin`` and ``casadi_fmax`` (C99): a libm call each
+_LIBM_MINMAX = (("  return fmin(x, y);", "  return WIP_FMIN(x, y);"),
+                ("  return fmax(x, y);", "  return WIP_FMAX(x, y);"))
+#: the definition of one of CasADi's generated functions (its body: ``casadi_f0``, ...)
+_CASADI_FUNCTION = re.compile(r"^static int (casadi_f\d+)\(", re.M)
+
+
+def tuned(source: str) -> str:
+    """CasADi's C of rhs and diag as the library compiles it: inputs read direct
+    (:func:`given_inputs`), ``casadi_fmin``/``casadi_fmax`` through ``WIP_FMIN``/``WIP_FMAX``
+    (glibc's written out on x86-64, inlined instead of a libm call), and each function body
+    compiled as ``WIP_CLONES`` (AVX2 and baseline; :data:`dopri5_c.PREAMBLE`).  The same
+    IEEE operations in the same order: the same numbers (tested against CasADi's C as
+    generated, and at special values against libm's fmin and fmax); a single run about
+    5 % faster."""
+    source = given_inputs(source)
+    for old, new in _LIBM_MINMAX:
+        source = source.replace(old, new)
+    return _CASADI_FUNCTION.sub(r"static WIP_CLONES int \1(", source)
+
+
+def library_filter(clones: bool = True, tune: bool = True):
+    """The ``source_filter`` of the library: :func:`dopri5_c.preamble` in front of CasADi's
+    C, which is :func:`tuned` unless ``tune`` is False (CasADi's C as generated)."""
+    head = dopri5_c.preamble(clones)
+    return lambda source: head + (tuned(source) if tune else source)
+
+
+def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
                  lanes: bool = True) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
-    a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2 clone
-    of the run; ``direct_inputs=False``: CasADi's C as generated (:func:`given_inputs`);
-    ``lanes=False``: without the lane-wise twins of rhs and diag
+    a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2
+    clones (of the run and of CasADi's functions); ``tune=False``: CasADi's C as generated
+    (:func:`tuned`); ``lanes=False``: without the lane-wise twins of rhs and diag
     (:mod:`~wipcas.sim.integrators.lanes_c`): the grid rows' diagnostics by CasADi's diag
     row by row, and a batch thread one run at a time (also the fallback for a function
     with an operation the twins do not print); tests compare them."""
@@ -236,10 +264,10 @@ def build_engine(cl: ClosedLoop, clones: bool = True, direct_inputs: bool = True
                 twins[key] = (name4, lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout))
             except lanes_c.Unsupported:
                 pass
-    extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag, clones,
+    extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag,
                             twins.get("diag4"), twins.get("rhs4"))
     lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
-                          given_inputs if direct_inputs else None)
+                          library_filter(clones, tune))
     return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
 
 

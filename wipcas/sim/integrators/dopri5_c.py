@@ -13,6 +13,46 @@ SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10, exponent -1/5, RMS norm with scale
 atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine).
 """
 
+#: C put in front of the whole library (:func:`preamble`): ``WIP_CLONES``, the attribute that
+#: compiles a function twice, and ``WIP_FMIN``/``WIP_FMAX`` (CasADi's fmin and fmax)
+PREAMBLE = r"""
+/* ---- wipcas dopri5 library preamble (wipcas.sim.integrators.dopri5_c) ---- */
+#include <math.h>
+/* The run and CasADi's functions are compiled twice on x86-64 with glibc, for AVX2 and for
+   the baseline, and the loader picks one (an ifunc): the AVX2 clone does the state loops
+   four doubles at a time, and CasADi's scalar code in the three-operand VEX form (fewer
+   register copies).  No FMA (-ffp-contract=off, and "avx2" does not enable it): each clone
+   does the same IEEE operations in the same order, so both give the same numbers bit for
+   bit */
+#if !defined(WIP_NO_CLONES) && defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) \
+    && defined(__GLIBC__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define WIP_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef WIP_CLONES
+#define WIP_CLONES
+#endif
+/* CasADi's fmin and fmax: glibc's on x86-64 written out (minsd/maxsd; a NaN operand gives
+   the other one), so the compiler inlines them instead of calling libm; as the lane-wise
+   twins' (tested against the machine's libm at -0, +0, NaN, inf, ...); elsewhere libm's */
+#if defined(__x86_64__) && defined(__GLIBC__)
+#define WIP_FMIN(a, b) ((a) < (b) || (b) != (b) ? (a) : (b))
+#define WIP_FMAX(a, b) ((a) > (b) || (b) != (b) ? (a) : (b))
+#else
+#define WIP_FMIN(a, b) fmin(a, b)
+#define WIP_FMAX(a, b) fmax(a, b)
+#endif
+/* ---- end of the preamble ---- */
+"""
+
+
+def preamble(clones: bool = True) -> str:
+    """:data:`PREAMBLE`, put before CasADi's C of the library so that its functions and the
+    driver share the macros; ``clones=False``: no AVX2 clone anywhere (tests)."""
+    return ("#define WIP_NO_CLONES 1\n" if not clones else "") + PREAMBLE
+
+
 #: bump when the C changes (it is part of the library's content hash anyway)
 SOURCE = r"""
 /* ---- wipcas dopri5 driver (wipcas.sim.integrators.dopri5_c) ---- */
@@ -46,19 +86,6 @@ static void wip_populate(const double *p, size_t n, long page) { (void) p; (void
 #define WIP_NX @NX@
 #define WIP_ND @ND@
 #define WIP_EXPORT __attribute__((visibility("default")))
-/* the run is compiled twice on x86-64 with glibc, for AVX2 and for the baseline, and the
-   loader picks one (an ifunc): the AVX2 clone does the state loops four doubles at a time.
-   No FMA (-ffp-contract=off, and "avx2" does not enable it): each clone does the same IEEE
-   operations in the same order, so both give the same numbers bit for bit */
-#if !defined(WIP_NO_CLONES) && defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) \
-    && defined(__GLIBC__) && defined(__has_attribute)
-#if __has_attribute(target_clones)
-#define WIP_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef WIP_CLONES
-#define WIP_CLONES
-#endif
 /* the state loops, inlined into each clone of the run (so the AVX2 one vectorises them) */
 #define WIP_INLINE static inline __attribute__((always_inline))
 
@@ -649,14 +676,13 @@ WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2
 """
 
 
-def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True,
+def source(rhs: str, diag: str, nx: int, nd: int,
            diag4: tuple[str, str] | None = None, rhs4: tuple[str, str] | None = None) -> str:
-    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``);
-    ``clones=False``: the baseline build only, no AVX2 clone (to test
-    that both clones give the same numbers); ``diag4``, ``rhs4``: (name, C) of the lane-wise
-    twins (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same clones), else the
-    rows' diagnostics are ``diag`` row by row and a batch runs one run at a time per
-    thread."""
+    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``),
+    to follow CasADi's C with :func:`preamble` in front; ``diag4``, ``rhs4``: (name, C) of
+    the lane-wise twins (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same
+    clones), else the rows' diagnostics are ``diag`` row by row and a batch runs one run at
+    a time per thread."""
     lanes = "".join(d[1] for d in (diag4, rhs4) if d is not None)
     text = (SOURCE.replace("@LANES@", lanes).replace("@RHS4@", rhs4[0] if rhs4 else "")
             .replace("@DIAG4@", diag4[0] if diag4 else "").replace("@RHS@", rhs)
@@ -665,4 +691,4 @@ def source(rhs: str, diag: str, nx: int, nd: int, clones: bool = True,
         text = "\n#define WIP_SCALAR_DIAG 1" + text
     if rhs4 is None:
         text = "\n#define WIP_SCALAR_RHS 1" + text
-    return text if clones else "\n#define WIP_NO_CLONES 1" + text
+    return text
