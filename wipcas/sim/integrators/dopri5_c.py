@@ -180,10 +180,16 @@ static void wip_diag(wip_work_t *wk, double t, const double *X, const double *P,
 }
 #endif
 
+/* the RMS norm of v / scale; the squares summed in four partial sums (interleaved, then
+   paired), so the sum is not one chain of 107 dependent additions (as numpy's norm, which
+   SciPy's RK45 uses, leaves the order to BLAS ddot's partial sums) */
 WIP_INLINE double wip_rms(const double *v, const double *scale) {
-  double s = 0.0;
-  for (int i = 0; i < WIP_NX; i++) { double q = v[i] / scale[i]; s += q * q; }
-  return sqrt(s / WIP_NX);
+  double s[4] = {0.0, 0.0, 0.0, 0.0};
+  int i = 0;
+  for (; i + 4 <= WIP_NX; i += 4)
+    for (int l = 0; l < 4; l++) { double q = v[i + l] / scale[i + l]; s[l] += q * q; }
+  for (; i < WIP_NX; i++) { double q = v[i] / scale[i]; s[0] += q * q; }
+  return sqrt(((s[0] + s[1]) + (s[2] + s[3])) / WIP_NX);
 }
 
 /* Q = K^T PD: the coefficients of the step's dense output, stored by power (Q[j][i] for
