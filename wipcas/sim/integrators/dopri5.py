@@ -256,14 +256,14 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
     rhs, diag = _cse(cl.rhs_noisy), _cse(cl.diag)
     twins = {}
     # diag: the rows lane-major, P shared; rhs: each lane's own arrays (four runs)
-    for key, f, layout in (("diag4", diag, {"shared": (2,)}),
-                           ("rhs4", rhs, {"in_pointers": True, "out_pointers": True})):
-        if lanes:
-            name4 = f.name() + "_lanes"
-            try:
-                twins[key] = (name4, lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout))
-            except lanes_c.Unsupported:
-                pass
+    layouts = ((("diag4", diag, {"shared": (2,)}),
+                ("rhs4", rhs, {"in_pointers": True, "out_pointers": True})) if lanes else ())
+    for key, f, layout in layouts:
+        name4 = f.name() + "_lanes"
+        try:
+            twins[key] = (name4, lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout))
+        except lanes_c.Unsupported:
+            pass
     extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag,
                             twins.get("diag4"), twins.get("rhs4"))
     lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
