@@ -186,22 +186,67 @@ def _assert_same_bits(cl, cases, one, other):
     assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the last case fell
 
 
-def _engines(**build):
-    """(loop, the scenarios of :func:`_noise_push_and_fall`, the library as shipped, the
-    library built with ``build``), or a skip without a C compiler."""
+def _engines(reference=None, **build):
+    """(loop, the scenarios of :func:`_noise_push_and_fall`, the library as shipped (or
+    built with ``reference``), the library built with ``build``), or a skip without a C
+    compiler."""
     cases = _noise_push_and_fall()
     cl = closed_loop(structure_of(cases[0]))
-    fast, other = dopri5.engine(cl), dopri5.build_engine(cl, **build)
+    fast = dopri5.engine(cl) if reference is None else dopri5.build_engine(cl, **reference)
+    other = dopri5.build_engine(cl, **build)
     if fast is None or other is None:
         pytest.skip("no C compiler")
     return cl, cases, fast, other
 
 
+#: the library with libm everywhere (the AVX2 copies without libmvec)
+LIBM = {"vmath": False}
+
+
 def test_avx2_clone_equals_the_baseline_build():
-    """The library's run is built twice (AVX2 and baseline, picked by the loader): both do
-    the same IEEE operations in the same order, so a run is the same bit for bit whichever
-    clone this machine gets (noise, a push and a fall, to go through every path)."""
-    _assert_same_bits(*_engines(clones=False))
+    """The library's run is built twice (AVX2 and baseline, picked by the loader): with
+    libm in both, both do the same IEEE operations in the same order, so a run is the same
+    bit for bit whichever clone this machine gets (noise, a push and a fall, to go through
+    every path)."""
+    _assert_same_bits(*_engines(LIBM, clones=False))
+
+
+def _avx2_vector_math():
+    if not dopri5.vector_math_available():
+        pytest.skip("no glibc libmvec on this machine")
+    flags = open("/proc/cpuinfo").read()
+    if " avx2" not in flags:
+        pytest.skip("no AVX2: the library runs its baseline copies (libm)")
+
+
+def test_vector_math_run_agrees_with_libms_and_differs_from_it():
+    """With libmvec in the AVX2 copies (the default where it exists) a run is not libm's
+    bit for bit -- the vector functions round otherwise, up to 4 ulp -- but it is the same
+    run: the same ending and step counts within 0.1 %, the fall at the same time (1e-8 s), the
+    states within 10 x (atol + rtol |y|) (noise, a push, a fall)."""
+    _avx2_vector_math()
+    import ctypes
+    cl, cases, vx, libm = _engines(None, **LIBM)
+    differ = False
+    for case in cases:
+        jobs = []
+        for eng in (vx, libm):
+            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
+            eng.lib.wip_dp5_run(ctypes.byref(job.s))
+            jobs.append(job)
+        a, b = jobs
+        assert a.info[dopri5.I_STOP] == b.info[dopri5.I_STOP]
+        assert a.info[dopri5.I_K] == b.info[dopri5.I_K]
+        assert abs(a.info[dopri5.I_NSTEP] - b.info[dopri5.I_NSTEP]) <= 1e-3 * b.info[dopri5.I_NSTEP]
+        if math.isfinite(b.info[dopri5.I_TFALL]):
+            assert abs(a.info[dopri5.I_TFALL] - b.info[dopri5.I_TFALL]) < 1e-8
+        k = int(a.info[dopri5.I_K]) + 1
+        # two roundings of one integration agree to its tolerance (measured: 1e-15 with
+        # noise and a push, 2.2 x atol + rtol |y| in the fall, whose steps then differ)
+        scale = case.sim.atol + case.sim.rtol * np.abs(b.block[1:8, :k])
+        assert (np.abs(a.block[1:8, :k] - b.block[1:8, :k]) <= 10 * scale).all()
+        differ |= a.block[:, :k].tobytes() != b.block[:, :k].tobytes()
+    assert differ                       # libmvec is in use: some value rounds otherwise
 
 
 def test_tuned_casadi_c_gives_the_same_numbers_as_casadis_c_as_generated():
@@ -211,7 +256,7 @@ def test_tuned_casadi_c_gives_the_same_numbers_as_casadis_c_as_generated():
     NULL-tested read and no libm fmin/fmax, and a run gives the same bits as the library
     built from CasADi's C as generated (noise, a push, a fall)."""
     from wipcas.sim.compiler import generate
-    cl, cases, fast, plain = _engines(tune=False)
+    cl, cases, fast, plain = _engines(LIBM, tune=False)
     text = generate([dopri5._cse(cl.rhs_noisy), dopri5._cse(cl.diag)], "probe")
     reads = len(dopri5._INPUT_READ.findall(text))
     assert reads > 200                          # CasADi's form of an input read, as matched
@@ -445,3 +490,78 @@ def test_initial_posture_from_the_cached_start_equals_the_reference():
         initial_posture(traj, math.nan, 0.0, 0.0)                # the checked one still checks
     sc = paper(initial=Initial(x_e=0.1, y_e=-0.2, phi_e=0.3))
     assert tuple(initial_state(sc)[:3]) == initial_posture(sc.trajectory, 0.1, -0.2, 0.3)
+
+
+_VX_PROBE = """
+#ifdef WIP_VX
+WIP_VX_TARGET static void probe_vx_(int f, const double *x, double *four, double *one, int n) {
+  for (int i = 0; i + 4 <= n; i += 4) {
+    wip_vx4 v = {x[i], x[i + 1], x[i + 2], x[i + 3]};
+    wip_vx4 r = f == 0 ? wip_vx_sin4(v) : f == 1 ? wip_vx_cos4(v) : f == 2 ? wip_vx_exp4(v)
+                                                                  : wip_vx_tanh4(v);
+    for (int l = 0; l < 4; l++) four[i + l] = r[l];
+  }
+  for (int i = 0; i < n; i++)
+    one[i] = f == 0 ? wip_vx_sin(x[i]) : f == 1 ? wip_vx_cos(x[i]) : f == 2 ? wip_vx_exp(x[i])
+                                                                  : wip_vx_tanh(x[i]);
+}
+#endif
+__attribute__((visibility("default"))) int probe_vx(int f, const double *x, double *four,
+                                                    double *one, int n) {
+#ifdef WIP_VX
+  if (wip_vx_on) { probe_vx_(f, x, four, one, n); return 1; }
+#endif
+  return 0;
+}
+"""
+
+
+def _ulps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance in units in the last place between finite doubles of one sign (ordered ints)."""
+    ia, ib = a.view(np.int64), b.view(np.int64)
+    ia = np.where(ia < 0, np.int64(-2 ** 63) - ia, ia)
+    ib = np.where(ib < 0, np.int64(-2 ** 63) - ib, ib)
+    return np.abs(ia - ib)
+
+
+def test_libmvec_lanes_are_elementwise_and_within_4_ulp():
+    """The AVX2 copies' sin, cos, exp, tanh (glibc's libmvec, dopri5_c.PREAMBLE): four
+    values in one call give each value's own result of a call with that value alone, bit
+    for bit (a single run calls them per value, a batch thread per four runs), at seeded
+    random values mixed with -0, +-inf, NaN, huge angles, exp's overflow and subnormal range;
+    and each is within glibc's documented 4 ulp of the value rounded from 60 digits
+    (mpmath), at 16,000 values."""
+    _avx2_vector_math()
+    import ctypes
+    import casadi as ca
+    import mpmath
+    from wipcas.sim.compiler import compiled_native
+    x = ca.SX.sym("x")
+    lib = compiled_native([ca.Function("vx_dummy", [x], [2 * x])], "vx_probe", _VX_PROBE,
+                          ["probe_vx"], dopri5.library_filter(vmath=True), ("-lmvec",))
+    if lib is None:
+        pytest.skip("no C compiler")
+    lib.probe_vx.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 3 + [ctypes.c_int]
+    rng = np.random.default_rng(27)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e-310, 1e300, -1e300,
+                        709.78, 710.0, -745.1, -740.0, -708.5, 1e15, 105414350.0, 3e8,
+                        np.pi, np.pi / 2, 1e-8, 20.0, -20.0, 0.5, 2.4])
+    ranges = {0: (10.0, 1e3, 1e7), 1: (10.0, 1e3, 1e7), 2: (1.0, 50.0, 740.0), 3: (0.5, 5.0, 25.0)}
+    for f, (a, b, c) in ranges.items():
+        vals = np.concatenate([rng.uniform(-a, a, 6000), rng.uniform(-b, b, 6000),
+                               rng.uniform(-c, c, 4000)])
+        mixed = vals.copy()
+        idx = rng.choice(mixed.size, 2000, replace=False)
+        mixed[idx] = rng.choice(special, idx.size)          # special values among the lanes
+        for xs in (mixed, vals):
+            xs = np.ascontiguousarray(xs)
+            four, one = np.full(xs.size, 7.0), np.full(xs.size, 7.0)
+            assert lib.probe_vx(f, xs.ctypes.data, four.ctypes.data, one.ctypes.data, xs.size) == 1
+            same = (four.view(np.int64) == one.view(np.int64)) | (np.isnan(four) & np.isnan(one))
+            assert same.all(), (f, xs[~same][:5])
+        fn = (mpmath.sin, mpmath.cos, mpmath.exp, mpmath.tanh)[f]
+        with mpmath.workdps(60):
+            true = np.array([float(fn(mpmath.mpf(float(v)))) for v in vals])
+        ok = np.isfinite(true) & (true != 0)
+        worst = _ulps(one[ok], true[ok]).max()
+        assert worst <= 4, (f, worst)

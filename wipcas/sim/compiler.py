@@ -190,18 +190,20 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
 
 
 def compiled_native(functions: list[ca.Function], name: str, extra_source: str,
-                    symbols: list[str], source_filter=None):
+                    symbols: list[str], source_filter=None, libs: tuple[str, ...] = ()):
     """A ``ctypes.CDLL`` of ``functions`` (CasADi C) followed by ``extra_source`` (hand
     written C calling them, e.g. the dopri5 driver), exporting ``symbols``; or None.
     ``source_filter``: a function of the CasADi C text that returns the text to compile
-    (before ``extra_source`` is appended).
+    (before ``extra_source`` is appended); ``libs``: more libraries to link (e.g.
+    ``("-lmvec",)``, before ``-lm``; part of the key).
 
     The same cache, key, checksum sidecar, child load test, timeout and fallback rules
     as :func:`compiled` apply (the key hashes the whole C text)."""
-    return _compiled(functions, name, extra_source, list(symbols), _load_native, source_filter)
+    return _compiled(functions, name, extra_source, list(symbols), _load_native, source_filter,
+                     tuple(libs))
 
 
-def _compiled(functions, name, extra_source, names, load, source_filter=None):
+def _compiled(functions, name, extra_source, names, load, source_filter=None, libs=()):
     cc = compiler()
     if cc is None:
         _note("no C compiler found")
@@ -213,13 +215,13 @@ def _compiled(functions, name, extra_source, names, load, source_filter=None):
             if source_filter is not None:
                 source = source_filter(source)
             source += extra_source
-            key = library_key(source, cc)
+            key = library_key(source, cc if not libs else cc + "\0" + " ".join(libs))
             try:
                 lib = cache_dir() / f"{name}_{key}.so"
             except RuntimeError as err:             # Path.home() without a home directory
                 _note(f"no compile cache directory ({err}); set {ENV_CACHE}")
                 return None
-            return _cached(source, name, key, names, cc, lib, load)
+            return _cached(source, name, key, names, cc, lib, load, libs)
         except BuildError as err:
             _note(str(err))
         except OSError as err:
@@ -253,14 +255,14 @@ def _refresh_entry(lib: Path, key: str, build) -> None:
         build()
 
 
-def _cached(source, name, key, names, cc, lib: Path, load):
+def _cached(source, name, key, names, cc, lib: Path, load, libs=()):
     hit = _loaded.get((key, load))
     if hit is not None:
         if hit.ident is not None and _identity(lib) == hit.ident:
             return hit.functions
         del _loaded[(key, load)]        # the file changed (removed, rebuilt, damaged): check it again
     with _entry_lock(lib):
-        _refresh_entry(lib, key, lambda: _build(source, name, cc, lib, names, key))
+        _refresh_entry(lib, key, lambda: _build(source, name, cc, lib, names, key, libs))
         ident = _identity(lib)
         try:
             out = load(lib, names)
@@ -341,14 +343,15 @@ def _entry_lock(lib: Path):
         os.close(fd)                    # releases the lock
 
 
-def _build(source: str, name: str, cc: str, lib: Path, names: list[str], key: str) -> None:
+def _build(source: str, name: str, cc: str, lib: Path, names: list[str], key: str,
+           libs: tuple[str, ...] = ()) -> None:
     """Compile into a temporary directory beside ``lib``, load-test the library in a child
     process, rename it into place, then write its sidecar (also temp file + rename)."""
     with tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-") as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)
         so = Path(tmp) / lib.name
-        _run_compiler([cc, *FLAGS, str(src), "-o", str(so), "-lm"], cc, lib)
+        _run_compiler([cc, *FLAGS, str(src), "-o", str(so), *libs, "-lm"], cc, lib)
         _load_test(so, names, cc)
         meta = {"sha256": _sha256(so), "size": so.stat().st_size, "key": key}
         car = Path(tmp) / sidecar(lib).name

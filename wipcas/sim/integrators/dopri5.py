@@ -42,7 +42,10 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+import platform
 import re
+import sys
 import time
 from dataclasses import dataclass
 from functools import cached_property
@@ -222,37 +225,65 @@ _LIBM_MINMAX = (("  return fmin(x, y);", "  return WIP_FMIN(x, y);"),
 _CASADI_FUNCTION = re.compile(r"^static int (casadi_f\d+)\(", re.M)
 
 
-def tuned(source: str) -> str:
+def tuned(source: str, vmath: bool = False) -> str:
     """CasADi's C of rhs and diag as the library compiles it: inputs read direct
     (:func:`given_inputs`), ``casadi_fmin``/``casadi_fmax`` through ``WIP_FMIN``/``WIP_FMAX``
     (glibc's written out on x86-64, inlined instead of a libm call), and each function body
     compiled as ``WIP_CLONES`` (AVX2 and baseline; :data:`dopri5_c.PREAMBLE`).  The same
     IEEE operations in the same order: the same numbers (tested against CasADi's C as
     generated, and at special values against libm's fmin and fmax); a single run about
-    5 % faster."""
+    5 % faster.  ``vmath``: each function body in the two copies of
+    :func:`dopri5_c.vector_copies` instead (the AVX2 one with libmvec's sin, cos, exp, tanh)."""
     source = given_inputs(source)
     for old, new in _LIBM_MINMAX:
         source = source.replace(old, new)
-    return _CASADI_FUNCTION.sub(r"static WIP_CLONES int \1(", source)
+    names = _CASADI_FUNCTION.findall(source)
+    source = _CASADI_FUNCTION.sub(r"static WIP_CLONES int \1(", source)
+    return dopri5_c.vector_copies(source, names) if vmath else source
 
 
-def library_filter(clones: bool = True, tune: bool = True):
+def library_filter(clones: bool = True, tune: bool = True, vmath: bool = False):
     """The ``source_filter`` of the library: :func:`dopri5_c.preamble` in front of CasADi's
     C, which is :func:`tuned` unless ``tune`` is False (CasADi's C as generated)."""
-    head = dopri5_c.preamble(clones)
-    return lambda source: head + (tuned(source) if tune else source)
+    head = dopri5_c.preamble(clones, vmath and tune)
+    return lambda source: head + (tuned(source, vmath) if tune else source)
+
+
+#: where glibc's libmvec.so (the link name) lives on x86-64 Linux distributions
+_LIBMVEC = ("/usr/lib/x86_64-linux-gnu/libmvec.so", "/lib/x86_64-linux-gnu/libmvec.so",
+            "/usr/lib64/libmvec.so", "/lib64/libmvec.so", "/usr/lib/libmvec.so")
+
+
+def vector_math_available() -> bool:
+    """True where the library can link glibc's libmvec and call its AVX2 functions of four
+    doubles: Linux on x86-64, glibc 2.22 or later, ``libmvec.so`` installed (with the C
+    library's development files)."""
+    if not sys.platform.startswith("linux") or platform.machine() not in ("x86_64", "AMD64"):
+        return False
+    try:
+        libc, version = os.confstr("CS_GNU_LIBC_VERSION").split()
+        release = tuple(int(v) for v in version.split(".")[:2])
+    except (AttributeError, ValueError, OSError):
+        return False
+    return libc == "glibc" and release >= (2, 22) and any(os.path.exists(p) for p in _LIBMVEC)
 
 
 def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
-                 lanes: bool = True) -> Engine | None:
+                 lanes: bool = True, vmath: bool | None = None) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2
     clones (of the run and of CasADi's functions); ``tune=False``: CasADi's C as generated
     (:func:`tuned`); ``lanes=False``: without the lane-wise twins of rhs and diag
     (:mod:`~wipcas.sim.integrators.lanes_c`): the grid rows' diagnostics by CasADi's diag
     row by row, and a batch thread one run at a time (also the fallback for a function
-    with an operation the twins do not print); tests compare them."""
+    with an operation the twins do not print); ``vmath``: the AVX2 copies of rhs, diag and
+    their twins take sin, cos, exp and tanh from glibc's libmvec (default: where
+    :func:`vector_math_available`, with clones and tuned C; False: libm everywhere); tests
+    compare them."""
     from wipcas.sim.compiler import compiled_native
+    if vmath is None:
+        vmath = clones and tune and vector_math_available()
+    vmath = bool(vmath and clones and tune)
     rhs, diag = _cse(cl.rhs_noisy), _cse(cl.diag)
     twins = {}
     # diag: the rows lane-major, P shared; rhs: each lane's own arrays (four runs)
@@ -261,13 +292,14 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
     for key, f, layout in layouts:
         name4 = f.name() + "_lanes"
         try:
-            twins[key] = (name4, lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout))
+            text = lanes_c.source(f, name4, attributes="WIP_CLONES ", **layout)
         except lanes_c.Unsupported:
-            pass
+            continue
+        twins[key] = (name4, dopri5_c.vector_copies(text, [name4]) if vmath else text)
     extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag,
                             twins.get("diag4"), twins.get("rhs4"))
     lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
-                          library_filter(clones, tune))
+                          library_filter(clones, tune, vmath), ("-lmvec",) if vmath else ())
     return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
 
 

@@ -12,6 +12,7 @@ step follow SciPy's ``RK45`` (``scipy/integrate/_ivp/rk.py`` and ``common.py``:
 SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10, exponent -1/5, RMS norm with scale
 atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine).
 """
+import re
 
 #: C put in front of the whole library (:func:`preamble`): ``WIP_CLONES``, the attribute that
 #: compiles a function twice, and ``WIP_FMIN``/``WIP_FMAX`` (CasADi's fmin and fmax)
@@ -43,14 +44,100 @@ PREAMBLE = r"""
 #define WIP_FMIN(a, b) fmin(a, b)
 #define WIP_FMAX(a, b) fmax(a, b)
 #endif
+/* Vector libm (WIP_VMATH: the library links glibc's libmvec, -lmvec).  The functions that
+   call sin, cos, exp or tanh (CasADi's rhs and diag, their lane-wise twins) are compiled in
+   two copies instead of as clones (:func:`vector_copies`): the baseline copy calls libm, the
+   AVX2 copy glibc's vector functions of four doubles (_ZGVdN4v_*; max 4 ulp from the true
+   value, glibc's manual), for one value as well (in every lane, lane 0 kept).  libmvec gives
+   each lane a function of that lane's value alone (tested: any four values together give
+   each one's own result), so a run of four lanes and a single run get the same bits.  Both
+   copies are picked by the test the loader uses for the clones (AVX2), so every function
+   of the library uses the same libm on a machine. */
+#if defined(WIP_VMATH) && !defined(WIP_NO_CLONES) && defined(__x86_64__) && defined(__GNUC__) \
+    && !defined(__clang__) && defined(__GLIBC__) && defined(__GLIBC_PREREQ)
+#if __GLIBC_PREREQ(2, 22)
+#define WIP_VX 1
+#endif
+#endif
+#ifdef WIP_VX
+#pragma GCC diagnostic ignored "-Wpsabi"   /* the vectors are passed in AVX2 code only */
+#define WIP_VX_TARGET __attribute__((target("avx2")))
+#define WIP_VX_INLINE static inline __attribute__((always_inline)) WIP_VX_TARGET
+typedef double wip_vx4 __attribute__((vector_size(32)));
+wip_vx4 _ZGVdN4v_sin(wip_vx4);
+wip_vx4 _ZGVdN4v_cos(wip_vx4);
+wip_vx4 _ZGVdN4v_exp(wip_vx4);
+WIP_VX_INLINE wip_vx4 wip_vx_sin4(wip_vx4 v) { return _ZGVdN4v_sin(v); }
+WIP_VX_INLINE wip_vx4 wip_vx_cos4(wip_vx4 v) { return _ZGVdN4v_cos(v); }
+WIP_VX_INLINE wip_vx4 wip_vx_exp4(wip_vx4 v) { return _ZGVdN4v_exp(v); }
+#if __GLIBC_PREREQ(2, 35)
+wip_vx4 _ZGVdN4v_tanh(wip_vx4);
+WIP_VX_INLINE wip_vx4 wip_vx_tanh4(wip_vx4 v) { return _ZGVdN4v_tanh(v); }
+#else   /* libmvec's tanh came with glibc 2.35: libm's, lane by lane */
+WIP_VX_INLINE wip_vx4 wip_vx_tanh4(wip_vx4 v) {
+  wip_vx4 r = {tanh(v[0]), tanh(v[1]), tanh(v[2]), tanh(v[3])}; return r;
+}
+#endif
+#define WIP_VX_SCALAR(f) WIP_VX_INLINE double wip_vx_##f(double x) { \
+  wip_vx4 v = {x, x, x, x}; return wip_vx_##f##4(v)[0]; }
+WIP_VX_SCALAR(sin)
+WIP_VX_SCALAR(cos)
+WIP_VX_SCALAR(exp)
+WIP_VX_SCALAR(tanh)
+/* 1: this machine runs the AVX2 copies (the loader's test for the AVX2 clones) */
+static int wip_vx_on;
+__attribute__((constructor)) static void wip_vx_init(void) {
+  __builtin_cpu_init();
+  wip_vx_on = __builtin_cpu_supports("avx2") ? 1 : 0;
+}
+#endif
 /* ---- end of the preamble ---- */
 """
 
 
-def preamble(clones: bool = True) -> str:
+def preamble(clones: bool = True, vmath: bool = False) -> str:
     """:data:`PREAMBLE`, put before CasADi's C of the library so that its functions and the
-    driver share the macros; ``clones=False``: no AVX2 clone anywhere (tests)."""
-    return ("#define WIP_NO_CLONES 1\n" if not clones else "") + PREAMBLE
+    driver share the macros; ``clones=False``: no AVX2 clone anywhere (tests); ``vmath``:
+    the AVX2 copies call glibc's libmvec (the library must link ``-lmvec``)."""
+    return (("#define WIP_NO_CLONES 1\n" if not clones else "")
+            + ("#define WIP_VMATH 1\n" if vmath else "") + PREAMBLE)
+
+
+#: the definition line of a function of the library: attributes, return type, name, parameters
+_DEFINITION = re.compile(r"^(?:WIP_CLONES )?static (?:WIP_CLONES )?(int|void) (\w+)\(([^)]*)\) \{$",
+                         re.M)
+#: a call of a libm function the AVX2 copies take from libmvec: in CasADi's C (``sin(``) and
+#: in a lane-wise twin (``wip_v4_sin(``, ``wip_v4_sincos(``)
+_VX_CALL = re.compile(r"\b(wip_v4_)?(sin|cos|exp|tanh|sincos)\(")
+
+
+def vector_copies(source: str, names) -> str:
+    """``source`` with each function named in ``names`` defined three times: ``NAME_base``
+    as it is (libm; without clone attributes), ``NAME_vx`` for AVX2 with its sin, cos, exp
+    and tanh from libmvec (``wip_vx_*`` for a scalar, ``wip_v4x_*`` in a twin), and ``NAME``,
+    which calls the one this machine runs (``wip_vx_on``).  Only under ``WIP_VX``: without
+    it (no libmvec, no clones, another compiler) every ``NAME`` is the function as it was."""
+    names = set(names)
+    out, pos = [], 0
+    for m in _DEFINITION.finditer(source):
+        ret, name, params = m.groups()
+        if name not in names:
+            continue
+        end = source.index("\n}\n", m.end()) + 3
+        body = source[m.end():end]
+        args = ", ".join(re.findall(r"(\w+)\s*$", p)[0] for p in params.split(","))
+        vx_body = _VX_CALL.sub(lambda c: ("wip_v4x_" if c.group(1) else "wip_vx_") + c.group(2)
+                               + "(", body)
+        call = f"wip_vx_on ? {name}_vx({args}) : {name}_base({args})"
+        out += [source[pos:m.start()], "#ifdef WIP_VX\n",
+                f"static {ret} {name}_base({params}) {{{body}",
+                f"static WIP_VX_TARGET {ret} {name}_vx({params}) {{{vx_body}",
+                f"static {ret} {name}({params}) {{\n  "
+                + (f"return {call};" if ret != "void" else f"if (wip_vx_on) {name}_vx({args}); "
+                   f"else {name}_base({args});") + "\n}\n#else\n", source[m.start():end],
+                "#endif\n"]
+        pos = end
+    return "".join(out) + source[pos:]
 
 
 #: bump when the C changes (it is part of the library's content hash anyway)

@@ -125,6 +125,16 @@ WIP_V4_INLINE void wip_v4_sincos(wip_v4 x, wip_v4 *s, wip_v4 *c) {
   wip_v4 vs = {sin(x0), sin(x1), sin(x2), sin(x3)}, vc = {cos(x0), cos(x1), cos(x2), cos(x3)};
   *s = vs; *c = vc;
 }
+#ifdef WIP_VX
+/* the AVX2 copies' libm: glibc's libmvec, four lanes per call (dopri5_c.PREAMBLE) */
+WIP_VX_INLINE wip_v4 wip_v4x_sin(wip_v4 x) { return wip_vx_sin4(x); }
+WIP_VX_INLINE wip_v4 wip_v4x_cos(wip_v4 x) { return wip_vx_cos4(x); }
+WIP_VX_INLINE wip_v4 wip_v4x_exp(wip_v4 x) { return wip_vx_exp4(x); }
+WIP_VX_INLINE wip_v4 wip_v4x_tanh(wip_v4 x) { return wip_vx_tanh4(x); }
+WIP_VX_INLINE void wip_v4x_sincos(wip_v4 x, wip_v4 *s, wip_v4 *c) {
+  *s = wip_vx_sin4(x); *c = wip_vx_cos4(x);
+}
+#endif
 #endif
 """
 
