@@ -565,3 +565,72 @@ def test_libmvec_lanes_are_elementwise_and_within_4_ulp():
         ok = np.isfinite(true) & (true != 0)
         worst = _ulps(one[ok], true[ok]).max()
         assert worst <= 4, (f, worst)
+
+
+def test_grouped_libm_calls_give_the_same_bits_as_one_call_per_value():
+    """The AVX2 copy of the scalar rhs and diag evaluates its sin, cos, exp and tanh four
+    values per libmvec call (lanes_c.grouped_source: 8 calls per rhs instead of 21): a run
+    gives the same bits as the library that calls libmvec once per value (noise, a push,
+    a fall)."""
+    _avx2_vector_math()
+    from wipcas.sim.integrators import lanes_c
+    cl, cases, fast, single = _engines(None, group=False)
+    text = lanes_c.grouped_source(dopri5._cse(cl.rhs_noisy))
+    calls = text.count("=wip_vx_")
+    libm = sum(dopri5._cse(cl.rhs_noisy).instruction_id(k) in
+               (ca_op("OP_SIN"), ca_op("OP_COS"), ca_op("OP_EXP"), ca_op("OP_TANH"))
+               for k in range(dopri5._cse(cl.rhs_noisy).n_instructions()))
+    assert 0 < calls < libm / 2, (calls, libm)
+    _assert_same_bits(cl, cases, fast, single)
+
+
+def ca_op(name):
+    import casadi as ca
+    return getattr(ca, name)
+
+
+def test_grouped_printer_equals_casadis_c_at_special_values():
+    """Every operation lanes_c.grouped_source prints, against CasADi's C of the same
+    function (its calls through libmvec one value at a time) in the same library build, at
+    every pair of -0, +0, +-1, +-0.5, NaN, +-inf, 1e300 and a subnormal: the same bits (a
+    NaN: any NaN)."""
+    _avx2_vector_math()
+    import casadi as ca
+    import ctypes
+    from wipcas.sim.compiler import compiled_native
+    from wipcas.sim.integrators import lanes_c
+    x, y, z = ca.SX.sym("x"), ca.SX.sym("y"), ca.SX.sym("z")
+    outs = [x + y, x - y, x * y, x / y, -x, 2 * x, x * x, 1 / x, ca.fabs(x), ca.sign(x),
+            ca.fmin(x, y), ca.fmax(x, y), x < y, x <= y, x == y, x != y, ca.logic_not(x),
+            ca.logic_and(x, y), ca.logic_or(x, y), ca.if_else(x < y, z, 0), ca.sqrt(x),
+            ca.sin(x), ca.cos(x), ca.sin(y), ca.exp(x), ca.exp(y), ca.tanh(x),
+            ca.sin(ca.exp(x) * y), ca.tanh(ca.cos(y) + x), x ** y, x ** 2.5, 3.25 * z]
+    f = ca.Function("every_grouped", [x, ca.vertcat(y, z)], [ca.vertcat(*outs)])
+    probe = """
+__attribute__((visibility("default"))) int probe(const double **arg, double **res) {
+  casadi_int iw[1]; double w[64];
+  return every_grouped(arg, res, iw, w, 0);
+}
+"""
+    from wipcas.sim.compiler import generate
+    text = dopri5.library_filter(vmath=True, grouped={f.name(): lanes_c.grouped_source(f)})(
+        generate([f], "probe"))
+    assert "static WIP_VX_TARGET int casadi_f0_vx(" in text and "r=wip_vx_sin4(x);" in text
+    got = {}
+    for key, grouped in (("grouped", {f.name(): lanes_c.grouped_source(f)}), ("per value", None)):
+        lib = compiled_native([f], "grouped_probe", probe, ["probe"],
+                              dopri5.library_filter(vmath=True, grouped=grouped), ("-lmvec",))
+        if lib is None:
+            pytest.skip("no C compiler")
+        special = [0.0, -0.0, 1.0, -1.0, 0.5, -0.5, np.nan, np.inf, -np.inf, 1e300, 5e-324]
+        rows = []
+        for a in special:
+            for b in special:
+                xa, yz, r = np.array([a]), np.array([b, a]), np.zeros(f.nnz_out(0))
+                lib.probe((ctypes.c_void_p * 2)(xa.ctypes.data, yz.ctypes.data),
+                          (ctypes.c_void_p * 1)(r.ctypes.data))
+                rows.append(r)
+        got[key] = np.array(rows)
+    a, b = got["grouped"], got["per value"]
+    same = (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
+    assert same.all(), np.argwhere(~same)[:10]

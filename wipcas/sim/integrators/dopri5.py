@@ -223,9 +223,11 @@ _LIBM_MINMAX = (("  return fmin(x, y);", "  return WIP_FMIN(x, y);"),
                 ("  return fmax(x, y);", "  return WIP_FMAX(x, y);"))
 #: the definition of one of CasADi's generated functions (its body: ``casadi_f0``, ...)
 _CASADI_FUNCTION = re.compile(r"^static int (casadi_f\d+)\(", re.M)
+#: (the CasADi function's name, its casadi_fN) from the comment before each definition
+_CASADI_NAMED = re.compile(r"^/\* (\w+):.*\*/\nstatic int (casadi_f\d+)\(", re.M)
 
 
-def tuned(source: str, vmath: bool = False) -> str:
+def tuned(source: str, vmath: bool = False, grouped: dict | None = None) -> str:
     """CasADi's C of rhs and diag as the library compiles it: inputs read direct
     (:func:`given_inputs`), ``casadi_fmin``/``casadi_fmax`` through ``WIP_FMIN``/``WIP_FMAX``
     (glibc's written out on x86-64, inlined instead of a libm call), and each function body
@@ -233,20 +235,27 @@ def tuned(source: str, vmath: bool = False) -> str:
     IEEE operations in the same order: the same numbers (tested against CasADi's C as
     generated, and at special values against libm's fmin and fmax); a single run about
     5 % faster.  ``vmath``: each function body in the two copies of
-    :func:`dopri5_c.vector_copies` instead (the AVX2 one with libmvec's sin, cos, exp, tanh)."""
+    :func:`dopri5_c.vector_copies` instead (the AVX2 one with libmvec's sin, cos, exp, tanh;
+    ``grouped``: {CasADi function name: its :func:`lanes_c.grouped_source` body}, the AVX2
+    copy's body for it: its calls four values at a time)."""
     source = given_inputs(source)
     for old, new in _LIBM_MINMAX:
         source = source.replace(old, new)
     names = _CASADI_FUNCTION.findall(source)
+    # which CasADi function each casadi_fN is: the comment CasADi puts before its definition
+    bodies = {fn: (grouped or {}).get(name) for name, fn in _CASADI_NAMED.findall(source)}
     source = _CASADI_FUNCTION.sub(r"static WIP_CLONES int \1(", source)
-    return dopri5_c.vector_copies(source, names) if vmath else source
+    if not vmath:
+        return source
+    return dopri5_c.vector_copies(source, names, {k: v for k, v in bodies.items() if v})
 
 
-def library_filter(clones: bool = True, tune: bool = True, vmath: bool = False):
+def library_filter(clones: bool = True, tune: bool = True, vmath: bool = False,
+                   grouped: dict | None = None):
     """The ``source_filter`` of the library: :func:`dopri5_c.preamble` in front of CasADi's
     C, which is :func:`tuned` unless ``tune`` is False (CasADi's C as generated)."""
     head = dopri5_c.preamble(clones, vmath and tune)
-    return lambda source: head + (tuned(source, vmath) if tune else source)
+    return lambda source: head + (tuned(source, vmath, grouped) if tune else source)
 
 
 #: where glibc's libmvec.so (the link name) lives on x86-64 Linux distributions
@@ -269,7 +278,8 @@ def vector_math_available() -> bool:
 
 
 def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
-                 lanes: bool = True, vmath: bool | None = None) -> Engine | None:
+                 lanes: bool = True, vmath: bool | None = None,
+                 group: bool = True) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2
     clones (of the run and of CasADi's functions); ``tune=False``: CasADi's C as generated
@@ -278,8 +288,9 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
     row by row, and a batch thread one run at a time (also the fallback for a function
     with an operation the twins do not print); ``vmath``: the AVX2 copies of rhs, diag and
     their twins take sin, cos, exp and tanh from glibc's libmvec (default: where
-    :func:`vector_math_available`, with clones and tuned C; False: libm everywhere); tests
-    compare them."""
+    :func:`vector_math_available`, with clones and tuned C; False: libm everywhere);
+    ``group=False``: the scalar rhs and diag call libmvec once per value instead of
+    four values per call (:func:`lanes_c.grouped_source`); tests compare them."""
     from wipcas.sim.compiler import compiled_native
     if vmath is None:
         vmath = clones and tune and vector_math_available()
@@ -296,10 +307,17 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
         except lanes_c.Unsupported:
             continue
         twins[key] = (name4, dopri5_c.vector_copies(text, [name4]) if vmath else text)
+    grouped = {}
+    for f in ((rhs, diag) if vmath and group else ()):
+        try:
+            grouped[f.name()] = lanes_c.grouped_source(f)
+        except lanes_c.Unsupported:     # its AVX2 copy: one vector call per value
+            pass
     extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag,
                             twins.get("diag4"), twins.get("rhs4"))
     lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
-                          library_filter(clones, tune, vmath), ("-lmvec",) if vmath else ())
+                          library_filter(clones, tune, vmath, grouped),
+                          ("-lmvec",) if vmath else ())
     return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
 
 

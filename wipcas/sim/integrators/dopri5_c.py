@@ -111,13 +111,15 @@ _DEFINITION = re.compile(r"^(?:WIP_CLONES )?static (?:WIP_CLONES )?(int|void) (\
 _VX_CALL = re.compile(r"\b(wip_v4_)?(sin|cos|exp|tanh|sincos)\(")
 
 
-def vector_copies(source: str, names) -> str:
+def vector_copies(source: str, names, vx_bodies: dict | None = None) -> str:
     """``source`` with each function named in ``names`` defined three times: ``NAME_base``
     as it is (libm; without clone attributes), ``NAME_vx`` for AVX2 with its sin, cos, exp
     and tanh from libmvec (``wip_vx_*`` for a scalar, ``wip_v4x_*`` in a twin), and ``NAME``,
     which calls the one this machine runs (``wip_vx_on``).  Only under ``WIP_VX``: without
-    it (no libmvec, no clones, another compiler) every ``NAME`` is the function as it was."""
-    names = set(names)
+    it (no libmvec, no clones, another compiler) every ``NAME`` is the function as it was.
+    ``vx_bodies``: {NAME: the AVX2 copy's body, ``{`` to ``}``} instead of the substitution
+    (:func:`~wipcas.sim.integrators.lanes_c.grouped_source`: the calls four values at a time)."""
+    names, vx_bodies = set(names), vx_bodies or {}
     out, pos = [], 0
     for m in _DEFINITION.finditer(source):
         ret, name, params = m.groups()
@@ -126,8 +128,9 @@ def vector_copies(source: str, names) -> str:
         end = source.index("\n}\n", m.end()) + 3
         body = source[m.end():end]
         args = ", ".join(re.findall(r"(\w+)\s*$", p)[0] for p in params.split(","))
-        vx_body = _VX_CALL.sub(lambda c: ("wip_v4x_" if c.group(1) else "wip_vx_") + c.group(2)
-                               + "(", body)
+        vx_body = (vx_bodies[name][1:] if name in vx_bodies else
+                   _VX_CALL.sub(lambda c: ("wip_v4x_" if c.group(1) else "wip_vx_") + c.group(2)
+                                + "(", body))
         call = f"wip_vx_on ? {name}_vx({args}) : {name}_base({args})"
         out += [source[pos:m.start()], "#ifdef WIP_VX\n",
                 f"static {ret} {name}_base({params}) {{{body}",

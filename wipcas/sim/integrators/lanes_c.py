@@ -236,3 +236,106 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
     return (PRELUDE + helpers + head
             + f"{attributes}static void {name}(const double *const *arg, double *const *res) {{\n"
             + (f"  wip_v4 {decl};\n" if decl else "") + body + "\n}\n")
+
+
+#: the libm functions :func:`grouped_source` evaluates four values per call (libmvec's
+#: AVX2 functions through ``wip_vx_*4``, dopri5_c.PREAMBLE)
+GROUPED = {"OP_SIN": "sin", "OP_COS": "cos", "OP_EXP": "exp", "OP_TANH": "tanh"}
+#: CasADi's scalar C of every other operation :func:`grouped_source` prints (``casadi_sq``
+#: is x*x, ``casadi_sign`` written out, fmin and fmax through WIP_FMIN/WIP_FMAX)
+SCALAR = {
+    "OP_ASSIGN": "{0}", "OP_ADD": "{0}+{1}", "OP_SUB": "{0}-{1}", "OP_MUL": "{0}*{1}",
+    "OP_DIV": "{0}/{1}", "OP_NEG": "-{0}", "OP_TWICE": "2.*{0}", "OP_SQ": "{0}*{0}",
+    "OP_INV": "1./{0}", "OP_FABS": "fabs({0})",
+    "OP_SIGN": "({0}<0 ? -1 : {0}>0 ? 1 : {0})", "OP_FMIN": "WIP_FMIN({0},{1})",
+    "OP_FMAX": "WIP_FMAX({0},{1})", "OP_LT": "{0}<{1}", "OP_LE": "{0}<={1}",
+    "OP_EQ": "{0}=={1}", "OP_NE": "{0}!={1}", "OP_NOT": "!{0}", "OP_AND": "{0}&&{1}",
+    "OP_OR": "{0}||{1}", "OP_IF_ELSE_ZERO": "{0}?{1}:0", "OP_POW": "pow({0},{1})",
+    "OP_CONSTPOW": "pow({0},{1})", "OP_SQRT": "sqrt({0})"}
+
+
+def grouped_source(f: ca.Function) -> str:
+    """The body (``{`` to ``}``) of CasADi's scalar C function of ``f`` -- the same
+    signature and arguments (``arg``, ``res``; inputs read direct, as
+    :func:`~wipcas.sim.integrators.dopri5.given_inputs` has them) -- with its sin, cos,
+    exp and tanh four values per call: each operation is printed as CasADi's C prints it
+    (one value per instruction, SSA), in CasADi's order, except that a call of one of
+    :data:`GROUPED` waits until no other operation can go on; then the calls that are ready
+    go out in fours, one vector call each (``wip_vx_sin4``, ...; unused lanes repeat a
+    value).  libmvec gives each lane its own value's result, so every output is the number
+    the function gives with one call per value.  For the AVX2 copy of the dopri5 library
+    (``WIP_VX``).  Raises :class:`Unsupported` for another operation or sparse data."""
+    if not f.is_a("SXFunction") or f.has_free():
+        raise Unsupported(f"{f.name()} is not a plain SXFunction")
+    for i in range(f.n_in()):
+        if not _dense(f.sparsity_in(i)):
+            raise Unsupported(f"{f.name()} input {f.name_in(i)} is sparse")
+    for i in range(f.n_out()):
+        if not _dense(f.sparsity_out(i)):
+            raise Unsupported(f"{f.name()} output {f.name_out(i)} is sparse")
+    n = f.n_instructions()
+    ops = [_OPS.get(f.instruction_id(k), str(f.instruction_id(k))) for k in range(n)]
+    writer: dict[int, int] = {}
+    deps: list[list[int]] = []          # deps[k]: the instructions whose values k reads
+    for k, op in enumerate(ops):
+        i = list(f.instruction_input(k))
+        if op in ("OP_INPUT", "OP_CONST"):
+            deps.append([])
+        else:
+            deps.append([writer[j] for j in i[:1 if op in _ARITY1 else 2]])
+        if op != "OP_OUTPUT":
+            writer[f.instruction_output(k)[0]] = k
+    lines: list[str] = []
+    done = [False] * n
+
+    def value(k):
+        return f"v{k}"
+
+    def emit(k):
+        op = ops[k]
+        if op == "OP_INPUT":
+            arg, el = f.instruction_input(k)
+            lines.append(f"  v{k}=arg[{arg}][{el}];")
+        elif op == "OP_OUTPUT":
+            dst, el = f.instruction_output(k)
+            lines.append(f"  if (res[{dst}]!=0) res[{dst}][{el}]=v{deps[k][0]};")
+        elif op == "OP_CONST":
+            lines.append(f"  v{k}={_const(f.instruction_constant(k))};")
+        elif op in SCALAR:
+            lines.append(f"  v{k}=" + SCALAR[op].format(*(value(j) for j in deps[k])) + ";")
+        else:
+            raise Unsupported(f"{f.name()}: operation {op} at instruction {k}")
+        done[k] = True
+
+    pending = list(range(n))
+    while pending:
+        waiting = []
+        for k in pending:               # everything that can go on, in CasADi's order
+            if all(done[j] for j in deps[k]) and ops[k] not in GROUPED:
+                emit(k)
+            else:
+                waiting.append(k)
+        ready: dict[str, list[int]] = {}
+        for k in waiting:
+            if ops[k] in GROUPED and all(done[j] for j in deps[k]):
+                ready.setdefault(GROUPED[ops[k]], []).append(k)
+        if not ready and waiting:
+            raise Unsupported(f"{f.name()}: instruction {waiting[0]} never becomes ready")
+        for fn, ks in ready.items():
+            for g in range(0, len(ks), LANES):
+                part = ks[g:g + LANES]
+                xs = [value(deps[k][0]) for k in part]
+                xs += [xs[-1]] * (LANES - len(xs))
+                lines.append(f"  {{ wip_vx4 x={{{', '.join(xs)}}}, r=wip_vx_{fn}4(x); "
+                             + " ".join(f"v{k}=r[{l}];" for l, k in enumerate(part)) + " }")
+                for k in part:
+                    done[k] = True
+        pending = [k for k in waiting if not done[k]]
+    decl = [f"v{k}" for k in range(n) if ops[k] != "OP_OUTPUT"]
+    return ("{\n" + (f"  casadi_real {', '.join(decl)};\n" if decl else "")
+            + "\n".join(lines) + "\n  return 0;\n}\n")
+
+
+#: operations with one operand (the rest of SCALAR has two)
+_ARITY1 = {"OP_ASSIGN", "OP_NEG", "OP_TWICE", "OP_SQ", "OP_INV", "OP_FABS", "OP_SIGN",
+           "OP_NOT", "OP_SQRT", "OP_OUTPUT", *GROUPED}
