@@ -125,6 +125,21 @@ WIP_V4_INLINE void wip_v4_sincos(wip_v4 x, wip_v4 *s, wip_v4 *c) {
   wip_v4 vs = {sin(x0), sin(x1), sin(x2), sin(x3)}, vc = {cos(x0), cos(x1), cos(x2), cos(x3)};
   *s = vs; *c = vc;
 }
+/* a 4 x 4 block transposed: in[l] holds four consecutive elements of lane l, out[e] the
+   four lanes of element e (and back: the transposition is its own inverse); only copies */
+#if defined(__clang__)
+#define WIP_V4_SHUFFLE(a, b, i, j, k, l) __builtin_shufflevector(a, b, i, j, k, l)
+#else
+#define WIP_V4_SHUFFLE(a, b, i, j, k, l) __builtin_shuffle(a, b, (wip_m4) {i, j, k, l})
+#endif
+WIP_V4_INLINE void wip_v4_transpose(const wip_v4 *in, wip_v4 *out) {
+  wip_v4 t0 = WIP_V4_SHUFFLE(in[0], in[1], 0, 4, 2, 6), t1 = WIP_V4_SHUFFLE(in[0], in[1], 1, 5, 3, 7);
+  wip_v4 t2 = WIP_V4_SHUFFLE(in[2], in[3], 0, 4, 2, 6), t3 = WIP_V4_SHUFFLE(in[2], in[3], 1, 5, 3, 7);
+  out[0] = WIP_V4_SHUFFLE(t0, t2, 0, 1, 4, 5);
+  out[1] = WIP_V4_SHUFFLE(t1, t3, 0, 1, 4, 5);
+  out[2] = WIP_V4_SHUFFLE(t0, t2, 2, 3, 6, 7);
+  out[3] = WIP_V4_SHUFFLE(t1, t3, 2, 3, 6, 7);
+}
 #ifdef WIP_VX
 /* the AVX2 copies' libm: glibc's libmvec, four lanes per call (dopri5_c.PREAMBLE) */
 WIP_VX_INLINE wip_v4 wip_v4x_sin(wip_v4 x) { return wip_vx_sin4(x); }
@@ -188,11 +203,31 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
     lines = []
     libm = set()
     done_pairs: set[int] = set()
+    # by lane pointers: each lane's input arrays transposed lane-major in 4 x 4 blocks up
+    # front (in{i}[el]: element el of every lane), the outputs kept lane-major and
+    # transposed back at the end: four vector loads (stores) and eight shuffles per 16
+    # values instead of 16 scalar loads and inserts (extracts and stores)
+    blocked_in = {i: f.nnz_in(i) for i in range(f.n_in())
+                  if in_pointers and i not in shared and f.nnz_in(i) >= LANES}
+    blocked_out = {j: f.nnz_out(j) for j in range(f.n_out())
+                   if out_pointers and f.nnz_out(j) >= LANES}
+    for i, m in blocked_in.items():
+        lines.append(f"  wip_v4 in{i}[{m}];")
+        for b in range(0, m - LANES + 1, LANES):
+            rows = ", ".join(f"*(const wip_v4u *) (arg[{LANES * i + l}] + {b})" for l in range(LANES))
+            lines.append(f"  {{ const wip_v4 r[4] = {{{rows}}}; wip_v4_transpose(r, in{i} + {b}); }}")
+        for el in range(m - m % LANES, m):
+            a = ", ".join(f"arg[{LANES * i + l}][{el}]" for l in range(LANES))
+            lines.append(f"  in{i}[{el}] = (wip_v4) {{{a}}};")
+    for j, m in blocked_out.items():
+        lines.append(f"  wip_v4 out{j}[{m}];")
     for k, op in enumerate(ops):
         i, o = ins[k], outs[k]
         if op == "OP_INPUT":
             arg, el = i
-            if in_pointers:
+            if arg in blocked_in:
+                e = f"in{arg}[{el}]"
+            elif in_pointers:
                 a = [f"arg[{LANES * arg + (0 if arg in shared else l)}][{el}]" for l in range(LANES)]
                 e = f"(wip_v4) {{{', '.join(a)}}}"
             elif arg in shared:
@@ -201,7 +236,9 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
                 e = f"*(const wip_v4u *) (arg[{arg}] + {LANES * el})"
         elif op == "OP_OUTPUT":
             dst, el = o
-            if out_pointers:
+            if dst in blocked_out:
+                lines.append(f"  out{dst}[{el}] = w{i[0]};")
+            elif out_pointers:
                 lines.extend(f"  res[{LANES * dst + l}][{el}] = w{i[0]}[{l}];" for l in range(LANES))
             else:
                 lines.append(f"  *(wip_v4u *) (res[{dst}] + {LANES * el}) = w{i[0]};")
@@ -222,6 +259,13 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
         else:
             raise Unsupported(f"{f.name()}: operation {op} at instruction {k}")
         lines.append(f"  w{o[0]} = {e};")
+    for j, m in blocked_out.items():
+        for b in range(0, m - LANES + 1, LANES):
+            lines.append(f"  {{ wip_v4 r[4]; wip_v4_transpose(out{j} + {b}, r); "
+                         + " ".join(f"*(wip_v4u *) (res[{LANES * j + l}] + {b}) = r[{l}];"
+                                    for l in range(LANES)) + " }")
+        for el in range(m - m % LANES, m):
+            lines.extend(f"  res[{LANES * j + l}][{el}] = out{j}[{el}][{l}];" for l in range(LANES))
     helpers = "".join(f"#ifndef WIP_V4_HAVE_{fn}\n#define WIP_V4_HAVE_{fn}\n"
                       f"WIP_V4_{'UNARY' if arity == 1 else 'BINARY'}({fn})\n#endif\n"
                       for fn, arity in sorted(libm))
