@@ -634,3 +634,27 @@ __attribute__((visibility("default"))) int probe(const double **arg, double **re
     a, b = got["grouped"], got["per value"]
     same = (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
     assert same.all(), np.argwhere(~same)[:10]
+
+
+def test_vector_copies_define_each_function_three_times_or_refuse():
+    """dopri5_c.vector_copies: under WIP_VX a function is NAME_base (as written), NAME_vx
+    (AVX2, its sin/cos/exp/tanh through libmvec; a twin's wip_v4_* helpers through
+    wip_v4x_*) and NAME calling one of them; without WIP_VX the text as it was.  A name it
+    cannot find is an error, never a silent libm copy beside libmvec ones."""
+    from wipcas.sim.integrators import dopri5_c
+    text = ("static int f(const double** arg, double** res, int mem) {\n"
+            "  res[0][0] = exp(arg[0][0]) + sin(arg[0][1]) * casadi_sq(cos(arg[0][2]));\n"
+            "  return expm1(arg[0][0]) > 0;\n}\n"
+            "WIP_CLONES static void g(const double *const *arg, double *const *res) {\n"
+            "  wip_v4 s, c; wip_v4_sincos(x, &s, &c); y = wip_v4_tanh(s) + wip_v4_pow(c, c);\n}\n")
+    out = dopri5_c.vector_copies(text, ["f", "g"])
+    vx = out[out.index("f_vx("):out.index("static int f(")]
+    assert "wip_vx_exp(arg[0][0])" in vx and "wip_vx_sin(" in vx and "wip_vx_cos(" in vx
+    assert "expm1(arg" in vx and "casadi_sq(" in vx           # only the four are replaced
+    assert "return wip_vx_on ? f_vx(arg, res, mem) : f_base(arg, res, mem);" in out
+    g_vx = out[out.index("g_vx("):]
+    assert "wip_v4x_sincos(x" in g_vx and "wip_v4x_tanh(s)" in g_vx and "wip_v4_pow(c" in g_vx
+    assert "if (wip_vx_on) g_vx(arg, res); else g_base(arg, res);" in out
+    assert out.count("#ifdef WIP_VX") == 2 and text.split("\n")[0] in out.split("#else")[1]
+    with pytest.raises(RuntimeError, match="no definition of"):
+        dopri5_c.vector_copies(text, ["f", "h"])

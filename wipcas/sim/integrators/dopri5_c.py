@@ -140,6 +140,9 @@ def vector_copies(source: str, names, vx_bodies: dict | None = None) -> str:
                    f"else {name}_base({args});") + "\n}\n#else\n", source[m.start():end],
                 "#endif\n"]
         pos = end
+        names.discard(name)
+    if names:   # a copy with libm beside another with libmvec would split single and batch
+        raise RuntimeError(f"vector_copies: no definition of {sorted(names)} in the C text")
     return "".join(out) + source[pos:]
 
 
