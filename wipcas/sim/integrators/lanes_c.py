@@ -29,6 +29,10 @@ unless ``i`` is in ``shared`` (one value per element for all lanes: ``arg[i][j]`
 every output is written lane-major.  Only dense inputs and outputs are supported; an
 operation outside :data:`UNARY_LIBM`, :data:`BINARY_LIBM` and the arithmetic set raises
 :class:`Unsupported` (the caller then evaluates the scalar function lane by lane).
+
+:func:`grouped_source` prints from the same list the scalar function (one point) whose
+sin, cos, exp and tanh go out four values per call of glibc's libmvec: the AVX2 copy of the
+dopri5 library's rhs and diag (``dopri5_c.PREAMBLE``).
 """
 from __future__ import annotations
 
@@ -296,6 +300,9 @@ SCALAR = {
     "OP_EQ": "{0}=={1}", "OP_NE": "{0}!={1}", "OP_NOT": "!{0}", "OP_AND": "{0}&&{1}",
     "OP_OR": "{0}||{1}", "OP_IF_ELSE_ZERO": "{0}?{1}:0", "OP_POW": "pow({0},{1})",
     "OP_CONSTPOW": "pow({0},{1})", "OP_SQRT": "sqrt({0})"}
+#: operations with one operand (the rest of SCALAR has two)
+_ARITY1 = {"OP_ASSIGN", "OP_NEG", "OP_TWICE", "OP_SQ", "OP_INV", "OP_FABS", "OP_SIGN",
+           "OP_NOT", "OP_SQRT", "OP_OUTPUT", *GROUPED}
 
 
 def grouped_source(f: ca.Function) -> str:
@@ -379,7 +386,3 @@ def grouped_source(f: ca.Function) -> str:
     return ("{\n" + (f"  casadi_real {', '.join(decl)};\n" if decl else "")
             + "\n".join(lines) + "\n  return 0;\n}\n")
 
-
-#: operations with one operand (the rest of SCALAR has two)
-_ARITY1 = {"OP_ASSIGN", "OP_NEG", "OP_TWICE", "OP_SQ", "OP_INV", "OP_FABS", "OP_SIGN",
-           "OP_NOT", "OP_SQRT", "OP_OUTPUT", *GROUPED}
