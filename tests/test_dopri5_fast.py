@@ -658,3 +658,22 @@ def test_vector_copies_define_each_function_three_times_or_refuse():
     assert out.count("#ifdef WIP_VX") == 2 and text.split("\n")[0] in out.split("#else")[1]
     with pytest.raises(RuntimeError, match="no definition of"):
         dopri5_c.vector_copies(text, ["f", "h"])
+
+
+def test_a_library_that_does_not_link_with_libmvec_is_built_with_libm(monkeypatch, capsys, tmp_path):
+    """Where libmvec.so is found but the link fails (another toolchain), the library is
+    built again with libm everywhere, without the virtual machine's note: a working engine
+    that runs like vmath=False."""
+    if not dopri5.vector_math_available():
+        pytest.skip("no glibc libmvec on this machine")
+    monkeypatch.setenv("WIPCAS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(dopri5, "LIBMVEC_LINK", ("-lwipcas_no_such_library",))
+    cases = _noise_push_and_fall()
+    cl = closed_loop(structure_of(cases[0]))
+    eng = dopri5.build_engine(cl)
+    assert eng is not None
+    assert "virtual machine" not in capsys.readouterr().err
+    ref = dopri5.build_engine(cl, vmath=False)
+    if ref is None:
+        pytest.skip("no C compiler")
+    _assert_same_bits(cl, cases, eng, ref)

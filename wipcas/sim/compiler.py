@@ -190,20 +190,23 @@ def compiled(functions: list[ca.Function], name: str) -> dict[str, ca.Function] 
 
 
 def compiled_native(functions: list[ca.Function], name: str, extra_source: str,
-                    symbols: list[str], source_filter=None, libs: tuple[str, ...] = ()):
+                    symbols: list[str], source_filter=None, libs: tuple[str, ...] = (),
+                    quiet: bool = False):
     """A ``ctypes.CDLL`` of ``functions`` (CasADi C) followed by ``extra_source`` (hand
     written C calling them, e.g. the dopri5 driver), exporting ``symbols``; or None.
     ``source_filter``: a function of the CasADi C text that returns the text to compile
     (before ``extra_source`` is appended); ``libs``: more libraries to link (e.g.
-    ``("-lmvec",)``, before ``-lm``; part of the key).
+    ``("-lmvec",)``, before ``-lm``; part of the key); ``quiet``: a failed build gives None
+    without the note (the caller has another build to try).
 
     The same cache, key, checksum sidecar, child load test, timeout and fallback rules
     as :func:`compiled` apply (the key hashes the whole C text)."""
     return _compiled(functions, name, extra_source, list(symbols), _load_native, source_filter,
-                     tuple(libs))
+                     tuple(libs), quiet)
 
 
-def _compiled(functions, name, extra_source, names, load, source_filter=None, libs=()):
+def _compiled(functions, name, extra_source, names, load, source_filter=None, libs=(),
+              quiet=False):
     cc = compiler()
     if cc is None:
         _note("no C compiler found")
@@ -223,7 +226,8 @@ def _compiled(functions, name, extra_source, names, load, source_filter=None, li
                 return None
             return _cached(source, name, key, names, cc, lib, load, libs)
         except BuildError as err:
-            _note(str(err))
+            if not quiet:
+                _note(str(err))
         except OSError as err:
             where = err.filename or (lib.parent if lib is not None else tempfile.gettempdir())
             _note(f"compile cache {where}: {_os_error(err)}")

@@ -258,6 +258,9 @@ def library_filter(clones: bool = True, tune: bool = True, vmath: bool = False,
     return lambda source: head + (tuned(source, vmath, grouped) if tune else source)
 
 
+#: the link option of glibc's libmvec (a library that fails to build or load with it is
+#: built again with libm everywhere, :func:`build_engine`)
+LIBMVEC_LINK = ("-lmvec",)
 #: where glibc's libmvec.so (the link name) lives on x86-64 Linux distributions
 _LIBMVEC = ("/usr/lib/x86_64-linux-gnu/libmvec.so", "/lib/x86_64-linux-gnu/libmvec.so",
             "/usr/lib64/libmvec.so", "/lib64/libmvec.so", "/usr/lib/libmvec.so")
@@ -317,7 +320,9 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
                             twins.get("diag4"), twins.get("rhs4"))
     lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
                           library_filter(clones, tune, vmath, grouped),
-                          ("-lmvec",) if vmath else ())
+                          LIBMVEC_LINK if vmath else (), quiet=vmath)
+    if lib is None and vmath:      # libmvec would not link or load here: libm everywhere
+        return build_engine(cl, clones, tune, lanes, vmath=False)
     return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
 
 
