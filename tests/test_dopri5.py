@@ -105,6 +105,19 @@ def test_batch_equals_single_runs_bit_for_bit(threads):
     assert len({b.columns["theta"][100] for b in batch[:5]}) == 5
 
 
+def _libm_run(cl, sc):
+    """The compiled run of ``sc`` by the library with libm everywhere: the VM twin's own
+    (CasADi's VM calls libm; the default library's AVX2 copies call glibc's vector libm where
+    it exists, up to 4 ulp off, which a fall amplifies past the twin's bounds:
+    test_dopri5_fast holds that run to libm's)."""
+    eng = dopri5.build_engine(cl, vmath=False)
+    if eng is None:
+        pytest.skip("no C compiler")
+    job = dopri5._Job(cl, sc, eng, dopri5._Inputs())
+    eng.lib.wip_dp5_run(ctypes.byref(job.s))
+    return job.raw(cl, 0.0)
+
+
 @pytest.mark.parametrize("case", ["noise_and_push", pytest.param("fall", marks=pytest.mark.slow)])  # fall: ~50 s
 def test_vm_twin_equals_compiled(case):
     if case == "fall":       # a push that topples it: the fall row and time of both drivers
@@ -113,15 +126,7 @@ def test_vm_twin_equals_compiled(case):
         sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), noise=Noise(theta=0.002, seed=1),
                    push=Push(t=1.0, theta_dot=0.3))
     cl = closed_loop(structure_of(sc))
-    # the twin of the library with libm everywhere: the default library's AVX2 copies call
-    # glibc's vector libm where it exists (up to 4 ulp off libm, which CasADi's VM calls),
-    # and a fall amplifies that past these bounds; test_dopri5_fast holds that run to libm's
-    eng = dopri5.build_engine(cl, vmath=False)
-    if eng is None:
-        pytest.skip("no C compiler")
-    job = dopri5._Job(cl, sc, eng, dopri5._Inputs())
-    eng.lib.wip_dp5_run(ctypes.byref(job.s))
-    a = job.raw(cl, 0.0)
+    a = _libm_run(cl, sc)
     b = dopri5.run_vm(cl, sc)
     assert a.ending == b.ending and a.stats["n_steps"] == b.stats["n_steps"]
     assert (a.ending.stop.value == "fell") == (case == "fall")
@@ -211,15 +216,7 @@ def test_a_step_grown_at_rest_that_overshoots_is_rejected_not_a_divergence():
                         initial=Initial(x_e=0.0, y_e=0.0, phi_e=0.0, theta=0.0),
                         sim=SimOptions(t_end=12.0, integrator="dopri5"))
     cl = closed_loop(structure_of(sc))
-    # the twin of the library with libm everywhere: the default library's AVX2 copies call
-    # glibc's vector libm where it exists (up to 4 ulp off libm, which CasADi's VM calls),
-    # and a fall amplifies that past these bounds; test_dopri5_fast holds that run to libm's
-    eng = dopri5.build_engine(cl, vmath=False)
-    if eng is None:
-        pytest.skip("no C compiler")
-    job = dopri5._Job(cl, sc, eng, dopri5._Inputs())
-    eng.lib.wip_dp5_run(ctypes.byref(job.s))
-    a = job.raw(cl, 0.0)
+    a = _libm_run(cl, sc)
     b = dopri5.run_vm(cl, sc)
     assert a.ending.stop.value == "completed" and a.ending == b.ending
     assert a.stats["n_steps"] == b.stats["n_steps"] and a.stats["n_rejected"] >= 1

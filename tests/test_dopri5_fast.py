@@ -170,20 +170,25 @@ def _noise_push_and_fall():
     return sc, dataclasses.replace(sc, initial=Initial(theta=1.2), noise=Noise())
 
 
+def _jobs(cl, case, *engines):
+    """The run ``case`` by each of ``engines`` (its job: info and output block)."""
+    import ctypes
+    jobs = []
+    for eng in engines:
+        job = dopri5._Job(cl, case, eng, dopri5._Inputs())
+        eng.lib.wip_dp5_run(ctypes.byref(job.s))
+        jobs.append(job)
+    return jobs
+
+
 def _assert_same_bits(cl, cases, one, other):
     """Each case run by the engines ``one`` and ``other``: the same info and rows, byte for byte."""
-    import ctypes
     for case in cases:
-        jobs = []
-        for eng in (one, other):
-            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
-            eng.lib.wip_dp5_run(ctypes.byref(job.s))
-            jobs.append(job)
-        a, b = jobs
+        a, b = _jobs(cl, case, one, other)
         k = int(a.info[dopri5.I_K]) + 1
         assert a.info.tobytes() == b.info.tobytes()
         assert a.block[:, :k].tobytes() == b.block[:, :k].tobytes()
-    assert int(jobs[0].info[dopri5.I_STOP]) == 1                 # the last case fell
+    assert int(a.info[dopri5.I_STOP]) == 1                 # the last case fell
 
 
 def _engines(reference=None, **build):
@@ -225,16 +230,10 @@ def test_vector_math_run_agrees_with_libms_and_differs_from_it():
     run: the same ending and step counts within 0.1 %, the fall at the same time (1e-8 s), the
     states within 10 x (atol + rtol |y|) (noise, a push, a fall)."""
     _avx2_vector_math()
-    import ctypes
     cl, cases, vx, libm = _engines(None, **LIBM)
     differ = False
     for case in cases:
-        jobs = []
-        for eng in (vx, libm):
-            job = dopri5._Job(cl, case, eng, dopri5._Inputs())
-            eng.lib.wip_dp5_run(ctypes.byref(job.s))
-            jobs.append(job)
-        a, b = jobs
+        a, b = _jobs(cl, case, vx, libm)
         assert a.info[dopri5.I_STOP] == b.info[dopri5.I_STOP]
         assert a.info[dopri5.I_K] == b.info[dopri5.I_K]
         assert abs(a.info[dopri5.I_NSTEP] - b.info[dopri5.I_NSTEP]) <= 1e-3 * b.info[dopri5.I_NSTEP]

@@ -170,15 +170,9 @@ def _dense(sp: ca.Sparsity) -> bool:
     return sp.nnz() == sp.numel()
 
 
-def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
-           in_pointers: bool = False, out_pointers: bool = False) -> str:
-    """C of ``static void name(const double *const *arg, double *const *res)``: ``f`` at
-    four points (module docstring: layout, ``shared`` inputs); ``attributes`` precede the
-    definition (e.g. target clones).  ``in_pointers``: input ``i`` of lane ``l`` is the
-    array ``arg[4 i + l]`` (a shared one ``arg[4 i]``), read element by element into the
-    lanes -- for points that live in four separate arrays, where copying them lane-major
-    first would cost a store and a wider reload of each value; ``out_pointers``: output
-    ``j`` of lane ``l`` is written to ``res[4 j + l]``.  Raises :class:`Unsupported`."""
+def _instructions(f: ca.Function) -> list[str]:
+    """The names (``OP_...``) of ``f``'s instructions, in order, for a plain SXFunction with
+    dense inputs and outputs; :class:`Unsupported` otherwise."""
     if not f.is_a("SXFunction"):
         raise Unsupported(f"{f.name()} is not an SXFunction")
     if f.has_free():
@@ -189,8 +183,21 @@ def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
     for i in range(f.n_out()):
         if not _dense(f.sparsity_out(i)):
             raise Unsupported(f"{f.name()} output {f.name_out(i)} is sparse")
-    n = f.n_instructions()
-    ops = [_OPS.get(f.instruction_id(k), str(f.instruction_id(k))) for k in range(n)]
+    return [_OPS.get(f.instruction_id(k), str(f.instruction_id(k)))
+            for k in range(f.n_instructions())]
+
+
+def source(f: ca.Function, name: str, shared: tuple = (), attributes: str = "",
+           in_pointers: bool = False, out_pointers: bool = False) -> str:
+    """C of ``static void name(const double *const *arg, double *const *res)``: ``f`` at
+    four points (module docstring: layout, ``shared`` inputs); ``attributes`` precede the
+    definition (e.g. target clones).  ``in_pointers``: input ``i`` of lane ``l`` is the
+    array ``arg[4 i + l]`` (a shared one ``arg[4 i]``), read element by element into the
+    lanes -- for points that live in four separate arrays, where copying them lane-major
+    first would cost a store and a wider reload of each value; ``out_pointers``: output
+    ``j`` of lane ``l`` is written to ``res[4 j + l]``.  Raises :class:`Unsupported`."""
+    ops = _instructions(f)
+    n = len(ops)
     ins = [list(f.instruction_input(k)) for k in range(n)]
     outs = [list(f.instruction_output(k)) for k in range(n)]
     # src[k]: the instruction that wrote instruction k's first operand (sin and cos of one
@@ -316,16 +323,8 @@ def grouped_source(f: ca.Function) -> str:
     value).  libmvec gives each lane its own value's result, so every output is the number
     the function gives with one call per value.  For the AVX2 copy of the dopri5 library
     (``WIP_VX``).  Raises :class:`Unsupported` for another operation or sparse data."""
-    if not f.is_a("SXFunction") or f.has_free():
-        raise Unsupported(f"{f.name()} is not a plain SXFunction")
-    for i in range(f.n_in()):
-        if not _dense(f.sparsity_in(i)):
-            raise Unsupported(f"{f.name()} input {f.name_in(i)} is sparse")
-    for i in range(f.n_out()):
-        if not _dense(f.sparsity_out(i)):
-            raise Unsupported(f"{f.name()} output {f.name_out(i)} is sparse")
-    n = f.n_instructions()
-    ops = [_OPS.get(f.instruction_id(k), str(f.instruction_id(k))) for k in range(n)]
+    ops = _instructions(f)
+    n = len(ops)
     writer: dict[int, int] = {}
     deps: list[list[int]] = []          # deps[k]: the instructions whose values k reads
     for k, op in enumerate(ops):
