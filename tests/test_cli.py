@@ -147,3 +147,25 @@ def test_a_closed_pipe_is_not_a_traceback():
         os.close(w)
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
     assert proc.returncode == 0
+
+
+def test_the_command_line_freezes_its_objects_for_the_exit_only(monkeypatch, capsys):
+    """The command line (argv from sys.argv) ends with gc.freeze(), so the interpreter's
+    shutdown does not collect the whole run's objects once more; an in-process caller's
+    objects stay collectable (its main(argv) freezes nothing)."""
+    import gc
+    from wipcas.cli.app import main
+    before = gc.get_freeze_count()
+    assert main(["scenarios"]) == 0
+    assert gc.get_freeze_count() == before
+    monkeypatch.setattr(sys, "argv", ["wipcas", "scenarios"])
+    import signal
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        assert main() == 0
+        assert gc.get_freeze_count() > before
+    finally:
+        gc.unfreeze()
+        for s, h in handlers.items():      # the command line leaves them ignored for its exit
+            signal.signal(s, h)
+    assert "paper" in capsys.readouterr().out

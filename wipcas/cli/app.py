@@ -24,6 +24,7 @@ line naming it and exit 2.
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -91,6 +92,10 @@ def main(argv=None) -> int:
             # the command line (sys.argv): the work is done and its results written; a
             # signal while the interpreter shuts down must not turn that into a kill
             restore({sig: signal.SIG_IGN for sig in previous})
+            # and every object it made lives until the exit: frozen, the interpreter's
+            # shutdown does not collect them one more time (0.2-0.4 s of a study's process,
+            # docs/batch-speed.md); outputs are closed before this point, never by a collector
+            gc.freeze()
         else:
             restore(previous)
 
