@@ -439,11 +439,37 @@ def test_batch_segments_shared_only_between_equal_pushes():
     assert inputs.segments(noisy, t) is not inputs.segments(noisy, t)    # noise: never shared
 
 
+def test_noisy_segments_share_their_layout_and_keep_their_own_samples():
+    """With noise, runs that share the push, the grid and the noise rate share the
+    segments' ends, kicks and sample indices (read-only), and each gets its own samples:
+    every run equals its segments computed alone; another seed, other samples; another
+    rate or push, another layout."""
+    base = dataclasses.replace(paper(), noise=Noise(theta=0.002, theta_dot=0.01, seed=4))
+    scs = [base, dataclasses.replace(base, noise=dataclasses.replace(base.noise, seed=5)),
+           dataclasses.replace(base, noise=dataclasses.replace(base.noise, rate_hz=50.0)),
+           dataclasses.replace(base, push=Push(t=1.01, theta_dot=0.3)),
+           dataclasses.replace(base, noise=dataclasses.replace(base.noise, seed=6))]
+    inputs = dopri5._Inputs()
+    n_out, t, _ = inputs.grid(base.sim)
+    segs = [inputs.segments(sc, t) for sc in scs]
+    for sc, seg in zip(scs, segs):
+        ref = dopri5.segments(sc, t)
+        for f in ("end", "kick", "noise"):
+            a, b = getattr(seg, f), getattr(ref, f)
+            assert a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes(), f
+    assert segs[1].end is segs[0].end and segs[4].kick is segs[0].kick
+    assert not segs[0].end.flags.writeable and segs[0].noise.flags.writeable
+    assert not np.array_equal(segs[1].noise, segs[0].noise)
+    assert len(segs[2].end) < len(segs[0].end) and segs[3].end is not segs[0].end
+    assert segs[3].kick.sum() == 0.3 and len(inputs._layouts) == 3
+
+
 def test_shared_inputs_stay_bounded_and_keyed_by_what_they_depend_on(monkeypatch):
-    """The process-wide tables (grids, options, segments without noise) hold at most MAX
-    entries each, and every run through them equals the same run from empty tables: an
-    entry is found only for an equal grid, equal tolerances and an equal push (each varied
-    alone below, so a key missing one of them would hand a run another run's entry)."""
+    """The process-wide tables (grids, options, segments without noise, layouts of noisy
+    segments) hold at most MAX entries each, and every run through them equals the same run
+    from empty tables: an entry is found only for an equal grid, equal tolerances, an equal
+    push and an equal noise rate (each varied alone below, so a key missing one of them
+    would hand a run another run's entry)."""
     shared = dopri5._Inputs()
     monkeypatch.setattr(dopri5._Inputs, "MAX", 3)
     base = paper(sim=dataclasses.replace(DP5, t_end=0.3))
@@ -453,10 +479,14 @@ def test_shared_inputs_stay_bounded_and_keyed_by_what_they_depend_on(monkeypatch
     variants += [dataclasses.replace(base, push=Push(t=0.1, theta_dot=v)) for v in (0.1, 0.2)]
     variants += [dataclasses.replace(base, sim=dataclasses.replace(base.sim, t_end=te))
                  for te in (0.2, 0.25)]
+    noisy = dataclasses.replace(base, noise=Noise(theta=0.002, seed=3))
+    variants += [noisy, dataclasses.replace(noisy, noise=dataclasses.replace(noisy.noise, rate_hz=50.0)),
+                 dataclasses.replace(noisy, push=Push(t=0.1, theta_dot=0.1))]
     for sc in variants + variants[::-1]:
         monkeypatch.setattr(dopri5, "_SHARED", shared)
         r = simulate(sc)
-        assert max(len(shared._grids), len(shared._options), len(shared._segments)) <= 3
+        assert max(len(shared._grids), len(shared._options), len(shared._segments),
+                   len(shared._layouts)) <= 3
         monkeypatch.setattr(dopri5, "_SHARED", dopri5._Inputs())
         ref = simulate(sc)
         assert r.t.tobytes() == ref.t.tobytes() and r.columns.keys() == ref.columns.keys()

@@ -142,6 +142,14 @@ def segments(sc, tgrid: np.ndarray) -> Segments:
 
 def _segments(sc, tgrid: np.ndarray) -> Segments:
     """:func:`segments` by the general path (breakpoints, the push, held noise)."""
+    return _held(sc, *_layout(sc, tgrid))
+
+
+def _layout(sc, tgrid: np.ndarray) -> tuple:
+    """The part of :func:`segments` that does not depend on the noise's seed: (end, kick,
+    idx, n_samples), where segment j (and, last, the row at t_end) holds noise sample
+    ``idx[j]`` of ``n_samples`` (idx None without noise).  A function of the push, the
+    grid and the noise rate: runs that share them share it (:class:`_Inputs`)."""
     o = sc.sim
     dt = o.dt_out
     t_end = float(tgrid[-1])
@@ -155,14 +163,19 @@ def _segments(sc, tgrid: np.ndarray) -> Segments:
     if tp is not None:
         kick[int(np.searchsorted(end, tp))] += sc.push.theta_dot
     if not sc.noise.active:
-        noise = np.zeros((len(end) + 1, 7))
-    else:
-        rate = sc.noise.rate_hz
-        samples = noise_samples(sc, int(math.floor(o.t_end * rate + 1e-9)) + 2)
-        starts = np.concatenate([[0.0], end])
-        idx = np.minimum(np.floor(starts * rate + 1e-9).astype(np.int64), len(samples) - 1)
-        noise = np.ascontiguousarray(samples[idx])
-    return Segments(end, kick, noise)
+        return end, kick, None, 0
+    rate = sc.noise.rate_hz
+    n_samples = int(math.floor(o.t_end * rate + 1e-9)) + 2
+    starts = np.concatenate([[0.0], end])
+    idx = np.minimum(np.floor(starts * rate + 1e-9).astype(np.int64), n_samples - 1)
+    return end, kick, idx, n_samples
+
+
+def _held(sc, end, kick, idx, n_samples) -> Segments:
+    """The segments of :func:`_layout`'s parts with the run's own noise samples."""
+    if idx is None:
+        return Segments(end, kick, np.zeros((len(end) + 1, 7)))
+    return Segments(end, kick, np.ascontiguousarray(noise_samples(sc, n_samples)[idx]))
 
 
 # --------------------------------------------------------------------------- the library
@@ -397,7 +410,9 @@ class _Inputs:
     """What runs share, computed once per process (``_SHARED``): the controller's parameter
     vector c and Theta-hat(0) (:func:`controller_inputs`; a Monte Carlo study varies the true vehicle,
     not the controller), the validated tolerances and the output grid of each ``[sim]``, and
-    the segments of runs without noise (a function of the push and the grid then)."""
+    the segments of runs without noise (a function of the push and the grid then), and the
+    layout of the segments of runs with noise (:func:`_layout`: the push, the grid and the
+    noise rate; each run adds its own samples)."""
 
     #: entries kept per table (oldest dropped first): a process sees few distinct grids
     MAX = 32
@@ -406,6 +421,7 @@ class _Inputs:
         self._grids = {}
         self._options = {}
         self._segments = {}
+        self._layouts = {}
 
     def P_X0(self, sc):
         """(P, X(0)) of scenario ``sc``, contiguous float arrays."""
@@ -432,8 +448,18 @@ class _Inputs:
         return hit
 
     def segments(self, sc, t: np.ndarray) -> Segments:
-        if sc.noise.active:                 # noise: every run its own samples
-            return segments(sc, t)
+        if sc.noise.active:                 # noise: every run its own samples, on a shared layout
+            key = (sc.push, sc.sim.t_end, sc.sim.dt_out, sc.noise.rate_hz)
+            try:
+                hit = self._layouts.get(key)
+            except TypeError:
+                return segments(sc, t)
+            if hit is None:
+                hit = _layout(sc, t)
+                for a in hit[:3]:
+                    a.flags.writeable = False   # shared by the runs: C only reads them
+                _keep(self._layouts, key, hit, self.MAX)
+            return _held(sc, *hit)
         key = (sc.push, sc.sim.t_end, sc.sim.dt_out)
         try:
             hit = self._segments.get(key)
