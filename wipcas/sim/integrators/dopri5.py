@@ -449,27 +449,25 @@ class _Inputs:
 
     def segments(self, sc, t: np.ndarray) -> Segments:
         if sc.noise.active:                 # noise: every run its own samples, on a shared layout
-            key = (sc.push, sc.sim.t_end, sc.sim.dt_out, sc.noise.rate_hz)
-            try:
-                hit = self._layouts.get(key)
-            except TypeError:
-                return segments(sc, t)
-            if hit is None:
-                hit = _layout(sc, t)
-                for a in hit[:3]:
-                    a.flags.writeable = False   # shared by the runs: C only reads them
-                _keep(self._layouts, key, hit, self.MAX)
-            return _held(sc, *hit)
-        key = (sc.push, sc.sim.t_end, sc.sim.dt_out)
+            hit = self._shared(self._layouts, (sc.push, sc.sim.t_end, sc.sim.dt_out, sc.noise.rate_hz),
+                               lambda: _layout(sc, t), lambda h: h[:3])
+            return segments(sc, t) if hit is None else _held(sc, *hit)
+        hit = self._shared(self._segments, (sc.push, sc.sim.t_end, sc.sim.dt_out),
+                           lambda: segments(sc, t), lambda h: (h.end, h.kick, h.noise))
+        return segments(sc, t) if hit is None else hit
+
+    def _shared(self, table: dict, key, make, arrays):
+        """``table[key]``, made by ``make()`` when missing, with its ``arrays(hit)`` read-only
+        (the runs share them: C only reads them); None for a key that cannot be hashed."""
         try:
-            hit = self._segments.get(key)
+            hit = table.get(key)
         except TypeError:
-            return segments(sc, t)
+            return None
         if hit is None:
-            hit = segments(sc, t)
-            for a in (hit.end, hit.kick, hit.noise):
-                a.flags.writeable = False       # shared by the runs: C only reads them
-            _keep(self._segments, key, hit, self.MAX)
+            hit = make()
+            for a in arrays(hit):
+                a.flags.writeable = False
+            _keep(table, key, hit, self.MAX)
         return hit
 
 
