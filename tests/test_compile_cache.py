@@ -205,8 +205,8 @@ _SIM = textwrap.dedent("""
     from wipcas import Scenario, simulate
     from wipcas.sim.scenario import SimOptions
     # rk named: its compiled run equals the VM bit for bit (dopri5's twin agrees to 1e-10, not
-    # bit for bit), and its C source fits the 200 KiB file-size limit of the "file_too_large"
-    # case while what cc1 and ld write does not (the dopri5 library fits whole: it compiles)
+    # bit for bit), and its C source (the rk library: 274 kB) fits the 512 KiB file-size limit
+    # of the "file_too_large" case while what cc1 writes (1.5 MB of assembly) does not
     r = simulate(Scenario.paper("corrected", sim=SimOptions(t_end=0.5, integrator="rk")))
     print(r.message, hashlib.sha256(np.ascontiguousarray(r.states).tobytes()).hexdigest())
 """)
@@ -269,7 +269,7 @@ def test_an_os_error_on_the_cache_dir_is_one_line_and_the_run_continues(tmp_path
         mnt.mkdir()
         prefix = _in_tmpfs(mnt, "ro,size=64k" if case == "read_only" else "size=8k")
     elif case == "file_too_large":
-        fsize = 200 * 1024              # > the C source, < what cc1 and ld write
+        fsize = 512 * 1024              # > the C source, < what cc1 writes
     r = _sim_child(str(cache), prefix, fsize)
     assert r.returncode == 0, r.stderr
     assert r.stdout == vm_digest                    # the VM's numbers, bit for bit

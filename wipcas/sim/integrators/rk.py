@@ -1,23 +1,32 @@
 """``rk``: fixed-step classical RK4 (``casadi.simpleRK``), compiled.
 
-The whole-run function -- steps of length ``sim.rk_step`` accumulated with ``mapaccum`` --
-is called in chunks of at most ``CHUNK_BIG`` steps (so the wall-clock budget is checked
-every ~1 ms of work whatever the step), with the data in NumPy buffers
-(``Function.buffer``, no DM round trips).  A batch runs blocks of ``workers`` runs through
-the same function mapped over the block (``map(workers, "thread", workers)``), so each run
-of a batch gives exactly its single-run numbers.  A fall (|theta| >= pi/2) is located on
-the output grid (interpolated between its two points by the result assembly).
+Where a C compiler is found, the runs go through the ``rk`` library (:mod:`rk_c`): the
+closed loop's RK4 step (``ClosedLoop.step``, CasADi's C) called step after step in C, one
+call per run, and a batch's runs four at a time per thread through the step's lane-wise
+twin (:mod:`lanes_c`), each run equal to its single run bit for bit and to the CasADi
+chunks' run bit for bit (the same step function, libm; :func:`build_engine`).
+
+Otherwise (no compiler, or ``vm``) the whole-run function -- steps of length
+``sim.rk_step`` accumulated with ``mapaccum`` -- is called in chunks of at most
+``CHUNK_BIG`` steps (so the wall-clock budget is checked every ~1 ms of work whatever the
+step), with the data in NumPy buffers (``Function.buffer``, no DM round trips).  A batch
+runs blocks of ``workers`` runs through the same function mapped over the block
+(``map(workers, "thread", workers)``), so each run of a batch gives exactly its single-run
+numbers.  A fall (|theta| >= pi/2) is located on the output grid (interpolated between its
+two points by the result assembly).
 
 Threads: one FunctionBuffer per thread and closed loop (``ClosedLoop.thread_cache``).
 """
 from __future__ import annotations
 
+import ctypes
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.sim.closedloop import CHUNK_BIG, CHUNK_SMALL, ClosedLoop, initial_state, pack
 from wipcas.sim.integrators.common import Budget, RawRun, first_event, noise_samples
 from wipcas.sim.outcome import Ending, Stop
@@ -47,13 +56,130 @@ class Options:
 
 def prepare(cl: ClosedLoop, vm: bool) -> None:
     """Build (and compile, once per process and structure) what ``run`` calls."""
-    cl.chunks(vm)
+    if vm or engine(cl) is None:
+        cl.chunks(vm)
 
 
 def run(cl: ClosedLoop, scs: list, vm: bool, workers: int) -> list[RawRun]:
     """The driver of the registry: the scenarios (one structure, one grid) through the
-    whole-run RK4 function of ``cl`` on ``workers`` threads, one RawRun each."""
+    ``rk`` library (or, with ``vm`` or without a compiler, the whole-run RK4 function of
+    ``cl``) on ``workers`` threads, one RawRun each."""
+    eng = None if vm else engine(cl)
+    if eng is not None:
+        return run_compiled(cl, eng, scs, workers)
     return _run_fixed(cl, scs, vm, workers)
+
+
+# --------------------------------------------------------------------------- the library
+_vp = ctypes.c_void_p
+_ll = ctypes.c_longlong
+
+
+class _Rk(ctypes.Structure):
+    # rk_c.SOURCE's wip_rk_t (pointers as addresses)
+    _fields_ = [("P", _vp), ("Z0", _vp), ("n_out", ctypes.c_int), ("m", ctypes.c_int),
+                ("total", _ll), ("noise", _vp), ("n_samples", _ll), ("m_noise", _ll),
+                ("kick_step", _ll), ("kick", ctypes.c_double), ("max_wall_s", ctypes.c_double),
+                ("fall_angle", ctypes.c_double), ("div_limit", ctypes.c_double),
+                ("X", _vp), ("D", _vp), ("info", _vp)]
+
+
+SYMBOLS = ("wip_rk_run", "wip_rk_batch", "wip_rk_sizes")
+#: rk_c's stop codes
+_STOPS = {0: Stop.COMPLETED, 1: Stop.FELL, 2: Stop.DIVERGED, 4: Stop.BUDGET}
+
+
+class Engine:
+    """The compiled ``rk`` library of one closed loop (owned by it: ``ClosedLoop.engine``)."""
+
+    def __init__(self, cl: ClosedLoop, lib, lanes: bool):
+        self.lib, self.lanes = lib, lanes
+        lib.wip_rk_run.argtypes = [ctypes.POINTER(_Rk)]
+        lib.wip_rk_run.restype = ctypes.c_int
+        lib.wip_rk_batch.argtypes = [ctypes.POINTER(_Rk), ctypes.c_int, ctypes.c_int]
+        lib.wip_rk_batch.restype = ctypes.c_int
+        sizes = (ctypes.c_int * 4)()
+        lib.wip_rk_sizes(sizes)
+        want = (1 + cl.nx, cl.layout.size, cl.n_diag, ctypes.sizeof(_Rk))
+        if tuple(sizes) != want:
+            raise RuntimeError(f"rk library sizes {list(sizes)} do not match the closed loop {want}")
+
+
+def build_engine(cl: ClosedLoop, lanes: bool = True) -> Engine | None:
+    """Generate, compile (through the compile cache) and load the ``rk`` library; None
+    without a C compiler.  ``lanes=False``: without the step's lane-wise twin (a batch
+    thread runs one run at a time).  The library keeps libm (no libmvec, unlike dopri5's):
+    a fixed 10 ms RK4 step is unstable where the loop is fast (a fall from 1.2 rad: a
+    rounding difference of 1e-15 at 0.05 s grows to 0.4 at 0.2 s), so another rounding of
+    sin and cos would move such a run's fall by rows; with libm it gives the CasADi chunks'
+    numbers bit for bit."""
+    from wipcas.sim.compiler import compiled_native
+    from wipcas.sim.integrators import dopri5, lanes_c, rk_c
+    step = cl.step
+    twin = None
+    if lanes:
+        name4 = step.name() + "_lanes"
+        try:
+            twin = (name4, lanes_c.source(step, name4, attributes="WIP_CLONES ",
+                                          in_pointers=True, out_pointers=True))
+        except lanes_c.Unsupported:
+            pass
+    extra = rk_c.source(step.name(), 1 + cl.nx, cl.layout.size, cl.n_diag, twin)
+    lib = compiled_native([step], cl.tag + "_rk4", extra, SYMBOLS, dopri5.library_filter())
+    return None if lib is None else Engine(cl, lib, twin is not None)
+
+
+def engine(cl: ClosedLoop) -> Engine | None:
+    """The compiled ``rk`` engine of ``cl`` (built once and kept by it), or None."""
+    return cl.engine("rk4", build_engine)
+
+
+class _Job:
+    """One run's inputs and outputs, kept alive while C reads and writes them."""
+
+    def __init__(self, sc):
+        n_out, m = _grid(sc)
+        total = n_out * m + 1
+        self.P = np.ascontiguousarray(pack(sc), dtype=float)
+        self.Z0 = np.ascontiguousarray(np.concatenate([[0.0], initial_state(sc)]), dtype=float)
+        inp = _Inputs(sc, total)
+        self.noise = None if inp.samples is None else np.ascontiguousarray(inp.samples)
+        self.X = np.empty((n_out + 1, 7))
+        self.D = None                       # (n_out + 1) x n_diag, made by struct()
+        self.info = np.zeros(2)
+        self.t = np.arange(n_out + 1) * sc.sim.dt_out
+        self.n_out, self.m, self.total = n_out, m, total
+        self.inp, self.sc = inp, sc
+
+    def struct(self, nd: int) -> _Rk:
+        self.D = np.empty((self.n_out + 1, nd))
+        noise = self.noise
+        return _Rk(self.P.ctypes.data, self.Z0.ctypes.data, self.n_out, self.m, self.total,
+                   None if noise is None else noise.ctypes.data,
+                   0 if noise is None else len(noise), self.inp.m_noise,
+                   -1 if self.inp.kick_step is None else self.inp.kick_step, self.inp.kick,
+                   self.sc.sim.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT, self.X.ctypes.data,
+                   self.D.ctypes.data,
+                   self.info.ctypes.data)
+
+
+def run_compiled(cl: ClosedLoop, eng: Engine, scs: list, workers: int) -> list[RawRun]:
+    """The runs through the ``rk`` library: one call (``wip_rk_run``) for a single run, one
+    ``wip_rk_batch`` on ``workers`` threads for several (ctypes releases the GIL)."""
+    t_start = time.perf_counter()
+    jobs = [_Job(sc) for sc in scs]
+    runs = (_Rk * len(jobs))(*[j.struct(cl.n_diag) for j in jobs])
+    if len(jobs) == 1:
+        rc = eng.lib.wip_rk_run(ctypes.byref(runs[0]))
+    else:
+        rc = eng.lib.wip_rk_batch(runs, len(jobs), max(1, int(workers)))
+    if rc != 0:
+        raise MemoryError("the rk library could not allocate its work memory")
+    out = []
+    for j in jobs:
+        stop, k = _STOPS[int(j.info[0])], int(j.info[1])
+        out.append(RawRun(j.t, j.X, j.D, cl.diag_names, Ending(stop, k), t_start))
+    return out
 
 
 def _grid(sc) -> tuple[int, int]:
