@@ -120,12 +120,13 @@ def build_engine(cl: ClosedLoop, lanes: bool = True) -> Engine | None:
     if lanes:
         name4 = step.name() + "_lanes"
         try:
-            twin = (name4, lanes_c.source(step, name4, attributes="WIP_CLONES ",
+            twin = (name4, lanes_c.source(step, name4, attributes="WIP_RK_TWIN ",
                                           in_pointers=True, out_pointers=True))
         except lanes_c.Unsupported:
             pass
     extra = rk_c.source(step.name(), 1 + cl.nx, cl.layout.size, cl.n_diag, twin)
-    lib = compiled_native([step], cl.tag + "_rk4", extra, SYMBOLS, dopri5.library_filter())
+    # no clones: the scalar step once, the twin once for AVX2 (rk_c: the compile time)
+    lib = compiled_native([step], cl.tag + "_rk4", extra, SYMBOLS, dopri5.library_filter(False))
     return None if lib is None else Engine(cl, lib, twin is not None)
 
 

@@ -151,6 +151,18 @@ WIP_EXPORT int wip_rk_run(wip_rk_t *r) {
   return rc;
 }
 
+/* The step's twin is compiled once, for AVX2 (where the compiler targets x86-64; a machine
+   without AVX2 runs a batch one run at a time: the twin's vectors there would cost more than
+   four scalar steps), and the scalar step once, for the baseline (no clones): the step's
+   5,169 operations make this the largest library wipcas compiles, measured 1.9 s for the
+   scalar step and 4.5 s for the twin per copy, 9-12 s with both in two clones. */
+#if defined(__x86_64__) && defined(__GNUC__)
+#define WIP_RK_TWIN __attribute__((target("avx2")))
+static int wip_rk_twin_ok(void) { __builtin_cpu_init(); return __builtin_cpu_supports("avx2"); }
+#else
+#define WIP_RK_TWIN
+static int wip_rk_twin_ok(void) { return 1; }
+#endif
 @LANES@
 /* ---- a batch: runs[0..n_runs) on n_threads threads, each thread four runs at a time
    through @STEP4@ (the same operations lane by lane as @STEP@: each run equals its single
@@ -213,7 +225,12 @@ WIP_EXPORT int wip_rk_batch(wip_rk_t *runs, int n_runs, int n_threads) {
   if (n_threads > n_runs) n_threads = n_runs;
   /* four lanes for a share of three runs or more (as the dopri5 batch) */
   int share = (n_runs + n_threads - 1) / n_threads;
-  wip_rk_pool_t pool = {runs, n_runs, 0, share >= 3 ? 4 : 1};
+#ifndef WIP_RK_SCALAR_STEP
+  wip_rk_pool_t pool = {runs, n_runs, 0, share >= 3 && wip_rk_twin_ok() ? 4 : 1};
+#else
+  wip_rk_pool_t pool = {runs, n_runs, 0, 1};
+  (void) share;
+#endif
   if (n_threads <= 1) { wip_rk_worker(&pool); return 0; }
   pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
   if (!th) { wip_rk_worker(&pool); return 0; }
