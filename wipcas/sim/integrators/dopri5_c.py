@@ -146,6 +146,23 @@ def vector_copies(source: str, names, vx_bodies: dict | None = None) -> str:
     return "".join(out) + source[pos:]
 
 
+#: C of ``wip_on_threads(worker, pool, n)``: ``worker(pool)`` on ``n`` pthreads, joined (the
+#: calling thread alone for one, when none can be made, or when none starts); the batch of
+#: the dopri5 and the rk library (``@THREADS@`` in their templates)
+THREADS = r"""
+static void wip_on_threads(void *(*worker)(void *), void *pool, int n_threads) {
+  if (n_threads <= 1) { worker(pool); return; }
+  pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
+  if (!th) { worker(pool); return; }
+  int started = 0;
+  for (int i = 0; i < n_threads; i++)
+    if (pthread_create(&th[i], NULL, worker, pool) == 0) started++; else break;
+  if (started == 0) worker(pool);
+  for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
+  free(th);
+}
+"""
+
 #: bump when the C changes (it is part of the library's content hash anyway)
 SOURCE = r"""
 /* ---- wipcas dopri5 driver (wipcas.sim.integrators.dopri5_c) ---- */
@@ -750,6 +767,7 @@ static void *wip_worker(void *arg) {
   return NULL;
 }
 
+@THREADS@
 WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
@@ -758,15 +776,7 @@ WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
      against 245 ns, so two lanes would be slower than two scalar calls) */
   int width = (n_runs + n_threads - 1) / n_threads;
   wip_pool_t pool = {runs, n_runs, 0, wip_page_size(), width > 4 ? 4 : width < 3 ? 1 : width};
-  if (n_threads <= 1) { wip_worker(&pool); return 0; }
-  pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
-  if (!th) { wip_worker(&pool); return 0; }
-  int started = 0;
-  for (int i = 0; i < n_threads; i++)
-    if (pthread_create(&th[i], NULL, wip_worker, &pool) == 0) started++; else break;
-  if (started == 0) wip_worker(&pool);
-  for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-  free(th);
+  wip_on_threads(wip_worker, &pool, n_threads);
   return 0;
 }
 
@@ -783,7 +793,8 @@ def source(rhs: str, diag: str, nx: int, nd: int,
     clones), else the rows' diagnostics are ``diag`` row by row and a batch runs one run at
     a time per thread."""
     lanes = "".join(d[1] for d in (diag4, rhs4) if d is not None)
-    text = (SOURCE.replace("@LANES@", lanes).replace("@RHS4@", rhs4[0] if rhs4 else "")
+    text = (SOURCE.replace("@THREADS@", THREADS).replace("@LANES@", lanes)
+            .replace("@RHS4@", rhs4[0] if rhs4 else "")
             .replace("@DIAG4@", diag4[0] if diag4 else "").replace("@RHS@", rhs)
             .replace("@DIAG@", diag).replace("@NX@", str(nx)).replace("@ND@", str(nd)))
     if diag4 is None:

@@ -220,6 +220,7 @@ static void *wip_rk_worker(void *arg) {
   return NULL;
 }
 
+@THREADS@
 WIP_EXPORT int wip_rk_batch(wip_rk_t *runs, int n_runs, int n_threads) {
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
@@ -231,15 +232,7 @@ WIP_EXPORT int wip_rk_batch(wip_rk_t *runs, int n_runs, int n_threads) {
   wip_rk_pool_t pool = {runs, n_runs, 0, 1};
   (void) share;
 #endif
-  if (n_threads <= 1) { wip_rk_worker(&pool); return 0; }
-  pthread_t *th = malloc((size_t) n_threads * sizeof(pthread_t));
-  if (!th) { wip_rk_worker(&pool); return 0; }
-  int started = 0;
-  for (int i = 0; i < n_threads; i++)
-    if (pthread_create(&th[i], NULL, wip_rk_worker, &pool) == 0) started++; else break;
-  if (started == 0) wip_rk_worker(&pool);
-  for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-  free(th);
+  wip_on_threads(wip_rk_worker, &pool, n_threads);
   return 0;
 }
 
@@ -252,7 +245,8 @@ def source(step: str, nz: int, n_p: int, nd: int, step4: tuple[str, str] | None 
     """The driver for CasADi's step function ``step`` (sizes ``nz``, ``n_p``, ``nd``), to
     follow its C with :func:`~wipcas.sim.integrators.dopri5_c.preamble` in front; ``step4``:
     (name, C) of its lane-wise twin, else a batch runs one run at a time per thread."""
-    text = (SOURCE.replace("@LANES@", step4[1] if step4 else "")
+    from wipcas.sim.integrators.dopri5_c import THREADS
+    text = (SOURCE.replace("@THREADS@", THREADS).replace("@LANES@", step4[1] if step4 else "")
             .replace("@STEP4@", step4[0] if step4 else "").replace("@STEP@", step)
             .replace("@NZ@", str(nz)).replace("@NP@", str(n_p)).replace("@ND@", str(nd)))
     return text if step4 else "\n#define WIP_RK_SCALAR_STEP 1" + text
