@@ -4,12 +4,14 @@ steps per output interval, a divergence); a batch run equals its single run bit 
 1, 2 and 4 threads; ``simulate`` uses it, ``vm=True`` the chunks (the same numbers)."""
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 
+import numpy as np
 import pytest
 
 from wipcas.sim.closedloop import closed_loop, structure_of
-from wipcas.sim.integrators import rk
+from wipcas.sim.integrators import dopri5, rk
 from wipcas.sim.outcome import Stop
 from wipcas.sim.run import simulate, simulate_batch
 from wipcas.sim.scenario import Initial, Noise, Push, Scenario, SimOptions
@@ -104,3 +106,26 @@ def test_the_wall_clock_budget_ends_a_run():
     sc = paper(sim=dataclasses.replace(RK, t_end=20.0, max_wall_s=1e-4))
     a = rk.run_compiled(cl, eng, [sc], 1)[0]
     assert a.ending.stop is Stop.BUDGET and 0 <= a.ending.k < 2000
+
+
+def test_a_run_without_work_memory_is_an_error_never_a_result():
+    """The libraries mark a run whose work memory could not be allocated (info[0] = -1);
+    the caller raises MemoryError naming the scenario instead of reading its rows."""
+    cl, eng = _engine()
+
+    class NoMemory:
+        def wip_rk_run(self, p):
+            (ctypes.c_double * 2).from_address(p._obj.info)[0] = -1.0
+            return -1
+
+    fake = rk.Engine.__new__(rk.Engine)
+    fake.lib, fake.lanes = NoMemory(), True
+    with pytest.raises(MemoryError, match="scenario 'paper_corrected'.*rk library"):
+        rk.run_compiled(cl, fake, [_cases()[0]], 1)
+    sc = dataclasses.replace(_cases()[0], sim=dataclasses.replace(RK, integrator="dopri5"))
+    dcl = closed_loop(structure_of(sc))
+    info = np.zeros(dopri5.I_N)
+    info[dopri5.I_STOP] = -1
+    t = np.arange(3) * 0.01
+    with pytest.raises(MemoryError, match="dopri5 library"):
+        dopri5.raw_run(dcl, sc, t, np.zeros((3, 7)), np.zeros((3, dcl.n_diag)), info, 0.0)

@@ -539,6 +539,9 @@ def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
     """The RawRun of one dopri5 run from the engine's output arrays (grid ``t``, states
     ``X``, diagnostics ``D``; None when not written) and its ``info`` vector (why and when
     it stopped, and the metrics' reduction)."""
+    if info[I_STOP] < 0:
+        raise MemoryError(f"scenario {sc.name!r}: the dopri5 library could not allocate its "
+                          "work memory for the run")
     stop = _STOPS[int(info[I_STOP])]
     k = int(info[I_K])
     message = None

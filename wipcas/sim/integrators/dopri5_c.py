@@ -683,11 +683,12 @@ static int wip_run_scalar(wip_run_t *r, wip_work_t *wk, wip_lane_t *L) {
 }
 
 WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
-  wip_work_t wk;
+  wip_work_t wk = {0, 0, 0, 0};
   wip_lane_t *L = malloc(sizeof *L);
   wip_info_init(r);
   if (!L || wip_work_init(&wk) != 0) {
     free(L); wip_work_free(&wk);
+    r->info[I_STOP] = -1;                /* no memory: the caller raises MemoryError */
     return -1;
   }
   int stop = wip_run_scalar(r, &wk, L);
@@ -747,7 +748,7 @@ static void wip_run_lanes(wip_pool_t *pool, wip_work_t *wk, wip_lane_t *L, doubl
 
 static void *wip_worker(void *arg) {
   wip_pool_t *pool = arg;
-  wip_work_t wk;
+  wip_work_t wk = {0, 0, 0, 0};
   wip_lane_t *L = malloc(4 * sizeof *L);
   if (!L || wip_work_init(&wk) != 0) {    /* no memory: each run as a single run (-1 each) */
     free(L); wip_work_free(&wk);

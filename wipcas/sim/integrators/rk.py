@@ -171,13 +171,14 @@ def run_compiled(cl: ClosedLoop, eng: Engine, scs: list, workers: int) -> list[R
     jobs = [_Job(sc) for sc in scs]
     runs = (_Rk * len(jobs))(*[j.struct(cl.n_diag) for j in jobs])
     if len(jobs) == 1:
-        rc = eng.lib.wip_rk_run(ctypes.byref(runs[0]))
+        eng.lib.wip_rk_run(ctypes.byref(runs[0]))
     else:
-        rc = eng.lib.wip_rk_batch(runs, len(jobs), max(1, int(workers)))
-    if rc != 0:
-        raise MemoryError("the rk library could not allocate its work memory")
+        eng.lib.wip_rk_batch(runs, len(jobs), max(1, int(workers)))
     out = []
     for j in jobs:
+        if j.info[0] < 0:               # the run's work memory (rk_c): never a silent result
+            raise MemoryError(f"scenario {j.sc.name!r}: the rk library could not allocate its "
+                              "work memory for the run")
         stop, k = _STOPS[int(j.info[0])], int(j.info[1])
         out.append(RawRun(j.t, j.X, j.D, cl.diag_names, Ending(stop, k), t_start))
     return out

@@ -120,6 +120,7 @@ static int wip_rk_after(wip_rk_lane_t *L) {
 
 static int wip_rk_work(casadi_int **iw, casadi_real **w, const casadi_real ***arg, casadi_real ***res) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  *iw = 0; *w = 0; *arg = 0; *res = 0;
   @STEP@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   *arg = malloc((size_t) (sz_arg + 1) * sizeof(**arg));
   *res = malloc((size_t) (sz_res + 1) * sizeof(**res));
@@ -131,7 +132,11 @@ static int wip_rk_work(casadi_int **iw, casadi_real **w, const casadi_real ***ar
 /* one run, the step by @STEP@ */
 static int wip_rk_scalar(wip_rk_t *r, wip_rk_lane_t *L) {
   casadi_int *iw; casadi_real *w; const casadi_real **arg; casadi_real **res;
-  if (wip_rk_work(&iw, &w, &arg, &res) != 0) { free(iw); free(w); free(arg); free(res); return -1; }
+  if (wip_rk_work(&iw, &w, &arg, &res) != 0) {
+    free(iw); free(w); free(arg); free(res);
+    r->info[0] = -1;                     /* no memory: the caller raises MemoryError */
+    return -1;
+  }
   wip_rk_start(L, r);
   do {
     wip_rk_inputs(L);
@@ -145,7 +150,7 @@ static int wip_rk_scalar(wip_rk_t *r, wip_rk_lane_t *L) {
 
 WIP_EXPORT int wip_rk_run(wip_rk_t *r) {
   wip_rk_lane_t *L = malloc(sizeof *L);
-  if (!L) return -1;
+  if (!L) { r->info[0] = -1; return -1; }
   int rc = wip_rk_scalar(r, L);
   free(L);
   return rc;
