@@ -136,51 +136,45 @@ def engine(cl: ClosedLoop) -> Engine | None:
 
 
 class _Job:
-    """One run's inputs and outputs, kept alive while C reads and writes them."""
+    """One run's inputs and outputs (``s``: its wip_rk_t), kept alive while C reads and
+    writes them."""
 
-    def __init__(self, sc):
+    def __init__(self, sc, nd: int):
         n_out, m = _grid(sc)
-        total = n_out * m + 1
+        inp = _Inputs(sc, n_out * m + 1)
+        self.sc = sc
         self.P = np.ascontiguousarray(pack(sc), dtype=float)
         self.Z0 = np.ascontiguousarray(np.concatenate([[0.0], initial_state(sc)]), dtype=float)
-        inp = _Inputs(sc, total)
         self.noise = None if inp.samples is None else np.ascontiguousarray(inp.samples)
-        self.X = np.empty((n_out + 1, 7))
-        self.D = None                       # (n_out + 1) x n_diag, made by struct()
+        self.X, self.D = np.empty((n_out + 1, 7)), np.empty((n_out + 1, nd))
         self.info = np.zeros(2)
-        self.t = np.arange(n_out + 1) * sc.sim.dt_out
-        self.n_out, self.m, self.total = n_out, m, total
-        self.inp, self.sc = inp, sc
-
-    def struct(self, nd: int) -> _Rk:
-        self.D = np.empty((self.n_out + 1, nd))
-        noise = self.noise
-        return _Rk(self.P.ctypes.data, self.Z0.ctypes.data, self.n_out, self.m, self.total,
-                   None if noise is None else noise.ctypes.data,
-                   0 if noise is None else len(noise), self.inp.m_noise,
-                   -1 if self.inp.kick_step is None else self.inp.kick_step, self.inp.kick,
-                   self.sc.sim.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT, self.X.ctypes.data,
-                   self.D.ctypes.data,
-                   self.info.ctypes.data)
+        self.s = _Rk(self.P.ctypes.data, self.Z0.ctypes.data, n_out, m, n_out * m + 1,
+                     None if self.noise is None else self.noise.ctypes.data,
+                     0 if self.noise is None else len(self.noise), inp.m_noise,
+                     -1 if inp.kick_step is None else inp.kick_step, inp.kick,
+                     sc.sim.max_wall_s, FALL_ANGLE, DIVERGENCE_LIMIT, self.X.ctypes.data,
+                     self.D.ctypes.data, self.info.ctypes.data)
 
 
 def run_compiled(cl: ClosedLoop, eng: Engine, scs: list, workers: int) -> list[RawRun]:
-    """The runs through the ``rk`` library: one call (``wip_rk_run``) for a single run, one
-    ``wip_rk_batch`` on ``workers`` threads for several (ctypes releases the GIL)."""
+    """The runs (one grid) through the ``rk`` library: one call (``wip_rk_run``) for a single
+    run, one ``wip_rk_batch`` on ``workers`` threads for several (ctypes releases the GIL)."""
     t_start = time.perf_counter()
-    jobs = [_Job(sc) for sc in scs]
-    runs = (_Rk * len(jobs))(*[j.struct(cl.n_diag) for j in jobs])
+    jobs = [_Job(sc, cl.n_diag) for sc in scs]
     if len(jobs) == 1:
-        eng.lib.wip_rk_run(ctypes.byref(runs[0]))
+        eng.lib.wip_rk_run(ctypes.byref(jobs[0].s))
     else:
-        eng.lib.wip_rk_batch(runs, len(jobs), max(1, int(workers)))
+        # the copies in the array point at the jobs' buffers: the outputs land there
+        eng.lib.wip_rk_batch((_Rk * len(jobs))(*[j.s for j in jobs]), len(jobs),
+                             max(1, int(workers)))
+    t = np.arange(_grid(scs[0])[0] + 1) * scs[0].sim.dt_out
     out = []
     for j in jobs:
         if j.info[0] < 0:               # the run's work memory (rk_c): never a silent result
             raise MemoryError(f"scenario {j.sc.name!r}: the rk library could not allocate its "
                               "work memory for the run")
         stop, k = _STOPS[int(j.info[0])], int(j.info[1])
-        out.append(RawRun(j.t, j.X, j.D, cl.diag_names, Ending(stop, k), t_start))
+        out.append(RawRun(t, j.X, j.D, cl.diag_names, Ending(stop, k), t_start))
     return out
 
 

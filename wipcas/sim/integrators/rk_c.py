@@ -18,6 +18,8 @@ Template fields: ``@NZ@`` (1 + states), ``@NP@`` (parameters), ``@ND@`` (diagnos
 ``@LANES@``).
 """
 
+from wipcas.sim.integrators.dopri5_c import THREADS
+
 #: the driver (the library's content hash covers it)
 SOURCE = r"""
 /* ---- wipcas rk library driver (wipcas.sim.integrators.rk_c) ---- */
@@ -250,7 +252,6 @@ def source(step: str, nz: int, n_p: int, nd: int, step4: tuple[str, str] | None 
     """The driver for CasADi's step function ``step`` (sizes ``nz``, ``n_p``, ``nd``), to
     follow its C with :func:`~wipcas.sim.integrators.dopri5_c.preamble` in front; ``step4``:
     (name, C) of its lane-wise twin, else a batch runs one run at a time per thread."""
-    from wipcas.sim.integrators.dopri5_c import THREADS
     text = (SOURCE.replace("@THREADS@", THREADS).replace("@LANES@", step4[1] if step4 else "")
             .replace("@STEP4@", step4[0] if step4 else "").replace("@STEP@", step)
             .replace("@NZ@", str(nz)).replace("@NP@", str(n_p)).replace("@ND@", str(nd)))
