@@ -1,6 +1,7 @@
 """dopri5 (issue 18): the compiled adaptive Dormand-Prince 5(4) against tight cvodes, its
 batch against its single runs, its VM twin against it, its library through the compile
-cache's integrity path."""
+cache's integrity path.  The driver's tests that do not depend on the pair run for rk43 too
+(the same C with the RK4(3) pair: ``PAIRS``)."""
 from __future__ import annotations
 
 import ctypes
@@ -13,16 +14,24 @@ import pytest
 from wipcas.model.exported import STATE_NAMES, Actuation
 from wipcas.sim import compiler
 from wipcas.sim.closedloop import closed_loop, structure_of
-from wipcas.sim.integrators import IntegratorKind, dopri5, options
+from wipcas.sim.integrators import IntegratorKind, dopri5, options, rk43
 from wipcas.sim.run import simulate, simulate_batch
 from wipcas.sim.scenario import Initial, Noise, Push, Scenario, SimOptions
 
 DP5 = SimOptions(t_end=4.0, integrator="dopri5")
 REF = SimOptions(t_end=4.0, integrator="cvodes", rtol=1e-10, atol=1e-12)
+#: the compiled driver's two pairs: the tests below run for both
+PAIRS = ["dopri5", "rk43"]
+DRIVERS = {"dopri5": dopri5, "rk43": rk43}
 
 
 def paper(sim=DP5, **changes):
     return Scenario.paper("corrected", sim=sim, **changes)
+
+
+def with_pair(sc, pair):
+    """``sc`` integrated by ``pair`` (dopri5 or rk43)."""
+    return dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, integrator=pair))
 
 
 def theta_err(a, b):
@@ -56,9 +65,10 @@ def _ref(sc):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("pair", PAIRS)
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_dopri5_agrees_with_tight_cvodes(case):
-    sc = CASES[case]()
+def test_dopri5_agrees_with_tight_cvodes(case, pair):
+    sc = with_pair(CASES[case](), pair)
     ref, r = _ref(sc), simulate(sc)
     assert r.message == ref.message == "completed"
     # rtol 1e-6, atol 1e-8: the global theta error stays within ~100 atol ...
@@ -71,8 +81,10 @@ def test_dopri5_agrees_with_tight_cvodes(case):
         assert abs(r.columns["theta_dot"][k] - ref.columns["theta_dot"][k]) < 1e-6
 
 
-def test_fall_time_to_a_millisecond():
-    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), initial=Initial(theta=1.3, theta_dot=2.5))
+@pytest.mark.parametrize("pair", PAIRS)
+def test_fall_time_to_a_millisecond(pair):
+    sc = paper(sim=dataclasses.replace(DP5, t_end=2.0, integrator=pair),
+               initial=Initial(theta=1.3, theta_dot=2.5))
     r = simulate(sc)
     # the reference on a 1 ms grid: its interpolated fall time is accurate to well below 1 ms
     ref = simulate(dataclasses.replace(sc, sim=SimOptions(t_end=2.0, dt_out=0.001, integrator="cvodes",
@@ -83,14 +95,15 @@ def test_fall_time_to_a_millisecond():
     assert abs(r.columns["theta"][-1]) >= np.pi / 2 > abs(r.columns["theta"][-2])
 
 
+@pytest.mark.parametrize("pair", PAIRS)
 @pytest.mark.parametrize("threads", [1, 2, 4])
-def test_batch_equals_single_runs_bit_for_bit(threads):
+def test_batch_equals_single_runs_bit_for_bit(threads, pair):
     """Six runs (noise, pushes, other masses, one falls) on 1, 2, 4 threads: four and
     three runs at a time per thread as lanes of the rhs's lane-wise twin (runs of other
     lengths end and hand their lane to the next run), and on 4 threads (a share of two)
     one run at a time; each equals its single run."""
     rng = np.random.default_rng(7)
-    base = paper(sim=dataclasses.replace(DP5, t_end=3.0))
+    base = paper(sim=dataclasses.replace(DP5, t_end=3.0, integrator=pair))
     scs = []
     for i in range(5):
         v = base.vehicle.replace(m_p=3.0 * (1 + 0.2 * rng.uniform(-1, 1)))
@@ -105,37 +118,57 @@ def test_batch_equals_single_runs_bit_for_bit(threads):
     assert len({b.columns["theta"][100] for b in batch[:5]}) == 5
 
 
-def _libm_run(cl, sc):
+def _libm_run(cl, sc, pair="dopri5"):
     """The compiled run of ``sc`` by the library with libm everywhere: the VM twin's own
     (CasADi's VM calls libm; the default library's AVX2 copies call glibc's vector libm where
     it exists, up to 4 ulp off, which a fall amplifies past the twin's bounds:
     test_dopri5_fast holds that run to libm's)."""
-    eng = dopri5.build_engine(cl, vmath=False)
+    eng = DRIVERS[pair].build_engine(cl, vmath=False)
     if eng is None:
         pytest.skip("no C compiler")
     job = dopri5._Job(cl, sc, eng, dopri5._Inputs())
-    eng.lib.wip_dp5_run(ctypes.byref(job.s))
+    eng.run(ctypes.byref(job.s))
     return job.raw(cl, 0.0)
 
 
+@pytest.mark.parametrize("pair", PAIRS)
 @pytest.mark.parametrize("case", ["noise_and_push", pytest.param("fall", marks=pytest.mark.slow)])  # fall: ~50 s
-def test_vm_twin_equals_compiled(case):
+def test_vm_twin_equals_compiled(case, pair):
+    sim = dataclasses.replace(DP5, t_end=2.0, integrator=pair)
     if case == "fall":       # a push that topples it: the fall row and time of both drivers
-        sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), push=Push(t=0.5, theta_dot=8.0))
+        sc = paper(sim=sim, push=Push(t=0.5, theta_dot=8.0))
     else:
-        sc = paper(sim=dataclasses.replace(DP5, t_end=2.0), noise=Noise(theta=0.002, seed=1),
-                   push=Push(t=1.0, theta_dot=0.3))
+        sc = paper(sim=sim, noise=Noise(theta=0.002, seed=1), push=Push(t=1.0, theta_dot=0.3))
     cl = closed_loop(structure_of(sc))
-    a = _libm_run(cl, sc)
-    b = dopri5.run_vm(cl, sc)
-    assert a.ending == b.ending and a.stats["n_steps"] == b.stats["n_steps"]
+    a = _libm_run(cl, sc, pair)
+    b = DRIVERS[pair].run_vm(cl, sc)
+    assert a.ending == b.ending
+    if pair == "rk43" and case == "fall":
+        # falling, RK4's step rides its stability limit (38,800 steps, 43 rejected): there an
+        # accept or reject turns on the last bit, and rounding moved one step (measured)
+        assert abs(a.stats["n_steps"] - b.stats["n_steps"]) <= 1e-4 * a.stats["n_steps"]
+    else:
+        assert a.stats["n_steps"] == b.stats["n_steps"]
     assert (a.ending.stop.value == "fell") == (case == "fall")
     n = a.ending.k + 1
-    np.testing.assert_allclose(a.X[:n], b.X[:n], rtol=0, atol=1e-10)
+    # one step more or less puts the rows after it one tolerance apart: rk43's fall (rtol
+    # 1e-6: 7e-8 measured in the states) is held to that after the first row that differs,
+    # which must come after the push (t = 0.5 s: from there on the step rides RK4's
+    # stability limit); every other run, and every row before, to rounding
+    moved = a.stats["n_steps"] != b.stats["n_steps"]
+    split = n
+    if moved:
+        apart = np.max(np.abs(a.X[:n] - b.X[:n]), axis=1) > 1e-10
+        split = int(np.argmax(apart)) if apart.any() else n
+        assert split == n or a.t[split] > 0.5
+        np.testing.assert_allclose(a.X[split:n], b.X[split:n], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a.X[:split], b.X[:split], rtol=0, atol=1e-10)
     # while it falls the controller's signals (1/cos(theta) terms, near-cancelling sums) turn
     # the states' 1e-10 agreement into ~4e-7 in a few diagnostics (measured): a looser bound
     tol = 1e-6 if case == "fall" else 1e-9
-    np.testing.assert_allclose(a.D[:n], b.D[:n], rtol=tol, atol=tol)
+    np.testing.assert_allclose(a.D[:split], b.D[:split], rtol=tol, atol=tol)
+    if case == "fall":
+        assert abs(a.t_fall - b.t_fall) < (1e-6 if moved else 1e-9)
 
 
 def test_outputs_only_on_the_grid_and_metrics_pass():
@@ -153,18 +186,22 @@ def test_outputs_only_on_the_grid_and_metrics_pass():
 def test_options_validated_through_the_registry():
     assert options(DP5) == dopri5.Options(1e-6, 1e-8, 100000)
     assert DP5.integrator is IntegratorKind.DOPRI5
-    with pytest.raises(ValueError, match=r"sim.integrator = 'rk45': must be one of \['rk', 'cvodes', 'dopri5'\]"):
+    with pytest.raises(ValueError, match=r"sim.integrator = 'rk45': must be one of \['rk', 'cvodes', 'dopri5', 'rk43'\]"):
         SimOptions(integrator="rk45")
     with pytest.raises(ValueError, match=r"sim.rtol = 1e-15: must be from 1e-13 to 0.001"):
         dopri5.Options(rtol=1e-15)
     with pytest.raises(ValueError, match=r"sim.max_steps = 0"):
         dopri5.Options(max_steps=0)
+    assert options(dataclasses.replace(DP5, integrator="rk43")) == rk43.Options(1e-6, 1e-8, 100000)
+    with pytest.raises(ValueError, match=r"sim.atol = 1.0: must be from .* \(rk43 tolerance\)"):
+        rk43.Options(atol=1.0)
 
 
-def test_max_steps_and_budget_end_the_run():
-    sc = paper(sim=SimOptions(t_end=2.0, integrator="dopri5", max_steps=1, rtol=1e-12, atol=1e-14))
+@pytest.mark.parametrize("pair", PAIRS)
+def test_max_steps_and_budget_end_the_run(pair):
+    sc = paper(sim=SimOptions(t_end=2.0, integrator=pair, max_steps=1, rtol=1e-12, atol=1e-14))
     r = simulate(sc)
-    assert r.diverged and "dopri5 failed" in r.message and "max_steps" in r.message
+    assert r.diverged and f"{pair} failed" in r.message and "max_steps" in r.message
     assert r.metrics["outcome"] == "diverged"
 
 

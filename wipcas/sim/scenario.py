@@ -70,19 +70,20 @@ class SimOptions:
     """Output grid step, s."""
     integrator: IntegratorKind = IntegratorKind.DOPRI5
     """A name of the registry ``wipcas.sim.integrators``: ``dopri5`` (default; adaptive
-    Dormand-Prince 5(4) in C at rtol/atol), ``rk`` (fixed step rk_step, compiled chunks) or
-    ``cvodes`` (docs/integrators.md)."""
+    Dormand-Prince 5(4) in C at rtol/atol), ``rk43`` (the same C driver with the adaptive
+    RK4(3) pair: fewer evaluations where every step ends on a noise sample), ``rk`` (fixed
+    step rk_step, compiled) or ``cvodes`` (docs/integrators.md)."""
     method: CvodesMethod = CvodesMethod.ADAMS
     """cvodes linear multistep method."""
     rtol: float = 1e-6
-    """Relative tolerance of cvodes and dopri5."""
+    """Relative tolerance of cvodes, dopri5 and rk43."""
     atol: float = 1e-8
-    """Absolute tolerance of cvodes and dopri5."""
+    """Absolute tolerance of cvodes, dopri5 and rk43."""
     rk_step: float = 0.01
     """Fixed step of the rk integrator, s (must divide dt_out).  10 ms keeps the error on
     theta below 1e-9 rad on the paper scenario (README, "Integrators")."""
     max_steps: int = 100000
-    """cvodes / dopri5 step budget per output interval (a failing integrator stops, never hangs)."""
+    """cvodes / dopri5 / rk43 step budget per output interval (a failing integrator stops, never hangs)."""
     max_wall_s: float = 300.0
     """Wall-clock budget for the whole run, s."""
     settle_dwell_s: float = 2.0
@@ -158,7 +159,7 @@ class Noise:
     """Seed of the noise stream (a seeded run is reproducible bit for bit)."""
     rate_hz: float = 100.0
     """Sample rate of the noise, Hz; with rk 1/rate_hz must be a multiple of rk_step, with
-    cvodes a multiple or a divisor of dt_out; dopri5 (the default) steps onto every sample."""
+    cvodes a multiple or a divisor of dt_out; dopri5 (the default) and rk43 step onto every sample."""
 
     def __post_init__(self):
         for name in STATE_NAMES:

@@ -56,6 +56,7 @@ import numpy as np
 from wipcas.model.limits import DIVERGENCE_LIMIT, FALL_ANGLE
 from wipcas.sim.closedloop import ClosedLoop, initial_state, pack
 from wipcas.sim.integrators import dopri5_c, lanes_c
+from wipcas.sim.integrators.tableaus import DP5, Tableau
 from wipcas.sim.integrators.common import RawRun, kept_rows, noise_samples
 from wipcas.sim.metrics import ANG_TOL, POS_TOL, Reduction
 from wipcas.sim.integrators.cvodes import check_max_steps, check_tolerances
@@ -75,6 +76,7 @@ _STOPS = (Stop.COMPLETED, Stop.FELL, Stop.DIVERGED, Stop.FAILED, Stop.BUDGET)
 class Options:
     """Options of ``dopri5`` (validated at construction)."""
 
+    NAME = "dopri5"       # (a class attribute: the integrator the messages name)
     rtol: float = 1e-6
     """Relative tolerance (SciPy's RK45 meaning)."""
     atol: float = 1e-8
@@ -84,11 +86,11 @@ class Options:
 
     def __post_init__(self):
         check_max_steps(self.max_steps)
-        check_tolerances(self.rtol, self.atol, "dopri5 tolerance")
+        check_tolerances(self.rtol, self.atol, f"{self.NAME} tolerance")
 
     @classmethod
     def from_sim(cls, sim) -> "Options":
-        """The dopri5 options of a scenario's ``[sim]`` (rtol, atol, max_steps)."""
+        """The options of a scenario's ``[sim]`` (rtol, atol, max_steps)."""
         return cls(sim.rtol, sim.atol, sim.max_steps)
 
 
@@ -194,25 +196,35 @@ class _Run(ctypes.Structure):
                 ("torque_limit", ctypes.c_double), ("info", _vp)]
 
 
-SYMBOLS = ("wip_dp5_run", "wip_dp5_batch", "wip_dp5_sizes")
+def symbols(tableau: Tableau = DP5) -> tuple[str, str, str]:
+    """The entry points of the library of the pair ``tableau``: one run, a batch, the sizes."""
+    return tuple(f"{tableau.symbol}_{what}" for what in ("run", "batch", "sizes"))
+
+
+SYMBOLS = symbols(DP5)
 
 
 class Engine:
-    """The compiled dopri5 library of one closed loop (owned by it: ``ClosedLoop.engine``)."""
+    """The compiled library of one closed loop and one pair (owned by the loop:
+    ``ClosedLoop.engine``): ``run(ctypes.byref(s))`` one run, ``batch(arr, n, threads)``."""
 
-    def __init__(self, cl: ClosedLoop, lib, lanes: bool = False, batch_lanes: bool = False):
+    def __init__(self, cl: ClosedLoop, lib, lanes: bool = False, batch_lanes: bool = False,
+                 tableau: Tableau = DP5):
         self.cl = cl
         self.lib = lib
+        self.tableau = tableau
         self.lanes = lanes              # the rows' diagnostics by diag's lane-wise twin
         self.batch_lanes = batch_lanes  # a batch thread: four runs by rhs's lane-wise twin
-        self.lib.wip_dp5_run.argtypes = [ctypes.POINTER(_Run)]
-        self.lib.wip_dp5_run.restype = ctypes.c_int
-        self.lib.wip_dp5_batch.argtypes = [ctypes.POINTER(_Run), ctypes.c_int, ctypes.c_int]
-        self.lib.wip_dp5_batch.restype = ctypes.c_int
+        run, batch, sizes_of = (getattr(lib, name) for name in symbols(tableau))
+        run.argtypes = [ctypes.POINTER(_Run)]
+        run.restype = ctypes.c_int
+        batch.argtypes = [ctypes.POINTER(_Run), ctypes.c_int, ctypes.c_int]
+        batch.restype = ctypes.c_int
+        self.run, self.batch = run, batch
         sizes = (ctypes.c_int * 4)()
-        self.lib.wip_dp5_sizes(sizes)
+        sizes_of(sizes)
         if (sizes[0], sizes[1], sizes[2], sizes[3]) != (cl.nx, cl.n_diag, I_N, ctypes.sizeof(_Run)):
-            raise RuntimeError(f"dopri5 library sizes {list(sizes)} do not match the closed loop")
+            raise RuntimeError(f"{tableau.name} library sizes {list(sizes)} do not match the closed loop")
         self.mcol = (ctypes.c_int * 5)(*[cl.diag_names.index(c) for c in METRIC_COLUMNS])
         self.mcol_addr = ctypes.addressof(self.mcol)
 
@@ -295,7 +307,7 @@ def vector_math_available() -> bool:
 
 def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
                  lanes: bool = True, vmath: bool | None = None,
-                 group: bool = True) -> Engine | None:
+                 group: bool = True, tableau: Tableau = DP5) -> Engine | None:
     """Generate, compile (through the compile cache) and load the library; None without
     a compiler (the caller runs :func:`run_vm`).  ``clones=False``: without the AVX2
     clones (of the run and of CasADi's functions); ``tune=False``: CasADi's C as generated
@@ -306,7 +318,8 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
     their twins take sin, cos, exp and tanh from glibc's libmvec (default: where
     :func:`vector_math_available`, with clones and tuned C; False: libm everywhere);
     ``group=False``: the scalar rhs and diag call libmvec once per value instead of
-    four values per call (:func:`lanes_c.grouped_source`); tests compare them."""
+    four values per call (:func:`lanes_c.grouped_source`); tests compare them.
+    ``tableau``: the embedded pair (:mod:`~wipcas.sim.integrators.tableaus`; DP5, dopri5's)."""
     from wipcas.sim.compiler import compiled_native
     if vmath is None:
         vmath = clones and tune and vector_math_available()
@@ -330,13 +343,13 @@ def build_engine(cl: ClosedLoop, clones: bool = True, tune: bool = True,
         except lanes_c.Unsupported:     # its AVX2 copy: one vector call per value
             pass
     extra = dopri5_c.source(rhs.name(), diag.name(), cl.nx, cl.n_diag,
-                            twins.get("diag4"), twins.get("rhs4"))
-    lib = compiled_native([rhs, diag], cl.tag + "_dp5", extra, SYMBOLS,
-                          library_filter(clones, tune, vmath, grouped),
+                            twins.get("diag4"), twins.get("rhs4"), tableau)
+    lib = compiled_native([rhs, diag], cl.tag + "_" + tableau.symbol.removeprefix("wip_"),
+                          extra, symbols(tableau), library_filter(clones, tune, vmath, grouped),
                           LIBMVEC_LINK if vmath else (), quiet=vmath)
     if lib is None and vmath:      # libmvec would not link or load here: libm everywhere
-        return build_engine(cl, clones, tune, lanes, vmath=False)
-    return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins)
+        return build_engine(cl, clones, tune, lanes, vmath=False, tableau=tableau)
+    return None if lib is None else Engine(cl, lib, "diag4" in twins, "rhs4" in twins, tableau)
 
 
 def _cse(f: ca.Function) -> ca.Function:
@@ -354,16 +367,16 @@ def _cse(f: ca.Function) -> ca.Function:
         return f
 
 
-def engine(cl: ClosedLoop) -> Engine | None:
-    """The compiled dopri5 engine of the loop ``cl`` (built once and kept by ``cl``), or
-    None without a C compiler."""
-    return cl.engine("dopri5", build_engine)
+def engine(cl: ClosedLoop, tableau: Tableau = DP5) -> Engine | None:
+    """The compiled engine of the pair ``tableau`` (dopri5's by default) for the loop ``cl``
+    (built once and kept by ``cl``), or None without a C compiler."""
+    return cl.engine(tableau.name, lambda loop: build_engine(loop, tableau=tableau))
 
 
-def prepare(cl: ClosedLoop, vm: bool) -> None:
+def prepare(cl: ClosedLoop, vm: bool, tableau: Tableau = DP5) -> None:
     """Build (or load) the compiled engine before the runs, unless ``vm``."""
     if not vm:
-        engine(cl)
+        engine(cl, tableau)
 
 
 def _addr(a: np.ndarray) -> int:
@@ -487,6 +500,7 @@ class _Job:
         opt = inputs.options(o)
         n_out, grid, grid_addr = inputs.grid(o)
         self.sc = sc
+        self.name = eng.tableau.name
         self.P, self.X0 = inputs.P_X0(sc)
         self.seg = inputs.segments(sc, grid)
         self.t = grid
@@ -509,9 +523,9 @@ class _Job:
     def raw(self, cl: ClosedLoop, t_start: float) -> RawRun:
         b = self.block
         if b is None:
-            return raw_run(cl, self.sc, self.t, None, None, self.info, t_start)
+            return raw_run(cl, self.sc, self.t, None, None, self.info, t_start, self.name)
         b.flags.writeable = False             # written: the result's columns are read-only views
-        r = raw_run(cl, self.sc, b[0], b[1:8].T, b[8:].T, self.info, t_start)
+        r = raw_run(cl, self.sc, b[0], b[1:8].T, b[8:].T, self.info, t_start, self.name)
         r.owned = True                        # the block is this run's alone
         return r
 
@@ -535,12 +549,12 @@ def reduction(t: np.ndarray, info: np.ndarray, ending: Ending) -> Reduction:
         n_saturated=int(info[I_NSAT]))
 
 
-def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
-    """The RawRun of one dopri5 run from the engine's output arrays (grid ``t``, states
-    ``X``, diagnostics ``D``; None when not written) and its ``info`` vector (why and when
-    it stopped, and the metrics' reduction)."""
+def raw_run(cl, sc, t, X, D, info, t_start, name: str = "dopri5") -> RawRun:
+    """The RawRun of one run of the integrator ``name`` (dopri5, rk43) from the engine's
+    output arrays (grid ``t``, states ``X``, diagnostics ``D``; None when not written) and
+    its ``info`` vector (why and when it stopped, and the metrics' reduction)."""
     if info[I_STOP] < 0:
-        raise MemoryError(f"scenario {sc.name!r}: the dopri5 library could not allocate its "
+        raise MemoryError(f"scenario {sc.name!r}: the {name} library could not allocate its "
                           "work memory for the run")
     stop = _STOPS[int(info[I_STOP])]
     k = int(info[I_K])
@@ -548,7 +562,7 @@ def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
     if stop is Stop.FAILED:
         why = ("the step size fell below 10 ulp of t" if int(info[I_FAIL]) == 1 else
                f"more than sim.max_steps = {sc.sim.max_steps} steps in one output interval")
-        message = f"integrator dopri5 failed at t = {info[I_TFAIL]:.3f} s: {why}"
+        message = f"integrator {name} failed at t = {info[I_TFAIL]:.3f} s: {why}"
     t_fall = float(info[I_TFALL]) if stop is Stop.FELL and math.isfinite(info[I_TFALL]) else None
     stats = {"n_steps": int(info[I_NSTEP]), "n_rhs": int(info[I_NRHS]),
              "n_rejected": int(info[I_NREJ]), "max_abs_theta": _opt(info[I_MAXTH]),
@@ -560,55 +574,40 @@ def raw_run(cl, sc, t, X, D, info, t_start) -> RawRun:
                   reduction(t, info, ending))
 
 
-def run(cl: ClosedLoop, scs: list, vm: bool, workers: int, outputs: bool = True) -> list[RawRun]:
-    """Runs of one structure; ``workers`` threads inside the library for a batch;
-    ``outputs=False``: no grid columns (X and D are None), the reduction only."""
-    eng = None if vm else engine(cl)
+def run(cl: ClosedLoop, scs: list, vm: bool, workers: int, outputs: bool = True,
+        tableau: Tableau = DP5) -> list[RawRun]:
+    """Runs of one structure by the pair ``tableau``; ``workers`` threads inside the library
+    for a batch; ``outputs=False``: no grid columns (X and D are None), the reduction only."""
+    eng = None if vm else engine(cl, tableau)
     if eng is None:
-        return [run_vm(cl, sc) for sc in scs]
+        return [run_vm(cl, sc, tableau) for sc in scs]
     t_start = time.perf_counter()
     inputs = _SHARED
     jobs = [_Job(cl, sc, eng, inputs, outputs) for sc in scs]
     if len(jobs) == 1:
-        eng.lib.wip_dp5_run(ctypes.byref(jobs[0].s))
+        eng.run(ctypes.byref(jobs[0].s))
     else:
         arr = (_Run * len(jobs))(*[j.s for j in jobs])
         # the copies in arr point at the jobs' buffers: the outputs land there
-        eng.lib.wip_dp5_batch(arr, len(jobs), max(1, min(workers, len(jobs))))
+        eng.batch(arr, len(jobs), max(1, min(workers, len(jobs))))
     return [j.raw(cl, t_start) for j in jobs]
 
 
 # --------------------------------------------------------------------------- VM twin
-_A = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
-      (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-      (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656))
-_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
-_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
-_PD = np.array([
-    [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
-    [0, 0, 0, 0],
-    [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
-    [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
-    [0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
-    [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
-    [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
-
-
-def _powers(x: float) -> np.ndarray:
-    """[x, x^2, x^3, x^4]: the dense-output polynomial's basis at the fraction x of a step."""
-    return np.array([x, x * x, x ** 3, x ** 4])
-
-
 def _rms(v, scale):
     return math.sqrt(float(np.sum((v / scale) ** 2)) / v.size)
 
 
-def run_vm(cl: ClosedLoop, sc) -> RawRun:
+def run_vm(cl: ClosedLoop, sc, tableau: Tableau = DP5) -> RawRun:
     """The same algorithm as the C driver, in Python over ``cl.rhs_noisy`` and ``cl.diag``
     on CasADi's virtual machine (the fallback without a compiler, and the twin the compiled
     driver is tested against).  Equal to the compiled run up to rounding."""
     t_start = time.perf_counter()
+    tab = tableau
+    S = tab.stages
+    A, C = tab.a, tab.c
+    B, E, PD = np.array(tab.b), np.array(tab.e), np.array(tab.dense)
+    expo, npow = -1.0 / (tab.error_order + 1), tab.powers
     o = sc.sim
     opt = Options.from_sim(o)
     n_out = int(round(o.t_end / o.dt_out))
@@ -682,12 +681,13 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
     h0 = min(h0, t_end)
     f1 = rhs(t + h0, y + h0 * f, n)
     d2 = _rms(f1 - f, scale) / h0
-    h1 = max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15 else (0.01 / max(d1, d2)) ** 0.2
+    h1 = (max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15
+          else (0.01 / max(d1, d2)) ** (1 / (tab.error_order + 1)))
     h_abs = min(100 * h0, h1, t_end)
     stop, k_next, fell_pending = Stop.COMPLETED, 1, False
     nstep = nrej = steps_here = 0
     deadline = time.perf_counter() + o.max_wall_s
-    K = np.empty((7, y.size))
+    K = np.empty((S + 1, y.size))
     while j < len(seg.end):
         t_bound = seg.end[j]
         if t >= t_bound:
@@ -718,11 +718,11 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
             h = t_new - t
             h_abs = abs(h)
             K[0] = f
-            for s in range(1, 6):
-                dy = sum(a * K[q] for q, a in enumerate(_A[s]))
-                K[s] = rhs(t + _C[s] * h, y + h * dy, n)
-            y_new = y + h * (_B @ K[:6])
-            K[6] = rhs(t + h, y_new, n)
+            for s in range(1, S):
+                dy = sum(a * K[q] for q, a in enumerate(A[s]))
+                K[s] = rhs(t + C[s] * h, y + h * dy, n)
+            y_new = y + h * (B @ K[:S])
+            K[S] = rhs(t + h, y_new, n)
             if not (np.all(np.abs(y_new[:7]) <= DIVERGENCE_LIMIT) and np.all(np.isfinite(y_new[7:]))):
                 # an infinite error: rejected (as the C driver); diverged when no smaller step is left
                 if h_abs * 0.2 < min_step:
@@ -733,15 +733,15 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
                 nrej += 1
                 continue
             scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-            err = _rms(h * (_E @ K), scale)
+            err = _rms(h * (E @ K), scale)
             if err < 1:
-                factor = 10.0 if err == 0 else min(10.0, 0.9 * err ** -0.2)
+                factor = 10.0 if err == 0 else min(10.0, 0.9 * err ** expo)
                 if rejected:
                     factor = min(1.0, factor)
                 h_abs *= factor
                 accepted = True
             else:
-                h_abs *= max(0.2, 0.9 * err ** -0.2)
+                h_abs *= max(0.2, 0.9 * err ** expo)
                 rejected = True
                 nrej += 1
         if not accepted:
@@ -749,21 +749,21 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
             break
         nstep += 1
         steps_here += 1
-        Q = K.T @ _PD
+        Q = K.T @ PD
         if not fell_pending and abs(y[3]) < FALL_ANGLE <= abs(y_new[3]):
             lo, hi = 0.0, 1.0
             for _ in range(60):
                 x = 0.5 * (lo + hi)
-                th = y[3] + h * (Q[3, 0] * x + Q[3, 1] * x * x + Q[3, 2] * x ** 3 + Q[3, 3] * x ** 4)
+                th = y[3] + h * sum(Q[3, p] * x ** (p + 1) for p in range(npow))
                 lo, hi = (lo, x) if abs(th) >= FALL_ANGLE else (x, hi)
             info[I_TFALL] = t + hi * h
             fell_pending = True
         elif fell_pending and abs(y_new[3]) < FALL_ANGLE:
             fell_pending = False
-        if emit_rows(t_new, True, lambda tk: y + h * (Q @ _powers((tk - t) / h))):
+        if emit_rows(t_new, True, lambda tk: y + h * (Q @ ((tk - t) / h) ** np.arange(1, npow + 1))):
             stop = Stop.FELL
             break
-        y, f, t = y_new, K[6].copy(), t_new
+        y, f, t = y_new, K[S].copy(), t_new
         if t < t_bound:
             if emit_rows(t, False, lambda _tk: y):
                 stop = Stop.FELL
@@ -780,4 +780,4 @@ def run_vm(cl: ClosedLoop, sc) -> RawRun:
         info[I_K] = k_next - 1
     info[I_STOP] = _STOPS.index(stop)
     info[I_NSTEP], info[I_NRHS], info[I_NREJ] = nstep, nrhs, nrej
-    return raw_run(cl, sc, tg, Xo, Do, info, t_start)
+    return raw_run(cl, sc, tg, Xo, Do, info, t_start, tab.name)

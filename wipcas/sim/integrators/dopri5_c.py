@@ -14,6 +14,8 @@ atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine
 """
 import re
 
+from wipcas.sim.integrators.tableaus import DP5, Tableau
+
 #: C put in front of the whole library (:func:`preamble`): ``WIP_CLONES``, the attribute that
 #: compiles a function twice, and ``WIP_FMIN``/``WIP_FMAX`` (CasADi's fmin and fmax)
 PREAMBLE = r"""
@@ -205,26 +207,7 @@ enum { FAIL_NONE = 0, FAIL_MIN_STEP = 1, FAIL_MAX_STEPS = 2 };
 enum { I_STOP, I_K, I_TFALL, I_NSTEP, I_NRHS, I_NREJ, I_FAIL, I_TFAIL, I_MAXTH, I_PEAKL,
        I_PEAKR, I_NONFIN, I_LASTBAD, I_LASTOK, I_XE, I_YE, I_PHIE, I_THETA, I_THPREV, I_NSAT, I_N };
 
-static const double C2 = 1.0/5, C3 = 3.0/10, C4 = 4.0/5, C5 = 8.0/9;
-static const double A21 = 1.0/5;
-static const double A31 = 3.0/40, A32 = 9.0/40;
-static const double A41 = 44.0/45, A42 = -56.0/15, A43 = 32.0/9;
-static const double A51 = 19372.0/6561, A52 = -25360.0/2187, A53 = 64448.0/6561, A54 = -212.0/729;
-static const double A61 = 9017.0/3168, A62 = -355.0/33, A63 = 46732.0/5247, A64 = 49.0/176,
-                    A65 = -5103.0/18656;
-static const double B1 = 35.0/384, B3 = 500.0/1113, B4 = 125.0/192, B5 = -2187.0/6784, B6 = 11.0/84;
-static const double E1 = -71.0/57600, E3 = 71.0/16695, E4 = -71.0/1920, E5 = 17253.0/339200,
-                    E6 = -22.0/525, E7 = 1.0/40;
-/* dense output: y(t_old + x h) = y_old + h sum_j Q[:, j] x^(j+1), Q = K^T P (P: 7 x 4) */
-static const double PD[7][4] = {
-  {1.0, -8048581381.0/2820520608, 8663915743.0/2820520608, -12715105075.0/11282082432},
-  {0, 0, 0, 0},
-  {0, 131558114200.0/32700410799, -68118460800.0/10900136933, 87487479700.0/32700410799},
-  {0, -1754552775.0/470086768, 14199869525.0/1410260304, -10690763975.0/1880347072},
-  {0, 127303824393.0/49829197408, -318862633887.0/49829197408, 701980252875.0/199316789632},
-  {0, -282668133.0/205662961, 2019193451.0/616988883, -1453857185.0/822651844},
-  {0, 40617522.0/29380423, -110615467.0/29380423, 69997945.0/29380423}};
-
+@TABLEAU@
 typedef struct {
   const double *P;
   const double *X0;          /* WIP_NX */
@@ -304,16 +287,14 @@ WIP_INLINE double wip_rms(const double *v, const double *scale) {
 
 /* Q = K^T PD: the coefficients of the step's dense output, stored by power (Q[j][i] for
    x^(j+1) of state i) so that both loops below run over contiguous states (vectorised);
-   each sum is accumulated over q = 0..6 in the same order as before */
+   each sum is accumulated over the stages q = 0..WIP_NK-1 in order */
 WIP_INLINE void wip_dense_coeffs(double *const *K, double Q[][WIP_NX]) {
-  for (int j = 0; j < 4; j++) {
-    const double p0 = PD[0][j], p1 = PD[1][j], p2 = PD[2][j], p3 = PD[3][j], p4 = PD[4][j],
-                 p5 = PD[5][j], p6 = PD[6][j];
+  for (int j = 0; j < WIP_NPOW; j++) {
+    @DENSE_P@
     double *restrict q = Q[j];
     for (int i = 0; i < WIP_NX; i++) {
       double s = 0.0;
-      s += K[0][i] * p0; s += K[1][i] * p1; s += K[2][i] * p2; s += K[3][i] * p3;
-      s += K[4][i] * p4; s += K[5][i] * p5; s += K[6][i] * p6;
+      @DENSE_SUM@
       q[i] = s;
     }
   }
@@ -321,9 +302,9 @@ WIP_INLINE void wip_dense_coeffs(double *const *K, double Q[][WIP_NX]) {
 
 WIP_INLINE void wip_dense(double x, double h, const double *restrict y_old, const double Q[][WIP_NX],
                       double *restrict y) {
-  double x2 = x * x, x3 = x2 * x, x4 = x3 * x;
+  @DENSE_POWERS@
   for (int i = 0; i < WIP_NX; i++)
-    y[i] = y_old[i] + h * (Q[0][i] * x + Q[1][i] * x2 + Q[2][i] * x3 + Q[3][i] * x4);
+    y[i] = y_old[i] + h * (@DENSE_POLY@);
 }
 
 @LANES@
@@ -412,12 +393,12 @@ static void wip_emit(wip_run_t *r, wip_work_t *wk, wip_rows_t *q, int k, const d
 }
 
 /* the x in (0, 1] where |theta| first reaches the fall angle on the dense output
-   (|theta(0)| < fall <= |theta(1)|): bisection on the quartic */
+   (|theta(0)| < fall <= |theta(1)|): bisection on the polynomial */
 static double wip_fall_x(double h, const double *y_old, const double Q[][WIP_NX], double fall) {
   double lo = 0.0, hi = 1.0;
   for (int it = 0; it < 60; it++) {
     double x = 0.5 * (lo + hi), x2 = x * x;
-    double th = y_old[3] + h * (Q[0][3] * x + Q[1][3] * x2 + Q[2][3] * x2 * x + Q[3][3] * x2 * x2);
+    double th = y_old[3] + h * (@FALL_POLY@);
     if (fabs(th) >= fall) hi = x; else lo = x;
   }
   return hi;
@@ -427,10 +408,10 @@ static double wip_fall_x(double h, const double *y_old, const double Q[][WIP_NX]
    A run is a lane: wip_lane_advance() goes on from where the lane stopped until it needs
    the right-hand side at (rq_t, rq_y, n) into rq_out, and returns 1 (or 0 when the run has
    ended).  Whoever drives the lane evaluates that and calls it again: a single run calls
-   @RHS@ (wip_dp5_run); a batch thread evaluates the requests of four lanes -- four runs --
-   in one call of @RHS@'s lane-wise twin (wip_dp5_batch).  Both give the same numbers, so a
+   @RHS@ (@SYM@_run); a batch thread evaluates the requests of four lanes -- four runs --
+   in one call of @RHS@'s lane-wise twin (@SYM@_batch).  Both give the same numbers, so a
    run does exactly the same operations in the same order whoever drives it. */
-enum { PC_START, PC_INIT1, PC_INIT2, PC_LOOP, PC_S2, PC_S3, PC_S4, PC_S5, PC_S6, PC_S7, PC_DONE };
+enum { PC_START, PC_INIT1, PC_INIT2, PC_LOOP, @PC_STAGES@, PC_DONE };
 
 typedef struct {
   wip_run_t *r;
@@ -441,9 +422,9 @@ typedef struct {
   double rq_t; const double *rq_y; double *rq_out;  /* the right-hand side it waits for */
   /* the state before and after the step, and the stages K[0..6] (K[0]: f at the state):
      pointers into ybuf and Kbuf, swapped (not copied) when a step is accepted */
-  double *y, *y_new, *K[7];
-  double ybuf[2][WIP_NX], Kbuf[7][WIP_NX], ytmp[WIP_NX], scale[WIP_NX], err[WIP_NX];
-  double Q[4][WIP_NX];
+  double *y, *y_new, *K[WIP_NK];
+  double ybuf[2][WIP_NX], Kbuf[WIP_NK][WIP_NX], ytmp[WIP_NX], scale[WIP_NX], err[WIP_NX];
+  double Q[WIP_NPOW][WIP_NX];
   wip_rows_t rows;
 } wip_lane_t;
 
@@ -466,7 +447,7 @@ static int wip_rows_at_t(wip_lane_t *L, wip_work_t *wk) {
 static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
   wip_run_t *r = L->r;
   double *info = r->info;
-  const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = -1.0 / 5.0;
+  const double SAFETY = 0.9, MIN_FACTOR = 0.2, MAX_FACTOR = 10.0, EXPO = WIP_EXPO;
   const double rtol = r->rtol, atol = r->atol, fall = r->fall_angle;
   double *y = L->y, *y_new = L->y_new, *restrict ytmp = L->ytmp;
   double *restrict scale = L->scale, *restrict err = L->err;
@@ -477,27 +458,21 @@ static WIP_CLONES int wip_lane_advance(wip_lane_t *L, wip_work_t *wk) {
     case PC_INIT1: goto init1;
     case PC_INIT2: goto init2;
     case PC_LOOP: goto loop;
-    case PC_S2: goto s2;
-    case PC_S3: goto s3;
-    case PC_S4: goto s4;
-    case PC_S5: goto s5;
-    case PC_S6: goto s6;
-    case PC_S7: goto s7;
-    default: return 0;
+@PC_CASES@    default: return 0;
   }
   L->t = 0.0; L->t_deadline = wip_now() + r->max_wall_s;
   L->stop = ST_COMPLETED; L->k_next = 1; L->seg = 0; L->fell_pending = 0;
   L->nstep = L->nrej = L->steps_here = L->nrhs = 0;
   L->rows.m = 0;
   L->y = y = L->ybuf[0]; L->y_new = y_new = L->ybuf[1];
-  for (i = 0; i < 7; i++) L->K[i] = L->Kbuf[i];
+  for (i = 0; i < WIP_NK; i++) L->K[i] = L->Kbuf[i];
   f = K[0];
   memcpy(y, r->X0, sizeof L->ybuf[0]);
   L->n = r->seg_noise;
   wip_emit(r, wk, &L->rows, 0, y, L->n);
   WIP_REQUEST(PC_INIT1, L->t, y, f);
 init1:
-  /* initial step (SciPy select_initial_step, order 4, over [0, t_end]) */
+  /* initial step (SciPy select_initial_step with the pair's error order, over [0, t_end]) */
   {
     for (i = 0; i < WIP_NX; i++) scale[i] = atol + fabs(y[i]) * rtol;
     double d0 = wip_rms(y, scale), d1 = wip_rms(f, scale), h0;
@@ -513,7 +488,7 @@ init2:
     for (i = 0; i < WIP_NX; i++) err[i] = K[1][i] - f[i];
     double d2 = wip_rms(err, scale) / h0, h1;
     double dm = d1 > d2 ? d1 : d2;
-    h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 5.0);
+    h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, WIP_H1_EXPO);
     L->h_abs = fmin(fmin(100 * h0, h1), r->tgrid[r->n_out]);
   }
 loop:
@@ -542,30 +517,7 @@ attempt:
       h = t_new - L->t; L->h_abs = fabs(h);
       L->h = h; L->t_new = t_new;
     }
-    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * (A21 * K[0][i]);
-    WIP_REQUEST(PC_S2, L->t + C2 * L->h, ytmp, K[1]);
-s2:
-    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * (A31 * K[0][i] + A32 * K[1][i]);
-    WIP_REQUEST(PC_S3, L->t + C3 * L->h, ytmp, K[2]);
-s3:
-    for (i = 0; i < WIP_NX; i++)
-      ytmp[i] = y[i] + L->h * (A41 * K[0][i] + A42 * K[1][i] + A43 * K[2][i]);
-    WIP_REQUEST(PC_S4, L->t + C4 * L->h, ytmp, K[3]);
-s4:
-    for (i = 0; i < WIP_NX; i++)
-      ytmp[i] = y[i] + L->h * (A51 * K[0][i] + A52 * K[1][i] + A53 * K[2][i] + A54 * K[3][i]);
-    WIP_REQUEST(PC_S5, L->t + C5 * L->h, ytmp, K[4]);
-s5:
-    for (i = 0; i < WIP_NX; i++)
-      ytmp[i] = y[i] + L->h * (A61 * K[0][i] + A62 * K[1][i] + A63 * K[2][i] + A64 * K[3][i]
-                               + A65 * K[4][i]);
-    WIP_REQUEST(PC_S6, L->t + L->h, ytmp, K[5]);
-s6:
-    for (i = 0; i < WIP_NX; i++)
-      y_new[i] = y[i] + L->h * (B1 * K[0][i] + B3 * K[2][i] + B4 * K[3][i] + B5 * K[4][i]
-                                + B6 * K[5][i]);
-    WIP_REQUEST(PC_S7, L->t + L->h, y_new, K[6]);
-s7:
+@STAGES@
     {
       const double h = L->h, t = L->t, t_new = L->t_new;
       int bad = 0;
@@ -587,8 +539,7 @@ s7:
            above), and for a non-NaN second argument both give the same number */
         double ay = fabs(y[i]), an = fabs(y_new[i]);
         scale[i] = atol + (ay > an ? ay : an) * rtol;
-        err[i] = h * (E1 * K[0][i] + E3 * K[2][i] + E4 * K[3][i] + E5 * K[4][i]
-                      + E6 * K[5][i] + E7 * K[6][i]);
+        err[i] = h * (@ERR_SUM@);
       }
       const double err_norm = wip_rms(err, scale);
       if (err_norm < 1.0) {
@@ -629,9 +580,9 @@ s7:
         L->k_next++;
       }
       if (L->stop != ST_COMPLETED) goto done;
-      /* y <- y_new, f <- K[6] (FSAL): swapped */
+      /* y <- y_new, f <- K[WIP_NK - 1] (FSAL): swapped */
       L->y = y_new; L->y_new = y; y = L->y; y_new = L->y_new;
-      double *k0 = L->K[0]; L->K[0] = L->K[6]; L->K[6] = k0; f = K[0];
+      double *k0 = L->K[0]; L->K[0] = L->K[WIP_NK - 1]; L->K[WIP_NK - 1] = k0; f = K[0];
       L->t = t_new;
     }
     if (L->t < r->seg_end[L->seg] && wip_rows_at_t(L, wk) != ST_COMPLETED) goto done;
@@ -682,7 +633,7 @@ static int wip_run_scalar(wip_run_t *r, wip_work_t *wk, wip_lane_t *L) {
   return L->stop;
 }
 
-WIP_EXPORT int wip_dp5_run(wip_run_t *r) {
+WIP_EXPORT int @SYM@_run(wip_run_t *r) {
   wip_work_t wk = {0, 0, 0, 0};
   wip_lane_t *L = malloc(sizeof *L);
   wip_info_init(r);
@@ -753,7 +704,7 @@ static void *wip_worker(void *arg) {
   if (!L || wip_work_init(&wk) != 0) {    /* no memory: each run as a single run (-1 each) */
     free(L); wip_work_free(&wk);
     wip_run_t *r;
-    while ((r = wip_take(pool)) != NULL) wip_dp5_run(r);
+    while ((r = wip_take(pool)) != NULL) @SYM@_run(r);
     return NULL;
   }
 #ifndef WIP_SCALAR_RHS
@@ -769,7 +720,7 @@ static void *wip_worker(void *arg) {
 }
 
 @THREADS@
-WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
+WIP_EXPORT int @SYM@_batch(wip_run_t *runs, int n_runs, int n_threads) {
   if (n_threads < 1) n_threads = 1;
   if (n_threads > n_runs) n_threads = n_runs;
   /* lanes per thread: its share of the runs, at most four; a share below three runs one run
@@ -781,20 +732,87 @@ WIP_EXPORT int wip_dp5_batch(wip_run_t *runs, int n_runs, int n_threads) {
   return 0;
 }
 
-WIP_EXPORT int wip_dp5_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2] = I_N;
+WIP_EXPORT int @SYM@_sizes(int *out) { out[0] = WIP_NX; out[1] = WIP_ND; out[2] = I_N;
   out[3] = (int) sizeof(wip_run_t); return 0; }
 """
 
 
+def _sum(terms) -> str:
+    """``c1 * K[j1][i] + c2 * K[j2][i] + ...`` of the nonzero (name, value, j) terms, in order."""
+    return " + ".join(f"{name} * K[{j}][i]" for name, v, j in terms if v != 0.0)
+
+
+#: the powers x^p as the dense output (``wip_dense``) and the fall search (``wip_fall_x``)
+#: write them; the fall search's as it always did: x2 * x and x2 * x2
+_FALL_POWER = {1: "x", 2: "x2", 3: "x2 * x", 4: "x2 * x2"}
+
+
+def tableau_source(tab: Tableau) -> dict:
+    """The text of each ``@...@`` of :data:`SOURCE` that the pair ``tab`` fills: its constants,
+    its stages (one request of the right-hand side each, and the label the lane resumes at),
+    its error and dense-output sums.  Every constant is written as the double it is
+    (``repr``: the same number as C's ``p.0/q``), every sum in the tableau's order with its
+    zero coefficients left out (the dense output keeps them, as it always did)."""
+    s, npow = tab.stages, tab.powers
+    if npow > max(_FALL_POWER):
+        raise ValueError(f"tableau {tab.name}: a dense output of degree {npow} > {max(_FALL_POWER)}")
+    const = [f"/* {tab.name}: the pair's tableau (wipcas.sim.integrators.tableaus) */"]
+    const += [f"static const double C{k + 1} = {tab.c[k]!r};" for k in range(1, s) if tab.c[k] != 1.0]
+    for k in range(1, s):
+        const.append("static const double " + ", ".join(
+            f"A{k + 1}{j + 1} = {v!r}" for j, v in enumerate(tab.a[k]) if v != 0.0) + ";")
+    const.append("static const double " + ", ".join(
+        f"B{j + 1} = {v!r}" for j, v in enumerate(tab.b) if v != 0.0) + ";")
+    const.append("static const double " + ", ".join(
+        f"E{j + 1} = {v!r}" for j, v in enumerate(tab.e) if v != 0.0) + ";")
+    const.append(f"/* dense output: y(t_old + x h) = y_old + h sum_j Q[:, j] x^(j+1), Q = K^T PD "
+                 f"(PD: {s + 1} x {npow}) */")
+    const.append(f"static const double PD[{s + 1}][{npow}] = {{\n  "
+                 + ",\n  ".join("{" + ", ".join(repr(v) for v in row) + "}" for row in tab.dense)
+                 + "};")
+    const.append(f"#define WIP_NK {s + 1}\n#define WIP_NPOW {npow}\n"
+                 f"#define WIP_EXPO (-1.0 / {tab.error_order + 1}.0)\n"
+                 f"#define WIP_H1_EXPO (1.0 / {tab.error_order + 1}.0)")
+    stages = []
+    for k in range(1, s):
+        terms = [(f"A{k + 1}{j + 1}", v, j) for j, v in enumerate(tab.a[k])]
+        t = "L->t + L->h" if tab.c[k] == 1.0 else f"L->t + C{k + 1} * L->h"
+        stages += [f"    for (i = 0; i < WIP_NX; i++) ytmp[i] = y[i] + L->h * ({_sum(terms)});",
+                   f"    WIP_REQUEST(PC_S{k + 1}, {t}, ytmp, K[{k}]);", f"s{k + 1}:"]
+    terms = [(f"B{j + 1}", v, j) for j, v in enumerate(tab.b)]
+    stages += [f"    for (i = 0; i < WIP_NX; i++) y_new[i] = y[i] + L->h * ({_sum(terms)});",
+               f"    WIP_REQUEST(PC_S{s + 1}, L->t + L->h, y_new, K[{s}]);", f"s{s + 1}:"]
+    powers = ", ".join(f"x{p} = x{p - 1 if p > 2 else ''} * x" for p in range(2, npow + 1))
+    return {
+        "@TABLEAU@": "\n".join(const),
+        "@PC_STAGES@": ", ".join(f"PC_S{k}" for k in range(2, s + 2)),
+        "@PC_CASES@": "".join(f"    case PC_S{k}: goto s{k};\n" for k in range(2, s + 2)),
+        "@STAGES@": "\n".join(stages),
+        "@ERR_SUM@": _sum([(f"E{j + 1}", v, j) for j, v in enumerate(tab.e)]),
+        "@DENSE_P@": "const double " + ", ".join(f"p{q} = PD[{q}][j]" for q in range(s + 1)) + ";",
+        "@DENSE_SUM@": " ".join(f"s += K[{q}][i] * p{q};" for q in range(s + 1)),
+        "@DENSE_POWERS@": f"double {powers};" if powers else "",
+        "@DENSE_POLY@": " + ".join(f"Q[{p - 1}][i] * {'x' if p == 1 else f'x{p}'}"
+                                   for p in range(1, npow + 1)),
+        "@FALL_POLY@": " + ".join(f"Q[{p - 1}][3] * {_FALL_POWER[p]}" for p in range(1, npow + 1)),
+        "@SYM@": tab.symbol,
+    }
+
+
 def source(rhs: str, diag: str, nx: int, nd: int,
-           diag4: tuple[str, str] | None = None, rhs4: tuple[str, str] | None = None) -> str:
-    """The driver for the generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``),
+           diag4: tuple[str, str] | None = None, rhs4: tuple[str, str] | None = None,
+           tableau: Tableau = DP5) -> str:
+    """The driver of the pair ``tableau`` (:mod:`~wipcas.sim.integrators.tableaus`) for the
+    generated functions ``rhs`` and ``diag`` (sizes ``nx``, ``nd``),
     to follow CasADi's C with :func:`preamble` in front; ``diag4``, ``rhs4``: (name, C) of
     the lane-wise twins (:mod:`wipcas.sim.integrators.lanes_c`, compiled with the same
     clones), else the rows' diagnostics are ``diag`` row by row and a batch runs one run at
     a time per thread."""
     lanes = "".join(d[1] for d in (diag4, rhs4) if d is not None)
-    text = (SOURCE.replace("@THREADS@", THREADS).replace("@LANES@", lanes)
+    text = SOURCE
+    for key, value in tableau_source(tableau).items():
+        text = text.replace(key, value)
+    text = (text.replace("@THREADS@", THREADS).replace("@LANES@", lanes)
             .replace("@RHS4@", rhs4[0] if rhs4 else "")
             .replace("@DIAG4@", diag4[0] if diag4 else "").replace("@RHS@", rhs)
             .replace("@DIAG@", diag).replace("@NX@", str(nx)).replace("@ND@", str(nd)))
