@@ -65,7 +65,7 @@ TARGETS = {
     "batch_runs_per_s": (1500.0, None, "higher"),      # dopri5, 2 threads, with metrics
     "batch_vs_numba_peer": (1.0, None, "higher"),      # wipcas runs/s / numba prange runs/s
     "batch_metrics_only_runs_per_s": (1500.0, None, "higher"),   # dopri5, 2 threads, summaries=True
-    "mc_1000_wall_s": (2.0, None, "lower"),            # wipcas mc --n 1000, robust.toml on dopri5
+    "mc_1000_wall_s": (2.0, None, "lower"),            # wipcas mc --n 1000, robust.toml as shipped
     "printed_fall_time_err_ms": (1.0, None, "lower"),  # dopri5 vs cvodes rtol 1e-10
     # issue 8's absolute goals (20 ms, 500 ns) as ratios to this run's baseline: scaled by
     # BASELINE_REF_S, the baseline's time when issue 18 set its targets (103-152 ms there)
@@ -574,6 +574,9 @@ def round_ratios(ts: dict, num: str, den: str) -> list:
     return [a / b for a, b in zip(ts[num], ts[den])]
 
 
+#: the rows of section 6 (results key -> integrator); the target is read from the row of the
+#: integrator robust.toml names (``shipped``), the others switch that one line
+MC_ROWS = {"mc": "rk", "mc_dopri5": "dopri5", "mc_rk43": "rk43"}
 #: the one ``integrator = "..."`` line of scenarios/robust.toml (with its comment, if any)
 ROBUST_INTEGRATOR_LINE = re.compile(r'^integrator = "([a-z0-9]+)"[^\n]*$', re.M)
 
@@ -603,18 +606,25 @@ def section_mc(args, integrator="rk"):
         def cmd(n, out):
             return [sys.executable, "-m", "wipcas", "mc", "--config", str(cfg), "--n", str(n),
                     "--seed", "0", "--out", str(Path(tmp) / out), "--quiet"]
-        # warm the compile cache for this structure (not timed)
-        subprocess.run(cmd(4, "warm"), cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        # as an installed wipcas runs: Python's bytecode cache on (pip byte-compiles an
+        # install; this machine's environment sets PYTHONDONTWRITEBYTECODE), kept under tmp
+        # so nothing is written into the source tree
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
+        # warm the compile cache for this structure and the bytecode cache (not timed)
+        subprocess.run(cmd(4, "warm"), cwd=ROOT, capture_output=True, text=True, timeout=1800,
+                       env=env)
         c = cmd(1000, "mc")
         t0 = time.perf_counter()
-        p = subprocess.run(c, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        p = subprocess.run(c, cwd=ROOT, capture_output=True, text=True, timeout=1800, env=env)
         wall = time.perf_counter() - t0
         summ = Path(tmp) / "mc" / "summary.json"
         summary = json.loads(summ.read_text()) if summ.is_file() else None
     src = "scenarios/robust.toml" + ("" if integrator == shipped else f" switched to {integrator}")
     out = {"label": f"wipcas mc --config {src} --n 1000 --seed 0 --quiet, whole process (start-up "
-                    "+ 1000 runs + metrics + outputs; compile cache warm)",
+                    "+ 1000 runs + metrics + outputs; compile cache and bytecode cache warm)",
            "cmd": " ".join(["wipcas", *c[3:]]), "integrator": integrator,
+           "shipped": integrator == shipped,
            "exit_status": p.returncode, "wall_s": wall if p.returncode == 0 else None,
            "theta_err_note": "not measured in the process (noise on; same integrator and "
                              "tolerances as the single-run row)"}
@@ -916,7 +926,8 @@ def summarise(res):
         emb = None  # the target is for the 20 s loop
     ctrl = c["controller_step"].get("time")
     cold = res.get("cold_dopri5", {}).get("cold", {})
-    mc = res.get("mc_dopri5", {})
+    # the target's row: robust.toml with the integrator it names (the other rows switch it)
+    mc = next((res[k] for k in MC_ROWS if res.get(k, {}).get("shipped")), res.get("mc_dopri5", {}))
     mc_reason = mc.get("reason") or mc.get("skipped") or (mc.get("stderr") and "wipcas mc failed")
     rk, dp = it["wipcas_rk"], it["wipcas_dopri5"]
     peer = it.get("numba_peer", {})
@@ -958,7 +969,10 @@ def summarise(res):
                                 or (bd / pb["runs_per_s"]["median"] if pb.get("runs_per_s")
                                     else None)),
         "mc_1000_wall_s": mc.get("wall_s"),
+        "mc_1000_integrator": mc.get("integrator"),
         "rk_mc_1000_wall_s": res.get("mc", {}).get("wall_s"),
+        "dopri5_mc_1000_wall_s": res.get("mc_dopri5", {}).get("wall_s"),
+        "rk43_mc_1000_wall_s": res.get("mc_rk43", {}).get("wall_s"),
         "printed_fall_time_err_ms": pf.get("err_ms"),
         "baseline_theta_err": base["theta_err"],
         "wipcas_theta_err": dp["theta_err"],
@@ -1069,14 +1083,14 @@ def table_rows(res):
                          f"{lo['x_baseline']:.1f}" if lo.get("x_baseline") else "", "",
                          f"metrics == the full batch's (all {lo['metrics_equal_full_batch']['runs']} "
                          f"runs): {lo['metrics_equal_full_batch']['equal']}"))
-    for mk in ("mc", "mc_dopri5"):
+    for mk in MC_ROWS:
         mc = res.get(mk, {})
         if mc.get("wall_s") is not None:
             sm = mc.get("summary") or {}
             rows.append((mc["label"], f"{mc['wall_s']:.2f} s", "", "",
                          f"success rate {sm.get('success_rate')}, CI95 {sm.get('success_ci95')}"))
         else:
-            rows.append((f"wipcas mc --n 1000 ({mc.get('integrator', 'rk' if mk == 'mc' else 'dopri5')})",
+            rows.append((f"wipcas mc --n 1000 ({mc.get('integrator', MC_ROWS[mk])})",
                          "not measured", "", "",
                          mc.get("reason") or mc.get("skipped") or mc.get("stderr", "")[-200:]))
     pf = res.get("printed_fall", {})
@@ -1228,9 +1242,9 @@ def main(argv=None):
         if "batch" in peer:
             res["batch_numba_peer"] = peer.pop("batch")
         res["items"]["numba_peer"] = peer
-    log("[6] wipcas mc --n 1000 (rk, dopri5) ...")
-    res["mc"] = section_mc(args, "rk")
-    res["mc_dopri5"] = section_mc(args, "dopri5")
+    log("[6] wipcas mc --n 1000 (rk, dopri5, rk43) ...")
+    for key, integrator in MC_ROWS.items():
+        res[key] = section_mc(args, integrator)
     if args.no_sil:
         res["sil"] = {"skipped": "--no-sil"}
     else:
