@@ -136,12 +136,26 @@ def test_command_line_overrides(base):
 
 
 # --------------------------------------------------------------------------- batch
+def test_chunks_shrink_towards_the_end_and_cover_every_item():
+    for n, w in ((999, 2), (1000, 1), (5, 4), (4000, 8), (17, 2)):
+        items = list(range(n))
+        parts = chunks(items, w)
+        assert [x for c in parts for x in c] == items            # consecutive, each once
+        sizes = [len(c) for c in parts]
+        assert sizes == sorted(sizes, reverse=True) and max(sizes) <= 200
+        assert all(s >= 16 for s in sizes[:-1])
+    # 999 runs on 2 workers: halves of what is left, two chunks a round, 16 at the end
+    assert [len(c) for c in chunks(list(range(999)), 2)] == [200, 200, 150, 150, 75, 75, 38, 38,
+                                                          19, 19, 16, 16, 3]
+    assert chunks([], 2) == []
+
+
 def test_chunking_changes_no_row(base):
     spec = MonteCarloSpec(n=6, seed=11, vary=VARY, initial=(("theta", (-0.3, 0.3)),))
     batch, points = plan(base, spec)
     whole = run_chunk(batch, points)
-    parts = [r for part in chunks(points, 3, per_worker=1) for r in run_chunk(batch, part)]
-    assert len(chunks(points, 3, per_worker=1)) == 3
+    parts = [r for part in chunks(points, 3, min_size=1) for r in run_chunk(batch, part)]
+    assert [len(c) for c in chunks(points, 3, min_size=1)] == [1, 1, 1, 1, 1, 1]
     backwards = [r for part in reversed([points[i:i + 1] for i in range(6)])
                  for r in run_chunk(batch, part)][::-1]
     assert whole == parts == backwards

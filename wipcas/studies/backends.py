@@ -387,10 +387,19 @@ def make_backend(workers: int | None = None, scheduler: str | None = None,
     return LocalBackend((os.cpu_count() or 1) if workers is None else workers)
 
 
-def chunks(items: list, n_workers: int, per_worker: int = 4, max_size: int = 200) -> list[list]:
-    """Split ``items`` into consecutive chunks: about ``per_worker`` chunks per worker,
-    none larger than ``max_size``.  The split changes no result, only the scheduling."""
-    if not items:
-        return []
-    size = max(1, min(max_size, -(-len(items) // (per_worker * max(1, n_workers)))))
-    return [items[i:i + size] for i in range(0, len(items), size)]
+def chunks(items: list, n_workers: int, max_size: int = 200, min_size: int = 16) -> list[list]:
+    """Split ``items`` into consecutive chunks by *factoring* (Hummel, Schonberg and Flynn,
+    CACM 1992): rounds of ``n_workers`` chunks, each half of what is left shared among the
+    workers (at most ``max_size``, at least ``min_size``, the last one the rest).  The chunks
+    shrink towards the end, so a worker slowed by another process (``wipcas mc``'s parent
+    imports matplotlib while the workers run) hands the last runs to the others instead of
+    finishing its equal share alone: measured with equal chunks of 125, one worker ended
+    0.29 s after the other.  The split changes no result, only the scheduling."""
+    n, w, out, i = len(items), max(1, n_workers), [], 0
+    while i < n:
+        size = max(min_size, min(max_size, -(-(n - i) // (2 * w))))
+        for _ in range(w):
+            if i < n:
+                out.append(items[i:i + size])
+                i += size
+    return out

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from wipcas.sim import sampled
 from wipcas.sim.metrics import reduction_of
 from wipcas.sim.run import simulate_batch
 from wipcas.studies.sampling import RunPoint, apply_point
@@ -42,6 +41,7 @@ class Batch:
 
     def __post_init__(self):
         if self.kit is None and self.base.implementation is Implementation.FIRMWARE:
+            from wipcas.sim import sampled
             object.__setattr__(self, "kit", sampled.kit_for(self.base))
 
     def scenario(self, point: RunPoint) -> Scenario:
@@ -77,6 +77,7 @@ def run_chunk(batch: Batch, points: list[RunPoint]) -> list[dict]:
     Parallelism is the backend's: one chunk runs on one thread."""
     scenarios = [batch.scenario(p) for p in points]
     if batch.base.implementation is Implementation.FIRMWARE or batch.base.sampled:
+        from wipcas.sim import sampled      # (the sampled-data loop: imported only for it)
         results = [sampled.simulate_sampled(sc, kit=batch.kit, diagnostics=False)
                    for sc in scenarios]
     else:

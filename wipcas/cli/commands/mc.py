@@ -49,11 +49,12 @@ def run(args) -> int:
 
     import math
 
-    import wipcas.cgen.sil  # noqa: F401  (implementation = "firmware": registers the C writer)
     from wipcas.io.config import ConfigError
     from wipcas.sim.scenario import Implementation
 
     scenario = load_scenario(args.config)
+    if scenario.implementation.is_firmware or scenario.sampled:
+        import wipcas.cgen.sil  # noqa: F401  (the firmware's kit: registers the C writer)
     if scenario.implementation is Implementation.QEMU:
         raise ConfigError(f"{args.config}: [controller] implementation = \"qemu\" runs one short "
                           "scenario under QEMU (wipcas sim); wipcas mc takes \"model\" or \"firmware\"")
