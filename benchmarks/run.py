@@ -970,6 +970,10 @@ def summarise(res):
                                     else None)),
         "mc_1000_wall_s": mc.get("wall_s"),
         "mc_1000_integrator": mc.get("integrator"),
+        # the same wall time at the baseline's speed when issue 18 set the 2 s (BASELINE_REF_S):
+        # this machine's speed moves by up to 2x between phases (a reading, not a target)
+        "mc_1000_wall_s_at_ref_baseline": (mc["wall_s"] * BASELINE_REF_S / base_s
+                                           if mc.get("wall_s") else None),
         "rk_mc_1000_wall_s": res.get("mc", {}).get("wall_s"),
         "dopri5_mc_1000_wall_s": res.get("mc_dopri5", {}).get("wall_s"),
         "rk43_mc_1000_wall_s": res.get("mc_rk43", {}).get("wall_s"),
