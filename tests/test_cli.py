@@ -169,3 +169,34 @@ def test_the_command_line_freezes_its_objects_for_the_exit_only(monkeypatch, cap
         for s, h in handlers.items():      # the command line leaves them ignored for its exit
             signal.signal(s, h)
     assert "paper" in capsys.readouterr().out
+
+
+_BLAS_PROBE = """
+import os, sys
+sys.argv = ["wipcas", "scenarios"]
+from wipcas.cli.app import main
+code = main()
+import numpy
+print("RESULT", code, os.environ.get("OPENBLAS_NUM_THREADS"), os.environ.get("MKL_NUM_THREADS"))
+"""
+
+
+@pytest.mark.parametrize("given", [None, "2"])
+def test_the_command_line_keeps_blas_to_one_thread_unless_told(given):
+    """The command line sets OPENBLAS_NUM_THREADS (and MKL's) to 1 before numpy loads, so
+    that a BLAS pool's spinning threads do not take CPU from a study's workers; a value the
+    user set is kept, and an in-process main(argv) changes no environment."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    out = subprocess.run([sys.executable, "-c", _BLAS_PROBE], env=env, capture_output=True,
+                         text=True, timeout=120).stdout
+    line = [ln for ln in out.splitlines() if ln.startswith("RESULT")]
+    assert line == [f"RESULT 0 {given or '1'} 1"], out[-500:]
+
+
+def test_in_process_main_leaves_the_environment_alone(monkeypatch, capsys):
+    from wipcas.cli.app import main
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert main(["scenarios"]) == 0
+    assert "OPENBLAS_NUM_THREADS" not in os.environ

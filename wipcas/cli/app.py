@@ -73,8 +73,18 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
+#: BLAS thread pools the command line keeps to one thread unless the user set them: wipcas's
+#: linear algebra is small (at most 107 x 107), and a pool's threads spin after each call,
+#: taking CPU from a study's own workers, which use every core (3 % of a `wipcas mc` process's
+#: samples were OpenBLAS's spinning thread; Dask's nanny sets the same for its workers)
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def main(argv=None) -> int:
     """Run ``wipcas`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    if argv is None and "numpy" not in sys.modules:    # the command line, before numpy loads
+        for name in BLAS_THREADS:
+            os.environ.setdefault(name, "1")
     previous = install()           # first: a signal while loading is one line too
     code = None
     try:
