@@ -268,3 +268,32 @@ def test_a_state_that_stays_not_finite_is_still_diverged():
     r = simulate(sc)
     assert r.diverged and r.metrics["outcome"] == "diverged", r.message
     assert "not finite" in r.message and r.t[-1] == 0.0
+
+
+def test_rk43_without_a_compiler_runs_its_vm_twin(monkeypatch, capsys):
+    """No C compiler: rk43 runs the same algorithm on CasADi's VM (said once), and agrees
+    with the compiled run to rounding (libmvec against libm, over a noisy second)."""
+    sc = paper(sim=dataclasses.replace(DP5, t_end=1.0, integrator="rk43"),
+               noise=Noise(theta=0.002, theta_dot=0.01, seed=2))
+    want = simulate(sc)
+    cl = closed_loop(structure_of(sc))
+    monkeypatch.setenv(compiler.ENV_CC, "none")
+    monkeypatch.setattr(compiler, "_warned", False)
+    monkeypatch.setattr(compiler, "_loaded", {})
+    compiled_raw = rk43.run(cl, [sc], False, 1)[0]
+    saved = dict(cl._engines)
+    cl._engines.clear()
+    try:
+        got = simulate(sc)
+        vm_raw = rk43.run(cl, [sc], False, 1)[0]
+    finally:
+        cl._engines.clear()
+        cl._engines.update(saved)
+    assert "virtual machine" in capsys.readouterr().err
+    assert got.message == want.message == "completed"
+    np.testing.assert_allclose(got.columns["theta"], want.columns["theta"], rtol=0, atol=1e-9)
+    # the same pair, step for step (dopri5's tableau would take other steps and evaluations)
+    assert vm_raw.stats["n_steps"] == compiled_raw.stats["n_steps"]
+    assert vm_raw.stats["n_rhs"] == compiled_raw.stats["n_rhs"]
+    other = dopri5.run(cl, [with_pair(sc, "dopri5")], False, 1)[0]
+    assert other.stats["n_rhs"] != vm_raw.stats["n_rhs"]
