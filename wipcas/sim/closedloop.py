@@ -21,7 +21,7 @@ runs as the input ``P``:
   (``mapaccum``; Z and P are carried through the accumulator, U has one column per step).
 
 These functions are code-generated and compiled once (``wipcas.sim.compiler``).  The drivers
-that run them are the registry ``wipcas.sim.integrators`` (rk, cvodes, dopri5); the loop
+that run them are the registry ``wipcas.sim.integrators`` (rk, cvodes, dopri5, rk43); the loop
 object owns its compiled functions, engines and per-thread buffers (:meth:`ClosedLoop.clear`).
 :func:`wipcas.sim.run.simulate` and :func:`~wipcas.sim.run.simulate_batch` are the entry points.
 """
