@@ -331,6 +331,18 @@ def section_dopri5(sc, args, res, th_ref):
         "simulate_only": st_sim, "compute_metrics_only": st_m,
         "note": "the compiled dopri5 library is loaded (warm-up run outside the timing)"}
     res["_dopri5_single"], res["_th_ref"] = r, th_ref
+    # the other pair of the same compiled driver (robust.toml's integrator), on this scenario
+    sc_43 = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="rk43"))
+    simulate(sc_43)                                   # compile / load outside the timing
+    st43, (r43, m43) = timed(lambda: (lambda q: (q, compute_metrics(q)))(simulate(sc_43)),
+                             max(args.repeats, 10) if not args.quick else 1)
+    if m43["outcome"] not in ("settled", "completed"):
+        raise RuntimeError(f"rk43 paper run: {m43['message']}")
+    items["wipcas_rk43"] = {
+        "label": (f"wipcas simulate() rk43 (adaptive RK4(3), rtol {opts.rtol:g}, atol "
+                  f"{opts.atol:g}) compiled, warm, the same outputs + compute_metrics"),
+        "time": st43, "theta_err": theta_err(r43.columns["theta"], th_ref),
+        "note": "dopri5's compiled driver with the RK4(3) pair (robust.toml's integrator)"}
     if not args.quick:
         log("[3f] dopri5 on the VM twin (no C compiler) ...")
         st_vm, rv = timed(lambda: simulate(sc_dp, vm=True), 1)
@@ -950,6 +962,9 @@ def summarise(res):
         "single_run_what": "dopri5 compiled, warm, 7 states + 33 diagnostics + compute_metrics",
         "rk_single_run_speedup": rk["speedup_vs_baseline"],
         "rk_single_run_ms": rk["time"]["median"] * 1e3,
+        "rk43_single_run_ms": (it["wipcas_rk43"]["time"]["median"] * 1e3
+                               if it.get("wipcas_rk43", {}).get("time") else None),
+        "rk43_theta_err": it.get("wipcas_rk43", {}).get("theta_err"),
         "baseline_ms": base_s * 1e3,
         "numba_peer_single_ms": peer["time"]["median"] * 1e3 if peer.get("time") else None,
         "single_vs_numba_peer": (il_med("peer_over_wipcas")
@@ -1037,8 +1052,8 @@ def table_rows(res):
     """(item, median, x baseline, theta error, note) rows: the stdout table and the README."""
     rows = []
     it = res["items"]
-    for k in ("baseline", "wipcas_rk", "wipcas_dopri5", "numba_peer", "wipcas_cvodes",
-              "wipcas_rk_vm", "wipcas_dopri5_vm"):
+    for k in ("baseline", "wipcas_rk", "wipcas_dopri5", "wipcas_rk43", "numba_peer",
+              "wipcas_cvodes", "wipcas_rk_vm", "wipcas_dopri5_vm"):
         v = it.get(k)
         if not v or not v.get("time"):
             continue
@@ -1053,6 +1068,8 @@ def table_rows(res):
                     f"load) {v['first_call_s']:.1f} s")
         elif k == "wipcas_dopri5_vm":
             note = f"max |X − X_compiled| {v['max_abs_state_diff_vs_compiled']:.1e} (tol {v['tol']:g})"
+        elif k == "wipcas_rk43":
+            note = v["note"]
         elif k == "wipcas_rk_vm":
             note = f"max |θ − θ_compiled| {v['max_abs_diff_vs_compiled']:.1e}"
         rows.append((v["label"], f"{v['time']['median'] * 1e3:.2f} ms", f"{r:.1f}" if r else "",
