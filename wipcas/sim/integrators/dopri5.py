@@ -37,6 +37,10 @@ its start, while it shares its thread with up to three other runs.
 
 Without a C compiler the same algorithm runs in Python over the CasADi functions on the
 virtual machine (:func:`run_vm`; slower, said once by the compiler module).
+
+The driver is written for an embedded pair (:mod:`~wipcas.sim.integrators.tableaus`): the
+functions here take ``tableau`` (DP5 by default), and :mod:`~wipcas.sim.integrators.rk43`
+calls them with the adaptive RK4(3) pair, one library per pair and structure.
 """
 from __future__ import annotations
 
