@@ -89,9 +89,10 @@ def noise_samples(scenario, n_samples: int) -> np.ndarray | None:
     nz = scenario.noise
     if not nz.active:
         return None
-    rng = np.random.default_rng(nz.seed)
+    samples = np.random.default_rng(nz.seed).standard_normal((n_samples, 7))
     with np.errstate(over="ignore"):       # an absurd std gives inf: the run then diverges
-        return rng.standard_normal((n_samples, 7)) * np.asarray(nz.std)
+        samples *= np.asarray(nz.std)      # (in place: the same products, no second array)
+    return samples
 
 
 

@@ -154,8 +154,9 @@ def _segments(sc, tgrid: np.ndarray) -> Segments:
 def _layout(sc, tgrid: np.ndarray) -> tuple:
     """The part of :func:`segments` that does not depend on the noise's seed: (end, kick,
     idx, n_samples), where segment j (and, last, the row at t_end) holds noise sample
-    ``idx[j]`` of ``n_samples`` (idx None without noise).  A function of the push, the
-    grid and the noise rate: runs that share them share it (:class:`_Inputs`)."""
+    ``idx[j]`` of ``n_samples`` (idx None without noise; a slice when it is 0, 1, 2, ...).
+    A function of the push, the grid and the noise rate: runs that share them share it
+    (:class:`_Inputs`)."""
     o = sc.sim
     dt = o.dt_out
     t_end = float(tgrid[-1])
@@ -174,6 +175,10 @@ def _layout(sc, tgrid: np.ndarray) -> tuple:
     n_samples = int(math.floor(o.t_end * rate + 1e-9)) + 2
     starts = np.concatenate([[0.0], end])
     idx = np.minimum(np.floor(starts * rate + 1e-9).astype(np.int64), n_samples - 1)
+    if np.array_equal(idx, np.arange(len(idx))):
+        # segment j holds sample j (every sample on the grid, no push between two): the
+        # samples' first rows as they are, a view instead of a gathered copy (same numbers)
+        idx = slice(0, len(idx))
     return end, kick, idx, n_samples
 
 
@@ -467,7 +472,8 @@ class _Inputs:
     def segments(self, sc, t: np.ndarray) -> Segments:
         if sc.noise.active:                 # noise: every run its own samples, on a shared layout
             hit = self._shared(self._layouts, (sc.push, sc.sim.t_end, sc.sim.dt_out, sc.noise.rate_hz),
-                               lambda: _layout(sc, t), lambda h: h[:3])
+                               lambda: _layout(sc, t),
+                               lambda h: [a for a in h[:3] if isinstance(a, np.ndarray)])
             return segments(sc, t) if hit is None else _held(sc, *hit)
         hit = self._shared(self._segments, (sc.push, sc.sim.t_end, sc.sim.dt_out),
                            lambda: segments(sc, t), lambda h: (h.end, h.kick, h.noise))
