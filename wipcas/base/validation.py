@@ -43,9 +43,15 @@ BEYOND_FLOAT = "this integer is beyond the floating-point range"
 NOT_FINITE = "nan and inf are not allowed"
 
 
+#: the exact types is_real accepts at once (a subclass such as bool goes the long way)
+_PLAIN = frozenset((float, int))
+
+
 def is_real(value: Any) -> bool:
     """``value`` is a real number: int, float or a NumPy integer/float scalar (any
     ``numbers.Real``), but not a bool."""
+    if type(value) in _PLAIN:       # the usual case, without the ABC check (bool is not int here)
+        return True
     return (isinstance(value, numbers.Real) and not isinstance(value, bool)
             and type(value).__name__ != "bool_")       # numpy.bool_, without importing numpy
 
