@@ -310,19 +310,30 @@ def section_dopri5(sc, args, res, th_ref):
     from wipcas.sim.metrics import compute_metrics
     items = res["items"]
     opts = sc.sim
-    sc_dp = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="dopri5"))
-    log("[3e] wipcas simulate(), dopri5 (compiled) + compute_metrics ...")
-    simulate(sc_dp)                                   # compile / load outside the timing
+    n = max(args.repeats, 10) if not args.quick else 1
 
-    def full():
-        r = simulate(sc_dp)
-        return r, compute_metrics(r)
+    def warm(integrator):
+        """(scenario, simulate() + compute_metrics) of ``sc`` on ``integrator``, its library
+        compiled or loaded outside the timing; the run must settle or complete."""
+        sc_i = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator=integrator))
+        simulate(sc_i)
+
+        def full():
+            r = simulate(sc_i)
+            return r, compute_metrics(r)
+        return sc_i, full
+
+    def checked(integrator, m):
+        if m["outcome"] not in ("settled", "completed"):
+            raise RuntimeError(f"{integrator} paper run: {m['message']}")
+
+    log("[3e] wipcas simulate(), dopri5 (compiled) + compute_metrics ...")
+    sc_dp, full = warm("dopri5")
     res["_fn_dopri5"] = full
-    st, (r, m) = timed(full, max(args.repeats, 10) if not args.quick else 1)
-    st_sim, _ = timed(lambda: simulate(sc_dp), max(args.repeats, 10) if not args.quick else 1)
-    st_m, _ = timed(lambda: compute_metrics(r), max(args.repeats, 10) if not args.quick else 1)
-    if m["outcome"] not in ("settled", "completed"):
-        raise RuntimeError(f"dopri5 paper run: {m['message']}")
+    st, (r, m) = timed(full, n)
+    st_sim, _ = timed(lambda: simulate(sc_dp), n)
+    st_m, _ = timed(lambda: compute_metrics(r), n)
+    checked("dopri5", m)
     items["wipcas_dopri5"] = {
         "label": (f"wipcas simulate() dopri5 (rtol {opts.rtol:g}, atol {opts.atol:g}) compiled, "
                   "warm, full output: 7 states + 33 diagnostic columns on the 10 ms grid + "
@@ -332,12 +343,8 @@ def section_dopri5(sc, args, res, th_ref):
         "note": "the compiled dopri5 library is loaded (warm-up run outside the timing)"}
     res["_dopri5_single"], res["_th_ref"] = r, th_ref
     # the other pair of the same compiled driver (robust.toml's integrator), on this scenario
-    sc_43 = dataclasses.replace(sc, sim=dataclasses.replace(opts, integrator="rk43"))
-    simulate(sc_43)                                   # compile / load outside the timing
-    st43, (r43, m43) = timed(lambda: (lambda q: (q, compute_metrics(q)))(simulate(sc_43)),
-                             max(args.repeats, 10) if not args.quick else 1)
-    if m43["outcome"] not in ("settled", "completed"):
-        raise RuntimeError(f"rk43 paper run: {m43['message']}")
+    st43, (r43, m43) = timed(warm("rk43")[1], n)
+    checked("rk43", m43)
     items["wipcas_rk43"] = {
         "label": (f"wipcas simulate() rk43 (adaptive RK4(3), rtol {opts.rtol:g}, atol "
                   f"{opts.atol:g}) compiled, warm, the same outputs + compute_metrics"),

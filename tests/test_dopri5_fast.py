@@ -176,7 +176,7 @@ def _jobs(cl, case, *engines):
     jobs = []
     for eng in engines:
         job = dopri5._Job(cl, case, eng, dopri5._Inputs())
-        eng.lib.wip_dp5_run(ctypes.byref(job.s))
+        eng.run(ctypes.byref(job.s))
         jobs.append(job)
     return jobs
 
@@ -343,7 +343,7 @@ def test_a_twin_the_emitter_refuses_leaves_that_path_scalar(monkeypatch):
         for eng in (both, rows_only):
             jobs = [dopri5._Job(cl, c, eng, dopri5._Inputs()) for c in cases]
             arr = (dopri5._Run * len(jobs))(*[j.s for j in jobs])
-            eng.lib.wip_dp5_batch(arr, len(jobs), threads)
+            eng.batch(arr, len(jobs), threads)
             out.append(b"".join(j.info.tobytes() + j.block[:, :int(j.info[dopri5.I_K]) + 1].tobytes()
                                 for j in jobs))
         assert out[0] == out[1]

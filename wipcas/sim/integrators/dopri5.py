@@ -210,8 +210,6 @@ def symbols(tableau: Tableau = DP5) -> tuple[str, str, str]:
     return tuple(f"{tableau.symbol}_{what}" for what in ("run", "batch", "sizes"))
 
 
-SYMBOLS = symbols(DP5)
-
 
 class Engine:
     """The compiled library of one closed loop and one pair (owned by the loop:

@@ -7,10 +7,12 @@ whose C goes in at ``@LANES@``), and ``@NX@``, ``@ND@`` the closed loop's state 
 diagnostic sizes; everything else (P, the segments, the grid, the tolerances) is an
 argument, so one library serves every scenario of a structure.  A run is written as a lane
 (``wip_lane_advance``, which returns whenever it needs the right-hand side), so that a
-single run and a batch thread of four runs share one copy of the algorithm.  The tableau, the error norm, the step-size controller and the initial
-step follow SciPy's ``RK45`` (``scipy/integrate/_ivp/rk.py`` and ``common.py``:
-SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10, exponent -1/5, RMS norm with scale
-atol + max(|y|, |y_new|) rtol, the c6-optimal 4th-order dense output of Shampine).
+single run and a batch thread of four runs share one copy of the algorithm.  The embedded
+pair is printed in from its tableau (:func:`tableau_source`: ``@TABLEAU@``, ``@STAGES@`` and
+the error and dense-output sums; :mod:`~wipcas.sim.integrators.tableaus`).  The error norm,
+the step-size controller and the initial step follow SciPy's ``RK45``
+(``scipy/integrate/_ivp/rk.py`` and ``common.py``: SAFETY 0.9, MIN_FACTOR 0.2, MAX_FACTOR 10,
+exponent -1/(error order + 1), RMS norm with scale atol + max(|y|, |y_new|) rtol).
 """
 import re
 
